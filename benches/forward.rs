@@ -1,0 +1,44 @@
+//! Forward-operator benchmarks (criterion): the continuous model's root search and mode
+//! evaluation on the paper's bench.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use drillprobe::bench::{Bench, BenchSelection};
+use drillprobe::continuous::ContinuousModel;
+
+fn paper_model() -> ContinuousModel {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
+    let sel = BenchSelection {
+        variant: Some("table3_l1".into()),
+        overrides: Default::default(),
+    };
+    ContinuousModel::from_bench(&Bench::load(&path, &sel, None).unwrap()).unwrap()
+}
+
+fn continuous(c: &mut Criterion) {
+    let model = paper_model();
+    c.bench_function("continuous/all_roots_below_25", |b| {
+        b.iter(|| black_box(model.natural_frequencies(black_box(25.0), 1e-14).unwrap()))
+    });
+    let spectrum = model.natural_frequencies(25.0, 1e-14).unwrap();
+    c.bench_function("continuous/modes_from_roots", |b| {
+        b.iter(|| black_box(model.modes(&spectrum.lambdas)))
+    });
+    let modes = model.modes(&spectrum.lambdas);
+    c.bench_function("continuous/evaluate_10_modes_at_244_points", |b| {
+        b.iter(|| {
+            let mut acc = 0.0;
+            for j in 0..modes.len() {
+                for i in 0..244 {
+                    acc += modes.value(j, black_box(i as f64 / 243.0));
+                }
+            }
+            black_box(acc)
+        })
+    });
+}
+
+criterion_group!(benches, continuous);
+criterion_main!(benches);

@@ -1,0 +1,830 @@
+//! The continuous (wave-equation) model of a uniform shaft carrying concentrated inertias
+//! (paper §2.2.1, Eq. 13–25).
+//!
+//! In the scaled coordinates x* = x/l, t* = t/T (T = l/c_p) the shaft obeys θ_tt = θ_xx
+//! (Eq. 13); an inertia γ_k = I_k/(ρJl) at x*_k adds the jump θ_x(x_k⁺) − θ_x(x_k⁻) =
+//! γ_k θ_tt(x_k) (Eq. 14 ii, with ERRATA 5: γ_{N1+1}); free ends carry their inertia as in
+//! Eq. 14 i/iv, fixed ends have θ = 0. Frequencies come out as dimensionless λ (ω = λ/T).
+//!
+//! **Completeness.** Eq. 16 has poles (ERRATA 4). Here the eigenvalues are *counted* with the
+//! Wittrick–Williams algorithm on the dynamic stiffness matrix of the node chain (number of
+//! eigenvalues below λ = fixed-end segment eigenvalues below λ + negative pivots of D(λ)),
+//! which isolates every root — however close two roots are — by bisection on an integer.
+//! Each isolated root is then polished with Brent's method (argmin) on the pole-free boundary
+//! residual of a transfer matrix propagated along the shaft. The eigenvalues of this
+//! Sturm–Liouville problem are simple, so each bracket holds one sign change.
+//!
+//! **Modes** (the equivalent of Eq. 19 for any layout): on each segment
+//! φ = A_k cos λs + B_k sin λs; the coefficients span the null space of the assembled
+//! boundary/continuity/jump system (faer SVD), and the mode is normalised with the inertia
+//! operator of Eq. 20–22.
+
+pub mod modal;
+
+use crate::error::ModelError;
+use argmin::core::{CostFunction, Executor, State, TerminationReason, TerminationStatus};
+use argmin::solver::brent::BrentRoot;
+use serde::{Deserialize, Serialize};
+
+/// Boundary condition at a shaft end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum EndCondition {
+    /// Free end (an inertia there enters the boundary condition, Eq. 14 i/iv).
+    #[default]
+    Free,
+    /// Clamped end, θ = 0.
+    Fixed,
+}
+
+/// A concentrated inertia on the shaft (SI).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointInertia {
+    /// Name used in tables and recordings.
+    pub label: String,
+    /// Position from the drive end, 0 ≤ x ≤ l [m].
+    pub position_m: f64,
+    /// Inertia [kg·m²].
+    pub inertia_kg_m2: f64,
+}
+
+/// A uniform elastic shaft (SI).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UniformShaft {
+    /// l [m].
+    pub length_m: f64,
+    /// J [m⁴] (π d⁴/32 for a solid circular section).
+    pub polar_moment_m4: f64,
+    /// ρ [kg/m³].
+    pub density_kg_m3: f64,
+    /// G [Pa].
+    pub shear_modulus_pa: f64,
+}
+
+impl UniformShaft {
+    /// c_p = √(G/ρ) [m/s].
+    pub fn wave_speed_m_s(&self) -> f64 {
+        (self.shear_modulus_pa / self.density_kg_m3).sqrt()
+    }
+    /// T = l/c_p [s].
+    pub fn time_scale_s(&self) -> f64 {
+        self.length_m / self.wave_speed_m_s()
+    }
+    /// ρJl [kg·m²].
+    pub fn reference_inertia_kg_m2(&self) -> f64 {
+        self.density_kg_m3 * self.polar_moment_m4 * self.length_m
+    }
+    /// GJ/l [N·m/rad], the static stiffness of the whole shaft.
+    pub fn stiffness_n_m_per_rad(&self) -> f64 {
+        self.shear_modulus_pa * self.polar_moment_m4 / self.length_m
+    }
+}
+
+/// Shaft + inertias + end conditions: the continuous model of Eq. 13–14 for any layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContinuousModel {
+    /// The shaft.
+    pub shaft: UniformShaft,
+    /// Inertias sorted by position.
+    pub inertias: Vec<PointInertia>,
+    /// Condition at x = 0 (drive end).
+    pub left: EndCondition,
+    /// Condition at x = l.
+    pub right: EndCondition,
+    /// Scaled node positions x* (0, every inertia position, 1; strictly increasing).
+    node_x: Vec<f64>,
+    /// Dimensionless inertia γ at each node (0 where there is none).
+    node_gamma: Vec<f64>,
+}
+
+/// Work counters of a root search.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RootCounters {
+    /// Wittrick–Williams count evaluations.
+    pub count_evaluations: u64,
+    /// Boundary-residual evaluations (Brent).
+    pub residual_evaluations: u64,
+    /// Roots polished by Brent (the others by bisection of the count alone).
+    pub brent_roots: u64,
+}
+
+/// How a root search ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RootStatus {
+    /// Every root below λmax found to tolerance.
+    Converged,
+    /// Some roots only reached a wider bracket; the message says which.
+    Degraded(String),
+}
+
+/// Every natural frequency below λmax.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spectrum {
+    /// λmax of the search.
+    pub lambda_max: f64,
+    /// Dimensionless frequencies λ_j, ascending (λ = ωT), the rigid mode 0 included when both
+    /// ends are free.
+    pub lambdas: Vec<f64>,
+    /// Half-width of the final bracket of each root.
+    pub bracket_half_widths: Vec<f64>,
+    /// Work counters.
+    pub counters: RootCounters,
+    /// Status.
+    pub status: RootStatus,
+}
+
+impl ContinuousModel {
+    /// Builds and validates the model: positive shaft data, inertias ≥ 0 inside [0, l], no
+    /// two inertias at one position.
+    pub fn new(
+        shaft: UniformShaft,
+        mut inertias: Vec<PointInertia>,
+        left: EndCondition,
+        right: EndCondition,
+    ) -> Result<Self, ModelError> {
+        for (name, v) in [
+            ("shaft_length_m", shaft.length_m),
+            ("polar_moment_m4", shaft.polar_moment_m4),
+            ("density_kg_m3", shaft.density_kg_m3),
+            ("shear_modulus_pa", shaft.shear_modulus_pa),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ModelError::invalid(name, v, "must be finite and > 0"));
+            }
+        }
+        let l = shaft.length_m;
+        for p in &inertias {
+            if !(p.position_m.is_finite() && (0.0..=l).contains(&p.position_m)) {
+                return Err(ModelError::invalid(
+                    format!("{}.position_m", p.label),
+                    p.position_m,
+                    format!("outside the shaft [0, {l}] m"),
+                ));
+            }
+            if !(p.inertia_kg_m2.is_finite() && p.inertia_kg_m2 >= 0.0) {
+                return Err(ModelError::invalid(
+                    format!("{}.inertia_kg_m2", p.label),
+                    p.inertia_kg_m2,
+                    "must be finite and >= 0",
+                ));
+            }
+        }
+        inertias.sort_by(|a, b| a.position_m.total_cmp(&b.position_m));
+        for w in inertias.windows(2) {
+            if (w[1].position_m - w[0].position_m).abs() <= 1e-12 * l {
+                return Err(ModelError::invalid(
+                    format!("{}.position_m", w[1].label),
+                    w[1].position_m,
+                    format!(
+                        "two inertias at one position ({} and {})",
+                        w[0].label, w[1].label
+                    ),
+                ));
+            }
+        }
+        let reference = shaft.reference_inertia_kg_m2();
+        let mut node_x = vec![0.0];
+        let mut node_gamma = vec![0.0];
+        for p in &inertias {
+            let x = p.position_m / l;
+            let g = p.inertia_kg_m2 / reference;
+            if x <= 1e-12 {
+                node_gamma[0] += g;
+            } else if x >= 1.0 - 1e-12 {
+                continue;
+            } else {
+                node_x.push(x);
+                node_gamma.push(g);
+            }
+        }
+        node_x.push(1.0);
+        node_gamma.push(
+            inertias
+                .iter()
+                .filter(|p| p.position_m / l >= 1.0 - 1e-12)
+                .map(|p| p.inertia_kg_m2 / reference)
+                .sum(),
+        );
+        Ok(Self {
+            shaft,
+            inertias,
+            left,
+            right,
+            node_x,
+            node_gamma,
+        })
+    }
+
+    /// The paper's triple pendulum: n_R²J_m at 0, J_2 at l_1, J_1 at l, free ends.
+    pub fn from_bench(bench: &crate::bench::Bench) -> Result<Self, ModelError> {
+        let shaft = UniformShaft {
+            length_m: bench.shaft_length_m,
+            polar_moment_m4: bench.polar_moment_m4(),
+            density_kg_m3: bench.density_kg_m3,
+            shear_modulus_pa: bench.shear_modulus_pa,
+        };
+        let inertias = vec![
+            PointInertia {
+                label: "drive".into(),
+                position_m: 0.0,
+                inertia_kg_m2: bench.reflected_drive_inertia_kg_m2(),
+            },
+            PointInertia {
+                label: "rotor2".into(),
+                position_m: bench.rotor2_position_m,
+                inertia_kg_m2: bench.rotor2_inertia_kg_m2,
+            },
+            PointInertia {
+                label: "rotor1".into(),
+                position_m: bench.shaft_length_m,
+                inertia_kg_m2: bench.rotor1_inertia_kg_m2,
+            },
+        ];
+        Self::new(shaft, inertias, EndCondition::Free, EndCondition::Free)
+    }
+
+    /// Scaled node positions x* (ends included).
+    pub fn node_positions(&self) -> &[f64] {
+        &self.node_x
+    }
+
+    /// Dimensionless inertia γ at each node.
+    pub fn node_gammas(&self) -> &[f64] {
+        &self.node_gamma
+    }
+
+    /// Whether the model has a rigid-body mode (both ends free).
+    pub fn has_rigid_mode(&self) -> bool {
+        self.left == EndCondition::Free && self.right == EndCondition::Free
+    }
+
+    /// ω = λ/T [rad/s].
+    pub fn omega_rad_s(&self, lambda: f64) -> f64 {
+        lambda / self.shaft.time_scale_s()
+    }
+
+    /// f = λ/(2πT) [Hz] (Table 3).
+    pub fn freq_hz(&self, lambda: f64) -> f64 {
+        self.omega_rad_s(lambda) / (2.0 * std::f64::consts::PI)
+    }
+
+    /// Number of eigenvalues strictly below `lambda` > 0 (Wittrick–Williams):
+    /// J = Σ_segments #{kπ/h < λ} + #negative pivots of the dynamic stiffness D(λ).
+    pub fn count_below(&self, lambda: f64) -> usize {
+        let n = self.node_x.len();
+        let mut j0 = 0usize;
+        // dynamic stiffness of the chain, scaled units (GJ/l = 1)
+        let mut diag = vec![0.0; n];
+        let mut off = vec![0.0; n - 1];
+        for s in 0..n - 1 {
+            let h = self.node_x[s + 1] - self.node_x[s];
+            let z = lambda * h;
+            let m = (z / std::f64::consts::PI).ceil() as usize;
+            j0 += m.saturating_sub(1);
+            let (sin, cos) = z.sin_cos();
+            let sin = if sin == 0.0 { f64::MIN_POSITIVE } else { sin };
+            let kd = lambda * cos / sin;
+            diag[s] += kd;
+            diag[s + 1] += kd;
+            off[s] = -lambda / sin;
+        }
+        for (d, g) in diag.iter_mut().zip(&self.node_gamma) {
+            *d -= lambda * lambda * g;
+        }
+        let first = if self.left == EndCondition::Fixed {
+            1
+        } else {
+            0
+        };
+        let last = if self.right == EndCondition::Fixed {
+            n - 1
+        } else {
+            n
+        };
+        let mut negatives = 0usize;
+        let mut pivot = 0.0f64;
+        for i in first..last {
+            let mut d = diag[i];
+            if i > first {
+                d -= off[i - 1] * off[i - 1] / pivot;
+            }
+            if d == 0.0 {
+                d = -f64::EPSILON * diag[i].abs().max(1.0);
+            }
+            if d < 0.0 {
+                negatives += 1;
+            }
+            pivot = d;
+        }
+        j0 + negatives
+    }
+
+    /// Pole-free boundary residual: the transfer state (φ, φ'/λ²) started from the left
+    /// boundary condition and propagated through every segment and inertia jump, evaluated in
+    /// the right boundary condition. Zero exactly at the eigenvalues; renormalised on the way
+    /// (a positive factor) so that large inertias cannot overflow it.
+    pub fn boundary_residual(&self, lambda: f64) -> f64 {
+        let n = self.node_x.len();
+        let (mut phi, mut psi) = match self.left {
+            EndCondition::Free => (1.0, -self.node_gamma[0]),
+            EndCondition::Fixed => (0.0, 1.0),
+        };
+        for s in 0..n - 1 {
+            let h = self.node_x[s + 1] - self.node_x[s];
+            let (sin, cos) = (lambda * h).sin_cos();
+            let sinc_h = if lambda * h == 0.0 { h } else { sin / lambda };
+            let p = cos * phi + lambda * sin * psi;
+            let q = -sinc_h * phi + cos * psi;
+            phi = p;
+            psi = q;
+            if s + 1 < n - 1 || self.right == EndCondition::Free {
+                psi -= self.node_gamma[s + 1] * phi;
+            }
+            let norm = phi.abs().max(psi.abs());
+            if norm > 1e100 || (norm < 1e-100 && norm > 0.0) {
+                phi /= norm;
+                psi /= norm;
+            }
+        }
+        match self.right {
+            EndCondition::Free => psi,
+            EndCondition::Fixed => phi,
+        }
+    }
+
+    /// Every natural frequency λ < `lambda_max`, none missed (see module docs).
+    /// `rel_tol` is the relative bracket width at which a root counts as found.
+    pub fn natural_frequencies(
+        &self,
+        lambda_max: f64,
+        rel_tol: f64,
+    ) -> Result<Spectrum, ModelError> {
+        if !(lambda_max.is_finite() && lambda_max > 0.0) {
+            return Err(ModelError::invalid(
+                "lambda_max",
+                lambda_max,
+                "must be finite and > 0",
+            ));
+        }
+        let mut counters = RootCounters::default();
+        let count = |l: f64, c: &mut RootCounters| {
+            c.count_evaluations += 1;
+            self.count_below(l)
+        };
+        let total = count(lambda_max, &mut counters);
+        let mut lambdas = Vec::with_capacity(total);
+        let mut widths = Vec::with_capacity(total);
+        let mut problems = Vec::new();
+        // samples (λ, count) seen so far, to start each bracket as tight as possible
+        let mut samples: Vec<(f64, usize)> = vec![(lambda_max, total)];
+        // the rigid mode (both ends free) is λ = 0 exactly; the residual is scaled by 1/λ² and
+        // does not vanish there, so brackets may start at 0
+        let first = usize::from(self.has_rigid_mode() && total > 0);
+        if first == 1 {
+            lambdas.push(0.0);
+            widths.push(0.0);
+        }
+        for k in first..total {
+            // tightest known bracket: count(lo) <= k < count(hi); count(0) is the rigid-mode count
+            let (mut lo, mut count_lo) =
+                samples
+                    .iter()
+                    .filter(|s| s.1 <= k)
+                    .fold(
+                        (0.0, first),
+                        |acc, s| if s.0 > acc.0 { (s.0, s.1) } else { acc },
+                    );
+            let (mut hi, mut count_hi) =
+                samples
+                    .iter()
+                    .filter(|s| s.1 > k)
+                    .fold((lambda_max, total), |acc, s| {
+                        if s.0 < acc.0 {
+                            (s.0, s.1)
+                        } else {
+                            acc
+                        }
+                    });
+            // isolate: exactly one eigenvalue in (lo, hi)
+            let mut isolated = count_lo == k && count_hi == k + 1;
+            while !isolated && hi - lo > rel_tol * hi {
+                let mid = 0.5 * (lo + hi);
+                let c = count(mid, &mut counters);
+                samples.push((mid, c));
+                if c <= k {
+                    lo = mid;
+                    count_lo = c;
+                } else {
+                    hi = mid;
+                    count_hi = c;
+                }
+                isolated = count_lo == k && count_hi == k + 1;
+            }
+            // polish with Brent on the residual where it changes sign
+            let (flo, fhi) = (self.boundary_residual(lo), self.boundary_residual(hi));
+            counters.residual_evaluations += 2;
+            let mut root = None;
+            if isolated && flo * fhi < 0.0 {
+                let problem = Residual { model: self };
+                let solver = BrentRoot::new(lo, hi, rel_tol * hi);
+                if let Ok(res) = Executor::new(problem, solver)
+                    .configure(|s| s.param(0.5 * (lo + hi)).max_iters(200).counting(true))
+                    .run()
+                {
+                    let st = res.state();
+                    counters.residual_evaluations +=
+                        st.get_func_counts().get("cost_count").copied().unwrap_or(0);
+                    if matches!(
+                        st.get_termination_status(),
+                        TerminationStatus::Terminated(TerminationReason::SolverConverged)
+                    ) {
+                        if let Some(&b) = st.get_best_param().or(st.get_param()) {
+                            if b > lo && b < hi {
+                                root = Some(b);
+                                counters.brent_roots += 1;
+                            }
+                        }
+                    }
+                }
+            }
+            let root = match root {
+                Some(r) => r,
+                None => {
+                    // bisection on the count alone, to the tolerance
+                    while hi - lo > rel_tol * hi {
+                        let mid = 0.5 * (lo + hi);
+                        if mid <= lo || mid >= hi {
+                            break;
+                        }
+                        let c = count(mid, &mut counters);
+                        if c <= k {
+                            lo = mid;
+                            count_lo = c;
+                        } else {
+                            hi = mid;
+                            count_hi = c;
+                        }
+                    }
+                    if hi - lo > 4.0 * rel_tol * hi {
+                        problems.push(format!(
+                            "root {k} bracket [{lo}, {hi}] wider than tolerance"
+                        ));
+                    }
+                    0.5 * (lo + hi)
+                }
+            };
+            lambdas.push(root);
+            widths.push(0.5 * (hi - lo));
+            samples.push((hi, count_hi));
+            samples.push((lo, count_lo));
+        }
+        let status = if problems.is_empty() {
+            RootStatus::Converged
+        } else {
+            RootStatus::Degraded(problems.join("; "))
+        };
+        Ok(Spectrum {
+            lambda_max,
+            lambdas,
+            bracket_half_widths: widths,
+            counters,
+            status,
+        })
+    }
+
+    /// M-normalised modes (Eq. 19–22) for the given frequencies.
+    pub fn modes(&self, lambdas: &[f64]) -> ModeSet {
+        let segments = self.node_x.len() - 1;
+        let modes = lambdas
+            .iter()
+            .map(|&lambda| {
+                let mut coeffs = if lambda == 0.0 {
+                    vec![(1.0, 0.0); segments]
+                } else {
+                    self.mode_coefficients(lambda)
+                };
+                let mut shape = ModeShape {
+                    lambda,
+                    coeffs: coeffs.clone(),
+                };
+                let norm = self.inertia_product(&shape, &shape).sqrt();
+                // sign convention: the largest node amplitude is positive
+                let sign = {
+                    let mut best = 0.0f64;
+                    for i in 0..=segments {
+                        let v = self.eval_shape(&shape, self.node_x[i]);
+                        if v.abs() > best.abs() {
+                            best = v;
+                        }
+                    }
+                    if best < 0.0 {
+                        -1.0
+                    } else {
+                        1.0
+                    }
+                };
+                for c in coeffs.iter_mut() {
+                    c.0 *= sign / norm;
+                    c.1 *= sign / norm;
+                }
+                shape.coeffs = coeffs;
+                shape
+            })
+            .collect();
+        ModeSet {
+            model: self.clone(),
+            modes,
+        }
+    }
+
+    /// Null vector of the boundary/continuity/jump system at an eigenvalue λ > 0.
+    fn mode_coefficients(&self, lambda: f64) -> Vec<(f64, f64)> {
+        let n = self.node_x.len();
+        let segs = n - 1;
+        let dim = 2 * segs;
+        let mut a = faer::Mat::<f64>::zeros(dim, dim);
+        let mut row = 0;
+        // left boundary
+        match self.left {
+            EndCondition::Free => {
+                a[(row, 1)] = 1.0;
+                a[(row, 0)] = lambda * self.node_gamma[0];
+            }
+            EndCondition::Fixed => a[(row, 0)] = 1.0,
+        }
+        row += 1;
+        for k in 1..segs {
+            let h = self.node_x[k] - self.node_x[k - 1];
+            let (s, c) = (lambda * h).sin_cos();
+            // continuity: A_{k-1} c + B_{k-1} s − A_k = 0
+            a[(row, 2 * (k - 1))] = c;
+            a[(row, 2 * (k - 1) + 1)] = s;
+            a[(row, 2 * k)] = -1.0;
+            row += 1;
+            // jump: B_k + A_{k-1} s − B_{k-1} c + λγ_k A_k = 0
+            a[(row, 2 * k + 1)] = 1.0;
+            a[(row, 2 * (k - 1))] = s;
+            a[(row, 2 * (k - 1) + 1)] = -c;
+            a[(row, 2 * k)] = lambda * self.node_gamma[k];
+            row += 1;
+        }
+        let h = self.node_x[n - 1] - self.node_x[n - 2];
+        let (s, c) = (lambda * h).sin_cos();
+        let k = segs - 1;
+        match self.right {
+            EndCondition::Free => {
+                let g = lambda * self.node_gamma[n - 1];
+                a[(row, 2 * k)] = -s - g * c;
+                a[(row, 2 * k + 1)] = c - g * s;
+            }
+            EndCondition::Fixed => {
+                a[(row, 2 * k)] = c;
+                a[(row, 2 * k + 1)] = s;
+            }
+        }
+        // equilibrate rows so the large λγ terms do not dominate the SVD
+        for r in 0..dim {
+            let m = (0..dim).map(|j| a[(r, j)].abs()).fold(0.0, f64::max);
+            if m > 0.0 {
+                for j in 0..dim {
+                    a[(r, j)] /= m;
+                }
+            }
+        }
+        let svd = a.svd().expect("SVD of a small finite matrix");
+        let v = svd.V();
+        let s = svd.S().column_vector();
+        let mut jmin = 0;
+        for j in 0..dim {
+            if s[j] < s[jmin] {
+                jmin = j;
+            }
+        }
+        (0..segs)
+            .map(|k| (v[(2 * k, jmin)], v[(2 * k + 1, jmin)]))
+            .collect()
+    }
+
+    fn segment_of(&self, x_star: f64) -> usize {
+        let n = self.node_x.len();
+        match self.node_x.binary_search_by(|p| p.total_cmp(&x_star)) {
+            Ok(i) => i.min(n - 2),
+            Err(i) => i.saturating_sub(1).min(n - 2),
+        }
+    }
+
+    fn eval_shape(&self, m: &ModeShape, x_star: f64) -> f64 {
+        let k = self.segment_of(x_star);
+        let s = x_star - self.node_x[k];
+        let (a, b) = m.coeffs[k];
+        let (sn, cs) = (m.lambda * s).sin_cos();
+        a * cs + b * sn
+    }
+
+    /// The inertia operator M(φ_i, φ_j) of Eq. 20 (any layout): ∫φ_iφ_j dx* + Σ γ_k φ_i φ_j.
+    fn inertia_product(&self, a: &ModeShape, b: &ModeShape) -> f64 {
+        let mut total = self.shaft_product(a, b);
+        for (i, (&x, &g)) in self.node_x.iter().zip(&self.node_gamma).enumerate() {
+            let fixed = (i == 0 && self.left == EndCondition::Fixed)
+                || (i == self.node_x.len() - 1 && self.right == EndCondition::Fixed);
+            if g > 0.0 && !fixed {
+                total += g * self.eval_shape(a, x) * self.eval_shape(b, x);
+            }
+        }
+        total
+    }
+
+    /// ∫_0^1 φ_i φ_j dx* by Gauss–Legendre on sub-intervals short against both wavelengths.
+    fn shaft_product(&self, a: &ModeShape, b: &ModeShape) -> f64 {
+        let (nodes, weights) = gauss_legendre_12();
+        let lam = a.lambda.max(b.lambda);
+        let mut total = 0.0;
+        for k in 0..self.node_x.len() - 1 {
+            let h = self.node_x[k + 1] - self.node_x[k];
+            let pieces = ((lam * h).ceil() as usize).max(1);
+            let dh = h / pieces as f64;
+            let (ca, cb) = (a.coeffs[k], b.coeffs[k]);
+            for p in 0..pieces {
+                let s0 = p as f64 * dh;
+                for (t, w) in nodes.iter().zip(weights.iter()) {
+                    let s = s0 + 0.5 * dh * (t + 1.0);
+                    let (sa, ka) = (a.lambda * s).sin_cos();
+                    let (sb, kb) = (b.lambda * s).sin_cos();
+                    total += 0.5 * dh * w * (ca.0 * ka + ca.1 * sa) * (cb.0 * kb + cb.1 * sb);
+                }
+            }
+        }
+        total
+    }
+}
+
+struct Residual<'a> {
+    model: &'a ContinuousModel,
+}
+
+impl CostFunction for Residual<'_> {
+    type Param = f64;
+    type Output = f64;
+    fn cost(&self, lambda: &f64) -> Result<f64, argmin::core::Error> {
+        Ok(self.model.boundary_residual(*lambda))
+    }
+}
+
+/// One mode: λ and the coefficients (A_k, B_k) of φ = A_k cos λs + B_k sin λs on segment k
+/// (s = x* − x*_k), normalised so that M(φ, φ) = 1 (Eq. 20–22).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModeShape {
+    /// Dimensionless frequency λ.
+    pub lambda: f64,
+    coeffs: Vec<(f64, f64)>,
+}
+
+/// M-orthonormal modes of a [`ContinuousModel`], evaluable at any position.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModeSet {
+    /// The model the modes belong to.
+    pub model: ContinuousModel,
+    /// The modes, in the order of the frequencies given.
+    pub modes: Vec<ModeShape>,
+}
+
+impl ModeSet {
+    /// Number of modes.
+    pub fn len(&self) -> usize {
+        self.modes.len()
+    }
+    /// Whether there are no modes.
+    pub fn is_empty(&self) -> bool {
+        self.modes.is_empty()
+    }
+
+    /// θ̄_j(x*) in the dimensionless normalisation of Eq. 22.
+    pub fn value(&self, j: usize, x_star: f64) -> f64 {
+        self.model.eval_shape(&self.modes[j], x_star)
+    }
+
+    /// dθ̄_j/dx* at x* (at a node: the slope on the segment to its right, or the last segment).
+    pub fn slope(&self, j: usize, x_star: f64) -> f64 {
+        let m = &self.modes[j];
+        let k = self.model.segment_of(x_star);
+        let s = x_star - self.model.node_x[k];
+        let (a, b) = m.coeffs[k];
+        let (sn, cs) = (m.lambda * s).sin_cos();
+        m.lambda * (-a * sn + b * cs)
+    }
+
+    /// Mode j in SI normalisation at x [m]: Φ_j(x) = θ̄_j(x/l)/√(ρJl) [1/√(kg·m²)], so that
+    /// ∫ρJ Φ_iΦ_j dx + Σ I_k Φ_i(x_k)Φ_j(x_k) = δ_ij.
+    pub fn value_si(&self, j: usize, x_m: f64) -> f64 {
+        let shaft = &self.model.shaft;
+        self.value(j, x_m / shaft.length_m) / shaft.reference_inertia_kg_m2().sqrt()
+    }
+
+    /// dΦ_j/dx [1/(m·√(kg·m²))] in SI normalisation.
+    pub fn slope_si(&self, j: usize, x_m: f64) -> f64 {
+        let shaft = &self.model.shaft;
+        self.slope(j, x_m / shaft.length_m)
+            / (shaft.length_m * shaft.reference_inertia_kg_m2().sqrt())
+    }
+
+    /// The Gram matrix of the inertia operator (Eq. 20) over all modes: the identity up to
+    /// rounding for M-orthonormal modes.
+    pub fn inertia_gram(&self) -> faer::Mat<f64> {
+        let n = self.len();
+        faer::Mat::from_fn(n, n, |i, j| {
+            self.model.inertia_product(&self.modes[i], &self.modes[j])
+        })
+    }
+
+    /// ∫_0^1 θ̄_i θ̄_j dx* for all pairs.
+    pub fn shaft_gram(&self) -> faer::Mat<f64> {
+        let n = self.len();
+        faer::Mat::from_fn(n, n, |i, j| {
+            self.model.shaft_product(&self.modes[i], &self.modes[j])
+        })
+    }
+
+    /// Stiffness matrix K_c* = diag(λ_j²) (Eq. 24).
+    pub fn stiffness_dimensionless(&self) -> Vec<f64> {
+        self.modes.iter().map(|m| m.lambda * m.lambda).collect()
+    }
+
+    /// Damping matrix D_c* with d_ij = (T D/(ρJ)) ∫θ̄_iθ̄_j dx* (Eq. 23) for a distributed
+    /// damping D [N·s].
+    pub fn damping_dimensionless(&self, distributed_damping_n_s: f64) -> faer::Mat<f64> {
+        let shaft = &self.model.shaft;
+        let scale = shaft.time_scale_s() * distributed_damping_n_s
+            / (shaft.density_kg_m3 * shaft.polar_moment_m4);
+        let g = self.shaft_gram();
+        faer::Mat::from_fn(g.nrows(), g.ncols(), |i, j| scale * g[(i, j)])
+    }
+
+    /// Sensitivities of λ_j² to the node inertias and interior node positions:
+    /// ∂λ²/∂γ_k = −λ² θ̄(x_k)² and ∂λ²/∂x_k = −λ² γ_k θ̄(x_k)(θ̄'(x_k⁻) + θ̄'(x_k⁺)) for
+    /// M-normalised modes (stationarity of the Rayleigh quotient). Returns (per node γ, per
+    /// node position); the end positions are not parameters (0 there).
+    pub fn eigenvalue_sensitivities(&self, j: usize) -> (Vec<f64>, Vec<f64>) {
+        let m = &self.modes[j];
+        let l2 = m.lambda * m.lambda;
+        let nodes = &self.model.node_x;
+        let n = nodes.len();
+        let mut d_gamma = vec![0.0; n];
+        let mut d_x = vec![0.0; n];
+        for i in 0..n {
+            let fixed = (i == 0 && self.model.left == EndCondition::Fixed)
+                || (i == n - 1 && self.model.right == EndCondition::Fixed);
+            if fixed {
+                continue;
+            }
+            let v = self.value(j, nodes[i]);
+            d_gamma[i] = -l2 * v * v;
+            if i > 0 && i < n - 1 {
+                let (a, b) = m.coeffs[i - 1];
+                let h = nodes[i] - nodes[i - 1];
+                let (sn, cs) = (m.lambda * h).sin_cos();
+                let left_slope = m.lambda * (-a * sn + b * cs);
+                let right_slope = self.slope(j, nodes[i]);
+                d_x[i] = -l2 * self.model.node_gamma[i] * v * (left_slope + right_slope);
+            }
+        }
+        (d_gamma, d_x)
+    }
+}
+
+/// 12-point Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_12, computed once).
+fn gauss_legendre_12() -> &'static ([f64; 12], [f64; 12]) {
+    static RULE: std::sync::OnceLock<([f64; 12], [f64; 12])> = std::sync::OnceLock::new();
+    RULE.get_or_init(|| {
+        const N: usize = 12;
+        let mut x = [0.0; N];
+        let mut w = [0.0; N];
+        for i in 0..N {
+            let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (N as f64 + 0.5)).cos();
+            loop {
+                let (mut p0, mut p1) = (1.0, z);
+                for k in 2..=N {
+                    let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                let dp = N as f64 * (z * p1 - p0) / (z * z - 1.0);
+                let dz = p1 / dp;
+                z -= dz;
+                if dz.abs() < 1e-16 {
+                    let (mut q0, mut q1) = (1.0, z);
+                    for k in 2..=N {
+                        let q2 = ((2 * k - 1) as f64 * z * q1 - (k - 1) as f64 * q0) / k as f64;
+                        q0 = q1;
+                        q1 = q2;
+                    }
+                    let dq = N as f64 * (z * q1 - q0) / (z * z - 1.0);
+                    x[i] = z;
+                    w[i] = 2.0 / ((1.0 - z * z) * dq * dq);
+                    break;
+                }
+            }
+        }
+        (x, w)
+    })
+}

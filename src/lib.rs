@@ -1,0 +1,47 @@
+//! # drillprobe
+//!
+//! Torsional drill-string dynamics and its inverse problems, built on the double torsional
+//! pendulum bench of the paper in `shared/paper/` (with the corrections of `ERRATA.md`).
+//!
+//! ## Module tour
+//! - [`bench`]: the physical parameter set (SI, unit in every name) from `data/bench/*.toml`,
+//!   with sources, flagged assumptions, variants and overrides.
+//! - [`friction`]: the Ψ2 law (Eq. 4–7) and friction torques.
+//! - [`continuous`]: the wave-equation model (Eq. 13–25): complete, pole-free root finding,
+//!   M-orthonormal modes, modal matrices, eigenvalue sensitivities, and the modal forward
+//!   operator ([`continuous::modal`]) driven by concentrated torques at any position.
+//! - [`study`]: study files (TOML), validation with file/key/line, the runner.
+//! - [`record`]: sinks — run folder + manifest, polars tables (Parquet + CSV), rerun recording.
+//! - [`reference`]: the paper's printed tables with their tolerances.
+//!
+//! Physics modules write no files and print nothing.
+//!
+//! ## Paper symbols and code names
+//! | paper | meaning | code |
+//! |---|---|---|
+//! | l, d, ρ, G | shaft length, diameter, density, shear modulus | `shaft_length_m`, `shaft_diameter_m`, `density_kg_m3`, `shear_modulus_pa` |
+//! | J = πd⁴/32 | polar moment (ERRATA 1) | `Bench::polar_moment_m4` |
+//! | c_p = √(G/ρ), T = l/c_p | wave speed, time scale | `wave_speed_m_s`, `time_scale_s` |
+//! | l_1, x̄1 = l_1/l | position of J_2 | `rotor2_position_m`, `rotor2_relative_position` |
+//! | J_1, J_2 | rotor inertias | `rotor1_inertia_kg_m2`, `rotor2_inertia_kg_m2` |
+//! | J_m, C_m, n_R | motor inertia, damping, gear ratio | `drive_rotor_inertia_kg_m2`, `motor_damping_n_m_s_per_rad`, `gear_ratio` |
+//! | L, R, k_t, k_e | armature inductance, resistance, torque and back-EMF constants | `armature_inductance_h`, `armature_resistance_ohm`, `torque_constant_n_m_per_a`, `back_emf_constant_v_s_per_rad` |
+//! | D | distributed damping | `distributed_damping_n_s` |
+//! | α_s, λ_s, ω_0, η_1, B | friction law | `alpha_s`, `lambda_s`, `speed_scale_rad_s`, `Psi2::eta1`, `Psi2::b` |
+//! | T_S0,1, T_S0,2, T_S0,3 | bearing friction peaks (J_1, J_2, drive) | `rotor1_friction_n_m`, `rotor2_friction_n_m`, `drive_friction_n_m` |
+//! | γ_i = I_i/(ρJl) | dimensionless inertia | `ContinuousModel::node_gammas` |
+//! | λ_j, ω_j = λ_j/T | natural frequencies | `Spectrum::lambdas`, `ContinuousModel::omega_rad_s` |
+//! | θ̄_j(x*) | M-normalised mode (Eq. 22) | `ModeSet::value` (SI: `ModeSet::value_si`) |
+//! | d_ij, K_c* | modal damping and stiffness (Eq. 23–24) | `ModeSet::damping_dimensionless`, `ModeSet::stiffness_dimensionless` |
+
+pub mod bench;
+pub mod continuous;
+pub mod error;
+pub mod friction;
+pub mod input;
+pub mod lumped;
+pub mod record;
+pub mod reference;
+pub mod study;
+
+pub use error::{Error, InputError, ModelError};

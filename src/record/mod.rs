@@ -1,0 +1,180 @@
+//! Sinks: the run folder and its manifest, polars tables, the rerun recording.
+//! The runner owns the folder; physics modules never see it.
+
+pub mod recording;
+pub mod table;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use serde::Serialize;
+
+pub use recording::Recording;
+pub use table::{ColumnData, Table};
+
+/// A new, empty folder for one run: `<root>/<study>/<UTC timestamp>-<short id>/`.
+/// It is created with `create_dir` (never reused), so a run never overwrites another.
+#[derive(Debug, Clone)]
+pub struct RunFolder {
+    /// The folder.
+    pub path: PathBuf,
+    /// The short id (also in the manifest).
+    pub id: String,
+    /// UTC start time, ISO 8601.
+    pub started_utc: String,
+}
+
+impl RunFolder {
+    /// Creates the folder and its `tables/` subfolder.
+    pub fn create(root: &Path, study: &str) -> std::io::Result<Self> {
+        let parent = root.join(study);
+        std::fs::create_dir_all(&parent)?;
+        for _ in 0..100 {
+            let now = SystemTime::now();
+            let id = format!("{:08x}", rand::random::<u32>());
+            let stamp = utc_stamp(now, true);
+            let path = parent.join(format!("{stamp}-{id}"));
+            match std::fs::create_dir(&path) {
+                Ok(()) => {
+                    std::fs::create_dir(path.join("tables"))?;
+                    return Ok(Self {
+                        path,
+                        id,
+                        started_utc: utc_stamp(now, false),
+                    });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(std::io::Error::other(
+            "could not find a fresh run folder name",
+        ))
+    }
+
+    /// `tables/`.
+    pub fn tables_dir(&self) -> PathBuf {
+        self.path.join("tables")
+    }
+
+    /// `recording.rrd`.
+    pub fn recording_path(&self) -> PathBuf {
+        self.path.join("recording.rrd")
+    }
+
+    /// `manifest.toml`.
+    pub fn manifest_path(&self) -> PathBuf {
+        self.path.join("manifest.toml")
+    }
+}
+
+/// Status of a run as recorded in the manifest.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// Started, not finished (a manifest left like this means the run died).
+    Running,
+    /// Finished; all outputs written.
+    Succeeded,
+    /// Finished with a numerical status worth knowing (e.g. a degraded root); outputs written.
+    SucceededWithWarnings,
+    /// Failed; `error` says why. Outputs written before the failure are kept.
+    Failed,
+}
+
+/// `manifest.toml`: everything needed to know what a run was and how it ended.
+#[derive(Debug, Clone, Serialize)]
+pub struct Manifest {
+    /// Run id.
+    pub run_id: String,
+    /// Study name.
+    pub study: String,
+    /// Study file.
+    pub study_file: String,
+    /// Status.
+    pub status: RunStatus,
+    /// Why it failed, or what to look at.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+    /// drillprobe version.
+    pub crate_version: String,
+    /// git commit of the working tree, if known (with `-dirty` if it had changes).
+    pub git_commit: String,
+    /// UTC start time.
+    pub started_utc: String,
+    /// UTC end time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub finished_utc: Option<String>,
+    /// Wall time [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_time_s: Option<f64>,
+    /// Work counters (evaluations, iterations, ...).
+    pub counters: BTreeMap<String, u64>,
+    /// Tables written (names).
+    pub tables: Vec<String>,
+    /// The recording, if written.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<String>,
+    /// The fully resolved study (every default filled in).
+    pub resolved_study: toml::Value,
+    /// Bench values actually used, with their sources.
+    pub bench: toml::Value,
+}
+
+impl Manifest {
+    /// Writes the manifest (atomically: temp file + rename).
+    pub fn write(&self, folder: &RunFolder) -> std::io::Result<()> {
+        let text = toml::to_string_pretty(self).map_err(std::io::Error::other)?;
+        let tmp = folder.path.join("manifest.toml.tmp");
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(tmp, folder.manifest_path())
+    }
+}
+
+/// UTC time as `2026-12-13T11:52:20Z` (or `20261213T115220Z` for folder names).
+pub fn utc_stamp(t: SystemTime, compact: bool) -> String {
+    let secs = t
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let (h, m, s) = (rem / 3600, rem % 3600 / 60, rem % 60);
+    // civil-from-days (H. Hinnant)
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(mo <= 2);
+    if compact {
+        format!("{y:04}{mo:02}{d:02}T{h:02}{m:02}{s:02}Z")
+    } else {
+        format!("{y:04}-{mo:02}-{d:02}T{h:02}:{m:02}:{s:02}Z")
+    }
+}
+
+/// The git commit of the current directory's checkout, `unknown` outside one.
+pub fn git_commit() -> String {
+    let head = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output();
+    match head {
+        Ok(o) if o.status.success() => {
+            let mut c = String::from_utf8_lossy(&o.stdout).trim().to_string();
+            let dirty = std::process::Command::new("git")
+                .args(["status", "--porcelain", "--untracked-files=no"])
+                .output()
+                .map(|o| !o.stdout.is_empty())
+                .unwrap_or(false);
+            if dirty {
+                c.push_str("-dirty");
+            }
+            c
+        }
+        _ => "unknown".into(),
+    }
+}

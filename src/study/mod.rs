@@ -1,0 +1,394 @@
+//! Study files: schema (serde, unknown keys rejected), validation with file/key/line, and the
+//! fully resolved form (every default filled in) that goes into the run manifest.
+
+pub mod runner;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::bench::{Bench, BenchSelection};
+use crate::continuous::EndCondition;
+use crate::error::InputError;
+use crate::input::{resolve_relative, TomlDocument};
+
+/// The kinds of study drillprobe runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StudyKind {
+    /// Every natural frequency and mode of the continuous model below λmax (Table 3).
+    NaturalFrequencies,
+    /// The Ψ2 friction law on a grid of η (Fig. 2).
+    FrictionLaw,
+}
+
+impl StudyKind {
+    /// The sections this kind reads (besides `[study]`).
+    fn sections(self) -> &'static [&'static str] {
+        match self {
+            StudyKind::NaturalFrequencies => &["bench", "model", "solver", "outputs"],
+            StudyKind::FrictionLaw => &["bench", "friction_curve"],
+        }
+    }
+}
+
+/// `[study]`: what the study is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyHeader {
+    /// Name of the study (default: the file stem); also the run folder name.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// The kind of study.
+    pub kind: StudyKind,
+    /// What it reproduces or shows.
+    #[serde(default)]
+    pub description: String,
+}
+
+/// `[bench]`: which parameter set, which variant, which overrides.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchRef {
+    /// Path of the bench file, relative to the study file.
+    pub file: String,
+    /// A named variant from the bench file's `[variants]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variant: Option<String>,
+    /// dotted path -> SI value, applied after the variant.
+    #[serde(default)]
+    pub overrides: BTreeMap<String, f64>,
+}
+
+/// `[model]` of a natural-frequency study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContinuousModelSection {
+    /// Condition at the drive end x = 0.
+    #[serde(default)]
+    pub left_end: EndCondition,
+    /// Condition at x = l.
+    #[serde(default)]
+    pub right_end: EndCondition,
+}
+
+impl Default for ContinuousModelSection {
+    fn default() -> Self {
+        Self {
+            left_end: EndCondition::Free,
+            right_end: EndCondition::Free,
+        }
+    }
+}
+
+/// `[solver]` of a natural-frequency study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RootSolverSection {
+    /// Find every λ below this (dimensionless, λ = ωT).
+    #[serde(default = "default_lambda_max")]
+    pub lambda_max: f64,
+    /// Relative bracket width at which a root counts as found.
+    #[serde(default = "default_root_tolerance")]
+    pub relative_tolerance: f64,
+}
+
+fn default_lambda_max() -> f64 {
+    25.0
+}
+fn default_root_tolerance() -> f64 {
+    1e-14
+}
+
+impl Default for RootSolverSection {
+    fn default() -> Self {
+        Self {
+            lambda_max: default_lambda_max(),
+            relative_tolerance: default_root_tolerance(),
+        }
+    }
+}
+
+/// `[outputs]` of a natural-frequency study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrequencyOutputs {
+    /// Points along the shaft for each mode shape in `mode_shapes`.
+    #[serde(default = "default_mode_points")]
+    pub mode_shape_points: usize,
+    /// Reference tables to compare with (relative to the study file).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
+}
+
+fn default_mode_points() -> usize {
+    243
+}
+
+impl Default for FrequencyOutputs {
+    fn default() -> Self {
+        Self {
+            mode_shape_points: default_mode_points(),
+            reference: None,
+        }
+    }
+}
+
+/// `[friction_curve]` of a friction-law study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionCurveSection {
+    /// Lowest η = ω/ω0.
+    #[serde(default = "default_eta_min")]
+    pub eta_min: f64,
+    /// Highest η.
+    #[serde(default = "default_eta_max")]
+    pub eta_max: f64,
+    /// Grid points (≥ 2).
+    #[serde(default = "default_eta_points")]
+    pub points: usize,
+}
+
+fn default_eta_min() -> f64 {
+    -5.0
+}
+fn default_eta_max() -> f64 {
+    5.0
+}
+fn default_eta_points() -> usize {
+    1001
+}
+
+impl Default for FrictionCurveSection {
+    fn default() -> Self {
+        Self {
+            eta_min: default_eta_min(),
+            eta_max: default_eta_max(),
+            points: default_eta_points(),
+        }
+    }
+}
+
+/// A study file as written (every section optional; the kind says which are used).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyFile {
+    /// `[study]`.
+    pub study: StudyHeader,
+    /// `[bench]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bench: Option<BenchRef>,
+    /// `[model]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<ContinuousModelSection>,
+    /// `[solver]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<RootSolverSection>,
+    /// `[outputs]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<FrequencyOutputs>,
+    /// `[friction_curve]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction_curve: Option<FrictionCurveSection>,
+}
+
+/// A validated study: the file, the resolved settings and the loaded bench.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// Where it came from.
+    pub path: PathBuf,
+    /// The parsed document (for error positions).
+    pub document: TomlDocument,
+    /// Study name.
+    pub name: String,
+    /// Every section with its defaults filled in.
+    pub resolved: StudyFile,
+    /// The bench, resolved with variant and overrides.
+    pub bench: Bench,
+    /// Path of the bench file.
+    pub bench_path: PathBuf,
+    /// Path of the reference tables, if any.
+    pub reference_path: Option<PathBuf>,
+}
+
+impl Study {
+    /// Reads, parses and validates a study file; nothing runs.
+    pub fn load(path: &Path) -> Result<Self, InputError> {
+        let document = TomlDocument::read(path)?;
+        let file: StudyFile = document.deserialize()?;
+        let kind = file.study.kind;
+        let used = kind.sections();
+        for (section, present) in [
+            ("model", file.model.is_some()),
+            ("solver", file.solver.is_some()),
+            ("outputs", file.outputs.is_some()),
+            ("friction_curve", file.friction_curve.is_some()),
+        ] {
+            if present && !used.contains(&section) {
+                return Err(document.error(
+                    section,
+                    format!(
+                        "section [{section}] is not used by kind `{}`; remove it",
+                        kind_name(kind)
+                    ),
+                ));
+            }
+        }
+        let name = match &file.study.name {
+            Some(n) if n.trim().is_empty() => {
+                return Err(document.error("study.name", "must not be empty"))
+            }
+            Some(n) if n.contains(['/', '\\']) || n.starts_with('.') => {
+                return Err(
+                    document.error("study.name", "must be a plain name (no path separators)")
+                )
+            }
+            Some(n) => n.clone(),
+            None => path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "study".into()),
+        };
+        let bench_ref = file.bench.clone().ok_or_else(|| {
+            document.error("bench", "missing section [bench] with `file = \"...\"`")
+        })?;
+        let bench_path = resolve_relative(path, &bench_ref.file);
+        if !bench_path.is_file() {
+            return Err(document.error(
+                "bench.file",
+                format!("bench file {} does not exist", bench_path.display()),
+            ));
+        }
+        if same_file(&bench_path, path) {
+            return Err(document.error("bench.file", "the study references itself as its bench"));
+        }
+        for (key, value) in &bench_ref.overrides {
+            if !value.is_finite() {
+                return Err(
+                    document.error(&format!("bench.overrides.{key}"), "value is not finite")
+                );
+            }
+        }
+        let selection = BenchSelection {
+            variant: bench_ref.variant.clone(),
+            overrides: bench_ref.overrides.clone(),
+        };
+        let bench = Bench::load(&bench_path, &selection, Some((&document, "bench")))?;
+
+        let mut resolved = file.clone();
+        let mut reference_path = None;
+        match kind {
+            StudyKind::NaturalFrequencies => {
+                let solver = resolved.solver.get_or_insert_with(Default::default);
+                if !(solver.lambda_max.is_finite() && solver.lambda_max > 0.0) {
+                    return Err(document.error(
+                        "solver.lambda_max",
+                        format!("{} must be finite and > 0", solver.lambda_max),
+                    ));
+                }
+                if solver.lambda_max > 1e4 {
+                    return Err(document.error(
+                        "solver.lambda_max",
+                        "above 1e4: the mode count would be unreasonably large",
+                    ));
+                }
+                if !(solver.relative_tolerance > 0.0 && solver.relative_tolerance < 1e-3) {
+                    return Err(document.error(
+                        "solver.relative_tolerance",
+                        format!("{} must lie in (0, 1e-3)", solver.relative_tolerance),
+                    ));
+                }
+                resolved.model.get_or_insert_with(Default::default);
+                let outputs = resolved.outputs.get_or_insert_with(Default::default);
+                if !(2..=100_000).contains(&outputs.mode_shape_points) {
+                    return Err(
+                        document.error("outputs.mode_shape_points", "must lie in 2..=100000")
+                    );
+                }
+                if let Some(r) = &outputs.reference {
+                    let p = resolve_relative(path, r);
+                    if !p.is_file() {
+                        return Err(document.error(
+                            "outputs.reference",
+                            format!("reference file {} does not exist", p.display()),
+                        ));
+                    }
+                    reference_path = Some(p);
+                }
+            }
+            StudyKind::FrictionLaw => {
+                let curve = resolved.friction_curve.get_or_insert_with(Default::default);
+                if !(curve.eta_min.is_finite()
+                    && curve.eta_max.is_finite()
+                    && curve.eta_min < curve.eta_max)
+                {
+                    return Err(document.error(
+                        "friction_curve.eta_max",
+                        format!(
+                            "need finite eta_min < eta_max, got {} and {}",
+                            curve.eta_min, curve.eta_max
+                        ),
+                    ));
+                }
+                if !(2..=1_000_000).contains(&curve.points) {
+                    return Err(document.error("friction_curve.points", "must lie in 2..=1000000"));
+                }
+            }
+        }
+        resolved.study.name = Some(name.clone());
+        Ok(Self {
+            path: path.to_path_buf(),
+            document,
+            name,
+            resolved,
+            bench,
+            bench_path,
+            reference_path,
+        })
+    }
+
+    /// The kind.
+    pub fn kind(&self) -> StudyKind {
+        self.resolved.study.kind
+    }
+}
+
+/// snake_case name of a kind.
+pub fn kind_name(kind: StudyKind) -> &'static str {
+    match kind {
+        StudyKind::NaturalFrequencies => "natural_frequencies",
+        StudyKind::FrictionLaw => "friction_law",
+    }
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+/// Expands the command-line arguments (files or folders) into study files, sorted.
+pub fn collect_study_files(args: &[PathBuf]) -> Result<Vec<PathBuf>, InputError> {
+    let mut out = Vec::new();
+    for a in args {
+        if a.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(a)
+                .map_err(|e| InputError::file(a, format!("cannot list folder: {e}")))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(InputError::file(a, "folder holds no study files (*.toml)"));
+            }
+            out.extend(files);
+        } else if a.is_file() {
+            out.push(a.clone());
+        } else {
+            return Err(InputError::file(a, "no such file or folder"));
+        }
+    }
+    Ok(out)
+}

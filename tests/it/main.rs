@@ -1,0 +1,10 @@
+//! drillprobe's test suite: one binary (see Cargo.toml), one module per concern.
+
+mod common;
+mod continuous_analytic;
+mod continuous_paper;
+mod friction_law;
+mod lumped_chain;
+mod modal_operator;
+mod study_files;
+mod study_runs;

@@ -1,0 +1,198 @@
+//! Running studies: run folders, manifests, Parquet tables read back, `.rrd` checked with the
+//! real rerun tooling of the matching version.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use drillprobe::record::table::read_parquet;
+use drillprobe::study::{runner, Study};
+use polars::prelude::*;
+
+use crate::common::repo;
+
+fn run_shipped(name: &str, out: &Path) -> PathBuf {
+    let study = Study::load(&repo().join("studies").join(name)).unwrap();
+    let outcome = runner::run(&study, out).unwrap();
+    assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
+    outcome.folder
+}
+
+/// The rerun CLI matching the SDK (0.36.3): `$RERUN_CLI`, `.venv/bin/rerun`, or `rerun` on PATH.
+fn rerun_cli() -> Option<PathBuf> {
+    let candidates = [
+        std::env::var_os("RERUN_CLI").map(PathBuf::from),
+        Some(repo().join(".venv/bin/rerun")),
+        Some(PathBuf::from("rerun")),
+    ];
+    for c in candidates.into_iter().flatten() {
+        if let Ok(o) = Command::new(&c).arg("--version").output() {
+            if o.status.success() && String::from_utf8_lossy(&o.stdout).contains("0.36.3") {
+                return Some(c);
+            }
+        }
+    }
+    None
+}
+
+fn column_f64(df: &DataFrame, name: &str) -> Vec<Option<f64>> {
+    let ca = df.column(name).unwrap().f64().unwrap();
+    (0..ca.len()).map(|i| ca.get(i)).collect()
+}
+
+#[test]
+fn table3_study_writes_a_complete_run_folder() {
+    let out = tempfile::tempdir().unwrap();
+    let folder = run_shipped("table3_natural_frequencies.toml", out.path());
+    let manifest: toml::Value =
+        toml::from_str(&std::fs::read_to_string(folder.join("manifest.toml")).unwrap()).unwrap();
+    assert_eq!(manifest["status"].as_str(), Some("succeeded"));
+    assert_eq!(
+        manifest["resolved_study"]["solver"]["relative_tolerance"].as_float(),
+        Some(1e-14)
+    );
+    assert_eq!(
+        manifest["resolved_study"]["outputs"]["mode_shape_points"].as_integer(),
+        Some(244)
+    );
+    assert!(
+        manifest["counters"]["count_evaluations"]
+            .as_integer()
+            .unwrap()
+            > 10
+    );
+    assert!(manifest["bench"]["rotors"]["rotor2_position_m"]["source"]
+        .as_str()
+        .unwrap()
+        .contains("variant `table3_l1`"));
+
+    let df = read_parquet(&folder.join("tables/natural_frequencies.parquet")).unwrap();
+    assert_eq!(df.height(), 10);
+    let lambda = column_f64(&df, "lambda");
+    let paper = column_f64(&df, "paper_lambda");
+    assert_eq!(
+        paper[0], None,
+        "the paper prints no value for the rigid mode"
+    );
+    assert_eq!(paper[3], Some(4.3836));
+    assert!((lambda[3].unwrap() - 4.3836).abs() < 5e-5);
+    let csv = std::fs::read_to_string(folder.join("tables/natural_frequencies.csv")).unwrap();
+    assert!(csv.starts_with("mode,lambda,freq_hz,omega_rad_s,paper_lambda,paper_freq_hz,rel_diff"));
+
+    let shapes = read_parquet(&folder.join("tables/mode_shapes.parquet")).unwrap();
+    assert_eq!(shapes.height(), 10 * 244);
+    let names: Vec<&str> = shapes
+        .get_column_names()
+        .iter()
+        .map(|s| s.as_str())
+        .collect();
+    assert_eq!(names, vec!["mode", "x_m", "theta"]);
+}
+
+#[test]
+fn runs_never_overwrite_each_other() {
+    let out = tempfile::tempdir().unwrap();
+    let a = run_shipped("fig2_friction_law.toml", out.path());
+    let b = run_shipped("fig2_friction_law.toml", out.path());
+    assert_ne!(a, b);
+    assert!(a.join("manifest.toml").is_file() && b.join("manifest.toml").is_file());
+    let df = read_parquet(&b.join("tables/friction_law.parquet")).unwrap();
+    assert_eq!(df.height(), 1001);
+    let psi = column_f64(&df, "psi2");
+    assert!(psi.iter().flatten().all(|v| v.abs() <= 1.0 + 1e-15));
+}
+
+#[test]
+fn a_failing_run_leaves_a_manifest_saying_why() {
+    // an output root that is a file: no folder can be made, and the error says where
+    let out = tempfile::tempdir().unwrap();
+    let blocker = out.path().join("blocked");
+    std::fs::write(&blocker, "not a folder").unwrap();
+    let study = Study::load(&repo().join("studies/fig2_friction_law.toml")).unwrap();
+    let e = runner::run(&study, &blocker).unwrap_err();
+    assert!(e.to_string().contains("cannot create a run folder"), "{e}");
+
+    // a reference file that disappears after validation: the run starts, fails, and says why
+    let scratch = tempfile::tempdir().unwrap();
+    for dir in ["studies", "data/bench", "data/reference"] {
+        std::fs::create_dir_all(scratch.path().join(dir)).unwrap();
+    }
+    for f in [
+        "studies/table3_natural_frequencies.toml",
+        "data/bench/paper_bench.toml",
+        "data/reference/paper_tables.toml",
+    ] {
+        std::fs::copy(repo().join(f), scratch.path().join(f)).unwrap();
+    }
+    let study = Study::load(
+        &scratch
+            .path()
+            .join("studies/table3_natural_frequencies.toml"),
+    )
+    .unwrap();
+    std::fs::write(
+        scratch.path().join("data/reference/paper_tables.toml"),
+        "table3 = 1\n",
+    )
+    .unwrap();
+    let outcome = runner::run(&study, out.path()).unwrap();
+    assert_eq!(outcome.exit_code, 1);
+    let manifest: toml::Value =
+        toml::from_str(&std::fs::read_to_string(outcome.folder.join("manifest.toml")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["status"].as_str(), Some("failed"));
+    assert!(
+        manifest["message"]
+            .as_str()
+            .unwrap()
+            .contains("paper_tables.toml"),
+        "{manifest}"
+    );
+    assert!(manifest.get("finished_utc").is_some());
+}
+
+#[test]
+fn recordings_load_in_the_matching_rerun_tooling() {
+    let out = tempfile::tempdir().unwrap();
+    let folder = run_shipped("table3_natural_frequencies.toml", out.path());
+    let rrd = folder.join("recording.rrd");
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
+    let Some(cli) = rerun_cli() else {
+        if std::env::var_os("CI").is_some() {
+            panic!("rerun CLI 0.36.3 not found in CI: .ci/run installs it into .venv");
+        }
+        eprintln!("SKIPPED rrd verification: no rerun 0.36.3 CLI (pip install rerun-sdk==0.36.3 into .venv)");
+        return;
+    };
+    let verify = Command::new(&cli)
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "rrd verify failed: {}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let stats = Command::new(&cli)
+        .args(["rrd", "print"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&stats.stdout),
+        String::from_utf8_lossy(&stats.stderr)
+    );
+    for entity in [
+        "/modes/mode_01",
+        "/modes/mode_10",
+        "/frequencies/freq_hz",
+        "/frequencies/lambda",
+        "/parameters",
+    ] {
+        assert!(
+            text.contains(entity),
+            "entity {entity} not in the recording:\n{text}"
+        );
+    }
+}
