@@ -126,7 +126,8 @@ pub struct Spectrum {
     /// Dimensionless frequencies λ_j, ascending (λ = ωT), the rigid mode 0 included when both
     /// ends are free.
     pub lambdas: Vec<f64>,
-    /// Half-width of the final bracket of each root.
+    /// Half-width of the final bracket of each root (Brent's stopping tolerance where Brent
+    /// polished it).
     pub bracket_half_widths: Vec<f64>,
     /// Work counters.
     pub counters: RootCounters,
@@ -448,6 +449,7 @@ impl ContinuousModel {
                     }
                 }
             }
+            let brent_polished = root.is_some();
             let root = match root {
                 Some(r) => r,
                 None => {
@@ -475,7 +477,13 @@ impl ContinuousModel {
                 }
             };
             lambdas.push(root);
-            widths.push(0.5 * (hi - lo));
+            // Brent stops when its bracket is below 2ε|b| + tol/2 (argmin's BrentRoot); bisection
+            // leaves [lo, hi]
+            widths.push(if brent_polished {
+                2.0 * f64::EPSILON * root.abs() + 0.5 * rel_tol * hi
+            } else {
+                0.5 * (hi - lo)
+            });
             samples.push((hi, count_hi));
             samples.push((lo, count_lo));
         }
@@ -491,6 +499,21 @@ impl ContinuousModel {
             counters,
             status,
         })
+    }
+
+    /// The lowest `count` frequencies: [`ContinuousModel::natural_frequencies`] with λmax doubled
+    /// from 25 until enough roots lie below it.
+    pub fn first_frequencies(&self, count: usize, rel_tol: f64) -> Result<Spectrum, ModelError> {
+        let mut lambda_max = 25.0;
+        loop {
+            let mut s = self.natural_frequencies(lambda_max, rel_tol)?;
+            if s.lambdas.len() >= count || lambda_max > 1e6 {
+                s.lambdas.truncate(count);
+                s.bracket_half_widths.truncate(count);
+                return Ok(s);
+            }
+            lambda_max *= 2.0;
+        }
     }
 
     /// M-normalised modes (Eq. 19–22) for the given frequencies.

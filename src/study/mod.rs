@@ -1,6 +1,7 @@
 //! Study files: schema (serde, unknown keys rejected), validation with file/key/line, and the
 //! fully resolved form (every default filled in) that goes into the run manifest.
 
+pub mod lumped_study;
 pub mod runner;
 
 use std::collections::BTreeMap;
@@ -21,6 +22,8 @@ pub enum StudyKind {
     NaturalFrequencies,
     /// The Ψ2 friction law on a grid of η (Fig. 2).
     FrictionLaw,
+    /// Lumped chains fitted to the continuous frequencies (Table 4).
+    LumpedFrequencyFit,
 }
 
 impl StudyKind {
@@ -29,6 +32,7 @@ impl StudyKind {
         match self {
             StudyKind::NaturalFrequencies => &["bench", "model", "solver", "outputs"],
             StudyKind::FrictionLaw => &["bench", "friction_curve"],
+            StudyKind::LumpedFrequencyFit => &["bench", "fit", "outputs"],
         }
     }
 }
@@ -170,6 +174,52 @@ impl Default for FrictionCurveSection {
     }
 }
 
+/// `[fit]` of a lumped frequency-fit study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrequencyFitSection {
+    /// The chain sizes N to fit (each ≥ 3).
+    #[serde(default = "default_fit_sizes")]
+    pub n_dof: Vec<usize>,
+    /// `paper` (Eq. 28) or `relative`.
+    #[serde(default)]
+    pub objective: crate::lumped::fit::FrequencyObjective,
+    /// Iteration limit per start.
+    #[serde(default = "default_fit_iterations")]
+    pub max_iterations: u64,
+    /// Seeded perturbed starts besides the paper's initial layout.
+    #[serde(default = "default_extra_starts")]
+    pub extra_starts: usize,
+    /// Seed of the perturbed starts.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_fit_sizes() -> Vec<usize> {
+    (3..=9).collect()
+}
+fn default_fit_iterations() -> u64 {
+    500
+}
+fn default_extra_starts() -> usize {
+    6
+}
+fn default_seed() -> u64 {
+    42
+}
+
+impl Default for FrequencyFitSection {
+    fn default() -> Self {
+        Self {
+            n_dof: default_fit_sizes(),
+            objective: Default::default(),
+            max_iterations: default_fit_iterations(),
+            extra_starts: default_extra_starts(),
+            seed: default_seed(),
+        }
+    }
+}
+
 /// A study file as written (every section optional; the kind says which are used).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -191,6 +241,9 @@ pub struct StudyFile {
     /// `[friction_curve]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub friction_curve: Option<FrictionCurveSection>,
+    /// `[fit]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<FrequencyFitSection>,
 }
 
 /// A validated study: the file, the resolved settings and the loaded bench.
@@ -224,6 +277,7 @@ impl Study {
             ("solver", file.solver.is_some()),
             ("outputs", file.outputs.is_some()),
             ("friction_curve", file.friction_curve.is_some()),
+            ("fit", file.fit.is_some()),
         ] {
             if present && !used.contains(&section) {
                 return Err(document.error(
@@ -300,22 +354,23 @@ impl Study {
                     ));
                 }
                 resolved.model.get_or_insert_with(Default::default);
-                let outputs = resolved.outputs.get_or_insert_with(Default::default);
-                if !(2..=100_000).contains(&outputs.mode_shape_points) {
-                    return Err(
-                        document.error("outputs.mode_shape_points", "must lie in 2..=100000")
-                    );
+                reference_path = validate_outputs(&mut resolved, &document, path)?;
+            }
+            StudyKind::LumpedFrequencyFit => {
+                let fit = resolved.fit.get_or_insert_with(Default::default);
+                if fit.n_dof.is_empty() {
+                    return Err(document.error("fit.n_dof", "list at least one chain size"));
                 }
-                if let Some(r) = &outputs.reference {
-                    let p = resolve_relative(path, r);
-                    if !p.is_file() {
-                        return Err(document.error(
-                            "outputs.reference",
-                            format!("reference file {} does not exist", p.display()),
-                        ));
-                    }
-                    reference_path = Some(p);
+                if let Some(n) = fit.n_dof.iter().find(|&&n| !(3..=200).contains(&n)) {
+                    return Err(document.error(
+                        "fit.n_dof",
+                        format!("N = {n}: chain sizes must lie in 3..=200"),
+                    ));
                 }
+                if fit.max_iterations == 0 {
+                    return Err(document.error("fit.max_iterations", "must be > 0"));
+                }
+                reference_path = validate_outputs(&mut resolved, &document, path)?;
             }
             StudyKind::FrictionLaw => {
                 let curve = resolved.friction_curve.get_or_insert_with(Default::default);
@@ -354,11 +409,36 @@ impl Study {
     }
 }
 
+fn validate_outputs(
+    resolved: &mut StudyFile,
+    document: &TomlDocument,
+    path: &Path,
+) -> Result<Option<PathBuf>, InputError> {
+    let outputs = resolved.outputs.get_or_insert_with(Default::default);
+    if !(2..=100_000).contains(&outputs.mode_shape_points) {
+        return Err(document.error("outputs.mode_shape_points", "must lie in 2..=100000"));
+    }
+    match &outputs.reference {
+        Some(r) => {
+            let p = resolve_relative(path, r);
+            if !p.is_file() {
+                return Err(document.error(
+                    "outputs.reference",
+                    format!("reference file {} does not exist", p.display()),
+                ));
+            }
+            Ok(Some(p))
+        }
+        None => Ok(None),
+    }
+}
+
 /// snake_case name of a kind.
 pub fn kind_name(kind: StudyKind) -> &'static str {
     match kind {
         StudyKind::NaturalFrequencies => "natural_frequencies",
         StudyKind::FrictionLaw => "friction_law",
+        StudyKind::LumpedFrequencyFit => "lumped_frequency_fit",
     }
 }
 

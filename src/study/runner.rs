@@ -68,6 +68,7 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
     match study.kind() {
         StudyKind::NaturalFrequencies => natural_frequencies(study),
         StudyKind::FrictionLaw => friction_law(study),
+        StudyKind::LumpedFrequencyFit => super::lumped_study::lumped_frequency_fit(study),
     }
 }
 

@@ -123,13 +123,14 @@ proptest! {
                 dn.x_star[i] -= h;
                 let fd = (up.eigen().unwrap().lambda_squared[j] - dn.eigen().unwrap().lambda_squared[j]) / (2.0 * h);
                 prop_assert!((fd - dx[i]).abs() < 1e-5 * (1.0 + fd.abs()) + noise, "dmu/dx node {} mode {}: {} vs fd {}", i, j, dx[i], fd);
-                let hg = 1e-4 * chain.gamma[i];
+                let hg = 1e-6 * chain.gamma[i];
+                let noise_g = 20.0 * f64::EPSILON * eig.lambda_squared[n - 1] / hg;
                 let mut up = chain.clone();
                 up.gamma[i] += hg;
                 let mut dn = chain.clone();
                 dn.gamma[i] -= hg;
                 let fd = (up.eigen().unwrap().lambda_squared[j] - dn.eigen().unwrap().lambda_squared[j]) / (2.0 * hg);
-                prop_assert!((fd - dg[i]).abs() < 1e-5 * (1.0 + fd.abs()), "dmu/dgamma node {} mode {}: {} vs fd {}", i, j, dg[i], fd);
+                prop_assert!((fd - dg[i]).abs() < 1e-5 * (1.0 + fd.abs()) + noise_g, "dmu/dgamma node {} mode {}: {} vs fd {}", i, j, dg[i], fd);
             }
         }
     }

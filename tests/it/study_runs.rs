@@ -196,3 +196,40 @@ fn recordings_load_in_the_matching_rerun_tooling() {
         );
     }
 }
+
+#[test]
+fn table4_study_writes_fit_layout_and_frequency_tables() {
+    let out = tempfile::tempdir().unwrap();
+    let folder = run_shipped("table4_lumped_frequency_fit.toml", out.path());
+    let fit = read_parquet(&folder.join("tables/lumped_fit.parquet")).unwrap();
+    assert_eq!(fit.height(), 7);
+    let psi = column_f64(&fit, "psi_obj");
+    let paper = column_f64(&fit, "paper_psi_obj");
+    for (p, q) in psi.iter().zip(&paper) {
+        assert!(
+            p.unwrap() <= q.unwrap(),
+            "Psi {p:?} worse than printed {q:?}"
+        );
+    }
+    let err = column_f64(&fit, "max_rel_freq_err");
+    assert!(err.iter().all(|e| e.unwrap() < 1e-4));
+    let layout = read_parquet(&folder.join("tables/lumped_layout.parquet")).unwrap();
+    assert_eq!(layout.height(), (3..=9).sum::<usize>());
+    let freqs = read_parquet(&folder.join("tables/lumped_frequencies.parquet")).unwrap();
+    assert_eq!(freqs.height(), (3..=9).sum::<usize>());
+    let names: Vec<&str> = freqs
+        .get_column_names()
+        .iter()
+        .map(|s| s.as_str())
+        .collect();
+    assert_eq!(
+        names,
+        vec![
+            "n_dof",
+            "mode",
+            "lambda_lumped",
+            "lambda_continuous",
+            "rel_err"
+        ]
+    );
+}

@@ -1,0 +1,223 @@
+//! Study kinds of the lumped model: the frequency fit of Table 4.
+
+use crate::continuous::ContinuousModel;
+use crate::error::Error;
+use crate::lumped::fit::FrequencyFit;
+use crate::record::{ColumnData, Table};
+use crate::reference::PaperTables;
+use crate::study::runner::{RecordItem, StudyOutput};
+use crate::study::Study;
+
+/// Table 4: fit an N-node chain to the continuous frequencies for every requested N.
+pub fn lumped_frequency_fit(study: &Study) -> Result<StudyOutput, Error> {
+    let section = study.resolved.fit.clone().unwrap_or_default();
+    let bench = &study.bench;
+    let reference = match &study.reference_path {
+        Some(p) => Some(PaperTables::load(p)?),
+        None => None,
+    };
+    let n_max = section.n_dof.iter().copied().max().unwrap_or(3);
+    let continuous = ContinuousModel::from_bench(bench)?;
+    let spectrum = continuous.first_frequencies(n_max, 1e-15)?;
+    let targets = spectrum.lambdas.clone();
+    let modes = continuous.modes(&targets);
+
+    let mut out = StudyOutput::default();
+    let mut fit_rows = FitRows::default();
+    let (mut lay_n, mut lay_node, mut lay_x, mut lay_g, mut lay_fixed) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    let (mut fr_n, mut fr_mode, mut fr_l, mut fr_c, mut fr_err) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    let (mut st_n, mut st_k, mut st_psi, mut st_err, mut st_dist) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    let (mut total_iters, mut total_evals) = (0u64, 0u64);
+    for &n in &section.n_dof {
+        let fit = FrequencyFit::paper(bench, n, &targets, section.objective)?;
+        let runs = fit.solve_multistart(section.max_iterations, section.extra_starts, section.seed);
+        let best = &runs[0];
+        // different starts, same frequencies, different layouts: the fit is not unique
+        let mut distinct = 0u64;
+        for (k, run) in runs.iter().enumerate() {
+            let dist = run
+                .chain
+                .x_star
+                .iter()
+                .zip(&best.chain.x_star)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if k > 0 && run.max_rel_freq_err < 1e-4 && dist > 1e-3 {
+                distinct += 1;
+            }
+            st_n.push(n as i64);
+            st_k.push(k as i64);
+            st_psi.push(run.psi_obj);
+            st_err.push(run.max_rel_freq_err);
+            st_dist.push(dist);
+            total_iters += run.iterations;
+            total_evals += run.residual_evaluations;
+        }
+        if distinct > 0 {
+            out.warnings.push(format!(
+                "N = {n}: {distinct} start(s) reach the frequencies within 1e-4 with a layout more than 1e-3 away from the best: the fit is not unique"
+            ));
+        }
+        let paper_row = reference
+            .as_ref()
+            .and_then(|r| r.table4.rows.iter().find(|row| row.n_dof == n));
+        fit_rows.push(
+            n,
+            fit.n1,
+            best,
+            paper_row.map(|r| (r.psi_obj, r.n_conv)),
+            distinct,
+        );
+        let free = fit.free_nodes();
+        for i in 0..n {
+            lay_n.push(n as i64);
+            lay_node.push(i as i64 + 1);
+            lay_x.push(best.chain.x_star[i]);
+            lay_g.push(best.chain.gamma[i]);
+            lay_fixed.push(!free.contains(&i));
+        }
+        for j in 0..n {
+            fr_n.push(n as i64);
+            fr_mode.push(j as i64 + 1);
+            fr_l.push(best.lambdas[j]);
+            fr_c.push(targets[j]);
+            fr_err.push(if targets[j] == 0.0 {
+                None
+            } else {
+                Some((best.lambdas[j] - targets[j]) / targets[j])
+            });
+        }
+        // rerun: objective per iteration, layout, lumped vs continuous modes
+        out.record.push(RecordItem::SeriesByIndex {
+            entity: format!("fit/n{n:02}/cost"),
+            timeline: "iteration".into(),
+            index: (0..best.history.len() as i64).collect(),
+            values: best.history.clone(),
+        });
+        out.record.push(RecordItem::Curve {
+            entity: format!("fit/n{n:02}/layout_log10_gamma"),
+            label: format!("N = {n}: log10 gamma at x*"),
+            xs: best.chain.x_star.clone(),
+            ys: best.chain.gamma.iter().map(|g| g.log10()).collect(),
+        });
+        if let Ok(eig) = best.chain.eigen() {
+            for j in 1..n {
+                let sign = if (0..n)
+                    .map(|i| eig.modes[(i, j)] * modes.value(j, best.chain.x_star[i]))
+                    .sum::<f64>()
+                    < 0.0
+                {
+                    -1.0
+                } else {
+                    1.0
+                };
+                out.record.push(RecordItem::Curve {
+                    entity: format!("fit/n{n:02}/mode_{:02}/lumped", j + 1),
+                    label: format!("lumped mode {} (N = {n})", j + 1),
+                    xs: best.chain.x_star.clone(),
+                    ys: (0..n).map(|i| sign * eig.modes[(i, j)]).collect(),
+                });
+                let xs: Vec<f64> = (0..=200).map(|k| k as f64 / 200.0).collect();
+                out.record.push(RecordItem::Curve {
+                    entity: format!("fit/n{n:02}/mode_{:02}/continuous", j + 1),
+                    label: format!("continuous mode {}", j + 1),
+                    ys: xs.iter().map(|&x| modes.value(j, x)).collect(),
+                    xs,
+                });
+            }
+        }
+    }
+    out.counters.insert("fit_iterations".into(), total_iters);
+    out.counters
+        .insert("fit_residual_evaluations".into(), total_evals);
+    out.tables.push(fit_rows.table());
+    out.tables.push(
+        Table::new("lumped_layout")
+            .with("n_dof", ColumnData::I64(lay_n))
+            .with("node", ColumnData::I64(lay_node))
+            .with("x_star", ColumnData::F64(lay_x))
+            .with("gamma", ColumnData::F64(lay_g))
+            .with("fixed", ColumnData::Bool(lay_fixed)),
+    );
+    out.tables.push(
+        Table::new("lumped_frequencies")
+            .with("n_dof", ColumnData::I64(fr_n))
+            .with("mode", ColumnData::I64(fr_mode))
+            .with("lambda_lumped", ColumnData::F64(fr_l))
+            .with("lambda_continuous", ColumnData::F64(fr_c))
+            .with("rel_err", ColumnData::OptF64(fr_err)),
+    );
+    out.tables.push(
+        Table::new("lumped_starts")
+            .with("n_dof", ColumnData::I64(st_n))
+            .with("start", ColumnData::I64(st_k))
+            .with("psi_obj", ColumnData::F64(st_psi))
+            .with("max_rel_freq_err", ColumnData::F64(st_err))
+            .with("max_position_distance_to_best", ColumnData::F64(st_dist)),
+    );
+    Ok(out)
+}
+
+#[derive(Default)]
+struct FitRows {
+    n: Vec<i64>,
+    n1: Vec<i64>,
+    iterations: Vec<i64>,
+    evaluations: Vec<i64>,
+    jacobians: Vec<i64>,
+    psi: Vec<f64>,
+    paper_psi: Vec<Option<f64>>,
+    paper_nconv: Vec<Option<i64>>,
+    err: Vec<f64>,
+    termination: Vec<String>,
+    distinct: Vec<i64>,
+}
+
+impl FitRows {
+    fn push(
+        &mut self,
+        n: usize,
+        n1: usize,
+        r: &crate::lumped::fit::FrequencyFitResult,
+        paper: Option<(f64, u64)>,
+        distinct: u64,
+    ) {
+        self.n.push(n as i64);
+        self.n1.push(n1 as i64);
+        self.iterations.push(r.iterations as i64);
+        self.evaluations.push(r.residual_evaluations as i64);
+        self.jacobians.push(r.jacobian_evaluations as i64);
+        self.psi.push(r.psi_obj);
+        self.paper_psi.push(paper.map(|p| p.0));
+        self.paper_nconv.push(paper.map(|p| p.1 as i64));
+        self.err.push(r.max_rel_freq_err);
+        self.termination.push(r.termination.clone());
+        self.distinct.push(distinct as i64);
+    }
+
+    fn table(self) -> Table {
+        Table::new("lumped_fit")
+            .with("n_dof", ColumnData::I64(self.n))
+            .with("n1", ColumnData::I64(self.n1))
+            .with("iterations", ColumnData::I64(self.iterations))
+            .with("evaluations", ColumnData::I64(self.evaluations))
+            .with("jacobian_evaluations", ColumnData::I64(self.jacobians))
+            .with("psi_obj", ColumnData::F64(self.psi))
+            .with("paper_psi_obj", ColumnData::OptF64(self.paper_psi))
+            .with(
+                "paper_n_conv",
+                ColumnData::OptF64(
+                    self.paper_nconv
+                        .iter()
+                        .map(|v| v.map(|x| x as f64))
+                        .collect(),
+                ),
+            )
+            .with("max_rel_freq_err", ColumnData::F64(self.err))
+            .with("distinct_layouts", ColumnData::I64(self.distinct))
+            .with("termination", ColumnData::Str(self.termination))
+    }
+}
