@@ -12,6 +12,7 @@
 //! Eigen-analysis (faer): K̃φ = λ²Γφ through the symmetric tridiagonal Γ^{-1/2}K̃Γ^{-1/2}; modes
 //! are Γ-orthonormal (φᵀΓφ = 1). Eigenvalue sensitivities: ∂λ²/∂p = φᵀ(∂K̃ − λ²∂Γ)φ.
 
+pub mod damping;
 pub mod fit;
 
 use faer::{Mat, Side};

@@ -111,6 +111,8 @@ pub struct Manifest {
     pub wall_time_s: Option<f64>,
     /// Work counters (evaluations, iterations, ...).
     pub counters: BTreeMap<String, u64>,
+    /// Findings worth knowing that are not problems (e.g. a non-unique fit).
+    pub notes: Vec<String>,
     /// Tables written (names).
     pub tables: Vec<String>,
     /// The recording, if written.
@@ -157,15 +159,19 @@ pub fn utc_stamp(t: SystemTime, compact: bool) -> String {
     }
 }
 
-/// The git commit of the current directory's checkout, `unknown` outside one.
-pub fn git_commit() -> String {
+/// The git commit of the checkout that holds `dir` (the study's folder), `unknown` outside one.
+pub fn git_commit(dir: &Path) -> String {
     let head = std::process::Command::new("git")
+        .arg("-C")
+        .arg(dir)
         .args(["rev-parse", "HEAD"])
         .output();
     match head {
         Ok(o) if o.status.success() => {
             let mut c = String::from_utf8_lossy(&o.stdout).trim().to_string();
             let dirty = std::process::Command::new("git")
+                .arg("-C")
+                .arg(dir)
                 .args(["status", "--porcelain", "--untracked-files=no"])
                 .output()
                 .map(|o| !o.stdout.is_empty())

@@ -57,7 +57,7 @@ pub fn lumped_frequency_fit(study: &Study) -> Result<StudyOutput, Error> {
             total_evals += run.residual_evaluations;
         }
         if distinct > 0 {
-            out.warnings.push(format!(
+            out.notes.push(format!(
                 "N = {n}: {distinct} start(s) reach the frequencies within 1e-4 with a layout more than 1e-3 away from the best: the fit is not unique"
             ));
         }
@@ -219,5 +219,239 @@ impl FitRows {
             .with("max_rel_freq_err", ColumnData::F64(self.err))
             .with("distinct_layouts", ColumnData::I64(self.distinct))
             .with("termination", ColumnData::Str(self.termination))
+    }
+}
+
+/// Table 5: fit the dampers of frequency-fitted chains to the continuous impulse response.
+pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
+    use crate::lumped::damping::{
+        continuous_system, convex_modal_damping_fit, coupled_max_real_part, damping_min_eigenvalue,
+        DamperBounds, DampingFit, ImpulseExperiment,
+    };
+    let fit_section = study.resolved.fit.clone().unwrap_or_default();
+    let section = study.resolved.damping.clone().unwrap_or_default();
+    let bench = &study.bench;
+    let reference = match &study.reference_path {
+        Some(p) => Some(PaperTables::load(p)?),
+        None => None,
+    };
+    let continuous = ContinuousModel::from_bench(bench)?;
+    let n_max = section.n_dof.iter().copied().max().unwrap_or(3);
+    let targets = continuous.first_frequencies(n_max, 1e-15)?.lambdas;
+    let target_modes = continuous.modes(
+        &continuous
+            .natural_frequencies(section.target_lambda_max, 1e-15)?
+            .lambdas,
+    );
+    let exp = ImpulseExperiment::paper(
+        bench.time_scale_s(),
+        bench.rotor2_position_m,
+        section.epsilon_star,
+        section.record_s,
+        section.sample_step_s,
+    );
+    let motor = bench.reflected_motor_damping_n_m_s_per_rad();
+    let outputs_m = [0.0, bench.rotor2_position_m, bench.shaft_length_m];
+    let target = continuous_system(
+        &target_modes,
+        bench.distributed_damping_n_s,
+        motor,
+        &exp,
+        &outputs_m,
+    )
+    .impulse_response(&exp);
+    let times = exp.times_s();
+
+    let mut out = StudyOutput::default();
+    out.notes.push(format!(
+        "impulse of Eq. 29 on J2: {} N m for {:.6e} s (eps* = {}), angular impulse {:.6e} N m s; Phi_obj in rad; target: {} continuous modes with D = {} N s and the motor damper {} N m s/rad at x = 0",
+        exp.torque_n_m,
+        exp.duration_s,
+        section.epsilon_star,
+        exp.angular_impulse_n_m_s(),
+        target_modes.len(),
+        bench.distributed_damping_n_s,
+        motor
+    ));
+    let rotor_names = ["drive", "rotor2", "rotor1"];
+    for (o, name) in rotor_names.iter().enumerate() {
+        out.record.push(RecordItem::SeriesByTime {
+            entity: format!("impulse/{name}/continuous"),
+            timeline: "time".into(),
+            times_s: times.clone(),
+            values: target[o].clone(),
+        });
+    }
+    let mut rows = DampingRows::default();
+    for &n in &section.n_dof {
+        let ffit = FrequencyFit::paper(bench, n, &targets, fit_section.objective)?;
+        let chain = ffit
+            .solve_multistart(
+                fit_section.max_iterations,
+                fit_section.extra_starts,
+                fit_section.seed,
+            )
+            .remove(0)
+            .chain;
+        let problem = DampingFit {
+            chain: chain.clone(),
+            motor_damping_n_m_s: motor,
+            n1: ffit.n1,
+            experiment: exp,
+            target: target.clone(),
+        };
+        let modes_n = continuous.modes(&targets[..n]);
+        let (c_convex, status) =
+            convex_modal_damping_fit(&chain, &modes_n, bench.distributed_damping_n_s, motor)?;
+        let mut candidates: Vec<(String, Vec<f64>, u64, String)> = Vec::new();
+        if let Some(row) = reference
+            .as_ref()
+            .and_then(|r| r.table5.rows.iter().find(|r| r.n_dof == n))
+        {
+            candidates.push((
+                "paper_table5".into(),
+                row.c.clone(),
+                row.n_conv,
+                "printed".into(),
+            ));
+        }
+        candidates.push((
+            "convex_modal".into(),
+            c_convex.clone(),
+            0,
+            format!("clarabel {status}"),
+        ));
+        let free = problem.fit_gradient(&c_convex, DamperBounds::Free, section.max_iterations);
+        candidates.push((
+            "gradient_free".into(),
+            free.c.clone(),
+            free.iterations,
+            free.termination.clone(),
+        ));
+        let nonneg =
+            problem.fit_gradient(&c_convex, DamperBounds::Nonnegative, section.max_iterations);
+        candidates.push((
+            "gradient_nonnegative".into(),
+            nonneg.c.clone(),
+            nonneg.iterations,
+            nonneg.termination.clone(),
+        ));
+        out.counters.insert(
+            format!("n{n}_gradient_iterations"),
+            free.iterations + nonneg.iterations,
+        );
+        out.counters.insert(
+            format!("n{n}_cost_evaluations"),
+            free.cost_evaluations + nonneg.cost_evaluations,
+        );
+        out.counters.insert(
+            format!("n{n}_gradient_evaluations"),
+            free.gradient_evaluations + nonneg.gradient_evaluations,
+        );
+        for (method, c, iters, how) in candidates {
+            let phi = problem.phi(&c);
+            let min_eig = damping_min_eigenvalue(&chain, &c, motor);
+            let max_re = coupled_max_real_part(&chain, &c, bench);
+            let psd = min_eig >= -1e-12 * motor.max(1e-12);
+            let stable = max_re <= 1e-9;
+            if method == "paper_table5" && (!psd || !stable) {
+                out.notes.push(format!(
+                    "N = {n}: the printed Table 5 dampers are not physical: C min eigenvalue {min_eig:.3e}, coupled bench max Re {max_re:.3e} (ERRATA 12)"
+                ));
+            }
+            let response = problem.response(&c);
+            for (o, name) in rotor_names.iter().enumerate() {
+                out.record.push(RecordItem::SeriesByTime {
+                    entity: format!("impulse/{name}/n{n}_{method}"),
+                    timeline: "time".into(),
+                    times_s: times.clone(),
+                    values: response[o].clone(),
+                });
+            }
+            for (k, value) in c.iter().enumerate() {
+                rows.push(
+                    n,
+                    &method,
+                    k + 1,
+                    *value,
+                    phi,
+                    psd,
+                    stable,
+                    min_eig,
+                    max_re,
+                    iters,
+                    &how,
+                );
+            }
+        }
+    }
+    out.tables.push(rows.table());
+    out.tables.push(
+        Table::new("impulse_target")
+            .with("time_s", ColumnData::F64(times.clone()))
+            .with("drive_theta_rad", ColumnData::F64(target[0].clone()))
+            .with("rotor2_theta_rad", ColumnData::F64(target[1].clone()))
+            .with("rotor1_theta_rad", ColumnData::F64(target[2].clone())),
+    );
+    Ok(out)
+}
+
+#[derive(Default)]
+struct DampingRows {
+    n: Vec<i64>,
+    method: Vec<String>,
+    index: Vec<i64>,
+    value: Vec<f64>,
+    phi: Vec<f64>,
+    psd: Vec<bool>,
+    stable: Vec<bool>,
+    min_eig: Vec<f64>,
+    max_re: Vec<f64>,
+    iters: Vec<i64>,
+    how: Vec<String>,
+}
+
+impl DampingRows {
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        n: usize,
+        method: &str,
+        index: usize,
+        value: f64,
+        phi: f64,
+        psd: bool,
+        stable: bool,
+        min_eig: f64,
+        max_re: f64,
+        iters: u64,
+        how: &str,
+    ) {
+        self.n.push(n as i64);
+        self.method.push(method.to_string());
+        self.index.push(index as i64);
+        self.value.push(value);
+        self.phi.push(phi);
+        self.psd.push(psd);
+        self.stable.push(stable);
+        self.min_eig.push(min_eig);
+        self.max_re.push(max_re);
+        self.iters.push(iters as i64);
+        self.how.push(how.to_string());
+    }
+
+    fn table(self) -> Table {
+        Table::new("damping_fit")
+            .with("n_dof", ColumnData::I64(self.n))
+            .with("method", ColumnData::Str(self.method))
+            .with("c_index", ColumnData::I64(self.index))
+            .with("c_value", ColumnData::F64(self.value))
+            .with("phi_obj", ColumnData::F64(self.phi))
+            .with("psd", ColumnData::Bool(self.psd))
+            .with("stable", ColumnData::Bool(self.stable))
+            .with("c_min_eigenvalue", ColumnData::F64(self.min_eig))
+            .with("coupled_max_real_part", ColumnData::F64(self.max_re))
+            .with("iterations", ColumnData::I64(self.iters))
+            .with("termination", ColumnData::Str(self.how))
     }
 }

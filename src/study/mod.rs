@@ -24,6 +24,8 @@ pub enum StudyKind {
     FrictionLaw,
     /// Lumped chains fitted to the continuous frequencies (Table 4).
     LumpedFrequencyFit,
+    /// Lumped dampers fitted to the continuous impulse response (Table 5).
+    DampingFit,
 }
 
 impl StudyKind {
@@ -33,6 +35,7 @@ impl StudyKind {
             StudyKind::NaturalFrequencies => &["bench", "model", "solver", "outputs"],
             StudyKind::FrictionLaw => &["bench", "friction_curve"],
             StudyKind::LumpedFrequencyFit => &["bench", "fit", "outputs"],
+            StudyKind::DampingFit => &["bench", "fit", "damping", "outputs"],
         }
     }
 }
@@ -220,6 +223,62 @@ impl Default for FrequencyFitSection {
     }
 }
 
+/// `[damping]` of a damping-fit study (Eq. 29–30).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DampingSection {
+    /// Chain sizes N to fit (each chain first fitted to the frequencies with `[fit]`).
+    #[serde(default = "default_damping_sizes")]
+    pub n_dof: Vec<usize>,
+    /// Pulse length ε* of Eq. 29 (dimensionless; the pulse torque is 1/ε* N·m).
+    #[serde(default = "default_epsilon_star")]
+    pub epsilon_star: f64,
+    /// Record length P [s].
+    #[serde(default = "default_record_s")]
+    pub record_s: f64,
+    /// Sample step [s].
+    #[serde(default = "default_sample_step_s")]
+    pub sample_step_s: f64,
+    /// Modes of the continuous target: every λ below this.
+    #[serde(default = "default_target_lambda_max")]
+    pub target_lambda_max: f64,
+    /// Iteration limit of the gradient fits.
+    #[serde(default = "default_damping_iterations")]
+    pub max_iterations: u64,
+}
+
+fn default_damping_sizes() -> Vec<usize> {
+    vec![3, 4]
+}
+fn default_epsilon_star() -> f64 {
+    0.001
+}
+fn default_record_s() -> f64 {
+    3.0
+}
+fn default_sample_step_s() -> f64 {
+    1e-3
+}
+fn default_target_lambda_max() -> f64 {
+    60.0
+}
+fn default_damping_iterations() -> u64 {
+    100
+}
+
+impl Default for DampingSection {
+    fn default() -> Self {
+        Self {
+            n_dof: default_damping_sizes(),
+            epsilon_star: default_epsilon_star(),
+            record_s: default_record_s(),
+            sample_step_s: default_sample_step_s(),
+            target_lambda_max: default_target_lambda_max(),
+            max_iterations: default_damping_iterations(),
+        }
+    }
+}
+
 /// A study file as written (every section optional; the kind says which are used).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -244,6 +303,9 @@ pub struct StudyFile {
     /// `[fit]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fit: Option<FrequencyFitSection>,
+    /// `[damping]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping: Option<DampingSection>,
 }
 
 /// A validated study: the file, the resolved settings and the loaded bench.
@@ -278,6 +340,7 @@ impl Study {
             ("outputs", file.outputs.is_some()),
             ("friction_curve", file.friction_curve.is_some()),
             ("fit", file.fit.is_some()),
+            ("damping", file.damping.is_some()),
         ] {
             if present && !used.contains(&section) {
                 return Err(document.error(
@@ -372,6 +435,39 @@ impl Study {
                 }
                 reference_path = validate_outputs(&mut resolved, &document, path)?;
             }
+            StudyKind::DampingFit => {
+                resolved.fit.get_or_insert_with(Default::default);
+                let d = resolved.damping.get_or_insert_with(Default::default);
+                if d.n_dof.is_empty() || d.n_dof.iter().any(|n| !(3..=30).contains(n)) {
+                    return Err(document.error("damping.n_dof", "list chain sizes in 3..=30"));
+                }
+                for (key, v) in [
+                    ("epsilon_star", d.epsilon_star),
+                    ("record_s", d.record_s),
+                    ("sample_step_s", d.sample_step_s),
+                    ("target_lambda_max", d.target_lambda_max),
+                ] {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(document.error(
+                            &format!("damping.{key}"),
+                            format!("{v} must be finite and > 0"),
+                        ));
+                    }
+                }
+                if d.sample_step_s > d.record_s / 10.0 {
+                    return Err(document.error(
+                        "damping.sample_step_s",
+                        "needs at least 10 samples in the record",
+                    ));
+                }
+                if d.record_s / d.sample_step_s > 1e6 {
+                    return Err(document.error(
+                        "damping.sample_step_s",
+                        "more than 1e6 samples: choose a larger step",
+                    ));
+                }
+                reference_path = validate_outputs(&mut resolved, &document, path)?;
+            }
             StudyKind::FrictionLaw => {
                 let curve = resolved.friction_curve.get_or_insert_with(Default::default);
                 if !(curve.eta_min.is_finite()
@@ -439,6 +535,7 @@ pub fn kind_name(kind: StudyKind) -> &'static str {
         StudyKind::NaturalFrequencies => "natural_frequencies",
         StudyKind::FrictionLaw => "friction_law",
         StudyKind::LumpedFrequencyFit => "lumped_frequency_fit",
+        StudyKind::DampingFit => "damping_fit",
     }
 }
 

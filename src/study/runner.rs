@@ -35,6 +35,13 @@ pub enum RecordItem {
         index: Vec<i64>,
         values: Vec<f64>,
     },
+    /// A scalar series against time [s].
+    SeriesByTime {
+        entity: String,
+        timeline: String,
+        times_s: Vec<f64>,
+        values: Vec<f64>,
+    },
 }
 
 /// What a study computed.
@@ -48,6 +55,8 @@ pub struct StudyOutput {
     pub counters: BTreeMap<String, u64>,
     /// Warnings (a numerical status short of failure).
     pub warnings: Vec<String>,
+    /// Findings that are not problems.
+    pub notes: Vec<String>,
 }
 
 /// How a run ended.
@@ -69,6 +78,7 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudyKind::NaturalFrequencies => natural_frequencies(study),
         StudyKind::FrictionLaw => friction_law(study),
         StudyKind::LumpedFrequencyFit => super::lumped_study::lumped_frequency_fit(study),
+        StudyKind::DampingFit => super::lumped_study::damping_fit(study),
     }
 }
 
@@ -310,6 +320,12 @@ fn write_record(items: &[RecordItem], path: &Path, study: &str) -> Result<(), Er
                 index,
                 values,
             } => rec.series_by_index(entity, timeline, index, values),
+            RecordItem::SeriesByTime {
+                entity,
+                timeline,
+                times_s,
+                values,
+            } => rec.series_by_time(entity, timeline, times_s, values),
         }
         .map_err(err)?;
     }
@@ -336,11 +352,12 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
         status: RunStatus::Running,
         message: None,
         crate_version: env!("CARGO_PKG_VERSION").to_string(),
-        git_commit: git_commit(),
+        git_commit: git_commit(study.path.parent().unwrap_or(Path::new("."))),
         started_utc: folder.started_utc.clone(),
         finished_utc: None,
         wall_time_s: None,
         counters: BTreeMap::new(),
+        notes: Vec::new(),
         tables: Vec::new(),
         recording: None,
         resolved_study,
@@ -365,6 +382,7 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
     let outcome = match result {
         Ok(output) => {
             manifest.counters = output.counters;
+            manifest.notes = output.notes;
             if output.warnings.is_empty() {
                 manifest.status = RunStatus::Succeeded;
             } else {

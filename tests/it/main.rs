@@ -5,6 +5,7 @@ mod continuous_analytic;
 mod continuous_paper;
 mod friction_law;
 mod lumped_chain;
+mod lumped_damping;
 mod modal_operator;
 mod study_files;
 mod study_runs;

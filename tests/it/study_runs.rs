@@ -233,3 +233,33 @@ fn table4_study_writes_fit_layout_and_frequency_tables() {
         ]
     );
 }
+
+#[test]
+fn table5_study_flags_the_printed_dampers_and_fits_physical_ones() {
+    let out = tempfile::tempdir().unwrap();
+    let folder = run_shipped("table5_damping_fit.toml", out.path());
+    let df = read_parquet(&folder.join("tables/damping_fit.parquet")).unwrap();
+    let method = df.column("method").unwrap().str().unwrap().clone();
+    let psd = df.column("psd").unwrap().bool().unwrap().clone();
+    let stable = df.column("stable").unwrap().bool().unwrap().clone();
+    let value = column_f64(&df, "c_value");
+    let mut seen = std::collections::BTreeSet::new();
+    for i in 0..df.height() {
+        let m = method.get(i).unwrap();
+        seen.insert(m.to_string());
+        match m {
+            "paper_table5" => assert!(!psd.get(i).unwrap() && !stable.get(i).unwrap()),
+            "convex_modal" | "gradient_nonnegative" => {
+                assert!(psd.get(i).unwrap() && stable.get(i).unwrap());
+                assert!(value[i].unwrap() >= 0.0);
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(seen.len(), 4, "{seen:?}");
+    let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
+    assert!(
+        manifest.contains("angular impulse"),
+        "the impulse used is recorded"
+    );
+}
