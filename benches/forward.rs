@@ -40,5 +40,26 @@ fn continuous(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, continuous);
+fn lumped(c: &mut Criterion) {
+    use drillprobe::lumped::fit::{FrequencyFit, FrequencyObjective};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
+    let sel = BenchSelection {
+        variant: Some("table3_l1".into()),
+        overrides: Default::default(),
+    };
+    let bench = Bench::load(&path, &sel, None).unwrap();
+    let model = ContinuousModel::from_bench(&bench).unwrap();
+    let targets = model.first_frequencies(9, 1e-15).unwrap().lambdas;
+    let fit = FrequencyFit::paper(&bench, 9, &targets, FrequencyObjective::Paper).unwrap();
+    // one start from the paper's initial layout (§2.2.3, ERRATA 13), both LM phases
+    c.bench_function("lumped/frequency_fit_n9_from_paper_start", |b| {
+        b.iter(|| black_box(fit.solve(500)))
+    });
+    let chain = drillprobe::lumped::LumpedChain::paper_initial(&bench, 9).unwrap();
+    c.bench_function("lumped/eigen_n9", |b| {
+        b.iter(|| black_box(chain.eigen().unwrap()))
+    });
+}
+
+criterion_group!(benches, continuous, lumped);
 criterion_main!(benches);

@@ -353,7 +353,9 @@ pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
             let min_eig = damping_min_eigenvalue(&chain, &c, motor);
             let max_re = coupled_max_real_part(&chain, &c, bench);
             let psd = min_eig >= -1e-12 * motor.max(1e-12);
-            let stable = max_re <= 1e-9;
+            // the rigid rotation is a zero eigenvalue, computed to ~eps·‖A‖ (‖A‖ ~ ω² ~ 1e7 here);
+            // 1e-6 1/s is far below the growth rates of the printed dampers (1e-2 1/s)
+            let stable = max_re <= 1e-6;
             if method == "paper_table5" && (!psd || !stable) {
                 out.notes.push(format!(
                     "N = {n}: the printed Table 5 dampers are not physical: C min eigenvalue {min_eig:.3e}, coupled bench max Re {max_re:.3e} (ERRATA 12)"

@@ -232,6 +232,7 @@ fn uniform_chain_converges_to_the_continuous_frequencies_at_second_order() {
             )
         })
         .collect();
+    eprintln!("uniform-chain relative error of lambda_4 against N: {errs:?}");
     for w in errs.windows(2) {
         let order = (w[0].1 / w[1].1).ln() / (((w[1].0 - 1) as f64) / ((w[0].0 - 1) as f64)).ln();
         assert!(

@@ -130,7 +130,7 @@ fn convex_damping_fit_is_nonnegative_psd_and_stable_while_the_paper_values_are_n
         assert!(c.iter().all(|&v| v >= 0.0), "{c:?}");
         assert!(c.iter().any(|&v| v > 0.0), "{c:?}");
         assert!(damping_min_eigenvalue(&fit.chain, &c, motor) >= -1e-12);
-        assert!(coupled_max_real_part(&fit.chain, &c, &bench) <= 1e-9);
+        assert!(coupled_max_real_part(&fit.chain, &c, &bench) <= 1e-6);
         // ERRATA 12: the printed dampers give an indefinite C and an unstable coupled bench
         assert!(
             damping_min_eigenvalue(&fit.chain, &printed, motor) < 0.0,
