@@ -36,6 +36,7 @@
 
 pub mod bench;
 pub mod continuous;
+pub mod coupled;
 pub mod error;
 pub mod friction;
 pub mod input;

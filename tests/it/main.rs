@@ -3,6 +3,7 @@
 mod common;
 mod continuous_analytic;
 mod continuous_paper;
+mod coupled_bench;
 mod friction_law;
 mod lumped_chain;
 mod lumped_damping;
