@@ -37,3 +37,33 @@ pub fn bisect(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
     }
     0.5 * (a + b)
 }
+
+/// Asserts that a row-major Jacobian `jac` of `f` at `y` matches central differences, allowing
+/// for the rounding noise of the difference quotient (large terms next to small ones).
+pub fn assert_jacobian_matches_fd(
+    f: impl Fn(&[f64], &mut [f64]),
+    jac: &[f64],
+    y: &[f64],
+    rel_step: f64,
+) {
+    let m = y.len();
+    let (mut f1, mut f0) = (vec![0.0; m], vec![0.0; m]);
+    for q in 0..m {
+        let h = rel_step * (1.0 + y[q].abs());
+        let mut up = y.to_vec();
+        up[q] += h;
+        let mut dn = y.to_vec();
+        dn[q] -= h;
+        f(&up, &mut f1);
+        f(&dn, &mut f0);
+        for r in 0..m {
+            let fd = (f1[r] - f0[r]) / (2.0 * h);
+            let a = jac[r * m + q];
+            let noise = 8.0 * f64::EPSILON * (f1[r].abs() + f0[r].abs()) / (2.0 * h);
+            assert!(
+                (fd - a).abs() <= 1e-5 * a.abs() + noise + 1e-12,
+                "J[{r},{q}] = {a}, fd {fd} (noise {noise:e})"
+            );
+        }
+    }
+}

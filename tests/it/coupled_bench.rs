@@ -4,7 +4,7 @@ use drillprobe::bench::BenchSelection;
 use drillprobe::coupled::CoupledLumpedBench;
 use drillprobe::lumped::LumpedChain;
 
-use crate::common::{paper_bench, repo};
+use crate::common::{assert_jacobian_matches_fd, paper_bench, repo};
 
 fn bench_on_chain(n: usize) -> CoupledLumpedBench {
     let bench = paper_bench(Some("table3_l1"));
@@ -43,26 +43,7 @@ fn coupled_jacobian_matches_finite_differences() {
     y.extend((0..n).map(|k| 2e-4 * (k as f64 - 1.5)));
     y.push(1.7);
     let jac = model.jacobian(&y);
-    let m = model.n_states();
-    let (mut f1, mut f0) = (vec![0.0; m], vec![0.0; m]);
-    for q in 0..m {
-        let h = 1e-7 * (1.0 + y[q].abs());
-        let mut up = y.clone();
-        up[q] += h;
-        let mut dn = y.clone();
-        dn[q] -= h;
-        model.rhs(&up, 4.0, &mut f1);
-        model.rhs(&dn, 4.0, &mut f0);
-        for r in 0..m {
-            let fd = (f1[r] - f0[r]) / (2.0 * h);
-            let a = jac[r * m + q];
-            let noise = 8.0 * f64::EPSILON * (f1[r].abs() + f0[r].abs()) / (2.0 * h);
-            assert!(
-                (fd - a).abs() <= 1e-5 * a.abs() + noise + 1e-9,
-                "J[{r},{q}] = {a}, fd {fd}"
-            );
-        }
-    }
+    assert_jacobian_matches_fd(|y, dy| model.rhs(y, 4.0, dy), &jac, &y, 1e-7);
 }
 
 #[test]

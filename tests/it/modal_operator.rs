@@ -4,7 +4,7 @@ use drillprobe::continuous::modal::{FrictionAt, ModalOperator, TimeTorque};
 use drillprobe::continuous::{ContinuousModel, EndCondition, UniformShaft};
 use drillprobe::friction::{FrictionTorque, Psi2};
 
-use crate::common::paper_bench;
+use crate::common::{assert_jacobian_matches_fd, paper_bench};
 
 #[test]
 fn static_tip_torque_converges_to_the_elastic_twist() {
@@ -76,27 +76,7 @@ fn modal_jacobian_matches_finite_differences() {
         })
         .collect();
     let jac = op.jacobian(0.3, &y);
-    let mut f0 = vec![0.0; n];
-    let mut f1 = vec![0.0; n];
-    for k in 0..n {
-        let h = 1e-7 * (1.0 + y[k].abs());
-        let mut yp = y.clone();
-        yp[k] += h;
-        let mut ym = y.clone();
-        ym[k] -= h;
-        op.rhs(0.3, &yp, &mut f1);
-        op.rhs(0.3, &ym, &mut f0);
-        for i in 0..n {
-            let fd = (f1[i] - f0[i]) / (2.0 * h);
-            let a = jac[i * n + k];
-            // rounding noise of the difference quotient (the ω² ξ terms dwarf the friction terms)
-            let noise = 8.0 * f64::EPSILON * (f1[i].abs() + f0[i].abs()) / (2.0 * h);
-            assert!(
-                (fd - a).abs() <= 1e-5 * a.abs() + noise + 1e-12,
-                "J[{i},{k}] = {a}, fd {fd} (noise {noise:e})"
-            );
-        }
-    }
+    assert_jacobian_matches_fd(|y, dy| op.rhs(0.3, y, dy), &jac, &y, 1e-7);
 }
 
 #[test]
