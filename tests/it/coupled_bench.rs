@@ -71,3 +71,78 @@ fn above_about_1_86_ohm_the_bench_never_starts() {
         );
     }
 }
+
+#[test]
+fn free_running_from_rest_reaches_the_analytic_steady_state() {
+    use drillprobe::simulate::{simulate_constant_voltage, IntegratorSettings};
+    // dampers 0.05 N m s/rad so that the relative modes have died out (to 1e-6) by 20 s
+    let bench = paper_bench(Some("table3_l1"));
+    let chain = LumpedChain::uniform(&bench, 3).unwrap();
+    let model = CoupledLumpedBench::new(&bench, &chain, vec![0.05; 2]);
+    let (w, i) = model.free_running_steady_state(4.0).unwrap();
+    let traj =
+        simulate_constant_voltage(&model, 4.0, 20.0, 0.01, None, IntegratorSettings::default())
+            .unwrap();
+    let last = traj.states.last().unwrap();
+    let n = model.n_dof();
+    eprintln!(
+        "steady state w = {w} rad/s, i = {i} A; end {:?}; counters {:?}",
+        &last[n..],
+        traj.counters
+    );
+    for k in 0..n {
+        assert!(
+            ((last[n + k] - w) / w).abs() < 1e-6,
+            "node {k}: {} vs {w}",
+            last[n + k]
+        );
+    }
+    assert!(
+        ((last[2 * n] - i) / i).abs() < 1e-6,
+        "current {} vs {i}",
+        last[2 * n]
+    );
+}
+
+#[test]
+fn exact_lock_holds_j1_at_rest_and_the_current_tends_to_v_over_r() {
+    use drillprobe::simulate::{simulate_constant_voltage, IntegratorSettings};
+    let model = bench_on_chain(3);
+    let traj = simulate_constant_voltage(
+        &model,
+        4.0,
+        30.0,
+        0.01,
+        Some(1.2),
+        IntegratorSettings::default(),
+    )
+    .unwrap();
+    let n = model.n_dof();
+    let mut before = 0.0f64;
+    for (t, y) in traj.times_s.iter().zip(&traj.states) {
+        if *t > 1.2 + 1e-9 {
+            assert_eq!(y[2 * n - 1], 0.0, "J1 moves at t = {t}");
+        } else {
+            before = before.max(y[2 * n - 1].abs());
+        }
+    }
+    assert!(before > 1.0, "J1 was running before the clamp");
+    // the drive winds the shaft up until it sticks; the smooth Ψ2 lets it creep inside the
+    // friction band (|ω| < 3.5e-4 rad/s), so the current sits just below v/R
+    let end = traj.states.last().unwrap();
+    let i_end = end[2 * n];
+    eprintln!(
+        "at 30 s with J1 locked: i = {i_end} A, drive {} rad/s; counters {:?}",
+        end[n], traj.counters
+    );
+    assert!(end[n].abs() < 3.5e-4, "drive still running: {}", end[n]);
+    let v_over_r = 4.0 / model.armature_resistance_ohm;
+    let creep = model.gear_ratio * model.back_emf_constant_v_s_per_rad * end[n]
+        / model.armature_resistance_ohm;
+    assert!(
+        (i_end - (v_over_r - creep)).abs() < 1e-6,
+        "{i_end} vs v/R - creep {}",
+        v_over_r - creep
+    );
+    assert!((i_end - v_over_r).abs() < 1e-3, "{i_end}");
+}
