@@ -61,5 +61,51 @@ fn lumped(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, continuous, lumped);
+fn clamp_test(c: &mut Criterion) {
+    use drillprobe::coupled::CoupledLumpedBench;
+    use drillprobe::lumped::LumpedChain;
+    use drillprobe::simulate::{simulate_constant_voltage, IntegratorSettings};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
+    let sel = BenchSelection {
+        variant: Some("table3_l1".into()),
+        overrides: Default::default(),
+    };
+    let bench = Bench::load(&path, &sel, None).unwrap();
+    let mut group = c.benchmark_group("clamp_test_3s_rtol1e-8");
+    group.sample_size(20);
+    for n in [3usize, 9, 30] {
+        // uniform chains with one damper value (the fitted layout changes the numbers little)
+        let chain = LumpedChain::uniform(&bench, n).unwrap();
+        let model =
+            CoupledLumpedBench::new(&bench, &chain, vec![0.002 * (n - 1) as f64 / 2.0; n - 1]);
+        let traj = simulate_constant_voltage(
+            &model,
+            4.0,
+            3.0,
+            1e-3,
+            Some(1.2),
+            IntegratorSettings::default(),
+        )
+        .unwrap();
+        eprintln!("N = {n}: {:?}", traj.counters);
+        group.bench_function(format!("lumped_n{n}"), |b| {
+            b.iter(|| {
+                black_box(
+                    simulate_constant_voltage(
+                        &model,
+                        4.0,
+                        3.0,
+                        1e-3,
+                        Some(1.2),
+                        IntegratorSettings::default(),
+                    )
+                    .unwrap(),
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, continuous, lumped, clamp_test);
 criterion_main!(benches);

@@ -457,3 +457,183 @@ impl DampingRows {
             .with("termination", ColumnData::Str(self.how))
     }
 }
+
+/// Fig. 3 (lumped models): 4 V from rest, J1 locked at 1.2 s; each chain with physical dampers
+/// from the convex modal damping fit.
+pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
+    use crate::coupled::CoupledLumpedBench;
+    use crate::lumped::damping::convex_modal_damping_fit;
+    use crate::lumped::LumpedChain;
+    use crate::simulate::{simulate_constant_voltage, IntegratorSettings};
+    use crate::study::ChainLayout;
+    let fit_section = study.resolved.fit.clone().unwrap_or_default();
+    let section = study.resolved.clamp_test.clone().unwrap_or_default();
+    let bench = &study.bench;
+    let continuous = ContinuousModel::from_bench(bench)?;
+    let n_max = section.n_dof.iter().copied().max().unwrap_or(3);
+    let targets = continuous.first_frequencies(n_max, 1e-15)?.lambdas;
+    let motor = bench.reflected_motor_damping_n_m_s_per_rad();
+    let mut out = StudyOutput::default();
+    let (mut s_model, mut s_t, mut s_v, mut s_i, mut s_w1, mut s_w2, mut s_wn) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    let mut summary = SummaryRows::default();
+    for &n in &section.n_dof {
+        let chain = match section.layout {
+            ChainLayout::Fitted => {
+                let ffit = FrequencyFit::paper(bench, n, &targets, fit_section.objective)?;
+                ffit.solve_multistart(
+                    fit_section.max_iterations,
+                    fit_section.extra_starts,
+                    fit_section.seed,
+                )
+                .remove(0)
+                .chain
+            }
+            ChainLayout::Uniform => LumpedChain::uniform(bench, n)?,
+        };
+        let (dampers, status) = convex_modal_damping_fit(
+            &chain,
+            &continuous.modes(&targets[..n]),
+            bench.distributed_damping_n_s,
+            motor,
+        )?;
+        let model = CoupledLumpedBench::new(bench, &chain, dampers.clone());
+        let settings = IntegratorSettings {
+            rtol: section.rtol,
+            atol: section.rtol * 1e-2,
+            ..Default::default()
+        };
+        let name = format!(
+            "lumped_n{n}_{}",
+            if section.layout == ChainLayout::Fitted {
+                "fitted"
+            } else {
+                "uniform"
+            }
+        );
+        let traj = simulate_constant_voltage(
+            &model,
+            section.voltage_v,
+            section.t_end_s,
+            section.sample_s,
+            section.clamp_start_s,
+            settings,
+        )
+        .map_err(|e| Error::Run(format!("{name}: {e}")))?;
+        out.notes.push(format!(
+            "{name}: dampers {dampers:?} N m s/rad from the convex modal damping fit ({status})"
+        ));
+        out.counters
+            .insert(format!("{name}_steps"), traj.counters.steps as u64);
+        out.counters.insert(
+            format!("{name}_rejected_steps"),
+            traj.counters.rejected_steps as u64,
+        );
+        out.counters.insert(
+            format!("{name}_lu_setups"),
+            traj.counters.linear_solver_setups as u64,
+        );
+        out.counters.insert(
+            format!("{name}_newton_iterations"),
+            traj.counters.newton_iterations as u64,
+        );
+        let nd = model.n_dof();
+        let col = |k: usize| -> Vec<f64> { traj.states.iter().map(|y| y[k]).collect() };
+        let (w1, w2, wn, cur) = (
+            col(nd),
+            col(nd + model.rotor2_node),
+            col(2 * nd - 1),
+            col(2 * nd),
+        );
+        for (entity, values) in [
+            ("drive_speed_rad_s", &w1),
+            ("rotor2_speed_rad_s", &w2),
+            ("rotor1_speed_rad_s", &wn),
+            ("current_a", &cur),
+        ] {
+            out.record.push(RecordItem::SeriesByTime {
+                entity: format!("signals/{entity}/{name}"),
+                timeline: "time".into(),
+                times_s: traj.times_s.clone(),
+                values: values.clone(),
+            });
+        }
+        summary.push(&name, &traj.times_s, section.clamp_start_s, &w1, &wn, &cur);
+        s_model.extend(std::iter::repeat_n(name.clone(), traj.times_s.len()));
+        s_t.extend_from_slice(&traj.times_s);
+        s_v.extend(std::iter::repeat_n(section.voltage_v, traj.times_s.len()));
+        s_i.extend(cur);
+        s_w1.extend(w1);
+        s_w2.extend(w2);
+        s_wn.extend(wn);
+    }
+    out.tables.push(
+        Table::new("signals")
+            .with("model", ColumnData::Str(s_model))
+            .with("time_s", ColumnData::F64(s_t))
+            .with("voltage_v", ColumnData::F64(s_v))
+            .with("current_a", ColumnData::F64(s_i))
+            .with("drive_speed_rad_s", ColumnData::F64(s_w1))
+            .with("rotor2_speed_rad_s", ColumnData::F64(s_w2))
+            .with("rotor1_speed_rad_s", ColumnData::F64(s_wn)),
+    );
+    out.tables.push(summary.table());
+    Ok(out)
+}
+
+#[derive(Default)]
+struct SummaryRows {
+    model: Vec<String>,
+    quantity: Vec<String>,
+    before_clamp: Vec<Option<f64>>,
+    final_value: Vec<f64>,
+    peak_to_peak: Vec<f64>,
+}
+
+impl SummaryRows {
+    fn push(
+        &mut self,
+        model: &str,
+        times: &[f64],
+        clamp: Option<f64>,
+        w1: &[f64],
+        wn: &[f64],
+        cur: &[f64],
+    ) {
+        for (q, v) in [
+            ("drive_speed_rad_s", w1),
+            ("rotor1_speed_rad_s", wn),
+            ("current_a", cur),
+        ] {
+            // "steady before the clamp": the mean over the 0.2 s before it
+            let before = clamp.map(|tc| {
+                let sel: Vec<f64> = times
+                    .iter()
+                    .zip(v)
+                    .filter(|(t, _)| **t > tc - 0.2 && **t <= tc)
+                    .map(|(_, x)| *x)
+                    .collect();
+                sel.iter().sum::<f64>() / sel.len().max(1) as f64
+            });
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(*x), b.max(*x))
+                });
+            self.model.push(model.to_string());
+            self.quantity.push(q.to_string());
+            self.before_clamp.push(before);
+            self.final_value.push(*v.last().unwrap_or(&f64::NAN));
+            self.peak_to_peak.push(hi - lo);
+        }
+    }
+
+    fn table(self) -> Table {
+        Table::new("summary")
+            .with("model", ColumnData::Str(self.model))
+            .with("quantity", ColumnData::Str(self.quantity))
+            .with("mean_before_clamp", ColumnData::OptF64(self.before_clamp))
+            .with("final", ColumnData::F64(self.final_value))
+            .with("peak_to_peak", ColumnData::F64(self.peak_to_peak))
+    }
+}

@@ -26,6 +26,8 @@ pub enum StudyKind {
     LumpedFrequencyFit,
     /// Lumped dampers fitted to the continuous impulse response (Table 5).
     DampingFit,
+    /// The coupled bench at constant voltage with J1 locked (Fig. 3), lumped models.
+    ClampTest,
 }
 
 impl StudyKind {
@@ -36,6 +38,7 @@ impl StudyKind {
             StudyKind::FrictionLaw => &["bench", "friction_curve"],
             StudyKind::LumpedFrequencyFit => &["bench", "fit", "outputs"],
             StudyKind::DampingFit => &["bench", "fit", "damping", "outputs"],
+            StudyKind::ClampTest => &["bench", "fit", "clamp_test"],
         }
     }
 }
@@ -279,6 +282,71 @@ impl Default for DampingSection {
     }
 }
 
+/// How the chain of a clamp-test model is laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ChainLayout {
+    /// Fitted to the continuous frequencies (Table 4).
+    #[default]
+    Fitted,
+    /// Uniform with the half-segment inertia rule.
+    Uniform,
+}
+
+/// `[clamp_test]`: constant voltage from rest, J1 locked from `clamp_start_s` (Fig. 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClampTestSection {
+    /// Armature voltage [V].
+    #[serde(default = "default_voltage")]
+    pub voltage_v: f64,
+    /// Record length [s].
+    #[serde(default = "default_record_s")]
+    pub t_end_s: f64,
+    /// Output sample step [s] (1 kHz default).
+    #[serde(default = "default_sample_step_s")]
+    pub sample_s: f64,
+    /// Start of the exact lock of J1 [s] (ERRATA 10); none: free running.
+    #[serde(default = "default_clamp_start")]
+    pub clamp_start_s: Option<f64>,
+    /// Lumped chain sizes to simulate.
+    #[serde(default = "default_clamp_sizes")]
+    pub n_dof: Vec<usize>,
+    /// Chain layout.
+    #[serde(default)]
+    pub layout: ChainLayout,
+    /// BDF relative tolerance.
+    #[serde(default = "default_rtol")]
+    pub rtol: f64,
+}
+
+fn default_voltage() -> f64 {
+    4.0
+}
+fn default_clamp_start() -> Option<f64> {
+    Some(1.2)
+}
+fn default_clamp_sizes() -> Vec<usize> {
+    vec![3, 9]
+}
+fn default_rtol() -> f64 {
+    1e-8
+}
+
+impl Default for ClampTestSection {
+    fn default() -> Self {
+        Self {
+            voltage_v: default_voltage(),
+            t_end_s: default_record_s(),
+            sample_s: default_sample_step_s(),
+            clamp_start_s: default_clamp_start(),
+            n_dof: default_clamp_sizes(),
+            layout: ChainLayout::default(),
+            rtol: default_rtol(),
+        }
+    }
+}
+
 /// A study file as written (every section optional; the kind says which are used).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -306,6 +374,9 @@ pub struct StudyFile {
     /// `[damping]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub damping: Option<DampingSection>,
+    /// `[clamp_test]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clamp_test: Option<ClampTestSection>,
 }
 
 /// A validated study: the file, the resolved settings and the loaded bench.
@@ -341,6 +412,7 @@ impl Study {
             ("friction_curve", file.friction_curve.is_some()),
             ("fit", file.fit.is_some()),
             ("damping", file.damping.is_some()),
+            ("clamp_test", file.clamp_test.is_some()),
         ] {
             if present && !used.contains(&section) {
                 return Err(document.error(
@@ -468,6 +540,45 @@ impl Study {
                 }
                 reference_path = validate_outputs(&mut resolved, &document, path)?;
             }
+            StudyKind::ClampTest => {
+                resolved.fit.get_or_insert_with(Default::default);
+                let c = resolved.clamp_test.get_or_insert_with(Default::default);
+                if c.n_dof.is_empty() || c.n_dof.iter().any(|n| !(3..=200).contains(n)) {
+                    return Err(document.error("clamp_test.n_dof", "list chain sizes in 3..=200"));
+                }
+                for (key, v) in [
+                    ("voltage_v", c.voltage_v.abs().max(f64::MIN_POSITIVE)),
+                    ("t_end_s", c.t_end_s),
+                    ("sample_s", c.sample_s),
+                ] {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(document.error(
+                            &format!("clamp_test.{key}"),
+                            format!("{v} must be finite and > 0"),
+                        ));
+                    }
+                }
+                if !c.voltage_v.is_finite() {
+                    return Err(document.error("clamp_test.voltage_v", "must be finite"));
+                }
+                if c.t_end_s / c.sample_s > 1e7 {
+                    return Err(document.error(
+                        "clamp_test.sample_s",
+                        "more than 1e7 samples: choose a larger step",
+                    ));
+                }
+                if let Some(t) = c.clamp_start_s {
+                    if !(t.is_finite() && t >= 0.0 && t < c.t_end_s) {
+                        return Err(document.error(
+                            "clamp_test.clamp_start_s",
+                            format!("{t} must lie in [0, t_end_s)"),
+                        ));
+                    }
+                }
+                if !(c.rtol > 0.0 && c.rtol < 1e-2) {
+                    return Err(document.error("clamp_test.rtol", "must lie in (0, 1e-2)"));
+                }
+            }
             StudyKind::FrictionLaw => {
                 let curve = resolved.friction_curve.get_or_insert_with(Default::default);
                 if !(curve.eta_min.is_finite()
@@ -536,6 +647,7 @@ pub fn kind_name(kind: StudyKind) -> &'static str {
         StudyKind::FrictionLaw => "friction_law",
         StudyKind::LumpedFrequencyFit => "lumped_frequency_fit",
         StudyKind::DampingFit => "damping_fit",
+        StudyKind::ClampTest => "clamp_test",
     }
 }
 

@@ -263,3 +263,25 @@ fn table5_study_flags_the_printed_dampers_and_fits_physical_ones() {
         "the impulse used is recorded"
     );
 }
+
+#[test]
+fn fig3_clamp_study_locks_j1_and_the_n3_and_n9_chains_agree() {
+    let out = tempfile::tempdir().unwrap();
+    let folder = run_shipped("fig3_clamp_test.toml", out.path());
+    let sig = read_parquet(&folder.join("tables/signals.parquet")).unwrap();
+    assert_eq!(sig.height(), 2 * 3001);
+    let t = column_f64(&sig, "time_s");
+    let wn = column_f64(&sig, "rotor1_speed_rad_s");
+    let w1 = column_f64(&sig, "drive_speed_rad_s");
+    for k in 0..sig.height() {
+        if t[k].unwrap() > 1.2 + 1e-9 {
+            assert_eq!(wn[k], Some(0.0), "J1 moves at {:?}", t[k]);
+        }
+    }
+    // the same instant in both models (rows 0..3001 are N = 3, then N = 9): the drive speed at
+    // 1.0 s agrees to 2 %
+    let (a, b) = (w1[1000].unwrap(), w1[3001 + 1000].unwrap());
+    assert!(((a - b) / a).abs() < 0.02, "N = 3: {a}, N = 9: {b}");
+    let summary = read_parquet(&folder.join("tables/summary.parquet")).unwrap();
+    assert_eq!(summary.height(), 6);
+}
