@@ -144,6 +144,32 @@ impl CoupledLumpedBench {
         jac
     }
 
+    /// J·v without forming J (O(N): the chain is tridiagonal), for the integrator.
+    pub fn jacobian_times(&self, y: &[f64], v: &[f64], out: &mut [f64]) {
+        let n = self.n_dof();
+        let omega = &y[n..2 * n];
+        let (dtheta, domega, dcurrent) = (&v[..n], &v[n..2 * n], v[2 * n]);
+        out[..n].copy_from_slice(domega);
+        let mut torque = vec![0.0; n];
+        for s in 0..n - 1 {
+            let t = self.stiffness_n_m_per_rad[s] * (dtheta[s + 1] - dtheta[s])
+                + self.dampers_n_m_s[s] * (domega[s + 1] - domega[s]);
+            torque[s] += t;
+            torque[s + 1] -= t;
+        }
+        torque[0] += self.gear_ratio * self.torque_constant_n_m_per_a * dcurrent
+            - self.reflected_motor_damping_n_m_s * domega[0];
+        for (node, law) in self.bearings() {
+            torque[node] -= law.torque_slope(omega[node]) * domega[node];
+        }
+        for i in 0..n {
+            out[n + i] = torque[i] / self.inertias_kg_m2[i];
+        }
+        out[2 * n] = (-self.armature_resistance_ohm * dcurrent
+            - self.gear_ratio * self.back_emf_constant_v_s_per_rad * domega[0])
+            / self.armature_inductance_h;
+    }
+
     /// Free running at constant voltage: every node at one speed ω, the shaft untwisted
     /// apart from the static twist that carries the bearing torques, i = (v − n_R k_e ω)/R and
     /// n_R k_t i = n_R² C_m ω + Σ T_S(ω). Returns (ω [rad/s], i [A]) by bisection on the torque

@@ -97,14 +97,10 @@ pub fn simulate_constant_voltage(
             }
         };
         let jac = move |x: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
-            let j = m2.jacobian(x);
-            let n = x.len();
-            for r in 0..n {
-                y[r] = if locked && (r == last || r == m2.n_dof() + last) {
-                    0.0
-                } else {
-                    (0..n).map(|c| j[r * n + c] * v[c]).sum()
-                };
+            m2.jacobian_times(x, v, y);
+            if locked {
+                y[last] = 0.0;
+                y[m2.n_dof() + last] = 0.0;
             }
         };
         let mut problem = OdeBuilder::<FaerMat<f64>>::new()

@@ -44,6 +44,19 @@ fn coupled_jacobian_matches_finite_differences() {
     y.push(1.7);
     let jac = model.jacobian(&y);
     assert_jacobian_matches_fd(|y, dy| model.rhs(y, 4.0, dy), &jac, &y, 1e-7);
+    // the matrix-free product the integrator uses is the same operator
+    let m = model.n_states();
+    let v: Vec<f64> = (0..m).map(|k| ((k * 5 % 7) as f64 - 3.0) * 0.1).collect();
+    let mut jv = vec![0.0; m];
+    model.jacobian_times(&y, &v, &mut jv);
+    for r in 0..m {
+        let dense: f64 = (0..m).map(|c| jac[r * m + c] * v[c]).sum();
+        assert!(
+            (dense - jv[r]).abs() <= 1e-12 * (1.0 + dense.abs()),
+            "row {r}: {dense} vs {}",
+            jv[r]
+        );
+    }
 }
 
 #[test]
