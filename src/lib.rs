@@ -43,6 +43,7 @@ pub mod input;
 pub mod lumped;
 pub mod record;
 pub mod reference;
+pub mod signal;
 pub mod simulate;
 pub mod study;
 

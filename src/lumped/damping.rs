@@ -617,15 +617,28 @@ pub fn damping_min_eigenvalue(chain: &LumpedChain, c: &[f64], motor_damping_n_m_
         .unwrap_or(f64::NAN)
 }
 
-/// Largest real part of the eigenvalues of the coupled linearized bench: the chain with dampers
-/// c, the armature L di/dt + R i + n_R k_e θ̇_1 = 0 and the drive torque n_R k_t i on θ_1
-/// (friction linearized away). A positive value means an unstable bench (ERRATA 12); the rigid
-/// rotation gives 0.
+/// Largest real part of the eigenvalues of the coupled linearized bench (J1 free). A positive
+/// value means an unstable bench (ERRATA 12); the rigid rotation gives 0.
 pub fn coupled_max_real_part(chain: &LumpedChain, c: &[f64], bench: &crate::bench::Bench) -> f64 {
-    let n = chain.n_dof();
-    let k = chain.stiffness_matrix_si();
-    let cm = chain.damping_matrix_si(c, bench.reflected_motor_damping_n_m_s_per_rad());
-    let m = chain.inertias_si();
+    coupled_linear_eigenvalues(chain, c, bench, false)
+        .map(|ev| ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
+        .unwrap_or(f64::NAN)
+}
+
+/// Eigenvalues [1/s] of the coupled linearized bench: the chain with dampers c, the armature
+/// L di/dt + R i + n_R k_e θ̇_1 = 0 and the drive torque n_R k_t i on θ_1 (friction linearized
+/// away); with `lock_rotor1` the last node is clamped (θ_N = 0, its rows removed).
+pub fn coupled_linear_eigenvalues(
+    chain: &LumpedChain,
+    c: &[f64],
+    bench: &crate::bench::Bench,
+    lock_rotor1: bool,
+) -> Result<Vec<faer::complex::Complex<f64>>, ModelError> {
+    let n_all = chain.n_dof();
+    let k_all = chain.stiffness_matrix_si();
+    let c_all = chain.damping_matrix_si(c, bench.reflected_motor_damping_n_m_s_per_rad());
+    let m_all = chain.inertias_si();
+    let n = if lock_rotor1 { n_all - 1 } else { n_all };
     let dim = 2 * n + 1;
     let (nr, kt, ke, l, r) = (
         bench.gear_ratio,
@@ -641,11 +654,11 @@ pub fn coupled_max_real_part(chain: &LumpedChain, c: &[f64], bench: &crate::benc
         if i < 2 * n {
             let row = i - n;
             return if j < n {
-                -k[(row, j)] / m[row]
+                -k_all[(row, j)] / m_all[row]
             } else if j < 2 * n {
-                -cm[(row, j - n)] / m[row]
+                -c_all[(row, j - n)] / m_all[row]
             } else if row == 0 {
-                nr * kt / m[0]
+                nr * kt / m_all[0]
             } else {
                 0.0
             };
@@ -659,6 +672,5 @@ pub fn coupled_max_real_part(chain: &LumpedChain, c: &[f64], bench: &crate::benc
         }
     });
     a.eigenvalues()
-        .map(|ev| ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
-        .unwrap_or(f64::NAN)
+        .map_err(|e| ModelError::invalid("coupled bench", f64::NAN, format!("eigenvalues: {e:?}")))
 }

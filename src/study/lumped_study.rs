@@ -477,6 +477,11 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
     let (mut s_model, mut s_t, mut s_v, mut s_i, mut s_w1, mut s_w2, mut s_wn) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
     let mut summary = SummaryRows::default();
+    let mut spectral = PeakRows::default();
+    let (mut sp_model, mut sp_signal, mut sp_segment, mut sp_f, mut sp_a) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    let (mut lin_model, mut lin_state, mut lin_rank, mut lin_f, mut lin_decay) =
+        (vec![], vec![], vec![], vec![], vec![]);
     for &n in &section.n_dof {
         let chain = match section.layout {
             ChainLayout::Fitted => {
@@ -559,6 +564,59 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
             });
         }
         summary.push(&name, &traj.times_s, section.clamp_start_s, &w1, &wn, &cur);
+        // Fig. 4: spectra of drive and J1 speed, whole record and either side of the clamp
+        let tc = section.clamp_start_s.unwrap_or(f64::INFINITY);
+        for (signal, values) in [("drive_speed_rad_s", &w1), ("rotor1_speed_rad_s", &wn)] {
+            for (segment, keep) in [
+                (
+                    "whole",
+                    Box::new(|_t: f64| true) as Box<dyn Fn(f64) -> bool>,
+                ),
+                ("before_clamp", Box::new(move |t: f64| t <= tc)),
+                ("after_clamp", Box::new(move |t: f64| t > tc)),
+            ] {
+                let seg: Vec<f64> = traj
+                    .times_s
+                    .iter()
+                    .zip(values.iter())
+                    .filter(|(t, _)| keep(**t))
+                    .map(|(_, v)| *v)
+                    .collect();
+                if seg.len() < 16 {
+                    continue;
+                }
+                let (f, a) =
+                    crate::signal::amplitude_spectrum(&seg, section.sample_s, &section.spectrum);
+                for (rank, (pf, pa)) in crate::signal::peaks(&f, &a, 5).into_iter().enumerate() {
+                    spectral.push(&name, signal, segment, rank as i64 + 1, pf, pa);
+                }
+                // keep the table small: the band up to 20 Hz holds the bench's low modes
+                for (fk, ak) in f.iter().zip(&a).filter(|(fk, _)| **fk <= 20.0) {
+                    sp_model.push(name.clone());
+                    sp_signal.push(signal.to_string());
+                    sp_segment.push(segment.to_string());
+                    sp_f.push(*fk);
+                    sp_a.push(*ak);
+                }
+            }
+        }
+        for (state, lock) in [("free", false), ("rotor1_locked", true)] {
+            let ev =
+                crate::lumped::damping::coupled_linear_eigenvalues(&chain, &dampers, bench, lock)?;
+            let mut freqs: Vec<(f64, f64)> = ev
+                .iter()
+                .filter(|z| z.im > 1e-9)
+                .map(|z| (z.im / (2.0 * std::f64::consts::PI), -z.re))
+                .collect();
+            freqs.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (rank, (fz, decay)) in freqs.into_iter().take(3).enumerate() {
+                lin_model.push(name.clone());
+                lin_state.push(state.to_string());
+                lin_rank.push(rank as i64 + 1);
+                lin_f.push(fz);
+                lin_decay.push(decay);
+            }
+        }
         s_model.extend(std::iter::repeat_n(name.clone(), traj.times_s.len()));
         s_t.extend_from_slice(&traj.times_s);
         s_v.extend(std::iter::repeat_n(section.voltage_v, traj.times_s.len()));
@@ -578,7 +636,55 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
             .with("rotor1_speed_rad_s", ColumnData::F64(s_wn)),
     );
     out.tables.push(summary.table());
+    out.tables.push(
+        Table::new("spectra")
+            .with("model", ColumnData::Str(sp_model))
+            .with("signal", ColumnData::Str(sp_signal))
+            .with("segment", ColumnData::Str(sp_segment))
+            .with("freq_hz", ColumnData::F64(sp_f))
+            .with("amplitude", ColumnData::F64(sp_a)),
+    );
+    out.tables.push(spectral.table());
+    out.tables.push(
+        Table::new("linearized_frequencies")
+            .with("model", ColumnData::Str(lin_model))
+            .with("state", ColumnData::Str(lin_state))
+            .with("rank", ColumnData::I64(lin_rank))
+            .with("freq_hz", ColumnData::F64(lin_f))
+            .with("decay_rate_per_s", ColumnData::F64(lin_decay)),
+    );
     Ok(out)
+}
+
+#[derive(Default)]
+struct PeakRows {
+    model: Vec<String>,
+    signal: Vec<String>,
+    segment: Vec<String>,
+    rank: Vec<i64>,
+    freq: Vec<f64>,
+    amp: Vec<f64>,
+}
+
+impl PeakRows {
+    fn push(&mut self, model: &str, signal: &str, segment: &str, rank: i64, freq: f64, amp: f64) {
+        self.model.push(model.to_string());
+        self.signal.push(signal.to_string());
+        self.segment.push(segment.to_string());
+        self.rank.push(rank);
+        self.freq.push(freq);
+        self.amp.push(amp);
+    }
+
+    fn table(self) -> Table {
+        Table::new("spectral_peaks")
+            .with("model", ColumnData::Str(self.model))
+            .with("signal", ColumnData::Str(self.signal))
+            .with("segment", ColumnData::Str(self.segment))
+            .with("rank", ColumnData::I64(self.rank))
+            .with("freq_hz", ColumnData::F64(self.freq))
+            .with("amplitude", ColumnData::F64(self.amp))
+    }
 }
 
 #[derive(Default)]

@@ -318,6 +318,9 @@ pub struct ClampTestSection {
     /// BDF relative tolerance.
     #[serde(default = "default_rtol")]
     pub rtol: f64,
+    /// Spectra of drive and J1 speed (Fig. 4): window, detrending, zero-padding.
+    #[serde(default)]
+    pub spectrum: crate::signal::SpectrumSettings,
 }
 
 fn default_voltage() -> f64 {
@@ -343,6 +346,7 @@ impl Default for ClampTestSection {
             n_dof: default_clamp_sizes(),
             layout: ChainLayout::default(),
             rtol: default_rtol(),
+            spectrum: Default::default(),
         }
     }
 }
@@ -574,6 +578,11 @@ impl Study {
                             format!("{t} must lie in [0, t_end_s)"),
                         ));
                     }
+                }
+                if !(1..=64).contains(&c.spectrum.zero_padding) {
+                    return Err(
+                        document.error("clamp_test.spectrum.zero_padding", "must lie in 1..=64")
+                    );
                 }
                 if !(c.rtol > 0.0 && c.rtol < 1e-2) {
                     return Err(document.error("clamp_test.rtol", "must lie in (0, 1e-2)"));

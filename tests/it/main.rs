@@ -8,5 +8,6 @@ mod friction_law;
 mod lumped_chain;
 mod lumped_damping;
 mod modal_operator;
+mod signal_spectra;
 mod study_files;
 mod study_runs;

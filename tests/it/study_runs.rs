@@ -285,3 +285,41 @@ fn fig3_clamp_study_locks_j1_and_the_n3_and_n9_chains_agree() {
     let summary = read_parquet(&folder.join("tables/summary.parquet")).unwrap();
     assert_eq!(summary.height(), 6);
 }
+
+/// ERRATA 14: once the motor is coupled the low modes sit near 0.4 Hz and 1.65 Hz, and near
+/// 1.46 Hz with J1 locked (not the free pendulum's 0.66 / 1.68 Hz).
+#[test]
+fn coupled_low_modes_match_errata_14_and_the_spectra_are_written() {
+    let out = tempfile::tempdir().unwrap();
+    let folder = run_shipped("fig3_clamp_test.toml", out.path());
+    let lin = read_parquet(&folder.join("tables/linearized_frequencies.parquet")).unwrap();
+    let model = lin.column("model").unwrap().str().unwrap().clone();
+    let state = lin.column("state").unwrap().str().unwrap().clone();
+    let rank = lin.column("rank").unwrap().i64().unwrap().clone();
+    let f = column_f64(&lin, "freq_hz");
+    let mut checked = 0;
+    for i in 0..lin.height() {
+        let expected = match (state.get(i).unwrap(), rank.get(i).unwrap()) {
+            ("free", 1) => Some((0.43, 0.05)),
+            ("free", 2) => Some((1.65, 0.02)),
+            ("rotor1_locked", 1) => Some((1.46, 0.02)),
+            _ => None,
+        };
+        if let Some((e, tol)) = expected {
+            let v = f[i].unwrap();
+            assert!(
+                ((v - e) / e).abs() < tol,
+                "{} {} rank {}: {v} Hz vs {e}",
+                model.get(i).unwrap(),
+                state.get(i).unwrap(),
+                rank.get(i).unwrap()
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 6);
+    let peaks = read_parquet(&folder.join("tables/spectral_peaks.parquet")).unwrap();
+    assert!(peaks.height() >= 10);
+    let spectra = read_parquet(&folder.join("tables/spectra.parquet")).unwrap();
+    assert!(spectra.height() > 100);
+}
