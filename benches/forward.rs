@@ -64,7 +64,11 @@ fn lumped(c: &mut Criterion) {
 fn clamp_test(c: &mut Criterion) {
     use drillprobe::coupled::CoupledLumpedBench;
     use drillprobe::lumped::LumpedChain;
-    use drillprobe::simulate::{simulate_constant_voltage, IntegratorSettings};
+    use drillprobe::simulate::{simulate_constant_voltage, Clamp, ClampMode, IntegratorSettings};
+    let lock = Some(Clamp {
+        start_s: 1.2,
+        mode: ClampMode::ExactLock,
+    });
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
     let sel = BenchSelection {
         variant: Some("table3_l1".into()),
@@ -78,15 +82,9 @@ fn clamp_test(c: &mut Criterion) {
         let chain = LumpedChain::uniform(&bench, n).unwrap();
         let model =
             CoupledLumpedBench::new(&bench, &chain, vec![0.002 * (n - 1) as f64 / 2.0; n - 1]);
-        let traj = simulate_constant_voltage(
-            &model,
-            4.0,
-            3.0,
-            1e-3,
-            Some(1.2),
-            IntegratorSettings::default(),
-        )
-        .unwrap();
+        let traj =
+            simulate_constant_voltage(&model, 4.0, 3.0, 1e-3, lock, IntegratorSettings::default())
+                .unwrap();
         eprintln!("N = {n}: {:?}", traj.counters);
         group.bench_function(format!("lumped_n{n}"), |b| {
             b.iter(|| {
@@ -96,7 +94,7 @@ fn clamp_test(c: &mut Criterion) {
                         4.0,
                         3.0,
                         1e-3,
-                        Some(1.2),
+                        lock,
                         IntegratorSettings::default(),
                     )
                     .unwrap(),

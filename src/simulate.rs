@@ -1,12 +1,35 @@
 //! Time integration of the coupled lumped bench with diffsol's BDF (stiff, adaptive,
 //! error-controlled), the analytic Jacobian supplied as J·v. Groundwork of issue 4: constant
-//! voltage and an exact lock of J1 from a given time (the equations of θ_N, ω_N replaced by
-//! θ̇_N = ω_N = 0 after a restart at the clamp time, not by hoping the step size adapts).
-//! Not yet here: voltage programs, the penalty brake, the modal model, sensitivities.
+//! voltage and a clamp of J1 from a given time, as an exact lock (the equations of θ_N, ω_N
+//! replaced by θ̇_N = ω_N = 0) or as a penalty brake, with a restart at the clamp time rather
+//! than hoping the step size adapts. Not yet here: voltage programs, the modal model,
+//! sensitivities.
 
 use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod};
 
 use crate::coupled::CoupledLumpedBench;
+
+/// How J1 is clamped (ERRATA 10: K_clamp is never defined in the paper).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ClampMode {
+    /// θ̇_N = ω_N = 0 from the clamp time: the equations of J1 are replaced by the constraint.
+    ExactLock,
+    /// A velocity brake −g ω_N on J1 from the clamp time [g in N·m·s/rad]; it tends to the
+    /// exact lock as g grows.
+    PenaltyBrake {
+        /// Brake gain g [N·m·s/rad].
+        gain_n_m_s_per_rad: f64,
+    },
+}
+
+/// The clamp of J1 from `start_s` to the end of the record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clamp {
+    /// Start [s].
+    pub start_s: f64,
+    /// Lock or brake.
+    pub mode: ClampMode,
+}
 
 /// Integrator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,15 +77,22 @@ pub struct Trajectory {
 }
 
 /// Integrates from rest at constant `voltage_v` to `t_end_s`, sampled every `sample_s`, with J1
-/// (the last node) locked from `clamp_start_s` if given.
+/// (the last node) clamped from `clamp.start_s` if given. The integration restarts at the clamp
+/// time (the equations change there).
 pub fn simulate_constant_voltage(
     model: &CoupledLumpedBench,
     voltage_v: f64,
     t_end_s: f64,
     sample_s: f64,
-    clamp_start_s: Option<f64>,
+    clamp: Option<Clamp>,
     settings: IntegratorSettings,
 ) -> Result<Trajectory, String> {
+    let clamp_start_s = clamp.map(|c| c.start_s);
+    let brake = match clamp.map(|c| c.mode) {
+        Some(ClampMode::PenaltyBrake { gain_n_m_s_per_rad }) => gain_n_m_s_per_rad,
+        _ => 0.0,
+    };
+    let exact = matches!(clamp.map(|c| c.mode), Some(ClampMode::ExactLock));
     let n_samples = (t_end_s / sample_s).round() as usize + 1;
     let all_times: Vec<f64> = (0..n_samples).map(|k| k as f64 * sample_s).collect();
     let nstates = model.n_states();
@@ -75,8 +105,14 @@ pub fn simulate_constant_voltage(
         None => vec![(0.0, t_end_s, clamp_start_s.is_some_and(|t| t <= 0.0))],
     };
     let mut y0 = vec![0.0; nstates];
-    for (t0, t1, locked) in phases {
+    for (t0, t1, clamped) in phases {
         let last = model.n_dof() - 1;
+        let locked = clamped && exact;
+        let gain = if clamped {
+            brake / model.inertias_kg_m2[last]
+        } else {
+            0.0
+        };
         if locked {
             y0[model.n_dof() + last] = 0.0;
         }
@@ -91,6 +127,7 @@ pub fn simulate_constant_voltage(
         let m2 = model.clone();
         let rhs = move |x: &[f64], _p: &[f64], _t: f64, y: &mut [f64]| {
             m.rhs(x, voltage_v, y);
+            y[m.n_dof() + last] -= gain * x[m.n_dof() + last];
             if locked {
                 y[last] = 0.0;
                 y[m.n_dof() + last] = 0.0;
@@ -98,6 +135,7 @@ pub fn simulate_constant_voltage(
         };
         let jac = move |x: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
             m2.jacobian_times(x, v, y);
+            y[m2.n_dof() + last] -= gain * v[m2.n_dof() + last];
             if locked {
                 y[last] = 0.0;
                 y[m2.n_dof() + last] = 0.0;

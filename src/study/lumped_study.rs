@@ -464,7 +464,7 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
     use crate::coupled::CoupledLumpedBench;
     use crate::lumped::damping::convex_modal_damping_fit;
     use crate::lumped::LumpedChain;
-    use crate::simulate::{simulate_constant_voltage, IntegratorSettings};
+    use crate::simulate::{simulate_constant_voltage, Clamp, ClampMode, IntegratorSettings};
     use crate::study::ChainLayout;
     let fit_section = study.resolved.fit.clone().unwrap_or_default();
     let section = study.resolved.clamp_test.clone().unwrap_or_default();
@@ -521,7 +521,10 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
             section.voltage_v,
             section.t_end_s,
             section.sample_s,
-            section.clamp_start_s,
+            section.clamp_start_s.map(|start_s| Clamp {
+                start_s,
+                mode: ClampMode::ExactLock,
+            }),
             settings,
         )
         .map_err(|e| Error::Run(format!("{name}: {e}")))?;

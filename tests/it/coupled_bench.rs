@@ -119,17 +119,15 @@ fn free_running_from_rest_reaches_the_analytic_steady_state() {
 
 #[test]
 fn exact_lock_holds_j1_at_rest_and_the_current_tends_to_v_over_r() {
-    use drillprobe::simulate::{simulate_constant_voltage, IntegratorSettings};
+    use drillprobe::simulate::{simulate_constant_voltage, Clamp, ClampMode, IntegratorSettings};
     let model = bench_on_chain(3);
-    let traj = simulate_constant_voltage(
-        &model,
-        4.0,
-        30.0,
-        0.01,
-        Some(1.2),
-        IntegratorSettings::default(),
-    )
-    .unwrap();
+    let lock = Some(Clamp {
+        start_s: 1.2,
+        mode: ClampMode::ExactLock,
+    });
+    let traj =
+        simulate_constant_voltage(&model, 4.0, 30.0, 0.01, lock, IntegratorSettings::default())
+            .unwrap();
     let n = model.n_dof();
     let mut before = 0.0f64;
     for (t, y) in traj.times_s.iter().zip(&traj.states) {
@@ -158,4 +156,49 @@ fn exact_lock_holds_j1_at_rest_and_the_current_tends_to_v_over_r() {
         v_over_r - creep
     );
     assert!((i_end - v_over_r).abs() < 1e-3, "{i_end}");
+}
+
+#[test]
+fn penalty_brake_converges_to_the_exact_lock_as_its_gain_grows() {
+    use drillprobe::simulate::{simulate_constant_voltage, Clamp, ClampMode, IntegratorSettings};
+    let model = bench_on_chain(3);
+    let n = model.n_dof();
+    let run = |mode| {
+        simulate_constant_voltage(
+            &model,
+            4.0,
+            3.0,
+            1e-3,
+            Some(Clamp { start_s: 1.2, mode }),
+            IntegratorSettings::default(),
+        )
+        .unwrap()
+    };
+    let exact = run(ClampMode::ExactLock);
+    let mut gaps = Vec::new();
+    for gain in [10.0, 100.0, 1000.0] {
+        let brake = run(ClampMode::PenaltyBrake {
+            gain_n_m_s_per_rad: gain,
+        });
+        assert_eq!(brake.times_s.len(), exact.times_s.len());
+        // largest difference of the drive speed over the record
+        let gap = exact
+            .states
+            .iter()
+            .zip(&brake.states)
+            .map(|(a, b)| (a[n] - b[n]).abs())
+            .fold(0.0, f64::max);
+        let j1_end = brake.states.last().unwrap()[2 * n - 1].abs();
+        gaps.push((gain, gap, j1_end));
+    }
+    eprintln!(
+        "penalty brake vs exact lock (gain, max drive-speed gap, |J1 speed| at 3 s): {gaps:?}"
+    );
+    for w in gaps.windows(2) {
+        assert!(
+            w[1].1 < w[0].1 / 5.0,
+            "gap not shrinking like 1/gain: {gaps:?}"
+        );
+    }
+    assert!(gaps[2].1 < 1e-2, "{gaps:?}");
 }
