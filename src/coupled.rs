@@ -86,11 +86,10 @@ impl CoupledLumpedBench {
         ]
     }
 
-    /// dy/dt at armature voltage `voltage_v`.
-    pub fn rhs(&self, y: &[f64], voltage_v: f64, dy: &mut [f64]) {
+    /// The torques on the nodes that are linear in the state: the shaft segments (stiffness and
+    /// dampers), the motor torque n_R k_t i and the reflected motor damping on node 1.
+    fn linear_torques(&self, theta: &[f64], omega: &[f64], current: f64) -> Vec<f64> {
         let n = self.n_dof();
-        let (theta, omega, current) = (&y[..n], &y[n..2 * n], y[2 * n]);
-        dy[..n].copy_from_slice(omega);
         let mut torque = vec![0.0; n];
         for s in 0..n - 1 {
             let t = self.stiffness_n_m_per_rad[s] * (theta[s + 1] - theta[s])
@@ -100,6 +99,15 @@ impl CoupledLumpedBench {
         }
         torque[0] += self.gear_ratio * self.torque_constant_n_m_per_a * current
             - self.reflected_motor_damping_n_m_s * omega[0];
+        torque
+    }
+
+    /// dy/dt at armature voltage `voltage_v`.
+    pub fn rhs(&self, y: &[f64], voltage_v: f64, dy: &mut [f64]) {
+        let n = self.n_dof();
+        let (theta, omega, current) = (&y[..n], &y[n..2 * n], y[2 * n]);
+        dy[..n].copy_from_slice(omega);
+        let mut torque = self.linear_torques(theta, omega, current);
         for (node, law) in self.bearings() {
             torque[node] -= law.torque(omega[node]);
         }
@@ -150,15 +158,8 @@ impl CoupledLumpedBench {
         let omega = &y[n..2 * n];
         let (dtheta, domega, dcurrent) = (&v[..n], &v[n..2 * n], v[2 * n]);
         out[..n].copy_from_slice(domega);
-        let mut torque = vec![0.0; n];
-        for s in 0..n - 1 {
-            let t = self.stiffness_n_m_per_rad[s] * (dtheta[s + 1] - dtheta[s])
-                + self.dampers_n_m_s[s] * (domega[s + 1] - domega[s]);
-            torque[s] += t;
-            torque[s + 1] -= t;
-        }
-        torque[0] += self.gear_ratio * self.torque_constant_n_m_per_a * dcurrent
-            - self.reflected_motor_damping_n_m_s * domega[0];
+        // the elastic, damping and motor torques are linear: J·v applies the same operator
+        let mut torque = self.linear_torques(dtheta, domega, dcurrent);
         for (node, law) in self.bearings() {
             torque[node] -= law.torque_slope(omega[node]) * domega[node];
         }
