@@ -634,12 +634,22 @@ pub fn coupled_linear_eigenvalues(
     bench: &crate::bench::Bench,
     lock_rotor1: bool,
 ) -> Result<Vec<faer::complex::Complex<f64>>, ModelError> {
+    // the mechanical block is the lumped system's; a locked J1 drops its θ and ω rows/columns
     let n_all = chain.n_dof();
-    let k_all = chain.stiffness_matrix_si();
-    let c_all = chain.damping_matrix_si(c, bench.reflected_motor_damping_n_m_s_per_rad());
-    let m_all = chain.inertias_si();
-    let n = if lock_rotor1 { n_all - 1 } else { n_all };
+    let mech = lumped_system(
+        chain,
+        c,
+        bench.reflected_motor_damping_n_m_s_per_rad(),
+        0,
+        &[],
+    )
+    .a;
+    let keep: Vec<usize> = (0..2 * n_all)
+        .filter(|&k| !(lock_rotor1 && (k == n_all - 1 || k == 2 * n_all - 1)))
+        .collect();
+    let n = keep.len() / 2;
     let dim = 2 * n + 1;
+    let drive_inertia = chain.inertias_si()[0];
     let (nr, kt, ke, l, r) = (
         bench.gear_ratio,
         bench.torque_constant_n_m_per_a,
@@ -647,29 +657,25 @@ pub fn coupled_linear_eigenvalues(
         bench.armature_inductance_h,
         bench.armature_resistance_ohm,
     );
-    let a = Mat::from_fn(dim, dim, |i, j| {
-        if i < n {
-            return if j == n + i { 1.0 } else { 0.0 };
-        }
-        if i < 2 * n {
-            let row = i - n;
-            return if j < n {
-                -k_all[(row, j)] / m_all[row]
-            } else if j < 2 * n {
-                -c_all[(row, j - n)] / m_all[row]
-            } else if row == 0 {
-                nr * kt / m_all[0]
+    let a = Mat::from_fn(dim, dim, |i, j| match (i < 2 * n, j < 2 * n) {
+        (true, true) => mech[(keep[i], keep[j])],
+        // drive torque n_R k_t i on ω_1
+        (true, false) => {
+            if i == n {
+                nr * kt / drive_inertia
             } else {
                 0.0
-            };
+            }
         }
-        if j == n {
-            -nr * ke / l
-        } else if j == 2 * n {
-            -r / l
-        } else {
-            0.0
+        // armature: L di/dt = −R i − n_R k_e ω_1
+        (false, true) => {
+            if j == n {
+                -nr * ke / l
+            } else {
+                0.0
+            }
         }
+        (false, false) => -r / l,
     });
     a.eigenvalues()
         .map_err(|e| ModelError::invalid("coupled bench", f64::NAN, format!("eigenvalues: {e:?}")))

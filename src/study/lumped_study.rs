@@ -4,18 +4,29 @@ use crate::continuous::ContinuousModel;
 use crate::error::Error;
 use crate::lumped::fit::FrequencyFit;
 use crate::record::{ColumnData, Table};
-use crate::reference::PaperTables;
 use crate::study::runner::{RecordItem, StudyOutput};
 use crate::study::Study;
+
+/// The best chain of an N-node frequency fit (all starts of `[fit]`), with its problem.
+fn fitted_chain(
+    bench: &crate::bench::Bench,
+    n: usize,
+    targets: &[f64],
+    section: &crate::study::FrequencyFitSection,
+) -> Result<(FrequencyFit, crate::lumped::LumpedChain), Error> {
+    let fit = FrequencyFit::paper(bench, n, targets, section.objective)?;
+    let chain = fit
+        .solve_multistart(section.max_iterations, section.extra_starts, section.seed)
+        .remove(0)
+        .chain;
+    Ok((fit, chain))
+}
 
 /// Table 4: fit an N-node chain to the continuous frequencies for every requested N.
 pub fn lumped_frequency_fit(study: &Study) -> Result<StudyOutput, Error> {
     let section = study.resolved.fit.clone().unwrap_or_default();
     let bench = &study.bench;
-    let reference = match &study.reference_path {
-        Some(p) => Some(PaperTables::load(p)?),
-        None => None,
-    };
+    let reference = study.reference_tables()?;
     let n_max = section.n_dof.iter().copied().max().unwrap_or(3);
     let continuous = ContinuousModel::from_bench(bench)?;
     let spectrum = continuous.first_frequencies(n_max, 1e-15)?;
@@ -231,10 +242,7 @@ pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
     let fit_section = study.resolved.fit.clone().unwrap_or_default();
     let section = study.resolved.damping.clone().unwrap_or_default();
     let bench = &study.bench;
-    let reference = match &study.reference_path {
-        Some(p) => Some(PaperTables::load(p)?),
-        None => None,
-    };
+    let reference = study.reference_tables()?;
     let continuous = ContinuousModel::from_bench(bench)?;
     let n_max = section.n_dof.iter().copied().max().unwrap_or(3);
     let targets = continuous.first_frequencies(n_max, 1e-15)?.lambdas;
@@ -284,15 +292,7 @@ pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
     }
     let mut rows = DampingRows::default();
     for &n in &section.n_dof {
-        let ffit = FrequencyFit::paper(bench, n, &targets, fit_section.objective)?;
-        let chain = ffit
-            .solve_multistart(
-                fit_section.max_iterations,
-                fit_section.extra_starts,
-                fit_section.seed,
-            )
-            .remove(0)
-            .chain;
+        let (ffit, chain) = fitted_chain(bench, n, &targets, &fit_section)?;
         let problem = DampingFit {
             chain: chain.clone(),
             motor_damping_n_m_s: motor,
@@ -484,16 +484,7 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
         (vec![], vec![], vec![], vec![], vec![]);
     for &n in &section.n_dof {
         let chain = match section.layout {
-            ChainLayout::Fitted => {
-                let ffit = FrequencyFit::paper(bench, n, &targets, fit_section.objective)?;
-                ffit.solve_multistart(
-                    fit_section.max_iterations,
-                    fit_section.extra_starts,
-                    fit_section.seed,
-                )
-                .remove(0)
-                .chain
-            }
+            ChainLayout::Fitted => fitted_chain(bench, n, &targets, &fit_section)?.1,
             ChainLayout::Uniform => LumpedChain::uniform(bench, n)?,
         };
         let (dampers, status) = convex_modal_damping_fit(

@@ -619,6 +619,14 @@ impl Study {
         })
     }
 
+    /// The paper's printed tables, if the study names a reference file.
+    pub fn reference_tables(&self) -> Result<Option<crate::reference::PaperTables>, InputError> {
+        self.reference_path
+            .as_deref()
+            .map(crate::reference::PaperTables::load)
+            .transpose()
+    }
+
     /// The kind.
     pub fn kind(&self) -> StudyKind {
         self.resolved.study.kind

@@ -11,7 +11,6 @@ use crate::error::Error;
 use crate::record::{
     git_commit, utc_stamp, ColumnData, Manifest, Recording, RunFolder, RunStatus, Table,
 };
-use crate::reference::PaperTables;
 use crate::study::{Study, StudyKind};
 
 /// Something to put into the rerun recording (the physics result, not the file).
@@ -128,10 +127,7 @@ fn natural_frequencies(study: &Study) -> Result<StudyOutput, Error> {
     out.counters
         .insert("brent_roots".into(), spectrum.counters.brent_roots);
 
-    let reference = match &study.reference_path {
-        Some(p) => Some(PaperTables::load(p)?),
-        None => None,
-    };
+    let reference = study.reference_tables()?;
     let n = spectrum.lambdas.len();
     let mode_numbers: Vec<i64> = (1..=n as i64).collect();
     let freq_hz: Vec<f64> = spectrum.lambdas.iter().map(|&l| model.freq_hz(l)).collect();
