@@ -62,44 +62,40 @@ fn lumped(c: &mut Criterion) {
 }
 
 fn clamp_test(c: &mut Criterion) {
-    use drillprobe::coupled::CoupledLumpedBench;
-    use drillprobe::lumped::LumpedChain;
-    use drillprobe::simulate::{simulate_constant_voltage, Clamp, ClampMode, IntegratorSettings};
-    let lock = Some(Clamp {
-        start_s: 1.2,
-        mode: ClampMode::ExactLock,
-    });
+    use drillprobe::coupled::{CoupledBench, ModalDamping};
+    use drillprobe::simulate::{simulate, Clamp, ClampMode, Experiment, IntegratorSettings};
+    use drillprobe::study::bench_study::lumped_bench;
+    use drillprobe::study::{ChainLayout, FrequencyFitSection};
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
     let sel = BenchSelection {
         variant: Some("table3_l1".into()),
         overrides: Default::default(),
     };
     let bench = Bench::load(&path, &sel, None).unwrap();
+    let fit = FrequencyFitSection::default();
     let mut group = c.benchmark_group("clamp_test_3s_rtol1e-8");
     group.sample_size(20);
-    for n in [3usize, 9, 30] {
-        // uniform chains with one damper value (the fitted layout changes the numbers little)
-        let chain = LumpedChain::uniform(&bench, n).unwrap();
-        let model =
-            CoupledLumpedBench::new(&bench, &chain, vec![0.002 * (n - 1) as f64 / 2.0; n - 1]);
-        let traj =
-            simulate_constant_voltage(&model, 4.0, 3.0, 1e-3, lock, IntegratorSettings::default())
-                .unwrap();
-        eprintln!("N = {n}: {:?}", traj.counters);
-        group.bench_function(format!("lumped_n{n}"), |b| {
-            b.iter(|| {
-                black_box(
-                    simulate_constant_voltage(
-                        &model,
-                        4.0,
-                        3.0,
-                        1e-3,
-                        lock,
-                        IntegratorSettings::default(),
-                    )
-                    .unwrap(),
-                )
-            })
+    // the study's models: fitted chains with dampers from the convex modal fit (N = 30 uniform:
+    // the frequency fit of 30 nodes is not what is timed here), and the modal model
+    let models = [
+        lumped_bench(&bench, 3, ChainLayout::Fitted, &fit)
+            .unwrap()
+            .0,
+        lumped_bench(&bench, 9, ChainLayout::Fitted, &fit)
+            .unwrap()
+            .0,
+        lumped_bench(&bench, 30, ChainLayout::Uniform, &fit)
+            .unwrap()
+            .0,
+        CoupledBench::modal(&bench, 12, ModalDamping::ElasticOnly).unwrap(),
+    ];
+    for model in models {
+        let traj = simulate(&model, &experiment, IntegratorSettings::default());
+        eprintln!("{}: {:?}", model.label, traj.counters);
+        group.bench_function(model.label.clone(), |b| {
+            b.iter(|| black_box(simulate(&model, &experiment, IntegratorSettings::default())))
         });
     }
     group.finish();

@@ -1,34 +1,132 @@
-//! Time integration of the coupled lumped bench with diffsol's BDF (stiff, adaptive,
-//! error-controlled), the analytic Jacobian supplied as J·v. Groundwork of issue 4: constant
-//! voltage and a clamp of J1 from a given time, as an exact lock (the equations of θ_N, ω_N
-//! replaced by θ̇_N = ω_N = 0) or as a penalty brake, with a restart at the clamp time rather
-//! than hoping the step size adapts. Not yet here: voltage programs, the modal model,
-//! sensitivities.
+//! Time integration of the coupled bench with diffsol's BDF (stiff, adaptive, error-controlled),
+//! with the analytic Jacobian supplied as J·v. The experiment is split into phases at every
+//! event — a voltage step, the start and end of the clamp — and the integrator restarts at each
+//! (the equations change there; no error control is spent on a jump). Entering an exact lock,
+//! the speeds are projected M-orthogonally onto b_1·q̇ = 0 (the impulsive constraint: J1 stops,
+//! the rest keeps its momentum); the kinetic energy this removes is reported.
+//!
+//! Not-converged is a result: a failed phase ends the trajectory early with
+//! [`IntegrationStatus::Failed`] and the samples computed so far are kept.
 
-use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 
-use crate::coupled::CoupledLumpedBench;
+use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+
+use crate::coupled::voltage::VoltageProgram;
+use crate::coupled::{CoupledBench, RotorConstraint};
 
 /// How J1 is clamped (ERRATA 10: K_clamp is never defined in the paper).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "mode", rename_all = "snake_case")]
 pub enum ClampMode {
-    /// θ̇_N = ω_N = 0 from the clamp time: the equations of J1 are replaced by the constraint.
+    /// b_1·q̇ = 0 from the clamp time: the equation of J1 is replaced by the constraint.
     ExactLock,
-    /// A velocity brake −g ω_N on J1 from the clamp time [g in N·m·s/rad]; it tends to the
-    /// exact lock as g grows.
+    /// A velocity brake −g ω_1 on J1 [g in N·m·s/rad]; it tends to the exact lock as g grows.
     PenaltyBrake {
         /// Brake gain g [N·m·s/rad].
         gain_n_m_s_per_rad: f64,
     },
 }
 
-/// The clamp of J1 from `start_s` to the end of the record.
+/// The clamp of J1 from `start_s` to `end_s` (the end of the record if none).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Clamp {
     /// Start [s].
     pub start_s: f64,
+    /// Release [s], if before the end of the record.
+    pub end_s: Option<f64>,
     /// Lock or brake.
     pub mode: ClampMode,
+}
+
+impl Clamp {
+    /// A clamp from `start_s` to the end of the record.
+    pub fn from(start_s: f64, mode: ClampMode) -> Self {
+        Self {
+            start_s,
+            end_s: None,
+            mode,
+        }
+    }
+}
+
+/// Where the run starts.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum InitialState {
+    /// Everything at rest, no current.
+    #[default]
+    Rest,
+    /// A given state vector (length n_states).
+    Given(Vec<f64>),
+}
+
+/// One experiment: voltage program, record length and sampling, the clamp, the start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Experiment {
+    /// v_A(t).
+    pub voltage: VoltageProgram,
+    /// Record length [s].
+    pub t_end_s: f64,
+    /// Output sample step [s].
+    pub sample_s: f64,
+    /// Clamp of J1.
+    pub clamp: Option<Clamp>,
+    /// Initial state.
+    pub initial: InitialState,
+}
+
+impl Experiment {
+    /// The paper's clamp test: constant voltage from rest, J1 clamped from `clamp_start_s`.
+    pub fn clamp_test(voltage_v: f64, t_end_s: f64, sample_s: f64, clamp: Option<Clamp>) -> Self {
+        Self {
+            voltage: VoltageProgram::constant(voltage_v),
+            t_end_s,
+            sample_s,
+            clamp,
+            initial: InitialState::Rest,
+        }
+    }
+
+    /// The constraint on J1 during (t0, t1).
+    fn constraint_in(&self, t0: f64, t1: f64) -> RotorConstraint {
+        let Some(c) = self.clamp else {
+            return RotorConstraint::default();
+        };
+        let mid = 0.5 * (t0 + t1);
+        let active = mid >= c.start_s && c.end_s.is_none_or(|e| mid < e);
+        match (active, c.mode) {
+            (false, _) => RotorConstraint::default(),
+            (true, ClampMode::ExactLock) => RotorConstraint {
+                lock_rotor1: true,
+                brake_gain_n_m_s_per_rad: 0.0,
+            },
+            (true, ClampMode::PenaltyBrake { gain_n_m_s_per_rad }) => RotorConstraint {
+                lock_rotor1: false,
+                brake_gain_n_m_s_per_rad: gain_n_m_s_per_rad,
+            },
+        }
+    }
+
+    /// Phase boundaries: 0, every event inside the record, t_end.
+    pub fn phase_boundaries(&self) -> Vec<f64> {
+        let mut b = vec![0.0, self.t_end_s];
+        b.extend(self.voltage.discontinuities());
+        if let Some(c) = self.clamp {
+            b.push(c.start_s);
+            b.extend(c.end_s);
+        }
+        b.retain(|&t| t >= 0.0 && t <= self.t_end_s);
+        b.sort_by(f64::total_cmp);
+        b.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        b
+    }
+
+    /// The output sample times 0, h, 2h, … ≤ t_end.
+    pub fn sample_times(&self) -> Vec<f64> {
+        let n = (self.t_end_s / self.sample_s + 1e-9).floor() as usize + 1;
+        (0..n).map(|k| k as f64 * self.sample_s).collect()
+    }
 }
 
 /// Integrator settings.
@@ -55,14 +153,64 @@ impl Default for IntegratorSettings {
 /// Work counters of an integration (summed over phases).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct IntegratorCounters {
+    /// Phases (integrator restarts + 1).
+    pub phases: usize,
     /// Steps taken.
     pub steps: usize,
     /// Local error test failures (rejected steps).
     pub rejected_steps: usize,
-    /// Jacobian / LU setups.
+    /// Jacobian evaluations = LU factorizations (diffsol forms the dense Jacobian and factors it
+    /// at each linear-solver setup).
     pub linear_solver_setups: usize,
     /// Newton iterations.
     pub newton_iterations: usize,
+    /// Right-hand-side evaluations.
+    pub rhs_evaluations: usize,
+    /// J·v products (the dense Jacobian is built from n of them).
+    pub jacobian_vector_products: usize,
+}
+
+impl IntegratorCounters {
+    /// Adds another run's counters.
+    pub fn add(&mut self, o: &Self) {
+        self.phases += o.phases;
+        self.steps += o.steps;
+        self.rejected_steps += o.rejected_steps;
+        self.linear_solver_setups += o.linear_solver_setups;
+        self.newton_iterations += o.newton_iterations;
+        self.rhs_evaluations += o.rhs_evaluations;
+        self.jacobian_vector_products += o.jacobian_vector_products;
+    }
+
+    /// (name, value) pairs for manifests.
+    pub fn named(&self) -> [(&'static str, u64); 7] {
+        [
+            ("phases", self.phases as u64),
+            ("steps", self.steps as u64),
+            ("rejected_steps", self.rejected_steps as u64),
+            ("jacobian_evaluations", self.linear_solver_setups as u64),
+            ("newton_iterations", self.newton_iterations as u64),
+            ("rhs_evaluations", self.rhs_evaluations as u64),
+            (
+                "jacobian_vector_products",
+                self.jacobian_vector_products as u64,
+            ),
+        ]
+    }
+}
+
+/// Whether the integration reached the end.
+#[derive(Debug, Clone, PartialEq)]
+pub enum IntegrationStatus {
+    /// Reached t_end.
+    Completed,
+    /// Stopped early (step-size collapse, step limit, …); the samples up to there are kept.
+    Failed {
+        /// Where it stopped [s].
+        time_s: f64,
+        /// diffsol's reason.
+        reason: String,
+    },
 }
 
 /// A sampled trajectory.
@@ -70,119 +218,221 @@ pub struct IntegratorCounters {
 pub struct Trajectory {
     /// Sample times [s].
     pub times_s: Vec<f64>,
-    /// States at each sample (θ, ω, i).
+    /// States at each sample.
     pub states: Vec<Vec<f64>>,
+    /// v_A at each sample [V].
+    pub voltages_v: Vec<f64>,
+    /// Torque of the exact lock on J1 at each sample [N·m] (0 when not locked).
+    pub clamp_torque_n_m: Vec<f64>,
+    /// Kinetic energy removed by the impulsive lock(s) [J].
+    pub clamp_impact_loss_j: f64,
     /// Work counters.
     pub counters: IntegratorCounters,
+    /// Completed or failed.
+    pub status: IntegrationStatus,
 }
 
-/// Integrates from rest at constant `voltage_v` to `t_end_s`, sampled every `sample_s`, with J1
-/// (the last node) clamped from `clamp.start_s` if given. The integration restarts at the clamp
-/// time (the equations change there).
-pub fn simulate_constant_voltage(
-    model: &CoupledLumpedBench,
-    voltage_v: f64,
-    t_end_s: f64,
-    sample_s: f64,
-    clamp: Option<Clamp>,
+/// Integrates dy/dt = rhs(t, y) from (t0, y0) and returns y at each time of `t_eval` (all
+/// > t0, increasing; the last one is the end). On failure returns the states reached so far and
+/// the reason.
+#[allow(clippy::type_complexity)]
+pub fn integrate_ode<R, J>(
+    t0: f64,
+    y0: &[f64],
+    t_eval: &[f64],
+    rhs: R,
+    jacobian_times: J,
     settings: IntegratorSettings,
-) -> Result<Trajectory, String> {
-    let clamp_start_s = clamp.map(|c| c.start_s);
-    let brake = match clamp.map(|c| c.mode) {
-        Some(ClampMode::PenaltyBrake { gain_n_m_s_per_rad }) => gain_n_m_s_per_rad,
-        _ => 0.0,
+) -> (Vec<Vec<f64>>, IntegratorCounters, Option<(f64, String)>)
+where
+    R: Fn(f64, &[f64], &mut [f64]) + 'static,
+    J: Fn(f64, &[f64], &[f64], &mut [f64]) + 'static,
+{
+    let nstates = y0.len();
+    let rhs_count = Arc::new(AtomicUsize::new(0));
+    let jv_count = Arc::new(AtomicUsize::new(0));
+    let (rc, jc) = (rhs_count.clone(), jv_count.clone());
+    let start = y0.to_vec();
+    let mut counters = IntegratorCounters {
+        phases: 1,
+        ..Default::default()
     };
-    let exact = matches!(clamp.map(|c| c.mode), Some(ClampMode::ExactLock));
-    let n_samples = (t_end_s / sample_s).round() as usize + 1;
-    let all_times: Vec<f64> = (0..n_samples).map(|k| k as f64 * sample_s).collect();
-    let nstates = model.n_states();
-    let mut counters = IntegratorCounters::default();
-    let mut times = Vec::new();
-    let mut states = Vec::new();
-    let switch = clamp_start_s.filter(|&t| t > 0.0 && t < t_end_s);
-    let phases: Vec<(f64, f64, bool)> = match switch {
-        Some(tc) => vec![(0.0, tc, false), (tc, t_end_s, true)],
-        None => vec![(0.0, t_end_s, clamp_start_s.is_some_and(|t| t <= 0.0))],
-    };
-    let mut y0 = vec![0.0; nstates];
-    for (t0, t1, clamped) in phases {
-        let last = model.n_dof() - 1;
-        let locked = clamped && exact;
-        let gain = if clamped {
-            brake / model.inertias_kg_m2[last]
-        } else {
-            0.0
-        };
-        if locked {
-            y0[model.n_dof() + last] = 0.0;
+    let fail =
+        |t: f64, e: String, out: Vec<Vec<f64>>, c: IntegratorCounters| (out, c, Some((t, e)));
+    let built = OdeBuilder::<FaerMat<f64>>::new()
+        .t0(t0)
+        .rtol(settings.rtol)
+        .atol(vec![settings.atol; nstates])
+        .rhs_implicit(
+            move |x: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
+                rc.fetch_add(1, Ordering::Relaxed);
+                rhs(t, x, y)
+            },
+            move |x: &[f64], _p: &[f64], t: f64, v: &[f64], y: &mut [f64]| {
+                jc.fetch_add(1, Ordering::Relaxed);
+                jacobian_times(t, x, v, y)
+            },
+        )
+        .init(
+            move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&start),
+            nstates,
+        )
+        .build();
+    let mut problem = match built {
+        Ok(p) => p,
+        Err(e) => {
+            return fail(
+                t0,
+                format!("building the ODE problem: {e}"),
+                vec![],
+                counters,
+            )
         }
-        let mut t_eval: Vec<f64> = all_times
+    };
+    problem.ode_options.max_number_timesteps = settings.max_steps;
+    let mut solver = match problem.bdf::<FaerLU<f64>>() {
+        Ok(s) => s,
+        Err(e) => return fail(t0, format!("BDF setup: {e}"), vec![], counters),
+    };
+    let t_end = *t_eval.last().expect("t_eval is not empty");
+    let mut out = Vec::with_capacity(t_eval.len());
+    let mut failure = None;
+    if let Err(e) = solver.set_stop_time(t_end) {
+        failure = Some((t0, format!("setting the stop time: {e}")));
+    }
+    let mut k = 0;
+    while failure.is_none() && k < t_eval.len() {
+        match solver.step() {
+            Ok(OdeSolverStopReason::TstopReached) => {
+                while k + 1 < t_eval.len() {
+                    match solver.interpolate(t_eval[k]) {
+                        Ok(y) => out.push(y.clone_as_vec()),
+                        Err(e) => {
+                            failure = Some((t_eval[k], e.to_string()));
+                            break;
+                        }
+                    }
+                    k += 1;
+                }
+                if failure.is_none() {
+                    out.push(solver.state().y.clone_as_vec());
+                    k += 1;
+                }
+            }
+            Ok(_) => {
+                let t_now = solver.state().t;
+                while k + 1 < t_eval.len() && t_eval[k] <= t_now {
+                    match solver.interpolate(t_eval[k]) {
+                        Ok(y) => out.push(y.clone_as_vec()),
+                        Err(e) => {
+                            failure = Some((t_eval[k], e.to_string()));
+                            break;
+                        }
+                    }
+                    k += 1;
+                }
+            }
+            Err(e) => failure = Some((solver.state().t, e.to_string())),
+        }
+    }
+    let st = solver.get_statistics();
+    counters.steps = st.number_of_steps;
+    counters.rejected_steps = st.number_of_error_test_failures;
+    counters.linear_solver_setups = st.number_of_linear_solver_setups;
+    counters.newton_iterations = st.number_of_nonlinear_solver_iterations;
+    counters.rhs_evaluations = rhs_count.load(Ordering::Relaxed);
+    counters.jacobian_vector_products = jv_count.load(Ordering::Relaxed);
+    (out, counters, failure)
+}
+
+/// Runs `experiment` on `model`: phases between events, restart at each, samples at the
+/// experiment's rate (the event times are integrated exactly but only sample times are kept).
+pub fn simulate(
+    model: &CoupledBench,
+    experiment: &Experiment,
+    settings: IntegratorSettings,
+) -> Trajectory {
+    let nstates = model.n_states();
+    let n = model.n_coordinates();
+    let samples = experiment.sample_times();
+    let bounds = experiment.phase_boundaries();
+    let mut y = match &experiment.initial {
+        InitialState::Rest => vec![0.0; nstates],
+        InitialState::Given(y0) => {
+            let mut y = y0.clone();
+            y.resize(nstates, 0.0);
+            y
+        }
+    };
+    let mut traj = Trajectory {
+        times_s: vec![0.0],
+        states: vec![y.clone()],
+        voltages_v: vec![experiment.voltage.at(0.0)],
+        clamp_torque_n_m: vec![0.0],
+        clamp_impact_loss_j: 0.0,
+        counters: IntegratorCounters::default(),
+        status: IntegrationStatus::Completed,
+    };
+    for w in bounds.windows(2) {
+        let (t0, t1) = (w[0], w[1]);
+        let c = experiment.constraint_in(t0, t1);
+        if c.lock_rotor1 {
+            // impulsive lock: q̇⁺ = P q̇⁻ (M-orthogonal projection), energy loss recorded
+            let before = model.structure.kinetic_energy(&y[n..2 * n]);
+            let b = &model.rotor1;
+            let bmb: f64 =
+                b.0.iter()
+                    .map(|&(k, wk)| wk * wk / model.structure.mass(k))
+                    .sum();
+            let lam = b.dot(&y[n..2 * n]) / bmb;
+            for &(k, wk) in &b.0 {
+                y[n + k] -= lam * wk / model.structure.mass(k);
+            }
+            traj.clamp_impact_loss_j += before - model.structure.kinetic_energy(&y[n..2 * n]);
+        }
+        let mut t_eval: Vec<f64> = samples
             .iter()
             .copied()
             .filter(|&t| t > t0 + 1e-12 && t < t1 - 1e-12)
             .collect();
         t_eval.push(t1);
-        let start = y0.clone();
-        let m = model.clone();
-        let m2 = model.clone();
-        let rhs = move |x: &[f64], _p: &[f64], _t: f64, y: &mut [f64]| {
-            m.rhs(x, voltage_v, y);
-            y[m.n_dof() + last] -= gain * x[m.n_dof() + last];
-            if locked {
-                y[last] = 0.0;
-                y[m.n_dof() + last] = 0.0;
+        let program = experiment.voltage.clone();
+        let voltage = move |t: f64| {
+            if t >= t1 {
+                program.left_limit(t1)
+            } else if t <= t0 {
+                program.at(t0)
+            } else {
+                program.at(t)
             }
         };
-        let jac = move |x: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
-            m2.jacobian_times(x, v, y);
-            y[m2.n_dof() + last] -= gain * v[m2.n_dof() + last];
-            if locked {
-                y[last] = 0.0;
-                y[m2.n_dof() + last] = 0.0;
-            }
-        };
-        let mut problem = OdeBuilder::<FaerMat<f64>>::new()
-            .t0(t0)
-            .rtol(settings.rtol)
-            .atol(vec![settings.atol; nstates])
-            .rhs_implicit(rhs, jac)
-            .init(
-                move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&start),
-                nstates,
-            )
-            .build()
-            .map_err(|e| format!("building the ODE problem: {e}"))?;
-        problem.ode_options.max_number_timesteps = settings.max_steps;
-        let mut solver = problem
-            .bdf::<FaerLU<f64>>()
-            .map_err(|e| format!("BDF setup: {e}"))?;
-        let (ys, _stop) = solver
-            .solve_dense(&t_eval)
-            .map_err(|e| format!("integration failed in [{t0}, {t1}] s: {e}"))?;
-        let st = solver.get_statistics();
-        counters.steps += st.number_of_steps;
-        counters.rejected_steps += st.number_of_error_test_failures;
-        counters.linear_solver_setups += st.number_of_linear_solver_setups;
-        counters.newton_iterations += st.number_of_nonlinear_solver_iterations;
-        for (k, &t) in t_eval.iter().enumerate() {
-            let y: Vec<f64> = (0..nstates).map(|s| ys[(s, k)]).collect();
-            let is_sample = all_times.iter().any(|&a| (a - t).abs() < 1e-12);
-            if is_sample && times.last().is_none_or(|&l: &f64| t > l + 1e-12) {
-                times.push(t);
-                states.push(y.clone());
-            }
-            if k == t_eval.len() - 1 {
-                y0 = y;
+        let v2 = voltage.clone();
+        let (m1, m2) = (model.clone(), model.clone());
+        let (states, counters, failure) = integrate_ode(
+            t0,
+            &y,
+            &t_eval,
+            move |t, x, dy| m1.rhs(t, x, voltage(t), c, dy),
+            move |t, x, v, out| m2.jacobian_times_with_voltage(t, x, v2(t), c, v, out),
+            settings,
+        );
+        traj.counters.add(&counters);
+        for (k, state) in states.iter().enumerate() {
+            let t = t_eval[k];
+            let is_sample = k + 1 < t_eval.len() || samples.iter().any(|&s| (s - t).abs() < 1e-12);
+            if is_sample && t > traj.times_s.last().copied().unwrap_or(-1.0) + 1e-12 {
+                traj.times_s.push(t);
+                traj.voltages_v.push(experiment.voltage.left_limit(t));
+                traj.clamp_torque_n_m
+                    .push(model.clamp_torque_n_m(t, state, c));
+                traj.states.push(state.clone());
             }
         }
+        if let Some((time_s, reason)) = failure {
+            traj.status = IntegrationStatus::Failed { time_s, reason };
+            return traj;
+        }
+        y = states.last().cloned().unwrap_or(y);
     }
-    if times.first().is_none_or(|&t| t > 0.0) {
-        times.insert(0, 0.0);
-        states.insert(0, vec![0.0; nstates]);
-    }
-    Ok(Trajectory {
-        times_s: times,
-        states,
-        counters,
-    })
+    traj
 }

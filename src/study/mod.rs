@@ -1,6 +1,7 @@
 //! Study files: schema (serde, unknown keys rejected), validation with file/key/line, and the
 //! fully resolved form (every default filled in) that goes into the run manifest.
 
+pub mod bench_study;
 pub mod lumped_study;
 pub mod runner;
 
@@ -321,6 +322,95 @@ pub struct ClampTestSection {
     /// Spectra of drive and J1 speed (Fig. 4): window, detrending, zero-padding.
     #[serde(default)]
     pub spectrum: crate::signal::SpectrumSettings,
+    /// A voltage program instead of the constant `voltage_v`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub voltage_program: Option<VoltageProgramSpec>,
+    /// Release of the clamp [s]; none: clamped to the end of the record.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clamp_end_s: Option<f64>,
+    /// Exact lock or penalty brake (ERRATA 10).
+    #[serde(default)]
+    pub clamp_mode: ClampModeName,
+    /// Gain of the penalty brake [N·m·s/rad] (used with `clamp_mode = "penalty_brake"`).
+    #[serde(default = "default_brake_gain")]
+    pub brake_gain_n_m_s_per_rad: f64,
+    /// Modal models to simulate: numbers of modes (rigid mode included); empty: none.
+    #[serde(default)]
+    pub modal_modes: Vec<usize>,
+    /// Shaft damping in the modal model (ERRATA 14).
+    #[serde(default)]
+    pub modal_damping: crate::coupled::ModalDamping,
+    /// Damping of the lumped chains.
+    #[serde(default)]
+    pub lumped_damping: LumpedDamping,
+    /// Armature resistances to run [Ω] (R is an assumption, ERRATA 7); empty: the bench's.
+    #[serde(default)]
+    pub resistance_ohm: Vec<f64>,
+    /// Track the electrical and mechanical energy integrals (table `energy_balance`).
+    #[serde(default = "default_true")]
+    pub energy_accounting: bool,
+    /// Points along the shaft at which the twist θ(x) − θ(0) is recorded.
+    #[serde(default = "default_twist_points")]
+    pub twist_points: usize,
+}
+
+/// How a lumped chain of the clamp test is damped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LumpedDamping {
+    /// The lumped form of Eq. 23 (dampers to ground, D l × the node's shaft inertia share):
+    /// the same physics as the modal model with `modal_damping = "absolute"`.
+    #[default]
+    Distributed,
+    /// Segment dampers from the convex modal damping fit (the paper's §2.3 approach: relative
+    /// dampers c_i fitted so the lumped modal damping matches the continuous one).
+    ModalFit,
+}
+
+/// Exact lock or penalty brake, as named in a study file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ClampModeName {
+    /// b_1·q̇ = 0 (the equation of J1 replaced by the constraint).
+    #[default]
+    ExactLock,
+    /// −g ω_1 with `brake_gain_n_m_s_per_rad`.
+    PenaltyBrake,
+}
+
+/// A voltage program in a study file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum VoltageProgramSpec {
+    /// `initial_v` then `[time_s, voltage_v]` steps.
+    Steps {
+        /// Voltage before the first step [V].
+        initial_v: f64,
+        /// `[[time_s, voltage_v], …]`.
+        steps: Vec<[f64; 2]>,
+    },
+    /// Ramps: linear between breakpoints (a time given twice is a step).
+    PiecewiseLinear {
+        /// Breakpoint times [s].
+        times_s: Vec<f64>,
+        /// Voltages [V].
+        values_v: Vec<f64>,
+    },
+    /// A CSV table `time_s, voltage_v`, relative to the study file.
+    Table {
+        /// Path of the CSV file.
+        file: PathBuf,
+    },
+}
+
+fn default_brake_gain() -> f64 {
+    1000.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_twist_points() -> usize {
+    9
 }
 
 fn default_voltage() -> f64 {
@@ -347,6 +437,16 @@ impl Default for ClampTestSection {
             layout: ChainLayout::default(),
             rtol: default_rtol(),
             spectrum: Default::default(),
+            voltage_program: None,
+            clamp_end_s: None,
+            clamp_mode: ClampModeName::default(),
+            brake_gain_n_m_s_per_rad: default_brake_gain(),
+            modal_modes: Vec::new(),
+            modal_damping: Default::default(),
+            lumped_damping: Default::default(),
+            resistance_ohm: Vec::new(),
+            energy_accounting: true,
+            twist_points: default_twist_points(),
         }
     }
 }
@@ -587,6 +687,54 @@ impl Study {
                 if !(c.rtol > 0.0 && c.rtol < 1e-2) {
                     return Err(document.error("clamp_test.rtol", "must lie in (0, 1e-2)"));
                 }
+                if let Some(e) = c.clamp_end_s {
+                    let start = c.clamp_start_s.unwrap_or(f64::INFINITY);
+                    if !(e.is_finite() && e > start) {
+                        return Err(document.error(
+                            "clamp_test.clamp_end_s",
+                            format!("{e} must be finite and after clamp_start_s ({start})"),
+                        ));
+                    }
+                }
+                if !(c.brake_gain_n_m_s_per_rad.is_finite() && c.brake_gain_n_m_s_per_rad > 0.0) {
+                    return Err(document.error(
+                        "clamp_test.brake_gain_n_m_s_per_rad",
+                        format!("{} must be finite and > 0", c.brake_gain_n_m_s_per_rad),
+                    ));
+                }
+                if c.modal_modes.iter().any(|n| !(2..=60).contains(n)) {
+                    return Err(document.error(
+                        "clamp_test.modal_modes",
+                        "list numbers of modes in 2..=60 (the rigid mode counts)",
+                    ));
+                }
+                if let Some(r) = c
+                    .resistance_ohm
+                    .iter()
+                    .find(|r| !(r.is_finite() && **r > 0.0))
+                {
+                    return Err(document.error(
+                        "clamp_test.resistance_ohm",
+                        format!("{r}: resistances must be finite and > 0"),
+                    ));
+                }
+                if c.twist_points < 2 || c.twist_points > 200 {
+                    return Err(document.error("clamp_test.twist_points", "must lie in 2..=200"));
+                }
+                if let Some(spec) = &mut c.voltage_program {
+                    if let VoltageProgramSpec::Table { file } = spec {
+                        let resolved_file = path.parent().unwrap_or(Path::new(".")).join(&*file);
+                        if !resolved_file.is_file() {
+                            return Err(document.error(
+                                "clamp_test.voltage_program.file",
+                                format!("{} does not exist", resolved_file.display()),
+                            ));
+                        }
+                        *file = resolved_file;
+                    }
+                    spec.build()
+                        .map_err(|e| document.error("clamp_test.voltage_program", e.to_string()))?;
+                }
             }
             StudyKind::FrictionLaw => {
                 let curve = resolved.friction_curve.get_or_insert_with(Default::default);
@@ -697,4 +845,22 @@ pub fn collect_study_files(args: &[PathBuf]) -> Result<Vec<PathBuf>, InputError>
         }
     }
     Ok(out)
+}
+
+impl VoltageProgramSpec {
+    /// The program (the table file path already resolved against the study file).
+    pub fn build(&self) -> Result<crate::coupled::voltage::VoltageProgram, String> {
+        use crate::coupled::voltage::VoltageProgram;
+        match self {
+            Self::Steps { initial_v, steps } => {
+                let pairs: Vec<(f64, f64)> = steps.iter().map(|s| (s[0], s[1])).collect();
+                VoltageProgram::steps(*initial_v, &pairs).map_err(|e| e.to_string())
+            }
+            Self::PiecewiseLinear { times_s, values_v } => {
+                VoltageProgram::piecewise_linear(times_s.clone(), values_v.clone())
+                    .map_err(|e| e.to_string())
+            }
+            Self::Table { file } => VoltageProgram::from_csv(file),
+        }
+    }
 }

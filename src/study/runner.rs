@@ -78,7 +78,7 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudyKind::FrictionLaw => friction_law(study),
         StudyKind::LumpedFrequencyFit => super::lumped_study::lumped_frequency_fit(study),
         StudyKind::DampingFit => super::lumped_study::damping_fit(study),
-        StudyKind::ClampTest => super::lumped_study::clamp_test(study),
+        StudyKind::ClampTest => super::bench_study::clamp_test(study),
     }
 }
 

@@ -265,25 +265,84 @@ fn table5_study_flags_the_printed_dampers_and_fits_physical_ones() {
 }
 
 #[test]
-fn fig3_clamp_study_locks_j1_and_the_n3_and_n9_chains_agree() {
+fn fig3_clamp_study_locks_j1_and_its_three_models_agree() {
     let out = tempfile::tempdir().unwrap();
     let folder = run_shipped("fig3_clamp_test.toml", out.path());
     let sig = read_parquet(&folder.join("tables/signals.parquet")).unwrap();
-    assert_eq!(sig.height(), 2 * 3001);
+    // rows 0..3001 are lumped N = 3, then fitted N = 9, then the modal model with 12 modes
+    assert_eq!(sig.height(), 3 * 3001);
     let t = column_f64(&sig, "time_s");
     let wn = column_f64(&sig, "rotor1_speed_rad_s");
     let w1 = column_f64(&sig, "drive_speed_rad_s");
     for k in 0..sig.height() {
         if t[k].unwrap() > 1.2 + 1e-9 {
-            assert_eq!(wn[k], Some(0.0), "J1 moves at {:?}", t[k]);
+            assert!(wn[k].unwrap().abs() < 1e-9, "J1 moves at {:?}", t[k]);
         }
     }
-    // the same instant in both models (rows 0..3001 are N = 3, then N = 9): the drive speed at
-    // 1.0 s agrees to 2 %
-    let (a, b) = (w1[1000].unwrap(), w1[3001 + 1000].unwrap());
-    assert!(((a - b) / a).abs() < 0.02, "N = 3: {a}, N = 9: {b}");
+    // the drive speed at 1.0 s: N = 3 within 2 % of the modal model, N = 9 within 0.2 %
+    let (a, b, m) = (
+        w1[1000].unwrap(),
+        w1[3001 + 1000].unwrap(),
+        w1[6002 + 1000].unwrap(),
+    );
+    assert!(((a - m) / m).abs() < 0.02, "N = 3: {a}, modal: {m}");
+    assert!(((b - m) / m).abs() < 0.002, "N = 9: {b}, modal: {m}");
     let summary = read_parquet(&folder.join("tables/summary.parquet")).unwrap();
-    assert_eq!(summary.height(), 6);
+    assert_eq!(summary.height(), 9);
+    // energy balances per side (ERRATA 8) close for every model
+    let energy = read_parquet(&folder.join("tables/energy_balance.parquet")).unwrap();
+    assert_eq!(energy.height(), 3);
+    let (el, e_in) = (
+        column_f64(&energy, "electrical_residual_j"),
+        column_f64(&energy, "electrical_input_j"),
+    );
+    let (me, w_m) = (
+        column_f64(&energy, "mechanical_residual_j"),
+        column_f64(&energy, "motor_mechanical_work_j"),
+    );
+    for k in 0..3 {
+        assert!(el[k].unwrap().abs() < 1e-6 * e_in[k].unwrap(), "row {k}");
+        assert!(me[k].unwrap().abs() < 1e-6 * w_m[k].unwrap(), "row {k}");
+    }
+    let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
+    for counter in [
+        "lumped_n9_fitted_steps",
+        "modal_12_rhs_evaluations",
+        "lumped_n3_fitted_jacobian_evaluations",
+    ] {
+        assert!(
+            manifest.contains(counter),
+            "{counter} missing from the manifest"
+        );
+    }
+}
+
+#[test]
+fn r_sensitivity_study_shows_the_bench_never_starts_at_2_ohm() {
+    let out = tempfile::tempdir().unwrap();
+    let folder = run_shipped("r_sensitivity.toml", out.path());
+    let summary = read_parquet(&folder.join("tables/summary.parquet")).unwrap();
+    let model = summary.column("model").unwrap().str().unwrap().clone();
+    let quantity = summary.column("quantity").unwrap().str().unwrap().clone();
+    let before = column_f64(&summary, "mean_before_clamp");
+    let mut speeds = std::collections::BTreeMap::new();
+    for i in 0..summary.height() {
+        if quantity.get(i).unwrap() == "drive_speed_rad_s" {
+            speeds.insert(model.get(i).unwrap().to_string(), before[i].unwrap());
+        }
+    }
+    eprintln!("drive speed before the clamp by R: {speeds:?}");
+    let w = |r: &str| speeds[&format!("lumped_n9_fitted_r{r}")];
+    assert!(w("0.5") > w("1") && w("1") > 1.0, "{speeds:?}");
+    assert!(
+        w("2").abs() < 1e-3,
+        "at 2 ohm the drive should not start: {speeds:?}"
+    );
+    let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
+    assert!(
+        manifest.contains("still stuck"),
+        "the run explains the stall"
+    );
 }
 
 /// ERRATA 14: once the motor is coupled the low modes sit near 0.4 Hz and 1.65 Hz, and near
@@ -317,7 +376,7 @@ fn coupled_low_modes_match_errata_14_and_the_spectra_are_written() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 6);
+    assert_eq!(checked, 9);
     let peaks = read_parquet(&folder.join("tables/spectral_peaks.parquet")).unwrap();
     assert!(peaks.height() >= 10);
     let spectra = read_parquet(&folder.join("tables/spectra.parquet")).unwrap();

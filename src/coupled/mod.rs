@@ -1,0 +1,867 @@
+//! The coupled electromechanical bench (paper Eq. 1–3 written from Newton's and Kirchhoff's
+//! laws in SI units, ERRATA 6–10) on either torsional forward operator: a lumped chain or the
+//! modal model of the continuous shaft. Both are written in generalized coordinates q:
+//!
+//! ```text
+//! M q̈ = −K q − C q̇ + Σ_s b_s T_s(t, b_s·q, b_s·q̇)           (site torques through shapes b_s)
+//!       + b_d (n_R k_t i − n_R² C_m ω_d − T_S3(ω_d)) − b_2 T_S2(ω_2) − b_1 (T_S1(ω_1) + g ω_1)
+//! L i̇ = v_A(t) − R i − n_R k_e ω_d,        ω_d = b_d·q̇ (drive, the gearbox output θ_1)
+//! ```
+//! Lumped chain: q = node angles, M = diag(I_k), K and C tridiagonal, b = unit vectors at nodes
+//! (linear interpolation between nodes for a torque between them). Modal: q = modal coordinates
+//! of M-orthonormal modes Φ_j (Eq. 20–25), M = I, K = diag(ω_j²), C from Eq. 23, b_j = Φ_j(x).
+//! The clamp of J1 is either a brake g ω_1 or an exact lock b_1·q̇ = 0, imposed with its
+//! Lagrange multiplier: q̈ = P M⁻¹F with P = I − M⁻¹b_1 b_1ᵀ/(b_1ᵀM⁻¹b_1) (for a chain this
+//! replaces the equation of J1 by ω̇_N = 0, ERRATA 10).
+//!
+//! State y = (q, q̇, i) and, with energy accounting on, eight running integrals
+//! ([`EnergyLedger`]). SI throughout; the dimensionless form of Eq. 1 is in [`dimensionless`].
+
+pub mod dimensionless;
+pub mod voltage;
+
+use std::sync::Arc;
+
+use crate::bench::Bench;
+use crate::continuous::modal::ConcentratedTorque;
+use crate::continuous::{ContinuousModel, ModeSet};
+use crate::error::ModelError;
+use crate::friction::FrictionTorque;
+use crate::lumped::{paper_n1, LumpedChain};
+
+/// How a concentrated torque or a measurement point sees the generalized coordinates: the local
+/// angle is Σ w_k q_k and a torque T adds T w_k to generalized force k.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shape(pub Vec<(usize, f64)>);
+
+impl Shape {
+    /// Σ w_k x_k.
+    pub fn dot(&self, x: &[f64]) -> f64 {
+        self.0.iter().map(|&(k, w)| w * x[k]).sum()
+    }
+    /// out_k += torque · w_k.
+    pub fn add_scaled(&self, torque: f64, out: &mut [f64]) {
+        for &(k, w) in &self.0 {
+            out[k] += torque * w;
+        }
+    }
+}
+
+/// How the shaft damping D enters the models (ERRATA 14).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModalDamping {
+    /// Eq. 23 as printed (the default): D acts on the absolute speed along the shaft, so it also
+    /// brakes the rigid rotation (a torque D l ω in free running). Its lumped form is a damper
+    /// to ground at each node, D l times the shaft inertia share of the node
+    /// ([`CoupledBench::lumped_distributed`]); the two converge as N and the modes grow.
+    #[default]
+    Absolute,
+    /// Eq. 23 without the rigid mode's row and column: D acts on the elastic modes only.
+    ElasticOnly,
+}
+
+/// The torsional forward operator inside the coupled bench.
+#[derive(Debug, Clone)]
+pub enum Structure {
+    /// A lumped chain (node angles).
+    Chain {
+        /// Node positions [m].
+        positions_m: Vec<f64>,
+        /// Node inertias [kg·m²].
+        inertias_kg_m2: Vec<f64>,
+        /// Segment stiffnesses [N·m/rad].
+        stiffness_n_m_per_rad: Vec<f64>,
+        /// Segment dampers [N·m·s/rad] (relative: they act on the twist rate).
+        dampers_n_m_s: Vec<f64>,
+        /// Node dampers to ground [N·m·s/rad] (absolute: the lumped form of Eq. 23's D).
+        ground_dampers_n_m_s: Vec<f64>,
+    },
+    /// The modal model (modal coordinates of M-orthonormal modes).
+    Modal {
+        /// ω_j [rad/s].
+        omegas_rad_s: Vec<f64>,
+        /// Modal damping [1/s], row-major n×n.
+        damping_per_s: Vec<f64>,
+        /// The modes.
+        modes: Box<ModeSet>,
+    },
+}
+
+impl Structure {
+    /// Number of generalized coordinates.
+    pub fn n(&self) -> usize {
+        match self {
+            Self::Chain { inertias_kg_m2, .. } => inertias_kg_m2.len(),
+            Self::Modal { omegas_rad_s, .. } => omegas_rad_s.len(),
+        }
+    }
+
+    /// Diagonal of M.
+    pub fn mass(&self, k: usize) -> f64 {
+        match self {
+            Self::Chain { inertias_kg_m2, .. } => inertias_kg_m2[k],
+            Self::Modal { .. } => 1.0,
+        }
+    }
+
+    /// The shape at position x [m]: for a chain the two neighbouring nodes with linear
+    /// interpolation weights (one node if x is a node); for the modal model Φ_j(x).
+    pub fn shape_at(&self, x_m: f64) -> Shape {
+        match self {
+            Self::Chain { positions_m, .. } => {
+                let n = positions_m.len();
+                if let Some(k) = positions_m.iter().position(|&p| (p - x_m).abs() < 1e-12) {
+                    return Shape(vec![(k, 1.0)]);
+                }
+                let k = positions_m.partition_point(|&p| p <= x_m).clamp(1, n - 1);
+                let (a, b) = (positions_m[k - 1], positions_m[k]);
+                let w = ((x_m - a) / (b - a)).clamp(0.0, 1.0);
+                Shape(vec![(k - 1, 1.0 - w), (k, w)])
+            }
+            Self::Modal { modes, .. } => Shape(
+                (0..modes.len())
+                    .map(|j| (j, modes.value_si(j, x_m)))
+                    .collect(),
+            ),
+        }
+    }
+
+    /// d shape/dx at x [m] (the sensitivity of a site to its position).
+    pub fn shape_slope_at(&self, x_m: f64) -> Shape {
+        match self {
+            Self::Chain { positions_m, .. } => {
+                let n = positions_m.len();
+                let k = positions_m.partition_point(|&p| p <= x_m).clamp(1, n - 1);
+                let h = positions_m[k] - positions_m[k - 1];
+                Shape(vec![(k - 1, -1.0 / h), (k, 1.0 / h)])
+            }
+            Self::Modal { modes, .. } => Shape(
+                (0..modes.len())
+                    .map(|j| (j, modes.slope_si(j, x_m)))
+                    .collect(),
+            ),
+        }
+    }
+
+    /// out = −K q − C q̇ (generalized internal forces of the shaft).
+    pub fn internal_force(&self, q: &[f64], qd: &[f64], out: &mut [f64]) {
+        match self {
+            Self::Chain {
+                stiffness_n_m_per_rad,
+                dampers_n_m_s,
+                ground_dampers_n_m_s,
+                ..
+            } => {
+                for (o, (c, v)) in out.iter_mut().zip(ground_dampers_n_m_s.iter().zip(qd)) {
+                    *o = -c * v;
+                }
+                for s in 0..stiffness_n_m_per_rad.len() {
+                    let t = stiffness_n_m_per_rad[s] * (q[s + 1] - q[s])
+                        + dampers_n_m_s[s] * (qd[s + 1] - qd[s]);
+                    out[s] += t;
+                    out[s + 1] -= t;
+                }
+            }
+            Self::Modal {
+                omegas_rad_s,
+                damping_per_s,
+                ..
+            } => {
+                let n = omegas_rad_s.len();
+                for j in 0..n {
+                    let row = &damping_per_s[j * n..(j + 1) * n];
+                    out[j] = -omegas_rad_s[j].powi(2) * q[j]
+                        - row.iter().zip(qd).map(|(d, v)| d * v).sum::<f64>();
+                }
+            }
+        }
+    }
+
+    /// ½ q̇ᵀ M q̇ [J].
+    pub fn kinetic_energy(&self, qd: &[f64]) -> f64 {
+        0.5 * qd
+            .iter()
+            .enumerate()
+            .map(|(k, v)| self.mass(k) * v * v)
+            .sum::<f64>()
+    }
+
+    /// ½ qᵀ K q [J].
+    pub fn elastic_energy(&self, q: &[f64]) -> f64 {
+        match self {
+            Self::Chain {
+                stiffness_n_m_per_rad,
+                ..
+            } => {
+                0.5 * stiffness_n_m_per_rad
+                    .iter()
+                    .enumerate()
+                    .map(|(s, k)| k * (q[s + 1] - q[s]).powi(2))
+                    .sum::<f64>()
+            }
+            Self::Modal { omegas_rad_s, .. } => {
+                0.5 * omegas_rad_s
+                    .iter()
+                    .zip(q)
+                    .map(|(w, x)| w * w * x * x)
+                    .sum::<f64>()
+            }
+        }
+    }
+
+    /// Generalized coordinates of a rigid rotation by 1 rad (every point of the shaft turns by
+    /// the same angle).
+    pub fn rigid_rotation(&self) -> Vec<f64> {
+        match self {
+            Self::Chain { inertias_kg_m2, .. } => vec![1.0; inertias_kg_m2.len()],
+            Self::Modal { modes, .. } => {
+                // only the rigid mode (λ = 0, constant shape) carries a rigid rotation
+                let mut r = vec![0.0; modes.len()];
+                if let Some(j) = modes.modes.iter().position(|m| m.lambda == 0.0) {
+                    r[j] = 1.0 / modes.value_si(j, 0.0);
+                }
+                r
+            }
+        }
+    }
+
+    /// rᵀ C r for the rigid rotation r: the shaft damping that brakes free running [N·m·s/rad].
+    pub fn rigid_damping_n_m_s(&self) -> f64 {
+        let r = self.rigid_rotation();
+        let zero = vec![0.0; r.len()];
+        let mut f = vec![0.0; r.len()];
+        self.internal_force(&zero, &r, &mut f);
+        -r.iter().zip(&f).map(|(a, b)| a * b).sum::<f64>()
+    }
+}
+
+/// A concentrated torque added to the bench (a rubbing contact, an impulse, a disturbance).
+#[derive(Clone)]
+pub struct SiteTorque {
+    /// Label for tables and recordings.
+    pub label: String,
+    /// Its shape in the structure.
+    pub shape: Shape,
+    /// The torque law (position inside).
+    pub law: Arc<dyn ConcentratedTorque>,
+}
+
+impl std::fmt::Debug for SiteTorque {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "SiteTorque({} at {} m)",
+            self.label,
+            self.law.position_m()
+        )
+    }
+}
+
+/// What constrains J1 during a phase of the experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RotorConstraint {
+    /// Exact lock b_1·q̇ = 0 (ERRATA 10).
+    pub lock_rotor1: bool,
+    /// Penalty brake −g ω_1 on J1 [N·m·s/rad].
+    pub brake_gain_n_m_s_per_rad: f64,
+}
+
+/// Names of the running energy integrals (J), in state order after (q, q̇, i).
+pub const ENERGY_LEDGER: [&str; 8] = [
+    "electrical_input_j",
+    "resistive_loss_j",
+    "back_emf_work_j",
+    "motor_mechanical_work_j",
+    "viscous_loss_j",
+    "friction_loss_j",
+    "site_torque_work_j",
+    "brake_loss_j",
+];
+
+/// The running energy integrals at one instant (see [`ENERGY_LEDGER`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EnergyLedger {
+    /// ∫ v_A i dt.
+    pub electrical_input_j: f64,
+    /// ∫ R i² dt.
+    pub resistive_loss_j: f64,
+    /// ∫ n_R k_e ω_d i dt (electrical power turned into motion on the electrical side).
+    pub back_emf_work_j: f64,
+    /// ∫ n_R k_t i ω_d dt (mechanical power of the motor torque).
+    pub motor_mechanical_work_j: f64,
+    /// ∫ (q̇ᵀCq̇ + n_R² C_m ω_d²) dt.
+    pub viscous_loss_j: f64,
+    /// ∫ Σ T_S(ω_s) ω_s dt over the bearings.
+    pub friction_loss_j: f64,
+    /// ∫ Σ T_site ω_site dt (work done by the added site torques).
+    pub site_torque_work_j: f64,
+    /// ∫ g ω_1² dt (penalty brake).
+    pub brake_loss_j: f64,
+    /// ½ L i² [J].
+    pub magnetic_j: f64,
+    /// ½ q̇ᵀMq̇ [J].
+    pub kinetic_j: f64,
+    /// ½ qᵀKq [J].
+    pub elastic_j: f64,
+}
+
+/// The bench on one torsional forward operator.
+#[derive(Debug, Clone)]
+pub struct CoupledBench {
+    /// Model label (`lumped_n9_fitted`, `modal_12`, …).
+    pub label: String,
+    /// The shaft.
+    pub structure: Structure,
+    /// Shape of the drive (x = 0, the gearbox output θ_1).
+    pub drive: Shape,
+    /// Shape of J2.
+    pub rotor2: Shape,
+    /// Shape of J1 (x = l).
+    pub rotor1: Shape,
+    /// Shaft length [m].
+    pub shaft_length_m: f64,
+    /// n_R² C_m [N·m·s/rad] at the drive.
+    pub reflected_motor_damping_n_m_s: f64,
+    /// Drive bearing T_S0,3 (acts on θ_1).
+    pub drive_friction: FrictionTorque,
+    /// J2 bearing T_S0,2.
+    pub rotor2_friction: FrictionTorque,
+    /// J1 bearing T_S0,1.
+    pub rotor1_friction: FrictionTorque,
+    /// n_R.
+    pub gear_ratio: f64,
+    /// k_t [N·m/A].
+    pub torque_constant_n_m_per_a: f64,
+    /// k_e [V·s/rad].
+    pub back_emf_constant_v_s_per_rad: f64,
+    /// L [H].
+    pub armature_inductance_h: f64,
+    /// R [Ω].
+    pub armature_resistance_ohm: f64,
+    /// Added concentrated torques.
+    pub site_torques: Vec<SiteTorque>,
+    /// Whether the state carries the eight energy integrals.
+    pub energy_accounting: bool,
+}
+
+impl CoupledBench {
+    fn with_structure(bench: &Bench, label: String, structure: Structure, rotor2: Shape) -> Self {
+        let l = bench.shaft_length_m;
+        Self {
+            label,
+            drive: structure.shape_at(0.0),
+            rotor1: structure.shape_at(l),
+            rotor2,
+            structure,
+            shaft_length_m: l,
+            reflected_motor_damping_n_m_s: bench.reflected_motor_damping_n_m_s_per_rad(),
+            drive_friction: bench.bearing_friction(bench.drive_friction_n_m),
+            rotor2_friction: bench.bearing_friction(bench.rotor2_friction_n_m),
+            rotor1_friction: bench.bearing_friction(bench.rotor1_friction_n_m),
+            gear_ratio: bench.gear_ratio,
+            torque_constant_n_m_per_a: bench.torque_constant_n_m_per_a,
+            back_emf_constant_v_s_per_rad: bench.back_emf_constant_v_s_per_rad,
+            armature_inductance_h: bench.armature_inductance_h,
+            armature_resistance_ohm: bench.armature_resistance_ohm,
+            site_torques: Vec::new(),
+            energy_accounting: false,
+        }
+    }
+
+    /// The bench on a lumped chain with segment dampers [N·m·s/rad]; J2 sits on node N1 + 1
+    /// (paper Eq. 3, N1 = ⌊x̄1 (N−1)⌋).
+    pub fn lumped(
+        bench: &Bench,
+        chain: &LumpedChain,
+        dampers_n_m_s: Vec<f64>,
+    ) -> Result<Self, ModelError> {
+        let n = chain.n_dof();
+        if dampers_n_m_s.len() != n - 1 || dampers_n_m_s.iter().any(|c| !c.is_finite()) {
+            return Err(ModelError::invalid(
+                "dampers_n_m_s",
+                dampers_n_m_s.len() as f64,
+                format!("a chain of {n} nodes needs {} finite dampers", n - 1),
+            ));
+        }
+        let s = chain.shaft.stiffness_n_m_per_rad();
+        let structure = Structure::Chain {
+            positions_m: chain.positions_m(),
+            inertias_kg_m2: chain.inertias_si(),
+            stiffness_n_m_per_rad: chain.segment_stiffness().iter().map(|v| v * s).collect(),
+            dampers_n_m_s,
+            ground_dampers_n_m_s: vec![0.0; n],
+        };
+        let node2 = paper_n1(n, bench.rotor2_relative_position());
+        Ok(Self::with_structure(
+            bench,
+            format!("lumped_n{n}"),
+            structure,
+            Shape(vec![(node2, 1.0)]),
+        ))
+    }
+
+    /// The bench on a lumped chain with the shaft damping of Eq. 23 in lumped form: ∫D θ̇ dx by
+    /// the trapezoid rule on the chain's nodes, i.e. node k gets a damper to ground
+    /// D l (Δx*_{k−1} + Δx*_k)/2, and no segment dampers. (Exact for a rigid rotation whatever
+    /// the layout; the fitted inertias are not used because the frequency fit hardly constrains
+    /// the shaft's own, tiny inertia.)
+    pub fn lumped_distributed(bench: &Bench, chain: &LumpedChain) -> Result<Self, ModelError> {
+        let n = chain.n_dof();
+        let mut model = Self::lumped(bench, chain, vec![0.0; n - 1])?;
+        let d_l = bench.distributed_damping_n_s * bench.shaft_length_m;
+        if let Structure::Chain {
+            ground_dampers_n_m_s,
+            ..
+        } = &mut model.structure
+        {
+            for (s, w) in chain.x_star.windows(2).enumerate() {
+                ground_dampers_n_m_s[s] += 0.5 * d_l * (w[1] - w[0]);
+                ground_dampers_n_m_s[s + 1] += 0.5 * d_l * (w[1] - w[0]);
+            }
+        }
+        Ok(model)
+    }
+
+    /// The bench on the modal model of the continuous shaft (Eq. 20–25) with its first
+    /// `n_modes` modes (the rigid mode included) and the shaft damping D of Eq. 23.
+    pub fn modal(bench: &Bench, n_modes: usize, damping: ModalDamping) -> Result<Self, ModelError> {
+        if n_modes < 2 {
+            return Err(ModelError::invalid(
+                "n_modes",
+                n_modes as f64,
+                "the modal model needs at least 2 modes (the rigid mode and one elastic mode)",
+            ));
+        }
+        let continuous = ContinuousModel::from_bench(bench)?;
+        let lambdas = continuous.first_frequencies(n_modes, 1e-14)?.lambdas;
+        let modes = continuous.modes(&lambdas);
+        let t = continuous.shaft.time_scale_s();
+        let d = modes.damping_dimensionless(bench.distributed_damping_n_s);
+        let rigid = modes.modes.iter().position(|m| m.lambda == 0.0);
+        let mut damping_per_s = vec![0.0; n_modes * n_modes];
+        for i in 0..n_modes {
+            for j in 0..n_modes {
+                let elastic_only = damping == ModalDamping::ElasticOnly;
+                let touches_rigid = Some(i) == rigid || Some(j) == rigid;
+                if !(elastic_only && touches_rigid) {
+                    damping_per_s[i * n_modes + j] = d[(i, j)] / t;
+                }
+            }
+        }
+        let structure = Structure::Modal {
+            omegas_rad_s: modes.modes.iter().map(|m| m.lambda / t).collect(),
+            damping_per_s,
+            modes: Box::new(modes),
+        };
+        let rotor2 = structure.shape_at(bench.rotor2_position_m);
+        Ok(Self::with_structure(
+            bench,
+            format!("modal_{n_modes}"),
+            structure,
+            rotor2,
+        ))
+    }
+
+    /// Adds a concentrated torque at its position (shape from the structure).
+    pub fn add_site_torque(&mut self, label: impl Into<String>, law: Arc<dyn ConcentratedTorque>) {
+        let shape = self.structure.shape_at(law.position_m());
+        self.site_torques.push(SiteTorque {
+            label: label.into(),
+            shape,
+            law,
+        });
+    }
+
+    /// Number of generalized coordinates.
+    pub fn n_coordinates(&self) -> usize {
+        self.structure.n()
+    }
+
+    /// Number of states: 2n + 1, plus 8 with energy accounting.
+    pub fn n_states(&self) -> usize {
+        2 * self.structure.n() + 1 + if self.energy_accounting { 8 } else { 0 }
+    }
+
+    /// Index of the armature current in the state.
+    pub fn current_index(&self) -> usize {
+        2 * self.structure.n()
+    }
+
+    /// (drive, J2, J1) speeds [rad/s] from a state.
+    pub fn speeds(&self, y: &[f64]) -> (f64, f64, f64) {
+        let n = self.structure.n();
+        let qd = &y[n..2 * n];
+        (self.drive.dot(qd), self.rotor2.dot(qd), self.rotor1.dot(qd))
+    }
+
+    /// θ(x) [rad] from a state.
+    pub fn angle_at(&self, y: &[f64], x_m: f64) -> f64 {
+        self.structure.shape_at(x_m).dot(&y[..self.structure.n()])
+    }
+
+    fn bearings(&self) -> [(&Shape, &FrictionTorque); 3] {
+        [
+            (&self.drive, &self.drive_friction),
+            (&self.rotor2, &self.rotor2_friction),
+            (&self.rotor1, &self.rotor1_friction),
+        ]
+    }
+
+    /// Generalized forces F(t, y) (everything but the clamp reaction).
+    fn forces(&self, t: f64, y: &[f64], c: RotorConstraint, f: &mut [f64]) {
+        let n = self.structure.n();
+        let (q, qd, current) = (&y[..n], &y[n..2 * n], y[2 * n]);
+        self.structure.internal_force(q, qd, f);
+        let wd = self.drive.dot(qd);
+        self.drive.add_scaled(
+            self.gear_ratio * self.torque_constant_n_m_per_a * current
+                - self.reflected_motor_damping_n_m_s * wd,
+            f,
+        );
+        for (shape, law) in self.bearings() {
+            shape.add_scaled(-law.torque(shape.dot(qd)), f);
+        }
+        if c.brake_gain_n_m_s_per_rad != 0.0 {
+            self.rotor1
+                .add_scaled(-c.brake_gain_n_m_s_per_rad * self.rotor1.dot(qd), f);
+        }
+        for s in &self.site_torques {
+            s.shape
+                .add_scaled(s.law.torque(t, s.shape.dot(q), s.shape.dot(qd)), f);
+        }
+    }
+
+    /// a ← P a for the exact lock (M-orthogonal projection onto b_1·a = 0); returns the
+    /// multiplier λ = b_1ᵀa / (b_1ᵀM⁻¹b_1) of the unprojected a (the clamp torque is −λ).
+    fn project_lock(&self, a: &mut [f64]) -> f64 {
+        let b = &self.rotor1;
+        let bmb: f64 =
+            b.0.iter()
+                .map(|&(k, w)| w * w / self.structure.mass(k))
+                .sum();
+        let lambda = b.dot(a) / bmb;
+        if let [(k, _)] = b.0[..] {
+            a[k] = 0.0; // a node: exactly zero, not zero up to rounding
+        } else {
+            for &(k, w) in &b.0 {
+                a[k] -= lambda * w / self.structure.mass(k);
+            }
+        }
+        lambda
+    }
+
+    /// The torque the exact lock applies to J1 [N·m] at state y (0 without the lock).
+    pub fn clamp_torque_n_m(&self, t: f64, y: &[f64], c: RotorConstraint) -> f64 {
+        if !c.lock_rotor1 {
+            return 0.0;
+        }
+        let n = self.structure.n();
+        let mut f = vec![0.0; n];
+        self.forces(t, y, c, &mut f);
+        for (k, v) in f.iter_mut().enumerate() {
+            *v /= self.structure.mass(k);
+        }
+        -self.project_lock(&mut f)
+    }
+
+    /// dy/dt at time t with armature voltage `voltage_v` and the J1 constraint `c`.
+    pub fn rhs(&self, t: f64, y: &[f64], voltage_v: f64, c: RotorConstraint, dy: &mut [f64]) {
+        let n = self.structure.n();
+        let (qd, current) = (&y[n..2 * n], y[2 * n]);
+        dy[..n].copy_from_slice(qd);
+        let accel = &mut dy[n..2 * n];
+        self.forces(t, y, c, accel);
+        for (k, v) in accel.iter_mut().enumerate() {
+            *v /= self.structure.mass(k);
+        }
+        if c.lock_rotor1 {
+            self.project_lock(accel);
+        }
+        let wd = self.drive.dot(qd);
+        let (r, l) = (self.armature_resistance_ohm, self.armature_inductance_h);
+        let emf = self.gear_ratio * self.back_emf_constant_v_s_per_rad;
+        dy[2 * n] = (voltage_v - r * current - emf * wd) / l;
+        if self.energy_accounting {
+            let e = &mut dy[2 * n + 1..2 * n + 9];
+            e[0] = voltage_v * current;
+            e[1] = r * current * current;
+            e[2] = emf * wd * current;
+            e[3] = self.gear_ratio * self.torque_constant_n_m_per_a * current * wd;
+            let zero = vec![0.0; n];
+            let mut f = vec![0.0; n];
+            self.structure.internal_force(&zero, qd, &mut f);
+            e[4] = -qd.iter().zip(&f).map(|(a, b)| a * b).sum::<f64>()
+                + self.reflected_motor_damping_n_m_s * wd * wd;
+            e[5] = self
+                .bearings()
+                .iter()
+                .map(|(s, law)| {
+                    let w = s.dot(qd);
+                    law.torque(w) * w
+                })
+                .sum();
+            let q = &y[..n];
+            e[6] = self
+                .site_torques
+                .iter()
+                .map(|s| {
+                    let w = s.shape.dot(qd);
+                    s.law.torque(t, s.shape.dot(q), w) * w
+                })
+                .sum();
+            let w1 = self.rotor1.dot(qd);
+            e[7] = c.brake_gain_n_m_s_per_rad * w1 * w1;
+        }
+    }
+
+    /// J·v = ∂(dy/dt)/∂y · v without forming J.
+    pub fn jacobian_times(
+        &self,
+        t: f64,
+        y: &[f64],
+        c: RotorConstraint,
+        v: &[f64],
+        out: &mut [f64],
+    ) {
+        let n = self.structure.n();
+        let (q, qd, current) = (&y[..n], &y[n..2 * n], y[2 * n]);
+        let (vq, vqd, vi) = (&v[..n], &v[n..2 * n], v[2 * n]);
+        out[..n].copy_from_slice(vqd);
+        let da = &mut out[n..2 * n];
+        self.structure.internal_force(vq, vqd, da);
+        let kt = self.gear_ratio * self.torque_constant_n_m_per_a;
+        let wd = self.drive.dot(qd);
+        let dwd = self.drive.dot(vqd);
+        self.drive
+            .add_scaled(kt * vi - self.reflected_motor_damping_n_m_s * dwd, da);
+        for (shape, law) in self.bearings() {
+            shape.add_scaled(-law.torque_slope(shape.dot(qd)) * shape.dot(vqd), da);
+        }
+        if c.brake_gain_n_m_s_per_rad != 0.0 {
+            self.rotor1
+                .add_scaled(-c.brake_gain_n_m_s_per_rad * self.rotor1.dot(vqd), da);
+        }
+        for s in &self.site_torques {
+            let (dth, dw) = s.law.partials(t, s.shape.dot(q), s.shape.dot(qd));
+            s.shape
+                .add_scaled(dth * s.shape.dot(vq) + dw * s.shape.dot(vqd), da);
+        }
+        for (k, x) in da.iter_mut().enumerate() {
+            *x /= self.structure.mass(k);
+        }
+        if c.lock_rotor1 {
+            self.project_lock(da);
+        }
+        let (r, l) = (self.armature_resistance_ohm, self.armature_inductance_h);
+        let emf = self.gear_ratio * self.back_emf_constant_v_s_per_rad;
+        out[2 * n] = (-r * vi - emf * dwd) / l;
+        if self.energy_accounting {
+            // derivatives of the integrands; the row of ∫v i needs v_A and is filled by
+            // `jacobian_times_with_voltage`
+            let w1 = self.rotor1.dot(qd);
+            let dw1 = self.rotor1.dot(vqd);
+            let zero = vec![0.0; n];
+            let mut cqd = vec![0.0; n];
+            self.structure.internal_force(&zero, qd, &mut cqd);
+            let e = &mut out[2 * n + 1..2 * n + 9];
+            e[0] = 0.0;
+            e[1] = 2.0 * r * current * vi;
+            e[2] = emf * (dwd * current + wd * vi);
+            e[3] = kt * (vi * wd + current * dwd);
+            e[4] = -2.0 * vqd.iter().zip(&cqd).map(|(a, b)| a * b).sum::<f64>()
+                + 2.0 * self.reflected_motor_damping_n_m_s * wd * dwd;
+            e[5] = self
+                .bearings()
+                .iter()
+                .map(|(s, law)| {
+                    let w = s.dot(qd);
+                    (law.torque_slope(w) * w + law.torque(w)) * s.dot(vqd)
+                })
+                .sum();
+            e[6] = self
+                .site_torques
+                .iter()
+                .map(|s| {
+                    let (th, w) = (s.shape.dot(q), s.shape.dot(qd));
+                    let (dth, dw) = s.law.partials(t, th, w);
+                    let torque = s.law.torque(t, th, w);
+                    (dth * s.shape.dot(vq) + dw * s.shape.dot(vqd)) * w + torque * s.shape.dot(vqd)
+                })
+                .sum();
+            e[7] = 2.0 * c.brake_gain_n_m_s_per_rad * w1 * dw1;
+        }
+    }
+
+    /// J·v including the voltage-dependent energy row (∂(v_A i)/∂i = v_A).
+    pub fn jacobian_times_with_voltage(
+        &self,
+        t: f64,
+        y: &[f64],
+        voltage_v: f64,
+        c: RotorConstraint,
+        v: &[f64],
+        out: &mut [f64],
+    ) {
+        self.jacobian_times(t, y, c, v, out);
+        if self.energy_accounting {
+            let n = self.structure.n();
+            out[2 * n + 1] = voltage_v * v[2 * n];
+        }
+    }
+
+    /// The dense Jacobian ∂(dy/dt)/∂y, row-major, built column by column from J·e_k.
+    pub fn jacobian(&self, t: f64, y: &[f64], voltage_v: f64, c: RotorConstraint) -> Vec<f64> {
+        let m = self.n_states();
+        let mut jac = vec![0.0; m * m];
+        let mut e = vec![0.0; m];
+        let mut col = vec![0.0; m];
+        for k in 0..m {
+            e[k] = 1.0;
+            self.jacobian_times_with_voltage(t, y, voltage_v, c, &e, &mut col);
+            e[k] = 0.0;
+            for r in 0..m {
+                jac[r * m + k] = col[r];
+            }
+        }
+        jac
+    }
+
+    /// Eigenvalues [1/s] of the bench linearized about rest with the bearing friction and the
+    /// site torques left out (J1 free or exactly locked): the coupled natural frequencies the
+    /// spectra are compared with. With the lock the constrained direction adds zero eigenvalues.
+    pub fn linearized_eigenvalues(
+        &self,
+        lock_rotor1: bool,
+    ) -> Result<Vec<faer::complex::Complex<f64>>, ModelError> {
+        let mut linear = self.clone();
+        linear.energy_accounting = false;
+        linear.site_torques.clear();
+        for law in [
+            &mut linear.drive_friction,
+            &mut linear.rotor2_friction,
+            &mut linear.rotor1_friction,
+        ] {
+            law.level_n_m = 0.0;
+        }
+        let m = linear.n_states();
+        let c = RotorConstraint {
+            lock_rotor1,
+            brake_gain_n_m_s_per_rad: 0.0,
+        };
+        let jac = linear.jacobian(0.0, &vec![0.0; m], 0.0, c);
+        faer::Mat::from_fn(m, m, |i, j| jac[i * m + j])
+            .eigenvalues()
+            .map_err(|e| {
+                ModelError::invalid("coupled bench", f64::NAN, format!("eigenvalues: {e:?}"))
+            })
+    }
+
+    /// The energies stored and dissipated at state y.
+    pub fn energy(&self, y: &[f64]) -> EnergyLedger {
+        let n = self.structure.n();
+        let mut ledger = EnergyLedger {
+            magnetic_j: 0.5 * self.armature_inductance_h * y[2 * n].powi(2),
+            kinetic_j: self.structure.kinetic_energy(&y[n..2 * n]),
+            elastic_j: self.structure.elastic_energy(&y[..n]),
+            ..Default::default()
+        };
+        if self.energy_accounting {
+            let e = &y[2 * n + 1..2 * n + 9];
+            ledger.electrical_input_j = e[0];
+            ledger.resistive_loss_j = e[1];
+            ledger.back_emf_work_j = e[2];
+            ledger.motor_mechanical_work_j = e[3];
+            ledger.viscous_loss_j = e[4];
+            ledger.friction_loss_j = e[5];
+            ledger.site_torque_work_j = e[6];
+            ledger.brake_loss_j = e[7];
+        }
+        ledger
+    }
+
+    /// Free running at constant voltage: the whole shaft turns at one speed ω, and
+    /// n_R k_t i = (n_R² C_m + rᵀCr) ω + Σ T_S(ω) with i = (v − n_R k_e ω)/R (rᵀCr: the
+    /// shaft damping of a rigid rotation, 0 for a chain and for elastic-only modal damping).
+    /// Returns (ω [rad/s], i [A]) by bisection, or None if the voltage cannot break the static
+    /// friction: the motor must beat the sum of the three breakaway levels at ω = ω0 (at 4 V
+    /// that needs R < 1.83 Ω; the 1.86 Ω of the issue counts the drive bearing alone).
+    pub fn free_running_steady_state(&self, voltage_v: f64) -> Option<(f64, f64)> {
+        let emf = self.gear_ratio * self.back_emf_constant_v_s_per_rad;
+        let viscous = self.reflected_motor_damping_n_m_s + self.structure.rigid_damping_n_m_s();
+        let balance = |w: f64| {
+            let i = (voltage_v - emf * w) / self.armature_resistance_ohm;
+            self.gear_ratio * self.torque_constant_n_m_per_a * i
+                - viscous * w
+                - self
+                    .bearings()
+                    .iter()
+                    .map(|(_, l)| l.torque(w))
+                    .sum::<f64>()
+        };
+        // beyond the friction peak the balance decreases monotonically in ω
+        let peak = self.drive_friction.speed_scale_rad_s;
+        if balance(peak) <= 0.0 {
+            return None;
+        }
+        let (mut lo, mut hi) = (peak, voltage_v / emf);
+        if balance(hi) > 0.0 {
+            return None;
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if balance(mid) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let w = 0.5 * (lo + hi);
+        Some((w, (voltage_v - emf * w) / self.armature_resistance_ohm))
+    }
+
+    /// The steady free-running state at speed ω as a full state vector with angles at t = 0:
+    /// q̇ = ω r and the static twist that carries the bearing torques (K q = F, solved on the
+    /// elastic coordinates). Chains and modal models both; the rigid coordinate is set so that
+    /// the drive angle is 0.
+    pub fn free_running_state(&self, voltage_v: f64) -> Option<Vec<f64>> {
+        let (w, i) = self.free_running_steady_state(voltage_v)?;
+        let n = self.structure.n();
+        let r = self.structure.rigid_rotation();
+        let mut y = vec![0.0; self.n_states()];
+        for k in 0..n {
+            y[n + k] = w * r[k];
+        }
+        y[2 * n] = i;
+        // static part: forces at q = 0 with the steady speeds, then K q = F on elastic coords
+        let c = RotorConstraint::default();
+        let mut f = vec![0.0; n];
+        self.forces(0.0, &y, c, &mut f);
+        match &self.structure {
+            Structure::Chain {
+                stiffness_n_m_per_rad,
+                ..
+            } => {
+                // node s: f_s + t_s − t_{s−1} = 0 for the segment torques t_s = k_s(q_{s+1} − q_s)
+                let (mut carried, mut theta) = (0.0, 0.0);
+                for s in 0..n - 1 {
+                    carried += f[s];
+                    theta -= carried / stiffness_n_m_per_rad[s];
+                    y[s + 1] = theta;
+                }
+            }
+            Structure::Modal { omegas_rad_s, .. } => {
+                for k in 0..n {
+                    if omegas_rad_s[k] > 0.0 {
+                        y[k] = f[k] / omegas_rad_s[k].powi(2);
+                    }
+                }
+                let offset = self.drive.dot(&y[..n]);
+                for k in 0..n {
+                    y[k] -= offset * r[k];
+                }
+            }
+        }
+        Some(y)
+    }
+}
