@@ -65,7 +65,7 @@ fn clamp_test(c: &mut Criterion) {
     use drillprobe::coupled::{CoupledBench, ModalDamping};
     use drillprobe::simulate::{simulate, Clamp, ClampMode, Experiment, IntegratorSettings};
     use drillprobe::study::bench_study::lumped_bench;
-    use drillprobe::study::{ChainLayout, FrequencyFitSection};
+    use drillprobe::study::{ChainLayout, FrequencyFitSection, LumpedDamping};
     let experiment =
         Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
@@ -80,15 +80,33 @@ fn clamp_test(c: &mut Criterion) {
     // the study's models: fitted chains with dampers from the convex modal fit (N = 30 uniform:
     // the frequency fit of 30 nodes is not what is timed here), and the modal model
     let models = [
-        lumped_bench(&bench, 3, ChainLayout::Fitted, &fit)
-            .unwrap()
-            .0,
-        lumped_bench(&bench, 9, ChainLayout::Fitted, &fit)
-            .unwrap()
-            .0,
-        lumped_bench(&bench, 30, ChainLayout::Uniform, &fit)
-            .unwrap()
-            .0,
+        lumped_bench(
+            &bench,
+            3,
+            ChainLayout::Fitted,
+            LumpedDamping::Distributed,
+            &fit,
+        )
+        .unwrap()
+        .0,
+        lumped_bench(
+            &bench,
+            9,
+            ChainLayout::Fitted,
+            LumpedDamping::Distributed,
+            &fit,
+        )
+        .unwrap()
+        .0,
+        lumped_bench(
+            &bench,
+            30,
+            ChainLayout::Uniform,
+            LumpedDamping::Distributed,
+            &fit,
+        )
+        .unwrap()
+        .0,
         CoupledBench::modal(&bench, 12, ModalDamping::ElasticOnly).unwrap(),
     ];
     for model in models {

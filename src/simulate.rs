@@ -159,9 +159,11 @@ pub struct IntegratorCounters {
     pub steps: usize,
     /// Local error test failures (rejected steps).
     pub rejected_steps: usize,
-    /// Jacobian evaluations = LU factorizations (diffsol forms the dense Jacobian and factors it
-    /// at each linear-solver setup).
+    /// LU factorizations (linear-solver setups: a new Jacobian or a new step size).
     pub linear_solver_setups: usize,
+    /// Dense Jacobian evaluations (each built from n_states J·v products; diffsol reuses a
+    /// Jacobian over several factorizations).
+    pub jacobian_evaluations: usize,
     /// Newton iterations.
     pub newton_iterations: usize,
     /// Right-hand-side evaluations.
@@ -177,18 +179,20 @@ impl IntegratorCounters {
         self.steps += o.steps;
         self.rejected_steps += o.rejected_steps;
         self.linear_solver_setups += o.linear_solver_setups;
+        self.jacobian_evaluations += o.jacobian_evaluations;
         self.newton_iterations += o.newton_iterations;
         self.rhs_evaluations += o.rhs_evaluations;
         self.jacobian_vector_products += o.jacobian_vector_products;
     }
 
     /// (name, value) pairs for manifests.
-    pub fn named(&self) -> [(&'static str, u64); 7] {
+    pub fn named(&self) -> [(&'static str, u64); 8] {
         [
             ("phases", self.phases as u64),
             ("steps", self.steps as u64),
             ("rejected_steps", self.rejected_steps as u64),
-            ("jacobian_evaluations", self.linear_solver_setups as u64),
+            ("lu_factorizations", self.linear_solver_setups as u64),
+            ("jacobian_evaluations", self.jacobian_evaluations as u64),
             ("newton_iterations", self.newton_iterations as u64),
             ("rhs_evaluations", self.rhs_evaluations as u64),
             (
@@ -342,6 +346,7 @@ where
     counters.newton_iterations = st.number_of_nonlinear_solver_iterations;
     counters.rhs_evaluations = rhs_count.load(Ordering::Relaxed);
     counters.jacobian_vector_products = jv_count.load(Ordering::Relaxed);
+    counters.jacobian_evaluations = counters.jacobian_vector_products / nstates.max(1);
     (out, counters, failure)
 }
 

@@ -144,9 +144,10 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
             out.counters.insert(format!("{name}_{key}"), value);
         }
         out.notes.push(format!(
-            "{name}: {} steps, {} RHS evaluations, {} Jacobians in {:.3} s",
+            "{name}: {} steps, {} RHS evaluations, {} Jacobians, {} LU factorizations in {:.3} s",
             traj.counters.steps,
             traj.counters.rhs_evaluations,
+            traj.counters.jacobian_evaluations,
             traj.counters.linear_solver_setups,
             elapsed
         ));

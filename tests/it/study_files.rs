@@ -179,3 +179,57 @@ fn every_shipped_study_validates() {
         Study::load(&f).unwrap_or_else(|e| panic!("{e}"));
     }
 }
+
+const CLAMP: &str = r#"
+[study]
+kind = "clamp_test"
+
+[bench]
+file = "../data/bench/paper_bench.toml"
+
+[clamp_test]
+n_dof = [3]
+clamp_start_s = 1.2
+"#;
+
+#[test]
+fn clamp_test_inputs_are_checked_with_key_and_line() {
+    for (edit, key, words) in [
+        ("clamp_start_s = 1.2\nclamp_end_s = 1.0", "clamp_test.clamp_end_s", "after clamp_start_s"),
+        ("clamp_start_s = 1.2\nclamp_mode = \"vice\"", "clamp_test.clamp_mode", "unknown variant"),
+        ("clamp_start_s = 1.2\nbrake_gain_n_m_s_per_rad = -5.0", "clamp_test.brake_gain_n_m_s_per_rad", "> 0"),
+        ("clamp_start_s = 1.2\nmodal_modes = [1]", "clamp_test.modal_modes", "2..=60"),
+        ("clamp_start_s = 1.2\nresistance_ohm = [1.0, 0.0]", "clamp_test.resistance_ohm", "> 0"),
+        (
+            "clamp_start_s = 1.2\nvoltage_program = { kind = \"piecewise_linear\", times_s = [0.0, 2.0, 1.0], values_v = [0.0, 4.0, 4.0] }",
+            "clamp_test.voltage_program",
+            "must not decrease",
+        ),
+        (
+            "clamp_start_s = 1.2\nvoltage_program = { kind = \"table\", file = \"nowhere.csv\" }",
+            "clamp_test.voltage_program.file",
+            "does not exist",
+        ),
+    ] {
+        let (e, p) = load_err(&CLAMP.replace("clamp_start_s = 1.2", edit));
+        let msg = e.to_string();
+        assert_eq!(e.file, p, "{msg}");
+        assert!(e.line.is_some(), "{msg}");
+        assert!(
+            e.key.as_deref().is_some_and(|k| k.starts_with(key)),
+            "{key}: {msg}"
+        );
+        assert!(msg.contains(words), "{key}: {msg}");
+    }
+    // a good program with steps loads
+    let d = scratch();
+    let p = study_from(
+        &d.path().join("studies"),
+        "steps.toml",
+        &CLAMP.replace(
+            "clamp_start_s = 1.2",
+            "clamp_start_s = 1.2\nvoltage_program = { kind = \"steps\", initial_v = 0.0, steps = [[0.1, 4.0]] }",
+        ),
+    );
+    Study::load(&p).unwrap();
+}
