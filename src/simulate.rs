@@ -11,8 +11,12 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
-use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+use diffsol::{
+    FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason,
+    SensitivitiesOdeSolverMethod, Vector,
+};
 
+use crate::coupled::parameters::BenchParameter;
 use crate::coupled::voltage::VoltageProgram;
 use crate::coupled::{CoupledBench, RotorConstraint};
 
@@ -74,6 +78,9 @@ pub struct Experiment {
     pub clamp: Option<Clamp>,
     /// Initial state.
     pub initial: InitialState,
+    /// Output times [s] instead of the uniform `sample_s` grid (e.g. a measurement's, which may
+    /// be non-uniform).
+    pub output_times_s: Option<Vec<f64>>,
 }
 
 impl Experiment {
@@ -85,6 +92,7 @@ impl Experiment {
             sample_s,
             clamp,
             initial: InitialState::Rest,
+            output_times_s: None,
         }
     }
 
@@ -124,6 +132,9 @@ impl Experiment {
 
     /// The output sample times 0, h, 2h, … ≤ t_end.
     pub fn sample_times(&self) -> Vec<f64> {
+        if let Some(times) = &self.output_times_s {
+            return times.clone();
+        }
         let n = (self.t_end_s / self.sample_s + 1e-9).floor() as usize + 1;
         (0..n).map(|k| k as f64 * self.sample_s).collect()
     }
@@ -350,6 +361,121 @@ where
     (out, counters, failure)
 }
 
+/// Forward sensitivities ∂y/∂p of one phase with diffsol's `bdf_sens`: returns the states and,
+/// per sample, one ∂y/∂p_k vector per parameter.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
+fn integrate_phase_sensitivities(
+    model: &CoupledBench,
+    params: &[BenchParameter],
+    constraint: RotorConstraint,
+    voltage: impl Fn(f64) -> f64 + Clone + 'static,
+    t0: f64,
+    y0: &[f64],
+    s0: &[Vec<f64>],
+    t_eval: &[f64],
+    settings: IntegratorSettings,
+) -> Result<(Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>, IntegratorCounters), String> {
+    let nstates = y0.len();
+    let np = params.len();
+    let rhs_count = Arc::new(AtomicUsize::new(0));
+    let jv_count = Arc::new(AtomicUsize::new(0));
+    let (rc, jc) = (rhs_count.clone(), jv_count.clone());
+    let (m1, m2, m3) = (model.clone(), model.clone(), model.clone());
+    let (v1, v2) = (voltage.clone(), voltage);
+    let params_owned = params.to_vec();
+    let start = y0.to_vec();
+    let start_sens = s0.to_vec();
+    let c = constraint;
+    let p0: Vec<f64> = params.iter().map(|p| p.get(model)).collect();
+    let problem = OdeBuilder::<FaerMat<f64>>::new()
+        .t0(t0)
+        .rtol(settings.rtol)
+        .atol(vec![settings.atol; nstates])
+        .sens_rtol(settings.rtol)
+        .sens_atol(vec![settings.atol; nstates])
+        .p(p0)
+        .rhs_sens_implicit(
+            move |x: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
+                rc.fetch_add(1, Ordering::Relaxed);
+                m1.rhs(t, x, v1(t), c, y)
+            },
+            move |x: &[f64], _p: &[f64], t: f64, v: &[f64], y: &mut [f64]| {
+                jc.fetch_add(1, Ordering::Relaxed);
+                m2.jacobian_times_with_voltage(t, x, v2(t), c, v, y)
+            },
+            move |x: &[f64], _p: &[f64], t: f64, v: &[f64], y: &mut [f64]| {
+                y.iter_mut().for_each(|e| *e = 0.0);
+                let mut col = vec![0.0; y.len()];
+                for (k, p) in params_owned.iter().enumerate() {
+                    if v[k] != 0.0 {
+                        m3.parameter_derivative(*p, t, x, c, &mut col);
+                        for (e, d) in y.iter_mut().zip(&col) {
+                            *e += v[k] * d;
+                        }
+                    }
+                }
+            },
+        )
+        .init_sens(
+            move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&start),
+            move |_p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
+                y.iter_mut().for_each(|e| *e = 0.0);
+                for (k, s) in start_sens.iter().enumerate() {
+                    for (e, d) in y.iter_mut().zip(s) {
+                        *e += v[k] * d;
+                    }
+                }
+            },
+            nstates,
+        )
+        .build();
+    let mut problem = problem.map_err(|e| format!("building the sensitivity problem: {e}"))?;
+    problem.ode_options.max_number_timesteps = settings.max_steps;
+    let mut solver = problem
+        .bdf_sens::<FaerLU<f64>>()
+        .map_err(|e| format!("BDF setup: {e}"))?;
+    let (ys, sens, _stop) = solver.solve_dense_sensitivities(t_eval).map_err(|e| {
+        format!(
+            "integration with sensitivities failed in [{t0}, {}] s: {e}",
+            t_eval[t_eval.len() - 1]
+        )
+    })?;
+    let st = solver.get_statistics();
+    let jv = jv_count.load(Ordering::Relaxed);
+    let counters = IntegratorCounters {
+        phases: 1,
+        steps: st.number_of_steps,
+        rejected_steps: st.number_of_error_test_failures,
+        linear_solver_setups: st.number_of_linear_solver_setups,
+        jacobian_evaluations: jv / nstates.max(1),
+        newton_iterations: st.number_of_nonlinear_solver_iterations,
+        rhs_evaluations: rhs_count.load(Ordering::Relaxed),
+        jacobian_vector_products: jv,
+    };
+    let states = (0..t_eval.len())
+        .map(|k| (0..nstates).map(|r| ys[(r, k)]).collect())
+        .collect();
+    let sensitivities = (0..t_eval.len())
+        .map(|k| {
+            (0..np)
+                .map(|q| (0..nstates).map(|r| sens[q][(r, k)]).collect())
+                .collect()
+        })
+        .collect();
+    Ok((states, sensitivities, counters))
+}
+
+/// A trajectory with its forward sensitivities: `sensitivities[sample][parameter][state]`.
+#[derive(Debug, Clone)]
+pub struct SensitivityTrajectory {
+    /// The trajectory.
+    pub trajectory: Trajectory,
+    /// The parameters, in the order of the sensitivities.
+    pub parameters: Vec<BenchParameter>,
+    /// ∂y/∂p at each sample.
+    pub sensitivities: Vec<Vec<Vec<f64>>>,
+}
+
 /// Runs `experiment` on `model`: phases between events, restart at each, samples at the
 /// experiment's rate (the event times are integrated exactly but only sample times are kept).
 pub fn simulate(
@@ -357,6 +483,26 @@ pub fn simulate(
     experiment: &Experiment,
     settings: IntegratorSettings,
 ) -> Trajectory {
+    run_phases(model, experiment, settings, &[]).trajectory
+}
+
+/// As [`simulate`], with the forward sensitivities of every state to `params` (exact to the
+/// integrator tolerance; through the clamp the velocity part is projected like the state).
+pub fn simulate_with_sensitivities(
+    model: &CoupledBench,
+    experiment: &Experiment,
+    params: &[BenchParameter],
+    settings: IntegratorSettings,
+) -> SensitivityTrajectory {
+    run_phases(model, experiment, settings, params)
+}
+
+fn run_phases(
+    model: &CoupledBench,
+    experiment: &Experiment,
+    settings: IntegratorSettings,
+    params: &[BenchParameter],
+) -> SensitivityTrajectory {
     let nstates = model.n_states();
     let n = model.n_coordinates();
     let samples = experiment.sample_times();
@@ -369,29 +515,50 @@ pub fn simulate(
             y
         }
     };
+    let mut sens_now = vec![vec![0.0; nstates]; params.len()];
+    let with_sens = !params.is_empty();
     let mut traj = Trajectory {
-        times_s: vec![0.0],
-        states: vec![y.clone()],
-        voltages_v: vec![experiment.voltage.at(0.0)],
-        clamp_torque_n_m: vec![0.0],
+        times_s: vec![],
+        states: vec![],
+        voltages_v: vec![],
+        clamp_torque_n_m: vec![],
         clamp_impact_loss_j: 0.0,
         counters: IntegratorCounters::default(),
         status: IntegrationStatus::Completed,
     };
+    let mut sens_out = Vec::new();
+    if samples.first().is_some_and(|&t| t <= 1e-12) {
+        traj.times_s.push(0.0);
+        traj.states.push(y.clone());
+        traj.voltages_v.push(experiment.voltage.at(0.0));
+        traj.clamp_torque_n_m.push(0.0);
+        sens_out.push(sens_now.clone());
+    }
     for w in bounds.windows(2) {
         let (t0, t1) = (w[0], w[1]);
         let c = experiment.constraint_in(t0, t1);
         if c.lock_rotor1 {
-            // impulsive lock: q̇⁺ = P q̇⁻ (M-orthogonal projection), energy loss recorded
+            // impulsive lock: q̇⁺ = P q̇⁻ (M-orthogonal projection), energy loss recorded; the
+            // projection does not depend on the parameters, so ∂q̇⁺/∂p = P ∂q̇⁻/∂p
             let before = model.structure.kinetic_energy(&y[n..2 * n]);
             let b = &model.rotor1;
             let bmb: f64 =
                 b.0.iter()
                     .map(|&(k, wk)| wk * wk / model.structure.mass(k))
                     .sum();
-            let lam = b.dot(&y[n..2 * n]) / bmb;
-            for &(k, wk) in &b.0 {
-                y[n + k] -= lam * wk / model.structure.mass(k);
+            let project = |v: &mut [f64]| {
+                let lam = b.dot(&v[n..2 * n]) / bmb;
+                if let [(k, _)] = b.0[..] {
+                    v[n + k] = 0.0;
+                } else {
+                    for &(k, wk) in &b.0 {
+                        v[n + k] -= lam * wk / model.structure.mass(k);
+                    }
+                }
+            };
+            project(&mut y);
+            for s in &mut sens_now {
+                project(s);
             }
             traj.clamp_impact_loss_j += before - model.structure.kinetic_energy(&y[n..2 * n]);
         }
@@ -411,16 +578,26 @@ pub fn simulate(
                 program.at(t)
             }
         };
-        let v2 = voltage.clone();
-        let (m1, m2) = (model.clone(), model.clone());
-        let (states, counters, failure) = integrate_ode(
-            t0,
-            &y,
-            &t_eval,
-            move |t, x, dy| m1.rhs(t, x, voltage(t), c, dy),
-            move |t, x, v, out| m2.jacobian_times_with_voltage(t, x, v2(t), c, v, out),
-            settings,
-        );
+        let (states, phase_sens, counters, failure) = if with_sens {
+            match integrate_phase_sensitivities(
+                model, params, c, voltage, t0, &y, &sens_now, &t_eval, settings,
+            ) {
+                Ok((st, se, co)) => (st, se, co, None),
+                Err(e) => (vec![], vec![], IntegratorCounters::default(), Some((t0, e))),
+            }
+        } else {
+            let v2 = voltage.clone();
+            let (m1, m2) = (model.clone(), model.clone());
+            let (st, co, fa) = integrate_ode(
+                t0,
+                &y,
+                &t_eval,
+                move |t, x, dy| m1.rhs(t, x, voltage(t), c, dy),
+                move |t, x, v, out| m2.jacobian_times_with_voltage(t, x, v2(t), c, v, out),
+                settings,
+            );
+            (st, vec![], co, fa)
+        };
         traj.counters.add(&counters);
         for (k, state) in states.iter().enumerate() {
             let t = t_eval[k];
@@ -431,13 +608,23 @@ pub fn simulate(
                 traj.clamp_torque_n_m
                     .push(model.clamp_torque_n_m(t, state, c));
                 traj.states.push(state.clone());
+                if with_sens {
+                    sens_out.push(phase_sens[k].clone());
+                }
             }
         }
         if let Some((time_s, reason)) = failure {
             traj.status = IntegrationStatus::Failed { time_s, reason };
-            return traj;
+            break;
         }
         y = states.last().cloned().unwrap_or(y);
+        if with_sens {
+            sens_now = phase_sens.last().cloned().unwrap_or(sens_now);
+        }
     }
-    traj
+    SensitivityTrajectory {
+        trajectory: traj,
+        parameters: params.to_vec(),
+        sensitivities: sens_out,
+    }
 }

@@ -18,6 +18,7 @@
 //! ([`EnergyLedger`]). SI throughout; the dimensionless form of Eq. 1 is in [`dimensionless`].
 
 pub mod dimensionless;
+pub mod parameters;
 pub mod voltage;
 
 use std::sync::Arc;
@@ -343,6 +344,9 @@ pub struct CoupledBench {
     pub site_torques: Vec<SiteTorque>,
     /// Whether the state carries the eight energy integrals.
     pub energy_accounting: bool,
+    /// The shaft damping D [N·s] the shaft dampers were built from (every shaft damper is
+    /// proportional to it).
+    pub shaft_damping_n_s: f64,
 }
 
 impl CoupledBench {
@@ -366,6 +370,7 @@ impl CoupledBench {
             armature_resistance_ohm: bench.armature_resistance_ohm,
             site_torques: Vec::new(),
             energy_accounting: false,
+            shaft_damping_n_s: bench.distributed_damping_n_s,
         }
     }
 

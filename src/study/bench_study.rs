@@ -40,6 +40,7 @@ pub fn experiment_of(section: &ClampTestSection) -> Result<Experiment, Error> {
             mode,
         }),
         initial: InitialState::Rest,
+        output_times_s: None,
     })
 }
 

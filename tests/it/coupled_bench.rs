@@ -551,6 +551,7 @@ fn voltage_programs_steps_ramps_and_tables() {
         sample_s: 1e-3,
         clamp: None,
         initial: Default::default(),
+        output_times_s: None,
     };
     let traj = simulate(&model, &experiment, IntegratorSettings::default());
     assert_eq!(traj.counters.phases, 3);

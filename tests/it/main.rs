@@ -8,6 +8,7 @@ mod friction_law;
 mod lumped_chain;
 mod lumped_damping;
 mod modal_operator;
+mod sensitivities;
 mod signal_spectra;
 mod study_files;
 mod study_runs;

@@ -1,0 +1,209 @@
+//! Bench parameters the inverse problems estimate, with ∂f/∂p of the coupled right-hand side.
+//! Every one of them enters f linearly, so ∂f/∂p is the term it multiplies:
+//!
+//! ```text
+//! R:       ∂i̇/∂R = −i/L                 k_e:  ∂i̇/∂k_e = −n_R ω_d/L
+//! k_t:     ∂(Mq̈)/∂k_t = b_d n_R i       T_S0,k: ∂(Mq̈)/∂T_S0,k = −b_k Ψ2(ω_k/ω0)
+//! C_m:     ∂(Mq̈)/∂C_m = −b_d n_R² ω_d   D:    ∂(Mq̈)/∂D = −(C/D) q̇ (shaft damping ∝ D)
+//! ```
+//! With the exact lock the projection P M⁻¹ is applied to ∂(Mq̈)/∂p as to the forces.
+
+use serde::{Deserialize, Serialize};
+
+use super::{CoupledBench, RotorConstraint, Structure};
+
+/// An estimable parameter of the coupled bench (SI).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BenchParameter {
+    /// R [Ω].
+    ArmatureResistanceOhm,
+    /// k_t [N·m/A].
+    TorqueConstantNmPerA,
+    /// k_e [V·s/rad].
+    BackEmfConstantVsPerRad,
+    /// T_S0,3, drive bearing [N·m].
+    DriveFrictionNm,
+    /// T_S0,2, J2 bearing [N·m].
+    Rotor2FrictionNm,
+    /// T_S0,1, J1 bearing [N·m].
+    Rotor1FrictionNm,
+    /// C_m, motor viscous damping (motor side) [N·m·s/rad].
+    MotorDampingNmsPerRad,
+    /// D, shaft damping [N·s] (scales every shaft damper).
+    ShaftDampingNs,
+}
+
+impl BenchParameter {
+    /// Every parameter.
+    pub const ALL: [BenchParameter; 8] = [
+        Self::ArmatureResistanceOhm,
+        Self::TorqueConstantNmPerA,
+        Self::BackEmfConstantVsPerRad,
+        Self::DriveFrictionNm,
+        Self::Rotor2FrictionNm,
+        Self::Rotor1FrictionNm,
+        Self::MotorDampingNmsPerRad,
+        Self::ShaftDampingNs,
+    ];
+
+    /// The code name (as in study files and tables).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::ArmatureResistanceOhm => "armature_resistance_ohm",
+            Self::TorqueConstantNmPerA => "torque_constant_n_m_per_a",
+            Self::BackEmfConstantVsPerRad => "back_emf_constant_v_s_per_rad",
+            Self::DriveFrictionNm => "drive_friction_n_m",
+            Self::Rotor2FrictionNm => "rotor2_friction_n_m",
+            Self::Rotor1FrictionNm => "rotor1_friction_n_m",
+            Self::MotorDampingNmsPerRad => "motor_damping_n_m_s_per_rad",
+            Self::ShaftDampingNs => "distributed_damping_n_s",
+        }
+    }
+
+    /// The SI unit.
+    pub fn unit(&self) -> &'static str {
+        match self {
+            Self::ArmatureResistanceOhm => "ohm",
+            Self::TorqueConstantNmPerA => "N m/A",
+            Self::BackEmfConstantVsPerRad => "V s/rad",
+            Self::DriveFrictionNm | Self::Rotor2FrictionNm | Self::Rotor1FrictionNm => "N m",
+            Self::MotorDampingNmsPerRad => "N m s/rad",
+            Self::ShaftDampingNs => "N s",
+        }
+    }
+
+    /// The paper's symbol.
+    pub fn symbol(&self) -> &'static str {
+        match self {
+            Self::ArmatureResistanceOhm => "R",
+            Self::TorqueConstantNmPerA => "k_t",
+            Self::BackEmfConstantVsPerRad => "k_e",
+            Self::DriveFrictionNm => "T_S0,3",
+            Self::Rotor2FrictionNm => "T_S0,2",
+            Self::Rotor1FrictionNm => "T_S0,1",
+            Self::MotorDampingNmsPerRad => "C_m",
+            Self::ShaftDampingNs => "D",
+        }
+    }
+
+    /// Parses a code name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Its value in `model`.
+    pub fn get(&self, model: &CoupledBench) -> f64 {
+        match self {
+            Self::ArmatureResistanceOhm => model.armature_resistance_ohm,
+            Self::TorqueConstantNmPerA => model.torque_constant_n_m_per_a,
+            Self::BackEmfConstantVsPerRad => model.back_emf_constant_v_s_per_rad,
+            Self::DriveFrictionNm => model.drive_friction.level_n_m,
+            Self::Rotor2FrictionNm => model.rotor2_friction.level_n_m,
+            Self::Rotor1FrictionNm => model.rotor1_friction.level_n_m,
+            Self::MotorDampingNmsPerRad => {
+                model.reflected_motor_damping_n_m_s / model.gear_ratio.powi(2)
+            }
+            Self::ShaftDampingNs => model.shaft_damping_n_s,
+        }
+    }
+
+    /// Sets its value in `model` (the shaft damping rescales every shaft damper).
+    pub fn set(&self, model: &mut CoupledBench, value: f64) {
+        match self {
+            Self::ArmatureResistanceOhm => model.armature_resistance_ohm = value,
+            Self::TorqueConstantNmPerA => model.torque_constant_n_m_per_a = value,
+            Self::BackEmfConstantVsPerRad => model.back_emf_constant_v_s_per_rad = value,
+            Self::DriveFrictionNm => model.drive_friction.level_n_m = value,
+            Self::Rotor2FrictionNm => model.rotor2_friction.level_n_m = value,
+            Self::Rotor1FrictionNm => model.rotor1_friction.level_n_m = value,
+            Self::MotorDampingNmsPerRad => {
+                model.reflected_motor_damping_n_m_s = value * model.gear_ratio.powi(2)
+            }
+            Self::ShaftDampingNs => {
+                let old = model.shaft_damping_n_s;
+                let scale = if old > 0.0 { value / old } else { 0.0 };
+                match &mut model.structure {
+                    Structure::Chain {
+                        dampers_n_m_s,
+                        ground_dampers_n_m_s,
+                        ..
+                    } => {
+                        dampers_n_m_s.iter_mut().for_each(|c| *c *= scale);
+                        ground_dampers_n_m_s.iter_mut().for_each(|c| *c *= scale);
+                    }
+                    Structure::Modal { damping_per_s, .. } => {
+                        damping_per_s.iter_mut().for_each(|c| *c *= scale)
+                    }
+                }
+                model.shaft_damping_n_s = value;
+            }
+        }
+    }
+}
+
+impl CoupledBench {
+    /// out = ∂(dy/dt)/∂p at (t, y) (zero rows for q and the energy integrals).
+    pub fn parameter_derivative(
+        &self,
+        p: BenchParameter,
+        t: f64,
+        y: &[f64],
+        c: RotorConstraint,
+        out: &mut [f64],
+    ) {
+        let _ = t; // no parameter enters through a time-dependent term
+        let n = self.structure.n();
+        out.iter_mut().for_each(|v| *v = 0.0);
+        let (qd, current) = (&y[n..2 * n], y[2 * n]);
+        let wd = self.drive.dot(qd);
+        let l = self.armature_inductance_h;
+        {
+            let force = &mut out[n..2 * n];
+            match p {
+                BenchParameter::ArmatureResistanceOhm | BenchParameter::BackEmfConstantVsPerRad => {
+                }
+                BenchParameter::TorqueConstantNmPerA => {
+                    self.drive.add_scaled(self.gear_ratio * current, force)
+                }
+                BenchParameter::DriveFrictionNm => self
+                    .drive
+                    .add_scaled(-unit_torque(&self.drive_friction, wd), force),
+                BenchParameter::Rotor2FrictionNm => self.rotor2.add_scaled(
+                    -unit_torque(&self.rotor2_friction, self.rotor2.dot(qd)),
+                    force,
+                ),
+                BenchParameter::Rotor1FrictionNm => self.rotor1.add_scaled(
+                    -unit_torque(&self.rotor1_friction, self.rotor1.dot(qd)),
+                    force,
+                ),
+                BenchParameter::MotorDampingNmsPerRad => {
+                    self.drive.add_scaled(-self.gear_ratio.powi(2) * wd, force)
+                }
+                BenchParameter::ShaftDampingNs => {
+                    if self.shaft_damping_n_s > 0.0 {
+                        let zero = vec![0.0; n];
+                        self.structure.internal_force(&zero, qd, force);
+                        force.iter_mut().for_each(|v| *v /= self.shaft_damping_n_s);
+                    }
+                }
+            }
+            for (k, v) in force.iter_mut().enumerate() {
+                *v /= self.structure.mass(k);
+            }
+            if c.lock_rotor1 {
+                self.project_lock(force);
+            }
+        }
+        out[2 * n] = match p {
+            BenchParameter::ArmatureResistanceOhm => -current / l,
+            BenchParameter::BackEmfConstantVsPerRad => -self.gear_ratio * wd / l,
+            _ => 0.0,
+        };
+    }
+}
+
+/// Ψ2(ω/ω0): the friction torque per unit level.
+fn unit_torque(law: &crate::friction::FrictionTorque, w: f64) -> f64 {
+    law.shape.value(w / law.speed_scale_rad_s)
+}
