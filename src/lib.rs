@@ -10,6 +10,16 @@
 //! - [`continuous`]: the wave-equation model (Eq. 13–25): complete, pole-free root finding,
 //!   M-orthonormal modes, modal matrices, eigenvalue sensitivities, and the modal forward
 //!   operator ([`continuous::modal`]) driven by concentrated torques at any position.
+//! - [`lumped`]: the N-DOF chain (Eq. 8–12), the frequency fit (Table 4) and damping fits
+//!   (Table 5).
+//! - [`coupled`]: the electromechanical bench (Eq. 1–3, SI) on either forward operator —
+//!   lumped chain or modal model — with voltage programs, the clamp, site torques, the energy
+//!   ledger, the dimensionless form and the parameter derivatives ∂f/∂p.
+//! - [`simulate`]: diffsol BDF integration in phases between events (voltage steps, clamp),
+//!   with forward sensitivities.
+//! - [`measurement`]: motor-side measurement files (CSV/Parquet) and their validation.
+//! - [`estimate`]: inverse problem I — equation-error (clarabel) start, output-error
+//!   Levenberg–Marquardt (argmin), Gauss–Newton and HAC uncertainty.
 //! - [`study`]: study files (TOML), validation with file/key/line, the runner.
 //! - [`record`]: sinks — run folder + manifest, polars tables (Parquet + CSV), rerun recording.
 //! - [`reference`]: the paper's printed tables with their tolerances.
@@ -33,14 +43,21 @@
 //! | λ_j, ω_j = λ_j/T | natural frequencies | `Spectrum::lambdas`, `ContinuousModel::omega_rad_s` |
 //! | θ̄_j(x*) | M-normalised mode (Eq. 22) | `ModeSet::value` (SI: `ModeSet::value_si`) |
 //! | d_ij, K_c* | modal damping and stiffness (Eq. 23–24) | `ModeSet::damping_dimensionless`, `ModeSet::stiffness_dimensionless` |
+//! | c_i | lumped segment dampers | `Structure::Chain::dampers_n_m_s` |
+//! | θ_1, θ̇_1 = ω_1 | drive angle and speed (gearbox output) | `CoupledBench::drive`, `drive_speed_rad_s` |
+//! | i_A, v_A | armature current and voltage | `current_a`, `voltage_v`, `VoltageProgram` |
+//! | t_r, K_clamp | clamp start, clamp law (ERRATA 10) | `Clamp::start_s`, `ClampMode` |
+//! | α*, β*, σ*, C*, K* | dimensionless coefficients (Eq. 8–12, ERRATA 6) | `DimensionlessLumpedBench::{alpha_1, beta_1, sigma, segment_damping, segment_stiffness}` |
 
 pub mod bench;
 pub mod continuous;
 pub mod coupled;
 pub mod error;
+pub mod estimate;
 pub mod friction;
 pub mod input;
 pub mod lumped;
+pub mod measurement;
 pub mod record;
 pub mod reference;
 pub mod signal;

@@ -407,6 +407,18 @@ impl Default for MinNormLevenbergMarquardt {
     }
 }
 
+impl MinNormLevenbergMarquardt {
+    /// A solver with start damping μ, stall tolerance and SVD cut (see the fields).
+    pub fn new(damping: f64, stall_tolerance: f64, svd_cut: f64) -> Self {
+        Self {
+            damping,
+            stall_tolerance,
+            svd_cut,
+            ..Default::default()
+        }
+    }
+}
+
 fn half_norm2(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
 }

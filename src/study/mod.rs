@@ -2,6 +2,7 @@
 //! fully resolved form (every default filled in) that goes into the run manifest.
 
 pub mod bench_study;
+pub mod inverse;
 pub mod lumped_study;
 pub mod runner;
 
@@ -27,8 +28,12 @@ pub enum StudyKind {
     LumpedFrequencyFit,
     /// Lumped dampers fitted to the continuous impulse response (Table 5).
     DampingFit,
-    /// The coupled bench at constant voltage with J1 locked (Fig. 3), lumped models.
+    /// The coupled bench in the clamp test (Fig. 3, Fig. 4), lumped and modal models.
     ClampTest,
+    /// Synthetic motor-side measurements from a finer forward model plus seeded noise.
+    SyntheticMeasurement,
+    /// Bench parameters estimated from a measurement file (inverse problem I).
+    Estimate,
 }
 
 impl StudyKind {
@@ -40,6 +45,16 @@ impl StudyKind {
             StudyKind::LumpedFrequencyFit => &["bench", "fit", "outputs"],
             StudyKind::DampingFit => &["bench", "fit", "damping", "outputs"],
             StudyKind::ClampTest => &["bench", "fit", "clamp_test"],
+            StudyKind::SyntheticMeasurement => &["bench", "experiment", "truth_model", "noise"],
+            StudyKind::Estimate => &[
+                "bench",
+                "experiment",
+                "estimator",
+                "noise",
+                "measurement",
+                "unknowns",
+                "estimation",
+            ],
         }
     }
 }
@@ -481,6 +496,52 @@ pub struct StudyFile {
     /// `[clamp_test]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clamp_test: Option<ClampTestSection>,
+    /// `[experiment]` (inverse kinds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub experiment: Option<inverse::ExperimentSection>,
+    /// `[truth_model]` (synthetic data).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth_model: Option<inverse::ModelChoice>,
+    /// `[estimator]` (estimation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<inverse::ModelChoice>,
+    /// `[noise]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<inverse::NoiseSection>,
+    /// `[measurement]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<inverse::MeasurementSection>,
+    /// `[unknowns]`: parameter name → `{ initial, lower, upper }`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unknowns: Option<BTreeMap<String, inverse::UnknownSpec>>,
+    /// `[estimation]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimation: Option<inverse::EstimationSection>,
+}
+
+impl StudyFile {
+    /// The inverse-problem sections as one view.
+    pub fn inverse_sections(&self) -> inverse::InverseSections {
+        inverse::InverseSections {
+            experiment: self.experiment.clone(),
+            truth_model: self.truth_model.clone(),
+            estimator: self.estimator.clone(),
+            noise: self.noise.clone(),
+            measurement: self.measurement.clone(),
+            unknowns: self.unknowns.clone(),
+            estimation: self.estimation.clone(),
+        }
+    }
+
+    fn set_inverse_sections(&mut self, s: inverse::InverseSections) {
+        self.experiment = s.experiment;
+        self.truth_model = s.truth_model;
+        self.estimator = s.estimator;
+        self.noise = s.noise;
+        self.measurement = s.measurement;
+        self.unknowns = s.unknowns;
+        self.estimation = s.estimation;
+    }
 }
 
 /// A validated study: the file, the resolved settings and the loaded bench.
@@ -517,6 +578,13 @@ impl Study {
             ("fit", file.fit.is_some()),
             ("damping", file.damping.is_some()),
             ("clamp_test", file.clamp_test.is_some()),
+            ("experiment", file.experiment.is_some()),
+            ("truth_model", file.truth_model.is_some()),
+            ("estimator", file.estimator.is_some()),
+            ("noise", file.noise.is_some()),
+            ("measurement", file.measurement.is_some()),
+            ("unknowns", file.unknowns.is_some()),
+            ("estimation", file.estimation.is_some()),
         ] {
             if present && !used.contains(&section) {
                 return Err(document.error(
@@ -736,6 +804,16 @@ impl Study {
                         .map_err(|e| document.error("clamp_test.voltage_program", e.to_string()))?;
                 }
             }
+            StudyKind::SyntheticMeasurement => {
+                let mut sections = resolved.inverse_sections();
+                inverse::validate_synthetic(&mut sections, &document, path)?;
+                resolved.set_inverse_sections(sections);
+            }
+            StudyKind::Estimate => {
+                let mut sections = resolved.inverse_sections();
+                inverse::validate_estimate(&mut sections, &document, path)?;
+                resolved.set_inverse_sections(sections);
+            }
             StudyKind::FrictionLaw => {
                 let curve = resolved.friction_curve.get_or_insert_with(Default::default);
                 if !(curve.eta_min.is_finite()
@@ -813,6 +891,8 @@ pub fn kind_name(kind: StudyKind) -> &'static str {
         StudyKind::LumpedFrequencyFit => "lumped_frequency_fit",
         StudyKind::DampingFit => "damping_fit",
         StudyKind::ClampTest => "clamp_test",
+        StudyKind::SyntheticMeasurement => "synthetic_measurement",
+        StudyKind::Estimate => "estimate",
     }
 }
 

@@ -79,6 +79,10 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudyKind::LumpedFrequencyFit => super::lumped_study::lumped_frequency_fit(study),
         StudyKind::DampingFit => super::lumped_study::damping_fit(study),
         StudyKind::ClampTest => super::bench_study::clamp_test(study),
+        StudyKind::SyntheticMeasurement => {
+            super::inverse::synthetic_measurement(study, &study.resolved.inverse_sections())
+        }
+        StudyKind::Estimate => super::inverse::estimate(study, &study.resolved.inverse_sections()),
     }
 }
 

@@ -4,6 +4,7 @@ mod common;
 mod continuous_analytic;
 mod continuous_paper;
 mod coupled_bench;
+mod estimation;
 mod friction_law;
 mod lumped_chain;
 mod lumped_damping;

@@ -1,0 +1,204 @@
+//! Motor-side measurement files (CSV or Parquet, read with polars): `time_s, voltage_v` and at
+//! least one of `current_a, drive_speed_rad_s`, SI units, possibly non-uniform sampling.
+//! Every rejection names the file, the row (1-based data row) or the column, and the reason.
+
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+
+use crate::record::{ColumnData, Table};
+
+/// The recognized channels and their SI column names.
+pub const CHANNELS: [&str; 4] = ["time_s", "voltage_v", "current_a", "drive_speed_rad_s"];
+
+/// A measurement file that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{}{}: {reason}", file.display(), row.map(|r| format!(": row {r}")).unwrap_or_default(), column.as_ref().map(|c| format!(": column `{c}`")).unwrap_or_default())]
+pub struct MeasurementError {
+    /// The file.
+    pub file: PathBuf,
+    /// The 1-based data row (header excluded), when one row is at fault.
+    pub row: Option<usize>,
+    /// The column, when one column is at fault.
+    pub column: Option<String>,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// Motor-side signals on one time base.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measurement {
+    /// Where it came from.
+    pub file: PathBuf,
+    /// t [s], strictly increasing.
+    pub time_s: Vec<f64>,
+    /// v_A [V].
+    pub voltage_v: Vec<f64>,
+    /// i [A], if measured.
+    pub current_a: Option<Vec<f64>>,
+    /// ω_d [rad/s] (gearbox output), if measured.
+    pub drive_speed_rad_s: Option<Vec<f64>>,
+}
+
+impl Measurement {
+    /// Reads and validates a CSV or Parquet file (by extension).
+    pub fn read(path: &Path) -> Result<Self, MeasurementError> {
+        let err = |row: Option<usize>, column: Option<&str>, reason: String| MeasurementError {
+            file: path.to_path_buf(),
+            row,
+            column: column.map(str::to_string),
+            reason,
+        };
+        if !path.is_file() {
+            return Err(err(None, None, "the file does not exist".into()));
+        }
+        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) == 0 {
+            return Err(err(None, None, "the file is empty".into()));
+        }
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        let frame = match ext.as_str() {
+            "csv" => CsvReadOptions::default()
+                .with_has_header(true)
+                .with_infer_schema_length(None)
+                .try_into_reader_with_file_path(Some(path.to_path_buf()))
+                .and_then(|r| r.finish()),
+            "parquet" => std::fs::File::open(path)
+                .map_err(PolarsError::from)
+                .and_then(|f| ParquetReader::new(f).finish()),
+            _ => {
+                return Err(err(
+                    None,
+                    None,
+                    format!("unknown file type `.{ext}`: use .csv or .parquet"),
+                ))
+            }
+        }
+        .map_err(|e| err(None, None, format!("cannot be read: {e}")))?;
+        if frame.height() == 0 {
+            return Err(err(None, None, "the file has a header but no rows".into()));
+        }
+        // a column that names a channel with another unit is an error, not silently ignored
+        for name in frame.get_column_names() {
+            let name = name.as_str();
+            if CHANNELS.contains(&name) {
+                continue;
+            }
+            for channel in CHANNELS {
+                let base = channel.rsplit_once('_').map(|(b, _)| b).unwrap_or(channel);
+                let base = if channel == "drive_speed_rad_s" {
+                    "drive_speed"
+                } else {
+                    base
+                };
+                if name.starts_with(&format!("{base}_")) || name == base {
+                    return Err(err(
+                        None,
+                        Some(name),
+                        format!("unknown unit: the channel is read in SI as `{channel}`"),
+                    ));
+                }
+            }
+        }
+        let column = |name: &str| -> Result<Option<Vec<f64>>, MeasurementError> {
+            let Ok(col) = frame.column(name) else {
+                return Ok(None);
+            };
+            let cast = col
+                .cast(&DataType::Float64)
+                .map_err(|e| err(None, Some(name), format!("not numeric: {e}")))?;
+            let ca = cast
+                .f64()
+                .map_err(|e| err(None, Some(name), format!("not numeric: {e}")))?;
+            let mut out = Vec::with_capacity(ca.len());
+            for k in 0..ca.len() {
+                match ca.get(k) {
+                    Some(v) if v.is_finite() => out.push(v),
+                    Some(v) => {
+                        return Err(err(
+                            Some(k + 1),
+                            Some(name),
+                            format!("non-finite value {v}"),
+                        ))
+                    }
+                    None => {
+                        return Err(err(
+                            Some(k + 1),
+                            Some(name),
+                            "missing or non-numeric value".into(),
+                        ))
+                    }
+                }
+            }
+            Ok(Some(out))
+        };
+        let time_s = column("time_s")?
+            .ok_or_else(|| err(None, Some("time_s"), "required column is missing".into()))?;
+        let voltage_v = column("voltage_v")?
+            .ok_or_else(|| err(None, Some("voltage_v"), "required column is missing".into()))?;
+        let current_a = column("current_a")?;
+        let drive_speed_rad_s = column("drive_speed_rad_s")?;
+        if current_a.is_none() && drive_speed_rad_s.is_none() {
+            return Err(err(
+                None,
+                None,
+                "neither `current_a` nor `drive_speed_rad_s` is present: nothing to estimate from"
+                    .into(),
+            ));
+        }
+        for k in 1..time_s.len() {
+            if time_s[k] <= time_s[k - 1] {
+                return Err(err(
+                    Some(k + 1),
+                    Some("time_s"),
+                    format!(
+                        "time must increase strictly ({} after {})",
+                        time_s[k],
+                        time_s[k - 1]
+                    ),
+                ));
+            }
+        }
+        if time_s[0] < 0.0 {
+            return Err(err(
+                Some(1),
+                Some("time_s"),
+                "time starts before 0 (0 is the start of the experiment)".into(),
+            ));
+        }
+        Ok(Self {
+            file: path.to_path_buf(),
+            time_s,
+            voltage_v,
+            current_a,
+            drive_speed_rad_s,
+        })
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.time_s.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.time_s.is_empty()
+    }
+
+    /// The measurement as a table named `name` (for the sinks: Parquet + CSV).
+    pub fn to_table(&self, name: &str) -> Table {
+        let mut t = Table::new(name)
+            .with("time_s", ColumnData::F64(self.time_s.clone()))
+            .with("voltage_v", ColumnData::F64(self.voltage_v.clone()));
+        if let Some(i) = &self.current_a {
+            t = t.with("current_a", ColumnData::F64(i.clone()));
+        }
+        if let Some(w) = &self.drive_speed_rad_s {
+            t = t.with("drive_speed_rad_s", ColumnData::F64(w.clone()));
+        }
+        t
+    }
+}
