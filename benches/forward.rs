@@ -119,5 +119,21 @@ fn clamp_test(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, continuous, lumped, clamp_test);
+fn estimation(c: &mut Criterion) {
+    use drillprobe::study::{runner, Study};
+    // the shipped estimate study: 4 unknowns, 3 s of 1 kHz data, fitted N = 9 chain; the
+    // study's execute() is timed (convex start, LM fit, uncertainty; no files written)
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("studies/estimate_clamp_4v.toml");
+    let study = Study::load(&path).unwrap();
+    let out = runner::execute(&study).unwrap();
+    eprintln!("estimate_clamp_4v counters: {:?}", out.counters);
+    let mut group = c.benchmark_group("estimation");
+    group.sample_size(10);
+    group.bench_function("estimate_clamp_4v_n9_4_unknowns", |b| {
+        b.iter(|| black_box(runner::execute(&study).unwrap()))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, continuous, lumped, clamp_test, estimation);
 criterion_main!(benches);

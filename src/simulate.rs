@@ -181,6 +181,8 @@ pub struct IntegratorCounters {
     pub rhs_evaluations: usize,
     /// J·v products (the dense Jacobian is built from n of them).
     pub jacobian_vector_products: usize,
+    /// Phases repeated at a tighter tolerance after a failure.
+    pub retries: usize,
 }
 
 impl IntegratorCounters {
@@ -194,10 +196,11 @@ impl IntegratorCounters {
         self.newton_iterations += o.newton_iterations;
         self.rhs_evaluations += o.rhs_evaluations;
         self.jacobian_vector_products += o.jacobian_vector_products;
+        self.retries += o.retries;
     }
 
     /// (name, value) pairs for manifests.
-    pub fn named(&self) -> [(&'static str, u64); 8] {
+    pub fn named(&self) -> [(&'static str, u64); 9] {
         [
             ("phases", self.phases as u64),
             ("steps", self.steps as u64),
@@ -210,6 +213,7 @@ impl IntegratorCounters {
                 "jacobian_vector_products",
                 self.jacobian_vector_products as u64,
             ),
+            ("retries", self.retries as u64),
         ]
     }
 }
@@ -451,6 +455,7 @@ fn integrate_phase_sensitivities(
         newton_iterations: st.number_of_nonlinear_solver_iterations,
         rhs_evaluations: rhs_count.load(Ordering::Relaxed),
         jacobian_vector_products: jv,
+        retries: 0,
     };
     let states = (0..t_eval.len())
         .map(|k| (0..nstates).map(|r| ys[(r, k)]).collect())
@@ -578,27 +583,52 @@ fn run_phases(
                 program.at(t)
             }
         };
-        let (states, phase_sens, counters, failure) = if with_sens {
-            match integrate_phase_sensitivities(
-                model, params, c, voltage, t0, &y, &sens_now, &t_eval, settings,
-            ) {
-                Ok((st, se, co)) => (st, se, co, None),
-                Err(e) => (vec![], vec![], IntegratorCounters::default(), Some((t0, e))),
+        // Newton can fail in the stick–slip band of a stiff contact (diffsol gives up after
+        // repeated convergence failures); the phase is then retried at a 10× and 100× tighter
+        // tolerance before the failure is reported
+        let mut attempt = 0;
+        let (states, phase_sens, failure) = loop {
+            let phase_settings = IntegratorSettings {
+                rtol: settings.rtol * 0.1f64.powi(attempt),
+                atol: settings.atol * 0.1f64.powi(attempt),
+                ..settings
+            };
+            let voltage = voltage.clone();
+            let (states, phase_sens, counters, failure) = if with_sens {
+                match integrate_phase_sensitivities(
+                    model,
+                    params,
+                    c,
+                    voltage,
+                    t0,
+                    &y,
+                    &sens_now,
+                    &t_eval,
+                    phase_settings,
+                ) {
+                    Ok((st, se, co)) => (st, se, co, None),
+                    Err(e) => (vec![], vec![], IntegratorCounters::default(), Some((t0, e))),
+                }
+            } else {
+                let v2 = voltage.clone();
+                let (m1, m2) = (model.clone(), model.clone());
+                let (st, co, fa) = integrate_ode(
+                    t0,
+                    &y,
+                    &t_eval,
+                    move |t, x, dy| m1.rhs(t, x, voltage(t), c, dy),
+                    move |t, x, v, out| m2.jacobian_times_with_voltage(t, x, v2(t), c, v, out),
+                    phase_settings,
+                );
+                (st, vec![], co, fa)
+            };
+            traj.counters.add(&counters);
+            if failure.is_none() || attempt == 2 {
+                break (states, phase_sens, failure);
             }
-        } else {
-            let v2 = voltage.clone();
-            let (m1, m2) = (model.clone(), model.clone());
-            let (st, co, fa) = integrate_ode(
-                t0,
-                &y,
-                &t_eval,
-                move |t, x, dy| m1.rhs(t, x, voltage(t), c, dy),
-                move |t, x, v, out| m2.jacobian_times_with_voltage(t, x, v2(t), c, v, out),
-                settings,
-            );
-            (st, vec![], co, fa)
+            attempt += 1;
+            traj.counters.retries += 1;
         };
-        traj.counters.add(&counters);
         for (k, state) in states.iter().enumerate() {
             let t = t_eval[k];
             let is_sample = k + 1 < t_eval.len() || samples.iter().any(|&s| (s - t).abs() < 1e-12);

@@ -246,6 +246,48 @@ pub struct SiteTorque {
     pub shape: Shape,
     /// The torque law (position inside).
     pub law: Arc<dyn ConcentratedTorque>,
+    /// For a rubbing contact, its parameters (so that the inverse problems can change them).
+    pub contact: Option<ContactFriction>,
+}
+
+/// A rubbing contact at x_c: T_c = −T_c0 Ψ2(ω(x_c)/ω0), opposing the local shaft speed, active
+/// inside an optional time window (issue 6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactFriction {
+    /// x_c [m from the drive end].
+    pub position_m: f64,
+    /// The friction law (level T_c0, its own ω0 and Ψ2).
+    pub law: FrictionTorque,
+    /// Active from [s] (None: from the start).
+    pub active_from_s: Option<f64>,
+    /// Active until [s] (None: to the end).
+    pub active_until_s: Option<f64>,
+}
+
+impl ContactFriction {
+    fn active(&self, t: f64) -> bool {
+        self.active_from_s.is_none_or(|a| t >= a) && self.active_until_s.is_none_or(|b| t < b)
+    }
+}
+
+impl ConcentratedTorque for ContactFriction {
+    fn position_m(&self) -> f64 {
+        self.position_m
+    }
+    fn torque(&self, t: f64, _angle: f64, speed_rad_s: f64) -> f64 {
+        if self.active(t) {
+            -self.law.torque(speed_rad_s)
+        } else {
+            0.0
+        }
+    }
+    fn partials(&self, t: f64, _angle: f64, speed_rad_s: f64) -> (f64, f64) {
+        if self.active(t) {
+            (0.0, -self.law.torque_slope(speed_rad_s))
+        } else {
+            (0.0, 0.0)
+        }
+    }
 }
 
 impl std::fmt::Debug for SiteTorque {
@@ -475,7 +517,40 @@ impl CoupledBench {
             label: label.into(),
             shape,
             law,
+            contact: None,
         });
+    }
+
+    /// Adds a rubbing contact (a site torque whose position and level the inverse problems can
+    /// estimate: `BenchParameter::ContactPositionM(k)`, `ContactLevelNm(k)` for the k-th one).
+    pub fn add_contact(&mut self, label: impl Into<String>, contact: ContactFriction) {
+        let shape = self.structure.shape_at(contact.position_m);
+        self.site_torques.push(SiteTorque {
+            label: label.into(),
+            shape,
+            law: Arc::new(contact),
+            contact: Some(contact),
+        });
+    }
+
+    /// The contacts, in order.
+    pub fn contacts(&self) -> Vec<ContactFriction> {
+        self.site_torques.iter().filter_map(|s| s.contact).collect()
+    }
+
+    /// Replaces the k-th contact (shape recomputed for its position).
+    pub fn set_contact(&mut self, k: usize, contact: ContactFriction) {
+        let shape = self.structure.shape_at(contact.position_m);
+        if let Some(site) = self
+            .site_torques
+            .iter_mut()
+            .filter(|s| s.contact.is_some())
+            .nth(k)
+        {
+            site.shape = shape;
+            site.law = Arc::new(contact);
+            site.contact = Some(contact);
+        }
     }
 
     /// Number of generalized coordinates.

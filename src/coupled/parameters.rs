@@ -32,7 +32,27 @@ pub enum BenchParameter {
     MotorDampingNmsPerRad,
     /// D, shaft damping [N·s] (scales every shaft damper).
     ShaftDampingNs,
+    /// x_c of the k-th rubbing contact [m].
+    ContactPositionM(usize),
+    /// T_c0 of the k-th rubbing contact [N·m].
+    ContactLevelNm(usize),
 }
+
+const CONTACT_POSITION_NAMES: [&str; 4] = [
+    "contact1_position_m",
+    "contact2_position_m",
+    "contact3_position_m",
+    "contact4_position_m",
+];
+const CONTACT_LEVEL_NAMES: [&str; 4] = [
+    "contact1_level_n_m",
+    "contact2_level_n_m",
+    "contact3_level_n_m",
+    "contact4_level_n_m",
+];
+
+/// At most this many contacts can be named as unknowns.
+pub const MAX_CONTACTS: usize = 4;
 
 impl BenchParameter {
     /// Every parameter.
@@ -58,6 +78,8 @@ impl BenchParameter {
             Self::Rotor1FrictionNm => "rotor1_friction_n_m",
             Self::MotorDampingNmsPerRad => "motor_damping_n_m_s_per_rad",
             Self::ShaftDampingNs => "distributed_damping_n_s",
+            Self::ContactPositionM(k) => CONTACT_POSITION_NAMES[(*k).min(MAX_CONTACTS - 1)],
+            Self::ContactLevelNm(k) => CONTACT_LEVEL_NAMES[(*k).min(MAX_CONTACTS - 1)],
         }
     }
 
@@ -70,6 +92,8 @@ impl BenchParameter {
             Self::DriveFrictionNm | Self::Rotor2FrictionNm | Self::Rotor1FrictionNm => "N m",
             Self::MotorDampingNmsPerRad => "N m s/rad",
             Self::ShaftDampingNs => "N s",
+            Self::ContactPositionM(_) => "m",
+            Self::ContactLevelNm(_) => "N m",
         }
     }
 
@@ -84,12 +108,27 @@ impl BenchParameter {
             Self::Rotor1FrictionNm => "T_S0,1",
             Self::MotorDampingNmsPerRad => "C_m",
             Self::ShaftDampingNs => "D",
+            Self::ContactPositionM(_) => "x_c",
+            Self::ContactLevelNm(_) => "T_c0",
         }
     }
 
     /// Parses a code name.
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|p| p.name() == name)
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == name)
+            .or_else(|| {
+                (0..MAX_CONTACTS).find_map(|k| {
+                    if CONTACT_POSITION_NAMES[k] == name {
+                        Some(Self::ContactPositionM(k))
+                    } else if CONTACT_LEVEL_NAMES[k] == name {
+                        Some(Self::ContactLevelNm(k))
+                    } else {
+                        None
+                    }
+                })
+            })
     }
 
     /// Its value in `model`.
@@ -105,6 +144,13 @@ impl BenchParameter {
                 model.reflected_motor_damping_n_m_s / model.gear_ratio.powi(2)
             }
             Self::ShaftDampingNs => model.shaft_damping_n_s,
+            Self::ContactPositionM(k) => {
+                model.contacts().get(*k).map_or(f64::NAN, |c| c.position_m)
+            }
+            Self::ContactLevelNm(k) => model
+                .contacts()
+                .get(*k)
+                .map_or(f64::NAN, |c| c.law.level_n_m),
         }
     }
 
@@ -138,6 +184,18 @@ impl BenchParameter {
                 }
                 model.shaft_damping_n_s = value;
             }
+            Self::ContactPositionM(k) => {
+                if let Some(mut c) = model.contacts().get(*k).copied() {
+                    c.position_m = value;
+                    model.set_contact(*k, c);
+                }
+            }
+            Self::ContactLevelNm(k) => {
+                if let Some(mut c) = model.contacts().get(*k).copied() {
+                    c.law.level_n_m = value;
+                    model.set_contact(*k, c);
+                }
+            }
         }
     }
 }
@@ -152,7 +210,6 @@ impl CoupledBench {
         c: RotorConstraint,
         out: &mut [f64],
     ) {
-        let _ = t; // no parameter enters through a time-dependent term
         let n = self.structure.n();
         out.iter_mut().for_each(|v| *v = 0.0);
         let (qd, current) = (&y[n..2 * n], y[2 * n]);
@@ -179,6 +236,38 @@ impl CoupledBench {
                 ),
                 BenchParameter::MotorDampingNmsPerRad => {
                     self.drive.add_scaled(-self.gear_ratio.powi(2) * wd, force)
+                }
+                BenchParameter::ContactLevelNm(k) => {
+                    if let Some(site) = self
+                        .site_torques
+                        .iter()
+                        .filter(|s| s.contact.is_some())
+                        .nth(k)
+                    {
+                        let c = site.contact.expect("a contact");
+                        let w = site.shape.dot(qd);
+                        if c.active(t) {
+                            site.shape.add_scaled(-unit_torque(&c.law, w), force);
+                        }
+                    }
+                }
+                BenchParameter::ContactPositionM(k) => {
+                    // d/dx [b(x) T(b(x)·q̇)] = b' T + b T'(ω) (b'·q̇)
+                    if let Some(site) = self
+                        .site_torques
+                        .iter()
+                        .filter(|s| s.contact.is_some())
+                        .nth(k)
+                    {
+                        let c = site.contact.expect("a contact");
+                        if c.active(t) {
+                            let slope = self.structure.shape_slope_at(c.position_m);
+                            let w = site.shape.dot(qd);
+                            slope.add_scaled(-c.law.torque(w), force);
+                            site.shape
+                                .add_scaled(-c.law.torque_slope(w) * slope.dot(qd), force);
+                        }
+                    }
                 }
                 BenchParameter::ShaftDampingNs => {
                     if self.shaft_damping_n_s > 0.0 {

@@ -18,6 +18,7 @@
 //! correlated in time; the sandwich measures their actual size and correlation instead of
 //! assuming white noise of the nominal σ.
 
+pub mod contact;
 pub mod equation_error;
 pub mod uncertainty;
 
@@ -150,6 +151,14 @@ impl OutputErrorProblem {
             forward_solves: Arc::new(Mutex::new(0)),
             plain_solves: Arc::new(Mutex::new(0)),
             ..self.clone()
+        }
+    }
+
+    /// The same problem with other unknowns, with its own (empty) caches and counters.
+    pub fn with_unknowns(&self, unknowns: Vec<Unknown>) -> Self {
+        Self {
+            unknowns,
+            ..self.with_model(self.model.clone())
         }
     }
 

@@ -211,6 +211,34 @@ fn default_channels() -> Vec<String> {
     vec!["current_a".into(), "drive_speed_rad_s".into()]
 }
 
+/// A rubbing contact in a study file (`[[truth_contact]]`): T_c = −T_c0 Ψ2(ω(x_c)/ω0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// x_c [m from the drive end], inside the shaft.
+    pub position_m: f64,
+    /// T_c0 [N·m].
+    pub level_n_m: f64,
+    /// Active from [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_from_s: Option<f64>,
+    /// Active until [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_until_s: Option<f64>,
+}
+
+impl ContactSpec {
+    /// The contact with the bench's friction law shape (ω0, α_s, λ_s of the bearings).
+    pub fn contact(&self, bench: &Bench) -> crate::coupled::ContactFriction {
+        crate::coupled::ContactFriction {
+            position_m: self.position_m,
+            law: bench.bearing_friction(self.level_n_m),
+            active_from_s: self.active_from_s,
+            active_until_s: self.active_until_s,
+        }
+    }
+}
+
 /// `[measurement]` of an estimation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -283,6 +311,75 @@ pub struct InverseSections {
     pub unknowns: Option<BTreeMap<String, UnknownSpec>>,
     /// `[estimation]`.
     pub estimation: Option<EstimationSection>,
+    /// `[[truth_contact]]` (synthetic data).
+    pub truth_contact: Option<Vec<ContactSpec>>,
+    /// `[localization]`.
+    pub localization: Option<LocalizationSection>,
+}
+
+/// `[localization]`: the contact search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LocalizationSection {
+    /// Candidate positions of the convex screening, evenly spaced over the searched range.
+    #[serde(default = "default_candidates")]
+    pub candidates: usize,
+    /// Searched range as fractions of l.
+    #[serde(default = "default_range")]
+    pub range: [f64; 2],
+    /// Shortlisted starts of the gradient refinement.
+    #[serde(default = "default_shortlist")]
+    pub shortlist: usize,
+    /// Upper bound of the contact level [N·m].
+    #[serde(default = "default_level_max")]
+    pub level_max_n_m: f64,
+    /// Points of the misfit profile over x_c (each a small nonlinear refit).
+    #[serde(default = "default_profile_points")]
+    pub profile_points: usize,
+    /// Local minima within this much of the best (½χ² units, residual variance scaled) are
+    /// reported as alternative positions.
+    #[serde(default = "default_margin")]
+    pub misfit_margin: f64,
+    /// Levenberg–Marquardt steps (level and nuisance refitted) at each profile point.
+    #[serde(default = "default_profile_iterations")]
+    pub profile_iterations: u64,
+}
+
+fn default_profile_iterations() -> u64 {
+    2
+}
+
+fn default_candidates() -> usize {
+    24
+}
+fn default_range() -> [f64; 2] {
+    [0.03, 0.97]
+}
+fn default_shortlist() -> usize {
+    3
+}
+fn default_level_max() -> f64 {
+    0.5
+}
+fn default_profile_points() -> usize {
+    12
+}
+fn default_margin() -> f64 {
+    10.0
+}
+
+impl Default for LocalizationSection {
+    fn default() -> Self {
+        Self {
+            candidates: default_candidates(),
+            range: default_range(),
+            shortlist: default_shortlist(),
+            level_max_n_m: default_level_max(),
+            profile_points: default_profile_points(),
+            misfit_margin: default_margin(),
+            profile_iterations: default_profile_iterations(),
+        }
+    }
 }
 
 /// Validates the experiment section (shared by both kinds).
@@ -388,6 +485,35 @@ pub fn validate_synthetic(
     Ok(())
 }
 
+/// Validates `[[truth_contact]]` against the shaft length.
+pub fn validate_contacts(
+    contacts: &[ContactSpec],
+    shaft_length_m: f64,
+    doc: &TomlDocument,
+) -> Result<(), InputError> {
+    if contacts.len() > crate::coupled::parameters::MAX_CONTACTS {
+        return Err(doc.error("truth_contact", "at most 4 contacts"));
+    }
+    for c in contacts {
+        if !(c.position_m.is_finite() && c.position_m > 0.0 && c.position_m < shaft_length_m) {
+            return Err(doc.error(
+                "truth_contact",
+                format!(
+                    "position_m = {} must lie inside the shaft (0, {shaft_length_m}) m",
+                    c.position_m
+                ),
+            ));
+        }
+        if !(c.level_n_m.is_finite() && c.level_n_m >= 0.0) {
+            return Err(doc.error(
+                "truth_contact",
+                format!("level_n_m = {} must be finite and >= 0", c.level_n_m),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn validate_noise(noise: &NoiseSection, doc: &TomlDocument) -> Result<(), InputError> {
     for (key, v) in [
         ("current_sigma_a", noise.current_sigma_a),
@@ -412,6 +538,56 @@ pub fn validate_estimate(
     s: &mut InverseSections,
     doc: &TomlDocument,
     path: &Path,
+) -> Result<(), InputError> {
+    validate_estimation_sections(s, doc, path, false)
+}
+
+/// Validates the sections of `contact_localization` (the unknowns are the nuisance parameters
+/// and may be empty).
+pub fn validate_localization(
+    s: &mut InverseSections,
+    doc: &TomlDocument,
+    path: &Path,
+) -> Result<(), InputError> {
+    validate_estimation_sections(s, doc, path, true)?;
+    let l = s.localization.get_or_insert_with(Default::default);
+    if !(4..=200).contains(&l.candidates) {
+        return Err(doc.error("localization.candidates", "must lie in 4..=200"));
+    }
+    if !(l.range[0] > 0.0 && l.range[0] < l.range[1] && l.range[1] < 1.0) {
+        return Err(doc.error(
+            "localization.range",
+            "need 0 < range[0] < range[1] < 1 (fractions of l)",
+        ));
+    }
+    if !(1..=10).contains(&l.shortlist) {
+        return Err(doc.error("localization.shortlist", "must lie in 1..=10"));
+    }
+    if !(l.level_max_n_m.is_finite() && l.level_max_n_m > 0.0) {
+        return Err(doc.error("localization.level_max_n_m", "must be finite and > 0"));
+    }
+    if !(2..=200).contains(&l.profile_points) {
+        return Err(doc.error("localization.profile_points", "must lie in 2..=200"));
+    }
+    if !(l.misfit_margin.is_finite() && l.misfit_margin >= 0.0) {
+        return Err(doc.error("localization.misfit_margin", "must be finite and >= 0"));
+    }
+    if let Some(u) = &s.unknowns {
+        if let Some(name) = u.keys().find(|n| n.starts_with("contact")) {
+            return Err(doc.error(
+                &format!("unknowns.{name}"),
+                "the contact is what the localization estimates; list only nuisance parameters here",
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn validate_estimation_sections(
+    s: &mut InverseSections,
+    doc: &TomlDocument,
+    path: &Path,
+    allow_no_unknowns: bool,
 ) -> Result<(), InputError> {
     let e = s.experiment.as_mut().ok_or_else(|| {
         doc.error(
@@ -473,7 +649,7 @@ pub fn validate_estimate(
             "missing section [unknowns]: name at least one parameter",
         )
     })?;
-    if unknowns.is_empty() {
+    if unknowns.is_empty() && !allow_no_unknowns {
         return Err(doc.error("unknowns", "name at least one parameter"));
     }
     for (name, u) in unknowns {
@@ -511,7 +687,10 @@ pub fn synthetic_measurement(study: &Study, s: &InverseSections) -> Result<Study
     let choice = s.truth_model.as_ref().expect("validated");
     let noise = s.noise.as_ref().expect("validated");
     let experiment = exp_section.experiment().map_err(Error::Run)?;
-    let model = choice.build(&study.bench)?;
+    let mut model = choice.build(&study.bench)?;
+    for (k, c) in s.truth_contact.iter().flatten().enumerate() {
+        model.add_contact(format!("contact{}", k + 1), c.contact(&study.bench));
+    }
     let traj = simulate(&model, &experiment, choice.settings());
     let mut out = StudyOutput::default();
     for (k, v) in traj.counters.named() {
@@ -571,10 +750,18 @@ pub fn synthetic_measurement(study: &Study, s: &InverseSections) -> Result<Study
         drive_speed_rad_s: want("drive_speed_rad_s").then_some(speed.clone()),
     };
     out.tables.push(measurement.to_table("measurement"));
-    let truth: Vec<(String, String, f64)> = BenchParameter::ALL
+    let mut truth: Vec<(String, String, f64)> = BenchParameter::ALL
         .iter()
         .map(|p| (p.name().to_string(), p.unit().to_string(), p.get(&model)))
         .collect();
+    for k in 0..model.contacts().len() {
+        for p in [
+            BenchParameter::ContactPositionM(k),
+            BenchParameter::ContactLevelNm(k),
+        ] {
+            truth.push((p.name().to_string(), p.unit().to_string(), p.get(&model)));
+        }
+    }
     out.tables.push(
         Table::new("truth")
             .with(
@@ -976,5 +1163,367 @@ impl EstimateRows {
             .with("convex_start", ColumnData::F64(self.convex))
             .with("truth", ColumnData::OptF64(self.truth))
             .with("identifiable", ColumnData::Bool(self.identifiable))
+    }
+}
+
+/// Runs `contact_localization`: screening, refinement from the shortlist, profile, intervals.
+pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error> {
+    use crate::estimate::contact::{contact_at, local_minima, screen};
+    let started = std::time::Instant::now();
+    let exp_section = s.experiment.as_ref().expect("validated");
+    let choice = s.estimator.as_ref().expect("validated");
+    let noise = s.noise.as_ref().expect("validated");
+    let meas_section = s.measurement.as_ref().expect("validated");
+    let loc = s.localization.clone().unwrap_or_default();
+    let measurement =
+        Measurement::read(&meas_section.file).map_err(|e| Error::Run(e.to_string()))?;
+    let truth = match &meas_section.truth {
+        Some(p) => Some(read_truth(p)?),
+        None => None,
+    };
+    let experiment = exp_section.experiment().map_err(Error::Run)?;
+    let model = choice.build(&study.bench)?;
+    let l = model.shaft_length_m;
+    let template = study.bench.bearing_friction(0.0);
+    let nuisance: Vec<Unknown> = s
+        .unknowns
+        .as_ref()
+        .map(|u| {
+            u.iter()
+                .map(|(name, u)| Unknown {
+                    parameter: BenchParameter::from_name(name).expect("validated"),
+                    initial: u.initial,
+                    lower: u.lower,
+                    upper: u.upper,
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let noise_levels = NoiseLevels {
+        current_a: noise.current_sigma_a,
+        drive_speed_rad_s: noise.drive_speed_sigma_rad_s,
+    };
+    let base = OutputErrorProblem::new(
+        model.clone(),
+        experiment,
+        measurement,
+        nuisance.clone(),
+        noise_levels,
+        choice.settings(),
+    );
+    let mut out = StudyOutput::default();
+    let mut solves = 0usize;
+    // 1. the contact-free fit of the nuisance parameters (the null hypothesis)
+    let nuisance0: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
+    let (nuisance_fit, no_contact_cost) = if nuisance.is_empty() {
+        let r = base.residuals(&[]);
+        solves += 1;
+        (vec![], 0.5 * r.iter().map(|v| v * v).sum::<f64>())
+    } else {
+        let fit = fit_output_error(&base, &nuisance0, 15);
+        solves += fit.forward_solves + fit.plain_solves;
+        (fit.estimate.clone(), fit.cost)
+    };
+    // 2. convex screening about the contact-free trajectory
+    let positions: Vec<f64> = (0..loc.candidates)
+        .map(|j| {
+            l * (loc.range[0]
+                + (loc.range[1] - loc.range[0]) * j as f64 / (loc.candidates - 1) as f64)
+        })
+        .collect();
+    let t_null = started.elapsed().as_secs_f64();
+    let screening = screen(
+        &base,
+        &nuisance_fit,
+        &positions,
+        loc.level_max_n_m,
+        &template,
+        None,
+    );
+    solves += 1;
+    let t_screen = started.elapsed().as_secs_f64();
+    let shortlist: Vec<usize> = local_minima(&screening.linear_profile)
+        .into_iter()
+        .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
+        .take(loc.shortlist)
+        .collect();
+    out.notes.push(format!(
+        "screening ({} candidates, {}): linearized contact-free cost {:.1}, shortlist {:?} m",
+        loc.candidates,
+        screening.status,
+        screening.no_contact_cost,
+        shortlist
+            .iter()
+            .map(|&j| (positions[j] * 1e3).round() / 1e3)
+            .collect::<Vec<_>>()
+    ));
+    // 3. refinement from each shortlisted position
+    let mut contact_model = model.clone();
+    contact_model.add_contact("contact", contact_at(positions[0], 0.01, &template));
+    let mut unknowns = vec![
+        Unknown {
+            parameter: BenchParameter::ContactPositionM(0),
+            initial: positions[0],
+            lower: l * loc.range[0].min(0.01),
+            upper: l * loc.range[1].max(0.99),
+        },
+        Unknown {
+            parameter: BenchParameter::ContactLevelNm(0),
+            initial: 0.01,
+            lower: 1e-5,
+            upper: loc.level_max_n_m,
+        },
+    ];
+    for (u, v) in nuisance.iter().zip(&nuisance_fit) {
+        unknowns.push(Unknown { initial: *v, ..*u });
+    }
+    let mut refined = Vec::new();
+    for &j in &shortlist {
+        let level0 = screening
+            .levels_n_m
+            .iter()
+            .sum::<f64>()
+            .clamp(2e-3, loc.level_max_n_m * 0.9);
+        let mut u = unknowns.clone();
+        u[0].initial = positions[j];
+        u[1].initial = level0;
+        let problem = base
+            .with_model(contact_model.clone())
+            .with_unknowns(u.clone());
+        let start: Vec<f64> = u.iter().map(|x| x.initial).collect();
+        let fit = fit_output_error(&problem, &start, 12);
+        solves += fit.forward_solves + fit.plain_solves;
+        refined.push((problem, fit));
+    }
+    refined.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
+    let t_refine = started.elapsed().as_secs_f64();
+    // distinct minima (positions more than 2 % of l apart)
+    let mut minima: Vec<usize> = Vec::new();
+    for (i, (_, fit)) in refined.iter().enumerate() {
+        if minima
+            .iter()
+            .all(|&m| (refined[m].1.estimate[0] - fit.estimate[0]).abs() > 0.02 * l)
+        {
+            minima.push(i);
+        }
+    }
+    // 4. significance against the contact-free fit (residual variance scaled)
+    let m_total = (base.channels.len() * base.measurement.len()) as f64;
+    let best_cost = refined.first().map(|r| r.1.cost).unwrap_or(no_contact_cost);
+    let s2 = (2.0 * best_cost / m_total).max(1.0);
+    let statistic = 2.0 * (no_contact_cost - best_cost) / s2;
+    // χ²(2) at 99.9 %: 13.8
+    let detected = !refined.is_empty() && statistic > 13.8;
+    out.notes.push(format!(
+        "contact-free cost {no_contact_cost:.1}, best with a contact {best_cost:.1}: likelihood-ratio statistic {statistic:.1} (residual variance {s2:.2}); {}",
+        if detected { "a contact is detected" } else { "no contact detected (statistic below the chi2(2) 99.9 % level 13.8)" }
+    ));
+    // 5. uncertainty of every reported minimum, and the misfit profile
+    let truth_x = truth
+        .as_ref()
+        .and_then(|t| t.get("contact1_position_m").copied());
+    let truth_t = truth
+        .as_ref()
+        .and_then(|t| t.get("contact1_level_n_m").copied());
+    let z = 1.959_963_984_540_054;
+    let mut rows = ContactRows::default();
+    if detected {
+        for (rank, &i) in minima.iter().enumerate() {
+            let (problem, fit) = &refined[i];
+            if fit.cost > best_cost + loc.misfit_margin * s2 {
+                continue;
+            }
+            let theta = problem.encode(&fit.estimate);
+            let (r, jac) = problem.residuals_and_jacobian(&theta);
+            let lengths: Vec<usize> = problem
+                .channels
+                .iter()
+                .map(|_| problem.measurement.len())
+                .collect();
+            let unc = gauss_newton_uncertainty(&r, &jac, &lengths);
+            // model discrepancy as for inverse problem I: the converged modal reference
+            let reference = ModelChoice {
+                operator: OperatorKind::Modal,
+                modal_modes: 24,
+                modal_damping: ModalDamping::Absolute,
+                ..choice.clone()
+            }
+            .build(&study.bench)?;
+            let mut reference = reference;
+            reference.add_contact(
+                "contact",
+                contact_at(fit.estimate[0], fit.estimate[1], &template),
+            );
+            let r_ref = problem.with_model(reference).residuals(&theta);
+            solves += 2;
+            let delta: Vec<f64> = r_ref.iter().zip(&r).map(|(a, b)| a - b).collect();
+            let shift = discrepancy_shift(&jac, &delta);
+            let sx = unc.honest_std[0].hypot(shift[0]);
+            let st = unc.honest_std[1].hypot(shift[1]);
+            let (x, t) = (fit.estimate[0], fit.estimate[1]);
+            rows.contact.push(rank as i64 + 1);
+            rows.position.push(x);
+            rows.position_std.push(x * sx);
+            rows.lo.push(x * (-z * sx).exp());
+            rows.hi.push(x * (z * sx).exp());
+            rows.torque.push(t);
+            rows.torque_std.push(t * st);
+            rows.torque_lo.push(t * (-z * st).exp());
+            rows.torque_hi.push(t * (z * st).exp());
+            rows.misfit.push(fit.cost);
+            rows.truth_x.push(truth_x);
+            rows.truth_t.push(truth_t);
+            if rank > 0 {
+                out.warnings.push(format!(
+                    "ambiguous: a second position x_c = {x:.3} m explains the data within the misfit margin (cost {:.1} vs best {best_cost:.1})",
+                    fit.cost
+                ));
+            }
+        }
+    }
+    out.tables.push(rows.table());
+    out.tables.push(
+        Table::new("contact_screening")
+            .with("position_m", ColumnData::F64(positions.clone()))
+            .with("level_nm", ColumnData::F64(screening.levels_n_m.clone()))
+            .with(
+                "linearized_misfit",
+                ColumnData::F64(screening.linear_profile.clone()),
+            )
+            .with(
+                "rank",
+                ColumnData::I64({
+                    let mut order: Vec<usize> = (0..positions.len()).collect();
+                    order.sort_by(|a, b| {
+                        screening.linear_profile[*a].total_cmp(&screening.linear_profile[*b])
+                    });
+                    let mut rank = vec![0i64; positions.len()];
+                    for (r, j) in order.into_iter().enumerate() {
+                        rank[j] = r as i64 + 1;
+                    }
+                    rank
+                }),
+            ),
+    );
+    // misfit profile: the best misfit with the contact at each fixed x_c — level and nuisance
+    // refitted by a few Levenberg–Marquardt steps from the best solution (nonlinear: the
+    // stick–slip response makes a linearized profile misleading far from the optimum); the
+    // points run on the available cores
+    let (mut px, mut pm) = (vec![], vec![]);
+    if let Some((best_problem, best_fit)) = refined.first() {
+        px = (0..loc.profile_points)
+            .map(|k| {
+                l * (loc.range[0]
+                    + (loc.range[1] - loc.range[0]) * k as f64 / (loc.profile_points - 1) as f64)
+            })
+            .collect();
+        let u: Vec<Unknown> = best_problem.unknowns[1..]
+            .iter()
+            .zip(&best_fit.estimate[1..])
+            .map(|(u, v)| Unknown { initial: *v, ..*u })
+            .collect();
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .max(1);
+        let results: Vec<(usize, f64, usize)> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|w| {
+                    let (px, u, base, contact_model) = (&px, &u, &base, &contact_model);
+                    scope.spawn(move || {
+                        let mut out = Vec::new();
+                        for k in (w..px.len()).step_by(threads) {
+                            let mut m = contact_model.clone();
+                            BenchParameter::ContactPositionM(0).set(&mut m, px[k]);
+                            let problem = base.with_model(m).with_unknowns(u.clone());
+                            let start: Vec<f64> = u.iter().map(|x| x.initial).collect();
+                            let fit = fit_output_error(&problem, &start, loc.profile_iterations);
+                            out.push((k, fit.cost, fit.forward_solves + fit.plain_solves));
+                        }
+                        out
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().unwrap_or_default())
+                .collect()
+        });
+        pm = vec![f64::NAN; px.len()];
+        for (k, cost, n) in results {
+            pm[k] = cost;
+            solves += n;
+        }
+    }
+    out.record.push(RecordItem::Curve {
+        entity: "contact/misfit_profile".into(),
+        label: "best misfit at fixed x_c".into(),
+        xs: px.clone(),
+        ys: pm.clone(),
+    });
+    out.record.push(RecordItem::Curve {
+        entity: "contact/screening_levels".into(),
+        label: "convex screening level per candidate [N m]".into(),
+        xs: positions.clone(),
+        ys: screening.levels_n_m.clone(),
+    });
+    out.tables.push(
+        Table::new("misfit_profile")
+            .with("position_m", ColumnData::F64(px))
+            .with("misfit", ColumnData::F64(pm)),
+    );
+    if let Some((problem, fit)) = refined.first() {
+        let pred = problem.predict(&fit.estimate);
+        solves += 1;
+        for (ci, c) in problem.channels.iter().enumerate() {
+            out.record.push(RecordItem::SeriesByTime {
+                entity: format!("signals/{}/predicted", c.name()),
+                timeline: "time".into(),
+                times_s: problem.measurement.time_s.clone(),
+                values: pred.signals[ci].clone(),
+            });
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    out.counters.insert("forward_solves".into(), solves as u64);
+    out.notes.push(format!(
+        "localization in {elapsed:.2} s with {solves} forward solves (contact-free fit {t_null:.2} s, screening {:.2} s, refinement {:.2} s, uncertainty and profile {:.2} s)",
+        t_screen - t_null,
+        t_refine - t_screen,
+        elapsed - t_refine
+    ));
+    Ok(out)
+}
+
+#[derive(Default)]
+struct ContactRows {
+    contact: Vec<i64>,
+    position: Vec<f64>,
+    position_std: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    torque: Vec<f64>,
+    torque_std: Vec<f64>,
+    torque_lo: Vec<f64>,
+    torque_hi: Vec<f64>,
+    misfit: Vec<f64>,
+    truth_x: Vec<Option<f64>>,
+    truth_t: Vec<Option<f64>>,
+}
+
+impl ContactRows {
+    fn table(self) -> Table {
+        Table::new("contact_estimate")
+            .with("contact", ColumnData::I64(self.contact))
+            .with("position_m", ColumnData::F64(self.position))
+            .with("position_std_m", ColumnData::F64(self.position_std))
+            .with("ci95_low_m", ColumnData::F64(self.lo))
+            .with("ci95_high_m", ColumnData::F64(self.hi))
+            .with("torque_nm", ColumnData::F64(self.torque))
+            .with("torque_std_nm", ColumnData::F64(self.torque_std))
+            .with("torque_ci95_low_nm", ColumnData::F64(self.torque_lo))
+            .with("torque_ci95_high_nm", ColumnData::F64(self.torque_hi))
+            .with("misfit", ColumnData::F64(self.misfit))
+            .with("truth_position_m", ColumnData::OptF64(self.truth_x))
+            .with("truth_torque_nm", ColumnData::OptF64(self.truth_t))
     }
 }

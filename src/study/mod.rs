@@ -34,6 +34,8 @@ pub enum StudyKind {
     SyntheticMeasurement,
     /// Bench parameters estimated from a measurement file (inverse problem I).
     Estimate,
+    /// Where along the shaft a rubbing contact sits, from motor-side signals (inverse problem II).
+    ContactLocalization,
 }
 
 impl StudyKind {
@@ -45,7 +47,23 @@ impl StudyKind {
             StudyKind::LumpedFrequencyFit => &["bench", "fit", "outputs"],
             StudyKind::DampingFit => &["bench", "fit", "damping", "outputs"],
             StudyKind::ClampTest => &["bench", "fit", "clamp_test"],
-            StudyKind::SyntheticMeasurement => &["bench", "experiment", "truth_model", "noise"],
+            StudyKind::SyntheticMeasurement => &[
+                "bench",
+                "experiment",
+                "truth_model",
+                "noise",
+                "truth_contact",
+            ],
+            StudyKind::ContactLocalization => &[
+                "bench",
+                "experiment",
+                "estimator",
+                "noise",
+                "measurement",
+                "unknowns",
+                "estimation",
+                "localization",
+            ],
             StudyKind::Estimate => &[
                 "bench",
                 "experiment",
@@ -517,6 +535,12 @@ pub struct StudyFile {
     /// `[estimation]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimation: Option<inverse::EstimationSection>,
+    /// `[[truth_contact]]` (synthetic data with rubbing contacts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth_contact: Option<Vec<inverse::ContactSpec>>,
+    /// `[localization]` (contact localization).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub localization: Option<inverse::LocalizationSection>,
 }
 
 impl StudyFile {
@@ -530,6 +554,8 @@ impl StudyFile {
             measurement: self.measurement.clone(),
             unknowns: self.unknowns.clone(),
             estimation: self.estimation.clone(),
+            truth_contact: self.truth_contact.clone(),
+            localization: self.localization.clone(),
         }
     }
 
@@ -541,6 +567,8 @@ impl StudyFile {
         self.measurement = s.measurement;
         self.unknowns = s.unknowns;
         self.estimation = s.estimation;
+        self.truth_contact = s.truth_contact;
+        self.localization = s.localization;
     }
 }
 
@@ -585,6 +613,8 @@ impl Study {
             ("measurement", file.measurement.is_some()),
             ("unknowns", file.unknowns.is_some()),
             ("estimation", file.estimation.is_some()),
+            ("truth_contact", file.truth_contact.is_some()),
+            ("localization", file.localization.is_some()),
         ] {
             if present && !used.contains(&section) {
                 return Err(document.error(
@@ -807,6 +837,19 @@ impl Study {
             StudyKind::SyntheticMeasurement => {
                 let mut sections = resolved.inverse_sections();
                 inverse::validate_synthetic(&mut sections, &document, path)?;
+                inverse::validate_contacts(
+                    sections.truth_contact.as_deref().unwrap_or(&[]),
+                    bench.shaft_length_m,
+                    &document,
+                )?;
+                resolved.set_inverse_sections(sections);
+            }
+            StudyKind::ContactLocalization => {
+                let mut sections = resolved.inverse_sections();
+                if sections.unknowns.is_none() {
+                    sections.unknowns = Some(BTreeMap::new());
+                }
+                inverse::validate_localization(&mut sections, &document, path)?;
                 resolved.set_inverse_sections(sections);
             }
             StudyKind::Estimate => {
@@ -893,6 +936,7 @@ pub fn kind_name(kind: StudyKind) -> &'static str {
         StudyKind::ClampTest => "clamp_test",
         StudyKind::SyntheticMeasurement => "synthetic_measurement",
         StudyKind::Estimate => "estimate",
+        StudyKind::ContactLocalization => "contact_localization",
     }
 }
 

@@ -83,6 +83,9 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
             super::inverse::synthetic_measurement(study, &study.resolved.inverse_sections())
         }
         StudyKind::Estimate => super::inverse::estimate(study, &study.resolved.inverse_sections()),
+        StudyKind::ContactLocalization => {
+            super::inverse::contact_localization(study, &study.resolved.inverse_sections())
+        }
     }
 }
 

@@ -122,7 +122,9 @@ fn run(path: &Path, out: &Path) -> PathBuf {
 
 fn f64_col(df: &DataFrame, name: &str) -> Vec<f64> {
     let ca = df.column(name).unwrap().f64().unwrap().clone();
-    (0..ca.len()).map(|i| ca.get(i).unwrap_or(f64::NAN)).collect()
+    (0..ca.len())
+        .map(|i| ca.get(i).unwrap_or(f64::NAN))
+        .collect()
 }
 
 #[test]

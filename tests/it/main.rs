@@ -6,6 +6,7 @@ mod continuous_paper;
 mod coupled_bench;
 mod estimation;
 mod friction_law;
+mod localization;
 mod lumped_chain;
 mod lumped_damping;
 mod modal_operator;

@@ -1,0 +1,93 @@
+//! Inverse problem II on shipped synthetic data: a contact in the first shaft segment is
+//! located and its level estimated; data without a contact report none.
+//! Known failure (not asserted, see the README): a contact between J2 and J1 (2.05 m) is not
+//! located by the current estimator.
+
+use std::path::PathBuf;
+
+use drillprobe::record::table::read_parquet;
+use drillprobe::study::{runner, Study};
+
+use crate::common::repo;
+
+fn run_variant(name: &str, edits: &[(&str, &str)]) -> (tempfile::TempDir, PathBuf) {
+    let mut text =
+        std::fs::read_to_string(repo().join("studies/contact_localization.toml")).unwrap();
+    // a coarser profile keeps the test short; the estimate itself is unchanged
+    text = text.replace("profile_points = 12", "profile_points = 3");
+    for (a, b) in edits {
+        text = text.replace(a, b);
+    }
+    let path = repo().join("studies").join(format!(".test_{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    let study = Study::load(&path);
+    std::fs::remove_file(&path).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let outcome = runner::run(&study.unwrap(), out.path()).unwrap();
+    assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
+    (out, outcome.folder)
+}
+
+fn col(df: &polars::prelude::DataFrame, name: &str) -> Vec<f64> {
+    let ca = df.column(name).unwrap().f64().unwrap().clone();
+    (0..ca.len())
+        .map(|i| ca.get(i).unwrap_or(f64::NAN))
+        .collect()
+}
+
+#[test]
+fn a_contact_in_the_first_segment_is_located_within_1_percent_of_l() {
+    let (_dir, folder) = run_variant("loc_seg1", &[]);
+    let est = read_parquet(&folder.join("tables/contact_estimate.parquet")).unwrap();
+    assert!(est.height() >= 1, "a contact must be reported");
+    let (x, lo, hi) = (
+        col(&est, "position_m"),
+        col(&est, "ci95_low_m"),
+        col(&est, "ci95_high_m"),
+    );
+    let (t, tlo, thi) = (
+        col(&est, "torque_nm"),
+        col(&est, "torque_ci95_low_nm"),
+        col(&est, "torque_ci95_high_nm"),
+    );
+    let (x_true, t_true, l) = (0.80, 0.05, 2.43);
+    eprintln!(
+        "x_c = {} m [{}, {}], T_c0 = {} N m [{}, {}]",
+        x[0], lo[0], hi[0], t[0], tlo[0], thi[0]
+    );
+    assert!((x[0] - x_true).abs() < 0.01 * l, "position {}", x[0]);
+    assert!(((t[0] - t_true) / t_true).abs() < 0.05, "level {}", t[0]);
+    assert!(
+        lo[0] <= x_true && x_true <= hi[0],
+        "position interval misses the truth"
+    );
+    assert!(
+        tlo[0] <= t_true && t_true <= thi[0],
+        "level interval misses the truth"
+    );
+    for table in ["contact_screening", "misfit_profile"] {
+        assert!(
+            read_parquet(&folder.join(format!("tables/{table}.parquet")))
+                .unwrap()
+                .height()
+                >= 3
+        );
+    }
+    let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
+    assert!(manifest.contains("a contact is detected"));
+}
+
+#[test]
+fn data_without_a_contact_report_none() {
+    let (_dir, folder) = run_variant(
+        "loc_none",
+        &[
+            ("contact_seg1_seed11.csv", "clamp_4v_n40_seed1.csv"),
+            ("contact_seg1_truth.csv", "clamp_4v_n40_truth.csv"),
+        ],
+    );
+    let est = read_parquet(&folder.join("tables/contact_estimate.parquet")).unwrap();
+    assert_eq!(est.height(), 0, "no contact should be reported");
+    let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
+    assert!(manifest.contains("no contact detected"), "{manifest}");
+}
