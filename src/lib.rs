@@ -21,6 +21,7 @@
 //! - [`estimate`]: inverse problem I — equation-error (clarabel) start, output-error
 //!   Levenberg–Marquardt (argmin), Gauss–Newton and HAC uncertainty.
 //! - [`study`]: study files (TOML), validation with file/key/line, the runner.
+//! - [`paper`]: regenerates the paper's figures (plotters) and tables from run tables.
 //! - [`record`]: sinks — run folder + manifest, polars tables (Parquet + CSV), rerun recording.
 //! - [`reference`]: the paper's printed tables with their tolerances.
 //!
@@ -58,6 +59,7 @@ pub mod friction;
 pub mod input;
 pub mod lumped;
 pub mod measurement;
+pub mod paper;
 pub mod record;
 pub mod reference;
 pub mod signal;

@@ -30,6 +30,20 @@ enum Command {
         #[arg(long, default_value = "runs")]
         out: PathBuf,
     },
+    /// Run the paper's studies and regenerate its figures and tables under `paper/`.
+    ///
+    /// Example: drillprobe paper --quick
+    Paper {
+        /// Output folder (figures/ and tables/ are written below it).
+        #[arg(long, default_value = "paper")]
+        out: PathBuf,
+        /// Root folder for the run folders.
+        #[arg(long, default_value = "runs")]
+        runs: PathBuf,
+        /// Skip the slow contact localization.
+        #[arg(long)]
+        quick: bool,
+    },
     /// Validate studies without running them.
     ///
     /// Example: drillprobe check studies/table3_natural_frequencies.toml
@@ -45,6 +59,7 @@ fn main() -> ExitCode {
     let code = match cli.command {
         Command::Check { studies } => check(&studies),
         Command::Run { studies, out } => run(&studies, &out),
+        Command::Paper { out, runs, quick } => paper(out, runs, quick),
     };
     ExitCode::from(code as u8)
 }
@@ -115,4 +130,33 @@ fn run(args: &[PathBuf], out: &std::path::Path) -> i32 {
         }
     }
     code
+}
+
+fn paper(out: PathBuf, runs: PathBuf, quick: bool) -> i32 {
+    let started = std::time::Instant::now();
+    let opts = drillprobe::paper::PaperOptions {
+        repo_root: std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")),
+        out_dir: out,
+        runs_dir: runs,
+        quick,
+    };
+    match drillprobe::paper::regenerate(&opts) {
+        Ok(report) => {
+            for (name, folder) in &report.runs {
+                println!("run: {name} -> {}", folder.display());
+            }
+            for f in report.figures.iter().chain(&report.tables) {
+                println!("wrote {}", f.display());
+            }
+            println!(
+                "paper regenerated in {:.1} s",
+                started.elapsed().as_secs_f64()
+            );
+            0
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+    }
 }

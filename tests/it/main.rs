@@ -10,6 +10,7 @@ mod localization;
 mod lumped_chain;
 mod lumped_damping;
 mod modal_operator;
+mod paper_figures;
 mod sensitivities;
 mod signal_spectra;
 mod study_files;

@@ -1,0 +1,489 @@
+//! `drillprobe paper`: runs the paper's studies and regenerates its figures (plotters, SVG and
+//! PNG with an embedded font) and tables (Markdown, ours beside the printed values) from the run
+//! tables — never from a separate simulation. A sink: it reads run folders and writes files.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use polars::prelude::*;
+
+use crate::error::Error;
+use crate::record::table::read_parquet;
+use crate::study::{runner, Study};
+
+/// What to regenerate and where.
+#[derive(Debug, Clone)]
+pub struct PaperOptions {
+    /// The repository root (where `studies/` is).
+    pub repo_root: PathBuf,
+    /// Output folder (`paper/`): `figures/` and `tables/` go below it.
+    pub out_dir: PathBuf,
+    /// Root of the run folders.
+    pub runs_dir: PathBuf,
+    /// Skip the slow contact localization.
+    pub quick: bool,
+}
+
+/// What was written.
+#[derive(Debug, Clone, Default)]
+pub struct PaperReport {
+    /// Figure files (SVG and PNG).
+    pub figures: Vec<PathBuf>,
+    /// Table files.
+    pub tables: Vec<PathBuf>,
+    /// The run folder of each study.
+    pub runs: Vec<(String, PathBuf)>,
+}
+
+fn register_font() {
+    static DONE: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+/// One curve of a figure.
+pub struct Curve {
+    /// Legend label.
+    pub label: String,
+    /// x values.
+    pub xs: Vec<f64>,
+    /// y values.
+    pub ys: Vec<f64>,
+}
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    curves: &[Curve],
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let finite = |v: &f64| v.is_finite();
+    let xs = curves
+        .iter()
+        .flat_map(|c| c.xs.iter().copied())
+        .filter(finite);
+    let ys = curves
+        .iter()
+        .flat_map(|c| c.ys.iter().copied())
+        .filter(finite);
+    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
+        return Err(format!("{title}: no finite data to plot"));
+    }
+    let pad = 0.05 * (y1 - y0).abs().max(1e-12);
+    let e = |e: &dyn std::fmt::Display| format!("{title}: {e}");
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1.max(x0 + 1e-12), (y0 - pad)..(y1 + pad))
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|x| e(&x))?;
+    for (k, c) in curves.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                c.xs.iter()
+                    .zip(&c.ys)
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .map(|(x, y)| (*x, *y)),
+                ShapeStyle::from(&color).stroke_width(2),
+            ))
+            .map_err(|x| e(&x))?
+            .label(c.label.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    ShapeStyle::from(&color).stroke_width(2),
+                )
+            });
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 15))
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.85))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// Writes `<dir>/<stem>.svg` and `<dir>/<stem>.png`.
+pub fn line_figure(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    curves: &[Curve],
+) -> Result<Vec<PathBuf>, Error> {
+    register_font();
+    let svg = dir.join(format!("{stem}.svg"));
+    let png = dir.join(format!("{stem}.png"));
+    draw(
+        SVGBackend::new(&svg, (900, 540)).into_drawing_area(),
+        title,
+        x_label,
+        y_label,
+        curves,
+    )
+    .map_err(Error::Run)?;
+    draw(
+        BitMapBackend::new(&png, (900, 540)).into_drawing_area(),
+        title,
+        x_label,
+        y_label,
+        curves,
+    )
+    .map_err(Error::Run)?;
+    Ok(vec![svg, png])
+}
+
+fn frame(run: &Path, table: &str) -> Result<DataFrame, Error> {
+    read_parquet(&run.join("tables").join(format!("{table}.parquet")))
+        .map_err(|e| Error::Run(format!("{}: table {table}: {e}", run.display())))
+}
+
+fn f64s(df: &DataFrame, name: &str) -> Result<Vec<f64>, Error> {
+    let col = df
+        .column(name)
+        .and_then(|c| c.cast(&DataType::Float64))
+        .map_err(|e| Error::Run(format!("column {name}: {e}")))?;
+    let ca = col.f64().map_err(|e| Error::Run(e.to_string()))?.clone();
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or(f64::NAN))
+        .collect())
+}
+
+fn strs(df: &DataFrame, name: &str) -> Result<Vec<String>, Error> {
+    let ca = df
+        .column(name)
+        .and_then(|c| c.str().cloned())
+        .map_err(|e| Error::Run(format!("column {name}: {e}")))?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or("").to_string())
+        .collect())
+}
+
+/// Curves of `y` against `x` grouped by the values of `group` (rows filtered by `keep`).
+fn grouped(
+    df: &DataFrame,
+    group: &str,
+    x: &str,
+    y: &str,
+    keep: impl Fn(usize) -> bool,
+) -> Result<Vec<Curve>, Error> {
+    let g = strs(df, group)?;
+    let (xs, ys) = (f64s(df, x)?, f64s(df, y)?);
+    let mut curves: Vec<Curve> = Vec::new();
+    for i in 0..g.len() {
+        if !keep(i) {
+            continue;
+        }
+        match curves.iter_mut().find(|c| c.label == g[i]) {
+            Some(c) => {
+                c.xs.push(xs[i]);
+                c.ys.push(ys[i]);
+            }
+            None => curves.push(Curve {
+                label: g[i].clone(),
+                xs: vec![xs[i]],
+                ys: vec![ys[i]],
+            }),
+        }
+    }
+    Ok(curves)
+}
+
+fn fmt(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.6}")
+    } else {
+        "—".into()
+    }
+}
+
+/// Runs the paper's studies and regenerates figures and tables.
+pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
+    let mut studies = vec![
+        "table3_natural_frequencies",
+        "fig2_friction_law",
+        "table4_lumped_frequency_fit",
+        "table5_damping_fit",
+        "fig3_clamp_test",
+        "fig4_spectra",
+    ];
+    if !opts.quick {
+        studies.push("contact_localization");
+    }
+    let figures = opts.out_dir.join("figures");
+    let tables = opts.out_dir.join("tables");
+    for d in [&figures, &tables] {
+        std::fs::create_dir_all(d).map_err(|e| Error::Run(format!("{}: {e}", d.display())))?;
+    }
+    let mut report = PaperReport::default();
+    let mut run_of = std::collections::BTreeMap::new();
+    for name in &studies {
+        let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
+        let study = Study::load(&path)?;
+        let outcome = runner::run(&study, &opts.runs_dir)?;
+        if let Some(e) = outcome.error {
+            return Err(Error::Run(format!("{name}: {e}")));
+        }
+        run_of.insert(name.to_string(), outcome.folder.clone());
+        report.runs.push((name.to_string(), outcome.folder));
+    }
+    let run = |n: &str| run_of[n].clone();
+    // Fig. 2
+    let fl = frame(&run("fig2_friction_law"), "friction_law")?;
+    report.figures.extend(line_figure(
+        &figures,
+        "fig2_psi2",
+        "Fig. 2: friction law Psi2",
+        "eta = omega / omega0",
+        "Psi2",
+        &[Curve {
+            label: "Psi2 (alpha_s = 5, lambda_s = 0.9)".into(),
+            xs: f64s(&fl, "eta")?,
+            ys: f64s(&fl, "psi2")?,
+        }],
+    )?);
+    // Fig. 3a/3b
+    let sig = frame(&run("fig3_clamp_test"), "signals")?;
+    for (stem, col, title) in [
+        (
+            "fig3a_drive_speed",
+            "drive_speed_rad_s",
+            "Fig. 3a: drive speed, clamp test (4 V, J1 locked at 1.2 s)",
+        ),
+        (
+            "fig3b_rotor1_speed",
+            "rotor1_speed_rad_s",
+            "Fig. 3b: J1 speed, clamp test",
+        ),
+    ] {
+        let curves = grouped(&sig, "model", "time_s", col, |_| true)?;
+        report.figures.extend(line_figure(
+            &figures,
+            stem,
+            title,
+            "time [s]",
+            &format!("{col}"),
+            &curves,
+        )?);
+    }
+    // Fig. 4a/4b: spectra after the clamp and before, per model
+    let sp = frame(&run("fig4_spectra"), "spectra")?;
+    let (signal, segment) = (strs(&sp, "signal")?, strs(&sp, "segment")?);
+    let freq = f64s(&sp, "freq_hz")?;
+    for (stem, which, title) in [
+        (
+            "fig4a_drive_spectrum",
+            "drive_speed_rad_s",
+            "Fig. 4a: spectrum of the drive speed",
+        ),
+        (
+            "fig4b_rotor1_spectrum",
+            "rotor1_speed_rad_s",
+            "Fig. 4b: spectrum of the J1 speed (before the clamp)",
+        ),
+    ] {
+        let seg = if which == "drive_speed_rad_s" {
+            "after_clamp"
+        } else {
+            "before_clamp"
+        };
+        let mut curves = grouped(&sp, "model", "freq_hz", "amplitude", |i| {
+            signal[i] == which && segment[i] == seg
+        })?;
+        for c in &mut curves {
+            c.label = format!("{} ({seg})", c.label);
+        }
+        report.figures.extend(line_figure(
+            &figures,
+            stem,
+            title,
+            "frequency [Hz]",
+            "amplitude [rad/s]",
+            &curves,
+        )?);
+    }
+    // mode shapes (what the paper only describes)
+    let ms = frame(&run("table3_natural_frequencies"), "mode_shapes")?;
+    let mode = f64s(&ms, "mode")?;
+    let mut curves = Vec::new();
+    for m in 2..=5 {
+        let (x, t) = (f64s(&ms, "x_m")?, f64s(&ms, "theta")?);
+        let keep: Vec<usize> = (0..mode.len()).filter(|&i| mode[i] == m as f64).collect();
+        curves.push(Curve {
+            label: format!("mode {m}"),
+            xs: keep.iter().map(|&i| x[i]).collect(),
+            ys: keep.iter().map(|&i| t[i]).collect(),
+        });
+    }
+    report.figures.extend(line_figure(
+        &figures,
+        "mode_shapes",
+        "Continuous mode shapes (Eq. 22 normalisation)",
+        "x [m]",
+        "theta (dimensionless)",
+        &curves,
+    )?);
+    // Table 4 as a plot: relative frequency error per mode against N
+    let lf = frame(&run("table4_lumped_frequency_fit"), "lumped_frequencies")?;
+    let (n, modes, err) = (
+        f64s(&lf, "n_dof")?,
+        f64s(&lf, "mode")?,
+        f64s(&lf, "rel_err")?,
+    );
+    let mut curves = Vec::new();
+    for m in 2..=3 {
+        let keep: Vec<usize> = (0..n.len()).filter(|&i| modes[i] == m as f64).collect();
+        curves.push(Curve {
+            label: format!("mode {m}: log10 |rel. error|"),
+            xs: keep.iter().map(|&i| n[i]).collect(),
+            ys: keep
+                .iter()
+                .map(|&i| err[i].abs().max(1e-16).log10())
+                .collect(),
+        });
+    }
+    report.figures.extend(line_figure(
+        &figures,
+        "table4_frequency_error_vs_n",
+        "Lumped vs continuous frequencies against N (Table 4)",
+        "N (chain nodes)",
+        "log10 |relative error|",
+        &curves,
+    )?);
+    if let Some(r) = run_of.get("contact_localization") {
+        let mp = frame(r, "misfit_profile")?;
+        report.figures.extend(line_figure(
+            &figures,
+            "contact_misfit_profile",
+            "Contact misfit profile (best misfit at fixed x_c)",
+            "x_c [m]",
+            "misfit (1/2 chi2)",
+            &[Curve {
+                label: "profile".into(),
+                xs: f64s(&mp, "position_m")?,
+                ys: f64s(&mp, "misfit")?,
+            }],
+        )?);
+    }
+    // Tables
+    let nf = frame(&run("table3_natural_frequencies"), "natural_frequencies")?;
+    let mut t3 = String::from("# Table 3: natural frequencies of the continuous model\n\nl1 = 1.7415 m variant (ERRATA 2).\n\n| mode | λ (ours) | λ (paper) | f [Hz] (ours) | f [Hz] (paper) | rel. diff |\n|---|---|---|---|---|---|\n");
+    let (m3, l3, pl3, f3, pf3, rd3) = (
+        f64s(&nf, "mode")?,
+        f64s(&nf, "lambda")?,
+        f64s(&nf, "paper_lambda")?,
+        f64s(&nf, "freq_hz")?,
+        f64s(&nf, "paper_freq_hz")?,
+        f64s(&nf, "rel_diff")?,
+    );
+    for i in 0..m3.len() {
+        t3.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            m3[i],
+            fmt(l3[i]),
+            fmt(pl3[i]),
+            fmt(f3[i]),
+            fmt(pf3[i]),
+            fmt(rd3[i])
+        ));
+    }
+    let lfit = frame(&run("table4_lumped_frequency_fit"), "lumped_fit")?;
+    let mut t4 = String::from("# Table 4: lumped chains fitted to the continuous frequencies\n\n| N | Ψ_obj (ours) | Ψ_obj (paper) | max rel. freq. error | iterations |\n|---|---|---|---|---|\n");
+    let (n4, p4, pp4, e4, it4) = (
+        f64s(&lfit, "n_dof")?,
+        f64s(&lfit, "psi_obj")?,
+        f64s(&lfit, "paper_psi_obj")?,
+        f64s(&lfit, "max_rel_freq_err")?,
+        f64s(&lfit, "iterations")?,
+    );
+    for i in 0..n4.len() {
+        t4.push_str(&format!(
+            "| {} | {:.3e} | {} | {:.2e} | {} |\n",
+            n4[i],
+            p4[i],
+            if pp4[i].is_finite() {
+                format!("{:.3e}", pp4[i])
+            } else {
+                "—".into()
+            },
+            e4[i],
+            it4[i]
+        ));
+    }
+    let df5 = frame(&run("table5_damping_fit"), "damping_fit")?;
+    let mut t5 = String::from("# Table 5: lumped dampers\n\nThe printed values (`paper_table5`) give an indefinite damping matrix and an unstable coupled bench (ERRATA 12).\n\n| N | method | index | c [N m s/rad] | Φ_obj [rad] | PSD | stable |\n|---|---|---|---|---|---|---|\n");
+    let (n5, meth, idx, c5, phi5) = (
+        f64s(&df5, "n_dof")?,
+        strs(&df5, "method")?,
+        f64s(&df5, "c_index")?,
+        f64s(&df5, "c_value")?,
+        f64s(&df5, "phi_obj")?,
+    );
+    let psd = df5.column("psd").ok().and_then(|c| c.bool().ok().cloned());
+    let stable = df5
+        .column("stable")
+        .ok()
+        .and_then(|c| c.bool().ok().cloned());
+    for i in 0..n5.len() {
+        let b = |c: &Option<BooleanChunked>| {
+            c.as_ref()
+                .and_then(|c| c.get(i))
+                .map_or("—".to_string(), |v| v.to_string())
+        };
+        t5.push_str(&format!(
+            "| {} | {} | {} | {:.5} | {:.4e} | {} | {} |\n",
+            n5[i],
+            meth[i],
+            idx[i],
+            c5[i],
+            phi5[i],
+            b(&psd),
+            b(&stable)
+        ));
+    }
+    for (name, text) in [("table3.md", t3), ("table4.md", t4), ("table5.md", t5)] {
+        let p = tables.join(name);
+        std::fs::write(&p, text).map_err(|e| Error::Run(format!("{}: {e}", p.display())))?;
+        report.tables.push(p);
+    }
+    Ok(report)
+}
