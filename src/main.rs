@@ -30,7 +30,7 @@ enum Command {
         #[arg(long, default_value = "runs")]
         out: PathBuf,
     },
-    /// Run the paper's studies and regenerate its figures and tables under `paper/`.
+    /// Run every shipped study and regenerate the paper's figures and tables under `paper/`.
     ///
     /// Example: drillprobe paper --quick
     Paper {
@@ -40,7 +40,7 @@ enum Command {
         /// Root folder for the run folders.
         #[arg(long, default_value = "runs")]
         runs: PathBuf,
-        /// Skip the slow contact localization.
+        /// Only the figure studies, without the slow contact localization.
         #[arg(long)]
         quick: bool,
     },

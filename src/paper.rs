@@ -20,7 +20,8 @@ pub struct PaperOptions {
     pub out_dir: PathBuf,
     /// Root of the run folders.
     pub runs_dir: PathBuf,
-    /// Skip the slow contact localization.
+    /// Only the studies behind the figures and tables, without the slow contact localization
+    /// (the full run covers every study in `studies/`).
     pub quick: bool,
 }
 
@@ -246,9 +247,21 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         "fig3_clamp_test",
         "fig4_spectra",
     ];
+    let mut names: Vec<String> = studies.iter().map(|s| s.to_string()).collect();
     if !opts.quick {
-        studies.push("contact_localization");
+        // the full run covers every shipped study (the paper's and what goes beyond it)
+        let all = crate::study::collect_study_files(&[opts.repo_root.join("studies")])?;
+        for f in all {
+            let stem = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            if !stem.starts_with('.') && !names.contains(&stem) {
+                names.push(stem);
+            }
+        }
     }
+    studies.clear();
     let figures = opts.out_dir.join("figures");
     let tables = opts.out_dir.join("tables");
     for d in [&figures, &tables] {
@@ -256,7 +269,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     }
     let mut report = PaperReport::default();
     let mut run_of = std::collections::BTreeMap::new();
-    for name in &studies {
+    for name in &names {
         let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
         let study = Study::load(&path)?;
         let outcome = runner::run(&study, &opts.runs_dir)?;
@@ -327,7 +340,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             "before_clamp"
         };
         let mut curves = grouped(&sp, "model", "freq_hz", "amplitude", |i| {
-            signal[i] == which && segment[i] == seg
+            signal[i] == which && segment[i] == seg && freq[i] <= 5.0
         })?;
         for c in &mut curves {
             c.label = format!("{} ({seg})", c.label);
@@ -387,6 +400,37 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         "Lumped vs continuous frequencies against N (Table 4)",
         "N (chain nodes)",
         "log10 |relative error|",
+        &curves,
+    )?);
+    // impulse responses before (printed dampers) and after the damping fit, against the target
+    let t5 = run("table5_damping_fit");
+    let target = frame(&t5, "impulse_target")?;
+    let resp = frame(&t5, "impulse_responses")?;
+    let (rn, rm) = (f64s(&resp, "n_dof")?, strs(&resp, "method")?);
+    let mut curves = vec![Curve {
+        label: "continuous model (target)".into(),
+        xs: f64s(&target, "time_s")?,
+        ys: f64s(&target, "rotor1_theta_rad")?,
+    }];
+    for (method, label) in [
+        ("paper_table5", "N = 3, printed dampers"),
+        ("convex_modal", "N = 3, convex fit"),
+        ("gradient_nonnegative", "N = 3, gradient fit (c >= 0)"),
+    ] {
+        let mut c = grouped(&resp, "method", "time_s", "rotor1_theta_rad", |i| {
+            rn[i] == 3.0 && rm[i] == method
+        })?;
+        if let Some(mut c) = c.pop() {
+            c.label = label.into();
+            curves.push(c);
+        }
+    }
+    report.figures.extend(line_figure(
+        &figures,
+        "impulse_responses_n3",
+        "Impulse response at J1 before and after the damping fit (Eq. 29-30)",
+        "time [s]",
+        "J1 angle [rad]",
         &curves,
     )?);
     if let Some(r) = run_of.get("contact_localization") {

@@ -291,6 +291,15 @@ pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
         });
     }
     let mut rows = DampingRows::default();
+    #[allow(clippy::type_complexity)]
+    let mut responses: (
+        Vec<i64>,
+        Vec<String>,
+        Vec<f64>,
+        Vec<f64>,
+        Vec<f64>,
+        Vec<f64>,
+    ) = Default::default();
     for &n in &section.n_dof {
         let (ffit, chain) = fitted_chain(bench, n, &targets, &fit_section)?;
         let problem = DampingFit {
@@ -362,6 +371,14 @@ pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
                 ));
             }
             let response = problem.response(&c);
+            for (k, t) in times.iter().enumerate() {
+                responses.0.push(n as i64);
+                responses.1.push(method.to_string());
+                responses.2.push(*t);
+                responses.3.push(response[0][k]);
+                responses.4.push(response[1][k]);
+                responses.5.push(response[2][k]);
+            }
             for (o, name) in rotor_names.iter().enumerate() {
                 out.record.push(RecordItem::SeriesByTime {
                     entity: format!("impulse/{name}/n{n}_{method}"),
@@ -388,6 +405,15 @@ pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
         }
     }
     out.tables.push(rows.table());
+    out.tables.push(
+        Table::new("impulse_responses")
+            .with("n_dof", ColumnData::I64(responses.0))
+            .with("method", ColumnData::Str(responses.1))
+            .with("time_s", ColumnData::F64(responses.2))
+            .with("drive_theta_rad", ColumnData::F64(responses.3))
+            .with("rotor2_theta_rad", ColumnData::F64(responses.4))
+            .with("rotor1_theta_rad", ColumnData::F64(responses.5)),
+    );
     out.tables.push(
         Table::new("impulse_target")
             .with("time_s", ColumnData::F64(times.clone()))

@@ -23,6 +23,7 @@ fn paper_quick_mode_writes_every_figure_and_table_deterministically() {
         "fig4b_rotor1_spectrum",
         "mode_shapes",
         "table4_frequency_error_vs_n",
+        "impulse_responses_n3",
     ];
     for stem in stems {
         let png = opts.out_dir.join(format!("figures/{stem}.png"));
