@@ -546,24 +546,9 @@ fn run_phases(
             // impulsive lock: q̇⁺ = P q̇⁻ (M-orthogonal projection), energy loss recorded; the
             // projection does not depend on the parameters, so ∂q̇⁺/∂p = P ∂q̇⁻/∂p
             let before = model.structure.kinetic_energy(&y[n..2 * n]);
-            let b = &model.rotor1;
-            let bmb: f64 =
-                b.0.iter()
-                    .map(|&(k, wk)| wk * wk / model.structure.mass(k))
-                    .sum();
-            let project = |v: &mut [f64]| {
-                let lam = b.dot(&v[n..2 * n]) / bmb;
-                if let [(k, _)] = b.0[..] {
-                    v[n + k] = 0.0;
-                } else {
-                    for &(k, wk) in &b.0 {
-                        v[n + k] -= lam * wk / model.structure.mass(k);
-                    }
-                }
-            };
-            project(&mut y);
+            model.project_lock(&mut y[n..2 * n]);
             for s in &mut sens_now {
-                project(s);
+                model.project_lock(&mut s[n..2 * n]);
             }
             traj.clamp_impact_loss_j += before - model.structure.kinetic_energy(&y[n..2 * n]);
         }

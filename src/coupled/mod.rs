@@ -613,8 +613,9 @@ impl CoupledBench {
     }
 
     /// a ← P a for the exact lock (M-orthogonal projection onto b_1·a = 0); returns the
-    /// multiplier λ = b_1ᵀa / (b_1ᵀM⁻¹b_1) of the unprojected a (the clamp torque is −λ).
-    fn project_lock(&self, a: &mut [f64]) -> f64 {
+    /// multiplier λ = b_1ᵀa / (b_1ᵀM⁻¹b_1) of the unprojected a (the clamp torque is −λ). Used
+    /// on accelerations (the constrained dynamics) and on speeds (the impulsive lock).
+    pub(crate) fn project_lock(&self, a: &mut [f64]) -> f64 {
         let b = &self.rotor1;
         let bmb: f64 =
             b.0.iter()

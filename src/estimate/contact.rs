@@ -90,11 +90,7 @@ pub fn screen(
             Channel::Current => y[ic],
             Channel::DriveSpeed => model.drive.dot(&y[n..2 * n]),
         };
-        let measured = match c {
-            Channel::Current => problem.measurement.current_a.as_ref(),
-            Channel::DriveSpeed => problem.measurement.drive_speed_rad_s.as_ref(),
-        }
-        .expect("channel present");
+        let measured = problem.measured(*c);
         for (t, y) in measured.iter().enumerate() {
             let (Some(state), Some(sens)) = (st.trajectory.states.get(t), st.sensitivities.get(t))
             else {

@@ -194,7 +194,8 @@ impl OutputErrorProblem {
         m
     }
 
-    fn measured(&self, c: Channel) -> &[f64] {
+    /// The measured values of a channel (empty if it is not in the measurement).
+    pub fn measured(&self, c: Channel) -> &[f64] {
         match c {
             Channel::Current => self.measurement.current_a.as_deref().unwrap_or(&[]),
             Channel::DriveSpeed => self.measurement.drive_speed_rad_s.as_deref().unwrap_or(&[]),

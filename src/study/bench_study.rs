@@ -18,30 +18,20 @@ use crate::study::lumped_study::fitted_chain;
 use crate::study::runner::{RecordItem, StudyOutput};
 use crate::study::{ChainLayout, ClampModeName, ClampTestSection, LumpedDamping, Study};
 
-/// The experiment declared in `[clamp_test]`.
+/// The experiment declared in `[clamp_test]` (the same protocol keys as `[experiment]`).
 pub fn experiment_of(section: &ClampTestSection) -> Result<Experiment, Error> {
-    let voltage = match &section.voltage_program {
-        Some(spec) => spec.build().map_err(Error::Run)?,
-        None => crate::coupled::voltage::VoltageProgram::constant(section.voltage_v),
-    };
-    let mode = match section.clamp_mode {
-        ClampModeName::ExactLock => ClampMode::ExactLock,
-        ClampModeName::PenaltyBrake => ClampMode::PenaltyBrake {
-            gain_n_m_s_per_rad: section.brake_gain_n_m_s_per_rad,
-        },
-    };
-    Ok(Experiment {
-        voltage,
+    crate::study::inverse::ExperimentSection {
+        voltage_v: section.voltage_v,
+        voltage_program: section.voltage_program.clone(),
         t_end_s: section.t_end_s,
         sample_s: section.sample_s,
-        clamp: section.clamp_start_s.map(|start_s| Clamp {
-            start_s,
-            end_s: section.clamp_end_s,
-            mode,
-        }),
-        initial: InitialState::Rest,
-        output_times_s: None,
-    })
+        clamp_start_s: section.clamp_start_s,
+        clamp_end_s: section.clamp_end_s,
+        clamp_mode: section.clamp_mode,
+        brake_gain_n_m_s_per_rad: section.brake_gain_n_m_s_per_rad,
+    }
+    .experiment()
+    .map_err(Error::Run)
 }
 
 /// The lumped chain of N nodes, damped as declared: the lumped form of Eq. 23, or segment

@@ -1085,11 +1085,7 @@ pub fn estimate(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error
     let (mut ch, mut tt, mut meas_v, mut pred_v, mut res_v) =
         (vec![], vec![], vec![], vec![], vec![]);
     for (ci, c) in problem.channels.iter().enumerate() {
-        let measured = match c {
-            crate::estimate::Channel::Current => problem.measurement.current_a.as_ref(),
-            crate::estimate::Channel::DriveSpeed => problem.measurement.drive_speed_rad_s.as_ref(),
-        }
-        .expect("channel present");
+        let measured = problem.measured(*c).to_vec();
         for k in 0..m {
             ch.push(c.name().to_string());
             tt.push(problem.measurement.time_s[k]);
