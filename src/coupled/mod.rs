@@ -580,7 +580,7 @@ impl CoupledBench {
         self.structure.shape_at(x_m).dot(&y[..self.structure.n()])
     }
 
-    fn bearings(&self) -> [(&Shape, &FrictionTorque); 3] {
+    pub(crate) fn bearings(&self) -> [(&Shape, &FrictionTorque); 3] {
         [
             (&self.drive, &self.drive_friction),
             (&self.rotor2, &self.rotor2_friction),

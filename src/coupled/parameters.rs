@@ -32,6 +32,12 @@ pub enum BenchParameter {
     MotorDampingNmsPerRad,
     /// D, shaft damping [N·s] (scales every shaft damper).
     ShaftDampingNs,
+    /// ω0 of the bearings' Ψ2 law [rad/s] (shared by the three bearings).
+    FrictionSpeedScaleRadS,
+    /// α_s of the bearings' Ψ2 law.
+    FrictionAlphaS,
+    /// λ_s of the bearings' Ψ2 law (sliding / breakaway ratio).
+    FrictionLambdaS,
     /// x_c of the k-th rubbing contact [m].
     ContactPositionM(usize),
     /// T_c0 of the k-th rubbing contact [N·m].
@@ -56,7 +62,7 @@ pub const MAX_CONTACTS: usize = 4;
 
 impl BenchParameter {
     /// Every parameter.
-    pub const ALL: [BenchParameter; 8] = [
+    pub const ALL: [BenchParameter; 11] = [
         Self::ArmatureResistanceOhm,
         Self::TorqueConstantNmPerA,
         Self::BackEmfConstantVsPerRad,
@@ -65,6 +71,9 @@ impl BenchParameter {
         Self::Rotor1FrictionNm,
         Self::MotorDampingNmsPerRad,
         Self::ShaftDampingNs,
+        Self::FrictionSpeedScaleRadS,
+        Self::FrictionAlphaS,
+        Self::FrictionLambdaS,
     ];
 
     /// The code name (as in study files and tables).
@@ -78,6 +87,9 @@ impl BenchParameter {
             Self::Rotor1FrictionNm => "rotor1_friction_n_m",
             Self::MotorDampingNmsPerRad => "motor_damping_n_m_s_per_rad",
             Self::ShaftDampingNs => "distributed_damping_n_s",
+            Self::FrictionSpeedScaleRadS => "friction_speed_scale_rad_s",
+            Self::FrictionAlphaS => "friction_alpha_s",
+            Self::FrictionLambdaS => "friction_lambda_s",
             Self::ContactPositionM(k) => CONTACT_POSITION_NAMES[(*k).min(MAX_CONTACTS - 1)],
             Self::ContactLevelNm(k) => CONTACT_LEVEL_NAMES[(*k).min(MAX_CONTACTS - 1)],
         }
@@ -92,6 +104,8 @@ impl BenchParameter {
             Self::DriveFrictionNm | Self::Rotor2FrictionNm | Self::Rotor1FrictionNm => "N m",
             Self::MotorDampingNmsPerRad => "N m s/rad",
             Self::ShaftDampingNs => "N s",
+            Self::FrictionSpeedScaleRadS => "rad/s",
+            Self::FrictionAlphaS | Self::FrictionLambdaS => "1",
             Self::ContactPositionM(_) => "m",
             Self::ContactLevelNm(_) => "N m",
         }
@@ -108,6 +122,9 @@ impl BenchParameter {
             Self::Rotor1FrictionNm => "T_S0,1",
             Self::MotorDampingNmsPerRad => "C_m",
             Self::ShaftDampingNs => "D",
+            Self::FrictionSpeedScaleRadS => "omega_0",
+            Self::FrictionAlphaS => "alpha_s",
+            Self::FrictionLambdaS => "lambda_s",
             Self::ContactPositionM(_) => "x_c",
             Self::ContactLevelNm(_) => "T_c0",
         }
@@ -144,6 +161,9 @@ impl BenchParameter {
                 model.reflected_motor_damping_n_m_s / model.gear_ratio.powi(2)
             }
             Self::ShaftDampingNs => model.shaft_damping_n_s,
+            Self::FrictionSpeedScaleRadS => model.drive_friction.speed_scale_rad_s,
+            Self::FrictionAlphaS => model.drive_friction.shape.alpha_s,
+            Self::FrictionLambdaS => model.drive_friction.shape.lambda_s,
             Self::ContactPositionM(k) => {
                 model.contacts().get(*k).map_or(f64::NAN, |c| c.position_m)
             }
@@ -183,6 +203,24 @@ impl BenchParameter {
                     }
                 }
                 model.shaft_damping_n_s = value;
+            }
+            Self::FrictionSpeedScaleRadS => {
+                for law in bearing_laws(model) {
+                    law.speed_scale_rad_s = value;
+                }
+            }
+            Self::FrictionAlphaS | Self::FrictionLambdaS => {
+                let shape = model.drive_friction.shape;
+                let (a, l) = match self {
+                    Self::FrictionAlphaS => (value, shape.lambda_s),
+                    _ => (shape.alpha_s, value),
+                };
+                // an invalid (α_s, λ_s) keeps the old law; bounds in the study keep it valid
+                if let Ok(new) = crate::friction::Psi2::new(a, l) {
+                    for law in bearing_laws(model) {
+                        law.shape = new;
+                    }
+                }
             }
             Self::ContactPositionM(k) => {
                 if let Some(mut c) = model.contacts().get(*k).copied() {
@@ -269,6 +307,44 @@ impl CoupledBench {
                         }
                     }
                 }
+                BenchParameter::FrictionSpeedScaleRadS => {
+                    // ∂/∂ω0 of −T0 Ψ2(ω/ω0) = T0 Ψ2'(η) η/ω0
+                    for (shape, law) in self.bearings() {
+                        let w = shape.dot(qd);
+                        let eta = w / law.speed_scale_rad_s;
+                        shape.add_scaled(
+                            law.level_n_m * law.shape.slope(eta) * eta / law.speed_scale_rad_s,
+                            force,
+                        );
+                    }
+                }
+                BenchParameter::FrictionAlphaS | BenchParameter::FrictionLambdaS => {
+                    // η1 and B follow from (α_s, λ_s) through Eq. 6–7: ∂Ψ2/∂p by a central
+                    // difference of the law itself (smooth in p; ~1e-9 relative)
+                    let base = self.drive_friction.shape;
+                    let is_alpha = p == BenchParameter::FrictionAlphaS;
+                    let v = if is_alpha {
+                        base.alpha_s
+                    } else {
+                        base.lambda_s
+                    };
+                    let h = 1e-6 * v.abs().max(1e-3);
+                    let law_at = |x: f64| {
+                        let (a, l) = if is_alpha {
+                            (x, base.lambda_s)
+                        } else {
+                            (base.alpha_s, x)
+                        };
+                        crate::friction::Psi2::new(a, l).ok()
+                    };
+                    if let (Some(up), Some(dn)) = (law_at(v + h), law_at(v - h)) {
+                        for (shape, law) in self.bearings() {
+                            let eta = shape.dot(qd) / law.speed_scale_rad_s;
+                            let d = (up.value(eta) - dn.value(eta)) / (2.0 * h);
+                            shape.add_scaled(-law.level_n_m * d, force);
+                        }
+                    }
+                }
                 BenchParameter::ShaftDampingNs => {
                     if self.shaft_damping_n_s > 0.0 {
                         let zero = vec![0.0; n];
@@ -295,4 +371,13 @@ impl CoupledBench {
 /// Ψ2(ω/ω0): the friction torque per unit level.
 fn unit_torque(law: &crate::friction::FrictionTorque, w: f64) -> f64 {
     law.shape.value(w / law.speed_scale_rad_s)
+}
+
+/// The three bearing laws of a model (they share ω0, α_s, λ_s).
+fn bearing_laws(model: &mut CoupledBench) -> [&mut crate::friction::FrictionTorque; 3] {
+    [
+        &mut model.drive_friction,
+        &mut model.rotor2_friction,
+        &mut model.rotor1_friction,
+    ]
 }

@@ -10,13 +10,10 @@ use crate::error::Error;
 use crate::lumped::damping::convex_modal_damping_fit;
 use crate::lumped::LumpedChain;
 use crate::record::{ColumnData, Table};
-use crate::simulate::{
-    simulate, Clamp, ClampMode, Experiment, InitialState, IntegrationStatus, IntegratorSettings,
-    Trajectory,
-};
+use crate::simulate::{simulate, Experiment, IntegrationStatus, IntegratorSettings, Trajectory};
 use crate::study::lumped_study::fitted_chain;
 use crate::study::runner::{RecordItem, StudyOutput};
-use crate::study::{ChainLayout, ClampModeName, ClampTestSection, LumpedDamping, Study};
+use crate::study::{ChainLayout, ClampTestSection, LumpedDamping, Study};
 
 /// The experiment declared in `[clamp_test]` (the same protocol keys as `[experiment]`).
 pub fn experiment_of(section: &ClampTestSection) -> Result<Experiment, Error> {
