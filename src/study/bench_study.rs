@@ -125,6 +125,17 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
     for model in &mut cases {
         model.energy_accounting = section.energy_accounting;
         let started = std::time::Instant::now();
+        let mut experiment = experiment.clone();
+        if section.initial_state == crate::study::InitialStateName::FreeRunning {
+            let v0 = experiment.voltage.at(0.0);
+            let y0 = model.free_running_state(v0).ok_or_else(|| {
+                Error::Run(format!(
+                    "{}: no free-running state at {v0} V: the voltage cannot break the static friction",
+                    model.label
+                ))
+            })?;
+            experiment.initial = crate::simulate::InitialState::Given(y0);
+        }
         let traj = simulate(model, &experiment, settings);
         let elapsed = started.elapsed().as_secs_f64();
         let name = model.label.clone();

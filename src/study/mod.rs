@@ -385,6 +385,20 @@ pub struct ClampTestSection {
     /// Points along the shaft at which the twist θ(x) − θ(0) is recorded.
     #[serde(default = "default_twist_points")]
     pub twist_points: usize,
+    /// Where the run starts: at rest, or free running at the steady state of the initial voltage.
+    #[serde(default)]
+    pub initial_state: InitialStateName,
+}
+
+/// The initial state of a clamp-test run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialStateName {
+    /// Everything at rest, no current.
+    #[default]
+    Rest,
+    /// The analytic free-running steady state at v_A(0) (static twist included).
+    FreeRunning,
 }
 
 /// How a lumped chain of the clamp test is damped.
@@ -480,6 +494,7 @@ impl Default for ClampTestSection {
             resistance_ohm: Vec::new(),
             energy_accounting: true,
             twist_points: default_twist_points(),
+            initial_state: InitialStateName::default(),
         }
     }
 }

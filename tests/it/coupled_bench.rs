@@ -675,3 +675,27 @@ fn lumped_and_modal_models_converge_on_the_clamp_test() {
     assert!(g(5) < g(4) / 10.0 && g(6) < g(5) / 5.0, "modal: {rows:?}");
     assert!(g(6) < 1e-5, "{rows:?}");
 }
+
+#[test]
+fn starting_free_running_stays_at_the_steady_state() {
+    use drillprobe::simulate::InitialState;
+    let bench = paper_bench(Some("table3_l1"));
+    for model in [
+        bench_on_chain(5, 0.002),
+        CoupledBench::modal(&bench, 6, ModalDamping::Absolute).unwrap(),
+    ] {
+        let y0 = model.free_running_state(4.0).unwrap();
+        let (w, _) = model.free_running_steady_state(4.0).unwrap();
+        let mut experiment = Experiment::clamp_test(4.0, 1.0, 1e-2, None);
+        experiment.initial = InitialState::Given(y0);
+        let traj = simulate(&model, &experiment, IntegratorSettings::default());
+        for y in &traj.states {
+            let (wd, _, w1) = model.speeds(y);
+            assert!(
+                ((wd - w) / w).abs() < 1e-6 && ((w1 - w) / w).abs() < 1e-6,
+                "{}: {wd} {w1} vs {w}",
+                model.label
+            );
+        }
+    }
+}

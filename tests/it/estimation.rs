@@ -147,7 +147,10 @@ fn shipped_synthetic_data_regenerates_from_its_study() {
         .fold(0.0, f64::max);
     assert!(worst < 1e-12, "regenerated data differ by {worst}");
     let truth = read_parquet(&folder.join("tables/truth.parquet")).unwrap();
-    assert_eq!(truth.height(), drillprobe::coupled::parameters::BenchParameter::ALL.len());
+    assert_eq!(
+        truth.height(),
+        drillprobe::coupled::parameters::BenchParameter::ALL.len()
+    );
     let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
     assert!(
         manifest.contains("seed = 1") && manifest.contains("lumped_n40"),
