@@ -314,7 +314,11 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             stem,
             title,
             "time [s]",
-            &format!("{col}"),
+            if col == "drive_speed_rad_s" {
+                "drive speed [rad/s]"
+            } else {
+                "J1 speed [rad/s]"
+            },
             &curves,
         )?);
     }
