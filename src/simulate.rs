@@ -322,23 +322,9 @@ where
     let mut k = 0;
     while failure.is_none() && k < t_eval.len() {
         match solver.step() {
-            Ok(OdeSolverStopReason::TstopReached) => {
-                while k + 1 < t_eval.len() {
-                    match solver.interpolate(t_eval[k]) {
-                        Ok(y) => out.push(y.clone_as_vec()),
-                        Err(e) => {
-                            failure = Some((t_eval[k], e.to_string()));
-                            break;
-                        }
-                    }
-                    k += 1;
-                }
-                if failure.is_none() {
-                    out.push(solver.state().y.clone_as_vec());
-                    k += 1;
-                }
-            }
-            Ok(_) => {
+            Ok(reason) => {
+                // samples up to the solver's time come from its dense output; at the stop time
+                // the last one is the state itself
                 let t_now = solver.state().t;
                 while k + 1 < t_eval.len() && t_eval[k] <= t_now {
                     match solver.interpolate(t_eval[k]) {
@@ -348,6 +334,10 @@ where
                             break;
                         }
                     }
+                    k += 1;
+                }
+                if failure.is_none() && matches!(reason, OdeSolverStopReason::TstopReached) {
+                    out.push(solver.state().y.clone_as_vec());
                     k += 1;
                 }
             }

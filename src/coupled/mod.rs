@@ -538,6 +538,14 @@ impl CoupledBench {
         self.site_torques.iter().filter_map(|s| s.contact).collect()
     }
 
+    /// The site torque of the k-th contact.
+    pub(crate) fn contact_site(&self, k: usize) -> Option<&SiteTorque> {
+        self.site_torques
+            .iter()
+            .filter(|s| s.contact.is_some())
+            .nth(k)
+    }
+
     /// Replaces the k-th contact (shape recomputed for its position).
     pub fn set_contact(&mut self, k: usize, contact: ContactFriction) {
         let shape = self.structure.shape_at(contact.position_m);

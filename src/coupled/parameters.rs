@@ -276,12 +276,7 @@ impl CoupledBench {
                     self.drive.add_scaled(-self.gear_ratio.powi(2) * wd, force)
                 }
                 BenchParameter::ContactLevelNm(k) => {
-                    if let Some(site) = self
-                        .site_torques
-                        .iter()
-                        .filter(|s| s.contact.is_some())
-                        .nth(k)
-                    {
+                    if let Some(site) = self.contact_site(k) {
                         let c = site.contact.expect("a contact");
                         let w = site.shape.dot(qd);
                         if c.active(t) {
@@ -291,12 +286,7 @@ impl CoupledBench {
                 }
                 BenchParameter::ContactPositionM(k) => {
                     // d/dx [b(x) T(b(x)·q̇)] = b' T + b T'(ω) (b'·q̇)
-                    if let Some(site) = self
-                        .site_torques
-                        .iter()
-                        .filter(|s| s.contact.is_some())
-                        .nth(k)
-                    {
+                    if let Some(site) = self.contact_site(k) {
                         let c = site.contact.expect("a contact");
                         if c.active(t) {
                             let slope = self.structure.shape_slope_at(c.position_m);
