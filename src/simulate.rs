@@ -149,6 +149,12 @@ pub struct IntegratorSettings {
     pub atol: f64,
     /// Step limit per phase.
     pub max_steps: usize,
+    /// Whether the forward sensitivities take part in the step-size control. Off (the default),
+    /// the steps are those of the run without sensitivities and the sensitivities are the exact
+    /// derivatives of those steps (to diffsol's derivative-solve tolerance): consistent
+    /// gradients for the estimators at about a quarter of the steps. On, the sensitivities are
+    /// also accurate as solutions of the continuous sensitivity equations (to rtol/atol).
+    pub sensitivity_error_control: bool,
 }
 
 impl Default for IntegratorSettings {
@@ -157,6 +163,7 @@ impl Default for IntegratorSettings {
             rtol: 1e-8,
             atol: 1e-10,
             max_steps: 2_000_000,
+            sensitivity_error_control: false,
         }
     }
 }
@@ -381,12 +388,16 @@ fn integrate_phase_sensitivities(
     let start_sens = s0.to_vec();
     let c = constraint;
     let p0: Vec<f64> = params.iter().map(|p| p.get(model)).collect();
-    let problem = OdeBuilder::<FaerMat<f64>>::new()
+    let mut builder = OdeBuilder::<FaerMat<f64>>::new()
         .t0(t0)
         .rtol(settings.rtol)
-        .atol(vec![settings.atol; nstates])
-        .sens_rtol(settings.rtol)
-        .sens_atol(vec![settings.atol; nstates])
+        .atol(vec![settings.atol; nstates]);
+    if settings.sensitivity_error_control {
+        builder = builder
+            .sens_rtol(settings.rtol)
+            .sens_atol(vec![settings.atol; nstates]);
+    }
+    let problem = builder
         .p(p0)
         .rhs_sens_implicit(
             move |x: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {

@@ -16,9 +16,9 @@ use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, Nonnegat
 use faer::linalg::solvers::Solve;
 use faer::Mat;
 
-use super::{Channel, OutputErrorProblem};
+use super::{fit_output_error, Channel, OutputErrorProblem, OutputErrorResult, Unknown};
 use crate::coupled::parameters::BenchParameter;
-use crate::coupled::ContactFriction;
+use crate::coupled::{ContactFriction, CoupledBench};
 use crate::friction::FrictionTorque;
 use crate::simulate::simulate_with_sensitivities;
 
@@ -31,6 +31,8 @@ pub struct Screening {
     pub levels_n_m: Vec<f64>,
     /// Linearized best ½χ² with the contact at each candidate alone.
     pub linear_profile: Vec<f64>,
+    /// The best non-negative level with the contact at each candidate alone [N·m] (linearized).
+    pub single_levels_n_m: Vec<f64>,
     /// ½χ² of the contact-free linear model (nuisance refitted).
     pub no_contact_cost: f64,
     /// clarabel's status.
@@ -137,18 +139,18 @@ pub fn screen(
     };
     let nuisance_cols: Vec<usize> = (k..np).collect();
     let (no_contact_cost, _) = subset_cost(&nuisance_cols);
-    let linear_profile: Vec<f64> = (0..k)
+    let (linear_profile, single_levels_n_m): (Vec<f64>, Vec<f64>) = (0..k)
         .map(|j| {
             let mut cols = vec![j];
             cols.extend(&nuisance_cols);
             let (cost, z) = subset_cost(&cols);
             if z[0] >= 0.0 {
-                cost
+                (cost, z[0] * level_max_n_m)
             } else {
-                no_contact_cost // the best non-negative level is 0
+                (no_contact_cost, 0.0) // the best non-negative level is 0
             }
         })
-        .collect();
+        .unzip();
     // the convex program: z = (c/c_max, d); 0 ≤ c, Σ c ≤ 1
     let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
     for b in 0..np {
@@ -201,6 +203,7 @@ pub fn screen(
         positions_m: positions_m.to_vec(),
         levels_n_m: levels,
         linear_profile,
+        single_levels_n_m,
         no_contact_cost,
         status,
     }
@@ -216,4 +219,69 @@ pub fn local_minima(profile: &[f64]) -> Vec<usize> {
         .collect();
     idx.sort_by(|a, b| profile[*a].total_cmp(&profile[*b]));
     idx
+}
+
+/// One refinement of a single contact: the output-error fit of (x_c, T_c0, nuisance).
+#[derive(Clone)]
+pub struct Refinement {
+    /// The problem of the free fit (its unknowns: x_c, T_c0, then the nuisance).
+    pub problem: OutputErrorProblem,
+    /// The free fit.
+    pub fit: OutputErrorResult,
+    /// Where it started.
+    pub start_position_m: f64,
+    /// The level it started from (after the fixed-position stage) [N·m].
+    pub start_level_n_m: f64,
+    /// Forward solves (with and without sensitivities).
+    pub solves: usize,
+}
+
+/// The best misfit with the contact held at `position_m`: T_c0 and the nuisance (the
+/// `unknowns` after x_c, i.e. `unknowns[1..]`) fitted by at most `iterations` LM steps.
+pub fn fit_at_position(
+    base: &OutputErrorProblem,
+    contact_model: &CoupledBench,
+    unknowns: &[Unknown],
+    position_m: f64,
+    iterations: u64,
+) -> (OutputErrorResult, usize) {
+    let mut model = contact_model.clone();
+    BenchParameter::ContactPositionM(0).set(&mut model, position_m);
+    let problem = base.with_model(model).with_unknowns(unknowns[1..].to_vec());
+    let start: Vec<f64> = unknowns[1..].iter().map(|u| u.initial).collect();
+    let fit = fit_output_error(&problem, &start, iterations);
+    let solves = fit.forward_solves + fit.plain_solves;
+    (fit, solves)
+}
+
+/// The free refinement of a contact from `position_m` with the level and the nuisance at
+/// `held` (their values after [`fit_at_position`], in the order of `unknowns[1..]`): x_c, T_c0
+/// and the nuisance fitted together. Held first, since a start level far off makes the free fit
+/// run to the shaft's ends, where the contact barely acts. `unknowns[0]` is x_c.
+pub fn refine_contact(
+    base: &OutputErrorProblem,
+    contact_model: &CoupledBench,
+    unknowns: &[Unknown],
+    position_m: f64,
+    held: &[f64],
+    iterations: u64,
+) -> Refinement {
+    let mut u = unknowns.to_vec();
+    u[0].initial = position_m.clamp(u[0].lower, u[0].upper);
+    for (k, v) in held.iter().enumerate() {
+        u[k + 1].initial = v.clamp(u[k + 1].lower, u[k + 1].upper);
+    }
+    let problem = base
+        .with_model(contact_model.clone())
+        .with_unknowns(u.clone());
+    let start: Vec<f64> = u.iter().map(|x| x.initial).collect();
+    let fit = fit_output_error(&problem, &start, iterations);
+    let solves = fit.forward_solves + fit.plain_solves;
+    Refinement {
+        problem,
+        fit,
+        start_position_m: u[0].initial,
+        start_level_n_m: u[1].initial,
+        solves,
+    }
 }

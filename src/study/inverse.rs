@@ -343,6 +343,29 @@ pub struct LocalizationSection {
     /// Levenberg–Marquardt steps (level and nuisance refitted) at each profile point.
     #[serde(default = "default_profile_iterations")]
     pub profile_iterations: u64,
+    /// A contact-free measurement of the same protocol (the bench before it rubs), relative to
+    /// the study file: every nuisance unknown is first fitted to it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_measurement: Option<PathBuf>,
+    /// The nuisance unknowns that the calibration fixes for the localization (their calibration
+    /// uncertainty is carried into the contact's intervals as a consider covariance). In the
+    /// segment between J2 and J1 the contact and the two rotor bearings act alike on what the
+    /// motor sees, so these are the rotor bearing levels.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub calibrated: Vec<String>,
+    /// Levenberg–Marquardt steps of each refinement with x_c held at its start.
+    #[serde(default = "default_held_iterations")]
+    pub held_iterations: u64,
+    /// Levenberg–Marquardt steps of each refinement with everything free.
+    #[serde(default = "default_free_iterations")]
+    pub free_iterations: u64,
+}
+
+fn default_held_iterations() -> u64 {
+    4
+}
+fn default_free_iterations() -> u64 {
+    12
 }
 
 fn default_profile_iterations() -> u64 {
@@ -378,6 +401,10 @@ impl Default for LocalizationSection {
             profile_points: default_profile_points(),
             misfit_margin: default_margin(),
             profile_iterations: default_profile_iterations(),
+            calibration_measurement: None,
+            calibrated: Vec::new(),
+            held_iterations: default_held_iterations(),
+            free_iterations: default_free_iterations(),
         }
     }
 }
@@ -571,6 +598,32 @@ pub fn validate_localization(
     }
     if !(l.misfit_margin.is_finite() && l.misfit_margin >= 0.0) {
         return Err(doc.error("localization.misfit_margin", "must be finite and >= 0"));
+    }
+    if let Some(c) = &l.calibration_measurement {
+        let file = resolve_relative(path, &c.to_string_lossy());
+        if !file.is_file() {
+            return Err(doc.error(
+                "localization.calibration_measurement",
+                format!("{} does not exist", file.display()),
+            ));
+        }
+        Measurement::read(&file)
+            .map_err(|e| doc.error("localization.calibration_measurement", e.to_string()))?;
+        l.calibration_measurement = Some(file);
+    }
+    if !l.calibrated.is_empty() && l.calibration_measurement.is_none() {
+        return Err(doc.error(
+            "localization.calibrated",
+            "needs `calibration_measurement`, the contact-free run they are fitted to",
+        ));
+    }
+    for name in &l.calibrated {
+        if !s.unknowns.as_ref().is_some_and(|u| u.contains_key(name)) {
+            return Err(doc.error(
+                "localization.calibrated",
+                format!("`{name}` is not one of the [unknowns]"),
+            ));
+        }
     }
     if let Some(u) = &s.unknowns {
         if let Some(name) = u.keys().find(|n| n.starts_with("contact")) {
@@ -1164,7 +1217,11 @@ impl EstimateRows {
 
 /// Runs `contact_localization`: screening, refinement from the shortlist, profile, intervals.
 pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error> {
-    use crate::estimate::contact::{contact_at, local_minima, screen};
+    use crate::estimate::contact::{
+        contact_at, fit_at_position, local_minima, refine_contact, screen, Refinement,
+    };
+    use crate::estimate::OutputErrorResult;
+    use rayon::prelude::*;
     let started = std::time::Instant::now();
     let exp_section = s.experiment.as_ref().expect("validated");
     let choice = s.estimator.as_ref().expect("validated");
@@ -1199,6 +1256,83 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         current_a: noise.current_sigma_a,
         drive_speed_rad_s: noise.drive_speed_sigma_rad_s,
     };
+    let mut out = StudyOutput::default();
+    let mut solves = 0usize;
+    // 0. calibration on the contact-free run: the calibrated unknowns are then held, their
+    // relative standard deviations kept for the consider covariance
+    let mut model = model;
+    let mut nuisance = nuisance;
+    let mut considered: Vec<(BenchParameter, f64)> = Vec::new();
+    if let Some(file) = &loc.calibration_measurement {
+        let cal_meas = Measurement::read(file).map_err(|e| Error::Run(e.to_string()))?;
+        let cal = OutputErrorProblem::new(
+            model.clone(),
+            experiment.clone(),
+            cal_meas,
+            nuisance.clone(),
+            noise_levels,
+            choice.settings(),
+        );
+        let start: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
+        let fit = fit_output_error(&cal, &start, 30);
+        solves += fit.forward_solves + fit.plain_solves;
+        let theta = cal.encode(&fit.estimate);
+        let (r, jac) = cal.residuals_and_jacobian(&theta);
+        let lengths: Vec<usize> = cal.channels.iter().map(|_| cal.measurement.len()).collect();
+        let unc = gauss_newton_uncertainty(&r, &jac, &lengths);
+        // the model discrepancy against the converged modal reference, as in `estimate`
+        let reference = ModelChoice {
+            operator: OperatorKind::Modal,
+            modal_modes: 24,
+            modal_damping: ModalDamping::Absolute,
+            ..choice.clone()
+        }
+        .build(&study.bench)?;
+        let r_ref = cal.with_model(reference).residuals(&theta);
+        solves += 2;
+        let delta: Vec<f64> = r_ref.iter().zip(&r).map(|(a, b)| a - b).collect();
+        let shift = discrepancy_shift(&jac, &delta);
+        let mut cal_rows = (vec![], vec![], vec![], vec![]);
+        for (k, u) in nuisance.iter().enumerate() {
+            let rel = unc.honest_std[k].hypot(shift[k]);
+            let held = loc.calibrated.iter().any(|n| n == u.parameter.name());
+            cal_rows.0.push(u.parameter.name().to_string());
+            cal_rows.1.push(fit.estimate[k]);
+            cal_rows.2.push(fit.estimate[k] * rel);
+            cal_rows.3.push(held);
+            if held {
+                u.parameter.set(&mut model, fit.estimate[k]);
+                considered.push((u.parameter, rel));
+            }
+        }
+        out.notes.push(format!(
+            "calibration on {} ({}; {} iterations): {}",
+            file.display(),
+            fit.termination,
+            fit.iterations.len().saturating_sub(1),
+            cal_rows
+                .0
+                .iter()
+                .zip(&cal_rows.1)
+                .zip(&cal_rows.2)
+                .map(|((n, v), sd)| format!("{n} = {v:.5} ± {sd:.5}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+        out.tables.push(
+            Table::new("calibration")
+                .with("parameter", ColumnData::Str(cal_rows.0))
+                .with("value", ColumnData::F64(cal_rows.1.clone()))
+                .with("std", ColumnData::F64(cal_rows.2))
+                .with("held_in_localization", ColumnData::Bool(cal_rows.3)),
+        );
+        nuisance = nuisance
+            .iter()
+            .zip(&fit.estimate)
+            .filter(|(u, _)| !loc.calibrated.iter().any(|n| n == u.parameter.name()))
+            .map(|(u, v)| Unknown { initial: *v, ..*u })
+            .collect();
+    }
     let base = OutputErrorProblem::new(
         model.clone(),
         experiment,
@@ -1207,8 +1341,6 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         noise_levels,
         choice.settings(),
     );
-    let mut out = StudyOutput::default();
-    let mut solves = 0usize;
     // 1. the contact-free fit of the nuisance parameters (the null hypothesis)
     let nuisance0: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
     let (nuisance_fit, no_contact_cost) = if nuisance.is_empty() {
@@ -1253,7 +1385,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
             .map(|&j| (positions[j] * 1e3).round() / 1e3)
             .collect::<Vec<_>>()
     ));
-    // 3. refinement from each shortlisted position
+    // 3. refinement from each shortlisted position (in parallel), then the misfit profile
     let mut contact_model = model.clone();
     contact_model.add_contact("contact", contact_at(positions[0], 0.01, &template));
     let mut unknowns = vec![
@@ -1273,39 +1405,146 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
     for (u, v) in nuisance.iter().zip(&nuisance_fit) {
         unknowns.push(Unknown { initial: *v, ..*u });
     }
-    let mut refined = Vec::new();
-    for &j in &shortlist {
-        let level0 = screening
-            .levels_n_m
-            .iter()
-            .sum::<f64>()
-            .clamp(2e-3, loc.level_max_n_m * 0.9);
-        let mut u = unknowns.clone();
-        u[0].initial = positions[j];
-        u[1].initial = level0;
-        let problem = base
-            .with_model(contact_model.clone())
-            .with_unknowns(u.clone());
-        let start: Vec<f64> = u.iter().map(|x| x.initial).collect();
-        let fit = fit_output_error(&problem, &start, 12);
-        solves += fit.forward_solves + fit.plain_solves;
-        refined.push((problem, fit));
+    // the linearized level of each candidate alone; the linearization about the contact-free
+    // run overstates it where the contact makes the rotors stick, so it is capped at a fifth of
+    // the admissible range
+    let start_level =
+        |j: usize| screening.single_levels_n_m[j].clamp(2e-3, loc.level_max_n_m * 0.2);
+    // (a) level and nuisance with x_c held at each shortlisted candidate
+    let held: Vec<(usize, OutputErrorResult, usize)> = shortlist
+        .par_iter()
+        .map(|&j| {
+            let mut u = unknowns.clone();
+            u[1].initial = start_level(j);
+            let (fit, n) =
+                fit_at_position(&base, &contact_model, &u, positions[j], loc.held_iterations);
+            (j, fit, n)
+        })
+        .collect();
+    solves += held.iter().map(|h| h.2).sum::<usize>();
+    // (b) everything free from the held fits that come near the best one: within a quarter of
+    // its gain over the contact-free fit (a start that gains far less sits in another valley,
+    // which the misfit profile still examines)
+    let best_held = held.iter().map(|h| h.1.cost).fold(f64::INFINITY, f64::min);
+    let keep = best_held + 0.25 * (no_contact_cost - best_held).max(0.0);
+    for (j, fit, _) in &held {
+        out.notes.push(format!(
+            "x_c held at {:.3} m: T_c0 = {:.4} N m, cost {:.1}{}",
+            positions[*j],
+            fit.estimate[0],
+            fit.cost,
+            if fit.cost <= keep {
+                ""
+            } else {
+                " (not refined further)"
+            }
+        ));
     }
-    refined.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost));
+    let mut refined: Vec<Refinement> = held
+        .par_iter()
+        .filter(|h| h.1.cost <= keep)
+        .map(|(j, fit, _)| {
+            refine_contact(
+                &base,
+                &contact_model,
+                &unknowns,
+                positions[*j],
+                &fit.estimate,
+                loc.free_iterations,
+            )
+        })
+        .collect();
     let t_refine = started.elapsed().as_secs_f64();
+    refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+    // the misfit profile: the best misfit with the contact held at each x_c, the level and the
+    // nuisance refitted from the best solution by a few Levenberg–Marquardt steps (nonlinear:
+    // the stick–slip response makes a linearized profile misleading far from the optimum)
+    let (mut px, mut pm) = (vec![], vec![]);
+    if let Some((best_unknowns, best_estimate, best_cost)) = refined.first().map(|b| {
+        (
+            b.problem.unknowns.clone(),
+            b.fit.estimate.clone(),
+            b.fit.cost,
+        )
+    }) {
+        px = (0..loc.profile_points)
+            .map(|k| {
+                l * (loc.range[0]
+                    + (loc.range[1] - loc.range[0]) * k as f64 / (loc.profile_points - 1) as f64)
+            })
+            .collect();
+        let u: Vec<Unknown> = best_unknowns
+            .iter()
+            .zip(&best_estimate)
+            .map(|(u, v)| Unknown { initial: *v, ..*u })
+            .collect();
+        let results: Vec<(OutputErrorResult, usize)> = px
+            .par_iter()
+            .map(|&x| fit_at_position(&base, &contact_model, &u, x, loc.profile_iterations))
+            .collect();
+        pm = results.iter().map(|(f, _)| f.cost).collect();
+        solves += results.iter().map(|(_, n)| n).sum::<usize>();
+        // a profile point clearly below the best refinement is a minimum the shortlist missed:
+        // refine from it too
+        let s2 = (2.0 * best_cost / (base.channels.len() * base.measurement.len()) as f64).max(1.0);
+        let mut restarts: Vec<(f64, Vec<f64>)> = Vec::new();
+        for k in local_minima(&pm) {
+            if pm[k] < best_cost - loc.misfit_margin * s2 && restarts.len() < loc.shortlist {
+                restarts.push((px[k], results[k].0.estimate.clone()));
+            }
+        }
+        if !restarts.is_empty() {
+            out.notes.push(format!(
+                "the misfit profile is below the best refinement at x_c = {:?} m: refined from there too",
+                restarts.iter().map(|r| (r.0 * 1e3).round() / 1e3).collect::<Vec<_>>()
+            ));
+            let more: Vec<Refinement> = restarts
+                .par_iter()
+                .map(|(x, held)| {
+                    refine_contact(
+                        &base,
+                        &contact_model,
+                        &unknowns,
+                        *x,
+                        held,
+                        loc.free_iterations,
+                    )
+                })
+                .collect();
+            refined.extend(more);
+            refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+        }
+    }
+    for r in &refined {
+        solves += r.solves;
+        out.notes.push(format!(
+            "refinement from x_c = {:.3} m, T_c0 = {:.4} N m: x_c = {:.4} m, T_c0 = {:.4} N m, cost {:.1} after {} iterations ({})",
+            r.start_position_m,
+            r.start_level_n_m,
+            r.fit.estimate[0],
+            r.fit.estimate[1],
+            r.fit.cost,
+            r.fit.iterations.len().saturating_sub(1),
+            r.fit.termination
+        ));
+    }
+    let t_profile = started.elapsed().as_secs_f64();
     // distinct minima (positions more than 2 % of l apart)
     let mut minima: Vec<usize> = Vec::new();
-    for (i, (_, fit)) in refined.iter().enumerate() {
+    for (i, fit) in refined.iter().map(|r| &r.fit).enumerate() {
         if minima
             .iter()
-            .all(|&m| (refined[m].1.estimate[0] - fit.estimate[0]).abs() > 0.02 * l)
+            .all(|&m| (refined[m].fit.estimate[0] - fit.estimate[0]).abs() > 0.02 * l)
         {
             minima.push(i);
         }
     }
     // 4. significance against the contact-free fit (residual variance scaled)
     let m_total = (base.channels.len() * base.measurement.len()) as f64;
-    let best_cost = refined.first().map(|r| r.1.cost).unwrap_or(no_contact_cost);
+    let best_cost = refined
+        .first()
+        .map(|r| r.fit.cost)
+        .unwrap_or(no_contact_cost);
     let s2 = (2.0 * best_cost / m_total).max(1.0);
     let statistic = 2.0 * (no_contact_cost - best_cost) / s2;
     // χ²(2) at 99.9 %: 13.8
@@ -1325,7 +1564,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
     let mut rows = ContactRows::default();
     if detected {
         for (rank, &i) in minima.iter().enumerate() {
-            let (problem, fit) = &refined[i];
+            let (problem, fit) = (&refined[i].problem, &refined[i].fit);
             if fit.cost > best_cost + loc.misfit_margin * s2 {
                 continue;
             }
@@ -1346,6 +1585,9 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
             }
             .build(&study.bench)?;
             let mut reference = reference;
+            for (param, _) in &considered {
+                param.set(&mut reference, param.get(&problem.model));
+            }
             reference.add_contact(
                 "contact",
                 contact_at(fit.estimate[0], fit.estimate[1], &template),
@@ -1354,8 +1596,45 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
             solves += 2;
             let delta: Vec<f64> = r_ref.iter().zip(&r).map(|(a, b)| a - b).collect();
             let shift = discrepancy_shift(&jac, &delta);
-            let sx = unc.honest_std[0].hypot(shift[0]);
-            let st = unc.honest_std[1].hypot(shift[1]);
+            let mut sx = unc.honest_std[0].hypot(shift[0]);
+            let mut st = unc.honest_std[1].hypot(shift[1]);
+            let mut parts = format!(
+                "relative std of x_c / T_c0: sandwich {:.2e} / {:.2e}, model discrepancy {:.2e} / {:.2e}",
+                unc.honest_std[0], unc.honest_std[1], shift[0].abs(), shift[1].abs()
+            );
+            // consider covariance: each calibrated value off by its standard deviation moves
+            // the estimate by the Gauss–Newton response to that residual change
+            if !considered.is_empty() {
+                let mut u = problem.unknowns.clone();
+                let mut p = fit.estimate.clone();
+                for (param, _) in &considered {
+                    let v = param.get(&problem.model);
+                    u.push(Unknown {
+                        parameter: *param,
+                        initial: v,
+                        lower: v * 1e-3,
+                        upper: v * 1e3,
+                    });
+                    p.push(v);
+                }
+                let ext = problem.with_unknowns(u);
+                let (_, jac_ext) = ext.residuals_and_jacobian(&ext.encode(&p));
+                solves += 1;
+                let na = fit.estimate.len();
+                for (k, (_, rel)) in considered.iter().enumerate() {
+                    let delta: Vec<f64> = jac_ext.iter().map(|row| row[na + k] * rel).collect();
+                    let c = discrepancy_shift(&jac, &delta);
+                    sx = sx.hypot(c[0]);
+                    st = st.hypot(c[1]);
+                    parts += &format!(
+                        ", calibrated {} {:.2e} / {:.2e}",
+                        considered[k].0.name(),
+                        c[0].abs(),
+                        c[1].abs()
+                    );
+                }
+            }
+            out.notes.push(parts);
             let (x, t) = (fit.estimate[0], fit.estimate[1]);
             rows.contact.push(rank as i64 + 1);
             rows.position.push(x);
@@ -1401,55 +1680,6 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
                 }),
             ),
     );
-    // misfit profile: the best misfit with the contact at each fixed x_c — level and nuisance
-    // refitted by a few Levenberg–Marquardt steps from the best solution (nonlinear: the
-    // stick–slip response makes a linearized profile misleading far from the optimum); the
-    // points run on the available cores
-    let (mut px, mut pm) = (vec![], vec![]);
-    if let Some((best_problem, best_fit)) = refined.first() {
-        px = (0..loc.profile_points)
-            .map(|k| {
-                l * (loc.range[0]
-                    + (loc.range[1] - loc.range[0]) * k as f64 / (loc.profile_points - 1) as f64)
-            })
-            .collect();
-        let u: Vec<Unknown> = best_problem.unknowns[1..]
-            .iter()
-            .zip(&best_fit.estimate[1..])
-            .map(|(u, v)| Unknown { initial: *v, ..*u })
-            .collect();
-        let threads = std::thread::available_parallelism()
-            .map_or(1, |n| n.get())
-            .max(1);
-        let results: Vec<(usize, f64, usize)> = std::thread::scope(|scope| {
-            let handles: Vec<_> = (0..threads)
-                .map(|w| {
-                    let (px, u, base, contact_model) = (&px, &u, &base, &contact_model);
-                    scope.spawn(move || {
-                        let mut out = Vec::new();
-                        for k in (w..px.len()).step_by(threads) {
-                            let mut m = contact_model.clone();
-                            BenchParameter::ContactPositionM(0).set(&mut m, px[k]);
-                            let problem = base.with_model(m).with_unknowns(u.clone());
-                            let start: Vec<f64> = u.iter().map(|x| x.initial).collect();
-                            let fit = fit_output_error(&problem, &start, loc.profile_iterations);
-                            out.push((k, fit.cost, fit.forward_solves + fit.plain_solves));
-                        }
-                        out
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().unwrap_or_default())
-                .collect()
-        });
-        pm = vec![f64::NAN; px.len()];
-        for (k, cost, n) in results {
-            pm[k] = cost;
-            solves += n;
-        }
-    }
     out.record.push(RecordItem::Curve {
         entity: "contact/misfit_profile".into(),
         label: "best misfit at fixed x_c".into(),
@@ -1467,7 +1697,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
             .with("position_m", ColumnData::F64(px))
             .with("misfit", ColumnData::F64(pm)),
     );
-    if let Some((problem, fit)) = refined.first() {
+    if let Some(Refinement { problem, fit, .. }) = refined.first() {
         let pred = problem.predict(&fit.estimate);
         solves += 1;
         for (ci, c) in problem.channels.iter().enumerate() {
@@ -1482,10 +1712,11 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
     let elapsed = started.elapsed().as_secs_f64();
     out.counters.insert("forward_solves".into(), solves as u64);
     out.notes.push(format!(
-        "localization in {elapsed:.2} s with {solves} forward solves (contact-free fit {t_null:.2} s, screening {:.2} s, refinement {:.2} s, uncertainty and profile {:.2} s)",
+        "localization in {elapsed:.2} s with {solves} forward solves (contact-free fit {t_null:.2} s, screening {:.2} s, refinement {:.2} s, profile {:.2} s, uncertainty {:.2} s)",
         t_screen - t_null,
         t_refine - t_screen,
-        elapsed - t_refine
+        t_profile - t_refine,
+        elapsed - t_profile
     ));
     Ok(out)
 }

@@ -1,7 +1,7 @@
-//! Inverse problem II on shipped synthetic data: a contact in the first shaft segment is
-//! located and its level estimated; data without a contact report none.
-//! Known failure (not asserted, see the README): a contact between J2 and J1 (2.05 m) is not
-//! located by the current estimator.
+//! Inverse problem II on shipped synthetic data: a contact in each shaft segment is located
+//! within 1 % of l and its level within 5 %, both 95 % intervals covering the truth; data
+//! without a contact report none. The studies calibrate the rotor bearings on a contact-free run
+//! first (see studies/contact_localization.toml for why).
 
 use std::path::PathBuf;
 
@@ -11,10 +11,17 @@ use drillprobe::study::{runner, Study};
 use crate::common::repo;
 
 fn run_variant(name: &str, edits: &[(&str, &str)]) -> (tempfile::TempDir, PathBuf) {
-    let mut text =
-        std::fs::read_to_string(repo().join("studies/contact_localization.toml")).unwrap();
+    run_study_variant("contact_localization", name, edits)
+}
+
+fn run_study_variant(
+    study: &str,
+    name: &str,
+    edits: &[(&str, &str)],
+) -> (tempfile::TempDir, PathBuf) {
+    let mut text = std::fs::read_to_string(repo().join(format!("studies/{study}.toml"))).unwrap();
     // a coarser profile keeps the test short; the estimate itself is unchanged
-    text = text.replace("profile_points = 12", "profile_points = 3");
+    text = text.replace("profile_points = 10", "profile_points = 3");
     for (a, b) in edits {
         text = text.replace(a, b);
     }
@@ -38,6 +45,16 @@ fn col(df: &polars::prelude::DataFrame, name: &str) -> Vec<f64> {
 #[test]
 fn a_contact_in_the_first_segment_is_located_within_1_percent_of_l() {
     let (_dir, folder) = run_variant("loc_seg1", &[]);
+    check_located(&folder, 0.80, 0.05);
+}
+
+#[test]
+fn a_contact_between_j2_and_j1_is_located_within_1_percent_of_l() {
+    let (_dir, folder) = run_study_variant("contact_localization_seg2", "loc_seg2", &[]);
+    check_located(&folder, 2.05, 0.04);
+}
+
+fn check_located(folder: &std::path::Path, x_true: f64, t_true: f64) {
     let est = read_parquet(&folder.join("tables/contact_estimate.parquet")).unwrap();
     assert!(est.height() >= 1, "a contact must be reported");
     let (x, lo, hi) = (
@@ -50,7 +67,7 @@ fn a_contact_in_the_first_segment_is_located_within_1_percent_of_l() {
         col(&est, "torque_ci95_low_nm"),
         col(&est, "torque_ci95_high_nm"),
     );
-    let (x_true, t_true, l) = (0.80, 0.05, 2.43);
+    let l = 2.43;
     eprintln!(
         "x_c = {} m [{}, {}], T_c0 = {} N m [{}, {}]",
         x[0], lo[0], hi[0], t[0], tlo[0], thi[0]
@@ -75,6 +92,56 @@ fn a_contact_in_the_first_segment_is_located_within_1_percent_of_l() {
     }
     let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
     assert!(manifest.contains("a contact is detected"));
+    // the calibration table: every nuisance unknown, the two rotor bearings held
+    let cal = read_parquet(&folder.join("tables/calibration.parquet")).unwrap();
+    assert_eq!(cal.height(), 4);
+    let held = cal
+        .column("held_in_localization")
+        .unwrap()
+        .bool()
+        .unwrap()
+        .clone();
+    assert_eq!(
+        (0..held.len())
+            .filter(|&i| held.get(i) == Some(true))
+            .count(),
+        2
+    );
+}
+
+#[test]
+fn calibrated_parameters_need_a_calibration_run_and_must_be_unknowns() {
+    for (edit, needle) in [
+        (
+            (
+                "calibration_measurement = \"../data/measurements/clamp_4v_n40_seed1.csv\"\n",
+                "",
+            ),
+            "needs `calibration_measurement`",
+        ),
+        (
+            (
+                "calibrated = [\"rotor1_friction_n_m\"",
+                "calibrated = [\"shaft_damping\"",
+            ),
+            "is not one of the [unknowns]",
+        ),
+        (
+            ("clamp_4v_n40_seed1.csv", "no_such_file.csv"),
+            "does not exist",
+        ),
+    ] {
+        let text = std::fs::read_to_string(repo().join("studies/contact_localization.toml"))
+            .unwrap()
+            .replace(edit.0, edit.1);
+        let path = repo().join("studies/.test_loc_calibration_bad.toml");
+        std::fs::write(&path, text).unwrap();
+        let err = Study::load(&path);
+        std::fs::remove_file(&path).unwrap();
+        let msg = err.expect_err("must be rejected").to_string();
+        assert!(msg.contains(needle), "{msg}");
+        assert!(msg.contains("localization.calibrat"), "{msg}");
+    }
 }
 
 #[test]
@@ -82,7 +149,7 @@ fn data_without_a_contact_report_none() {
     let (_dir, folder) = run_variant(
         "loc_none",
         &[
-            ("contact_seg1_seed11.csv", "clamp_4v_n40_seed1.csv"),
+            ("contact_seg1_seed11.csv", "clamp_4v_n40_seed2.csv"),
             ("contact_seg1_truth.csv", "clamp_4v_n40_truth.csv"),
         ],
     );
