@@ -330,6 +330,12 @@ impl Bench {
         let r = &record;
         let length = r.shaft.length_m.value;
         let l1 = r.rotors.rotor2_position_m.value;
+        if l1 == length {
+            return Err((
+                "rotors.rotor2_position_m".into(),
+                format!("rotor J2 at {l1} m sits where J1 is (x = l = {length} m): two rotors at one position"),
+            ));
+        }
         if l1 >= length {
             return Err((
                 "rotors.rotor2_position_m".into(),

@@ -60,6 +60,7 @@ pub mod input;
 pub mod lumped;
 pub mod measurement;
 pub mod paper;
+pub mod progress;
 pub mod record;
 pub mod reference;
 pub mod signal;

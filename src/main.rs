@@ -1,18 +1,25 @@
 //! The `drillprobe` command line.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{ArgAction, Parser, Subcommand};
 use drillprobe::study::{collect_study_files, runner, Study};
 
 #[derive(Parser)]
 #[command(
     name = "drillprobe",
     version,
-    about = "Torsional drill-string dynamics and its inverse problems"
+    about = "Torsional drill-string dynamics and its inverse problems",
+    after_help = "Examples:\n  drillprobe list\n  drillprobe run studies/contact_localization.toml\n  drillprobe run studies/localization_monte_carlo.toml --quick --shard 1/4\n  drillprobe merge runs/localization_monte_carlo/*\n  drillprobe view runs/contact_localization/<run>\n  drillprobe paper"
 )]
 struct Cli {
+    /// More log output on stderr (-v: each run and its work counters, -vv: stages).
+    #[arg(short, long, action = ArgAction::Count, global = true)]
+    verbose: u8,
+    /// No progress bars (they are also off when stderr is not a terminal).
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -21,7 +28,11 @@ struct Cli {
 enum Command {
     /// Run studies (files or folders of *.toml); each run gets a new folder.
     ///
-    /// Example: drillprobe run studies/
+    /// A study with a [sweep] runs its cases in parallel into one sweep folder.
+    /// Exit codes: 0 ok, 1 a run failed numerically (recorded in its manifest), 2 bad input.
+    #[command(
+        after_help = "Examples:\n  drillprobe run studies/\n  drillprobe run studies/fig3_clamp_test.toml --out /tmp/runs\n  drillprobe run studies/localization_monte_carlo.toml --shard 2/8"
+    )]
     Run {
         /// Study files or folders.
         #[arg(required = true)]
@@ -29,10 +40,18 @@ enum Command {
         /// Root folder for run folders (`<out>/<study>/<UTC stamp>-<id>/`).
         #[arg(long, default_value = "runs")]
         out: PathBuf,
+        /// Sweeps only: run the K-th of N slices of the cases (for Slurm arrays, Kubernetes
+        /// Jobs, GNU parallel); join the slices with `drillprobe merge`.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Sweeps only: the first `quick_cases` cases.
+        #[arg(long)]
+        quick: bool,
     },
     /// Run every shipped study and regenerate the paper's figures and tables under `paper/`.
-    ///
-    /// Example: drillprobe paper --quick
+    #[command(
+        after_help = "Examples:\n  drillprobe paper\n  drillprobe paper --quick --out /tmp/paper"
+    )]
     Paper {
         /// Output folder (figures/ and tables/ are written below it).
         #[arg(long, default_value = "paper")]
@@ -45,23 +64,112 @@ enum Command {
         quick: bool,
     },
     /// Validate studies without running them.
-    ///
-    /// Example: drillprobe check studies/table3_natural_frequencies.toml
+    #[command(after_help = "Example:\n  drillprobe check studies/")]
     Check {
         /// Study files or folders.
         #[arg(required = true)]
         studies: Vec<PathBuf>,
     },
+    /// List the shipped studies and what each reproduces.
+    #[command(after_help = "Example:\n  drillprobe list --studies studies")]
+    List {
+        /// Folder of study files.
+        #[arg(long, default_value = "studies")]
+        studies: PathBuf,
+    },
+    /// Open a run's recording in the rerun viewer (or say how to install it).
+    #[command(
+        after_help = "Example:\n  drillprobe view runs/fig3_clamp_test/20261213T170815Z-f8ebb39c"
+    )]
+    View {
+        /// A run folder (or its recording.rrd).
+        run: PathBuf,
+    },
+    /// Join the shard outputs of one sweep into the tables a single run would give.
+    #[command(
+        after_help = "Example:\n  drillprobe merge runs/localization_monte_carlo/2026*  --out runs"
+    )]
+    Merge {
+        /// The shard run folders.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Root folder for the merged run folder.
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+    },
 }
+
+/// Log lines on stderr at the level chosen with -v.
+struct StderrLogger;
+
+impl log::Log for StderrLogger {
+    fn enabled(&self, m: &log::Metadata) -> bool {
+        m.level() <= log::max_level()
+    }
+    fn log(&self, r: &log::Record) {
+        if self.enabled(r.metadata()) && r.target().starts_with("drillprobe") {
+            eprintln!("[{}] {}", r.level().as_str().to_lowercase(), r.args());
+        }
+    }
+    fn flush(&self) {}
+}
+
+static LOGGER: StderrLogger = StderrLogger;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let _ = log::set_logger(&LOGGER);
+    log::set_max_level(match cli.verbose {
+        0 => log::LevelFilter::Warn,
+        1 => log::LevelFilter::Info,
+        2 => log::LevelFilter::Debug,
+        _ => log::LevelFilter::Trace,
+    });
+    drillprobe::progress::set_quiet(cli.quiet);
+    watch_for_interrupt();
     let code = match cli.command {
         Command::Check { studies } => check(&studies),
-        Command::Run { studies, out } => run(&studies, &out),
+        Command::Run {
+            studies,
+            out,
+            shard,
+            quick,
+        } => run(&studies, &out, shard.as_deref(), quick),
         Command::Paper { out, runs, quick } => paper(out, runs, quick),
+        Command::List { studies } => list(&studies),
+        Command::View { run } => view(&run),
+        Command::Merge { shards, out } => merge(&shards, &out),
     };
     ExitCode::from(code as u8)
+}
+
+/// Set by the SIGINT handler (the only thing it does: async-signal-safe).
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_sigint(_: libc::c_int) {
+    INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Ctrl-C: a watcher thread marks the manifests of the runs in progress as interrupted (what
+/// they wrote stays) and exits with 130.
+fn watch_for_interrupt() {
+    #[cfg(unix)]
+    // SAFETY: installs a handler that only stores to an atomic.
+    unsafe {
+        libc::signal(
+            libc::SIGINT,
+            on_sigint as extern "C" fn(libc::c_int) as libc::sighandler_t,
+        );
+    }
+    std::thread::spawn(|| loop {
+        if INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) {
+            for f in runner::mark_runs_interrupted() {
+                eprintln!("interrupted: {} (manifest marked)", f.display());
+            }
+            std::process::exit(130);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    });
 }
 
 fn load_all(args: &[PathBuf]) -> Result<Vec<Study>, i32> {
@@ -103,33 +211,156 @@ fn check(args: &[PathBuf]) -> i32 {
     }
 }
 
-fn run(args: &[PathBuf], out: &std::path::Path) -> i32 {
+fn run(args: &[PathBuf], out: &Path, shard: Option<&str>, quick: bool) -> i32 {
+    let shard = match shard.map(drillprobe::study::sweep::parse_shard).transpose() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: --shard {e}");
+            return 2;
+        }
+    };
     let studies = match load_all(args) {
         Ok(s) => s,
         Err(code) => return code,
     };
+    if shard.is_some() && studies.iter().all(|s| s.resolved.sweep.is_none()) {
+        eprintln!("error: --shard needs a study with a [sweep]");
+        return 2;
+    }
+    let bar = drillprobe::progress::bar(studies.len() as u64, "studies");
     let mut code = 0;
     for s in &studies {
-        match runner::run(s, out) {
+        bar.set_message(s.name.clone());
+        let result = match &s.resolved.sweep {
+            Some(_) => runner::run_sweep(s, out, runner::SweepOptions { shard, quick }),
+            None => runner::run(s, out),
+        };
+        match result {
             Ok(outcome) => {
-                match &outcome.error {
-                    None => println!(
-                        "{:?}: {} -> {}",
-                        outcome.status,
-                        s.name,
-                        outcome.folder.display()
-                    ),
-                    Some(e) => eprintln!("failed: {} -> {}: {e}", s.name, outcome.folder.display()),
-                }
+                bar.suspend(|| {
+                    match &outcome.error {
+                        None => println!(
+                            "{:?}: {} -> {}",
+                            outcome.status,
+                            s.name,
+                            outcome.folder.display()
+                        ),
+                        Some(e) => {
+                            eprintln!("failed: {} -> {}: {e}", s.name, outcome.folder.display())
+                        }
+                    }
+                    print_counters(&outcome.folder);
+                });
                 code = code.max(outcome.exit_code);
             }
             Err(e) => {
-                eprintln!("error: {}: {e}", s.name);
+                bar.suspend(|| eprintln!("error: {}: {e}", s.name));
                 code = code.max(e.exit_code());
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    code
+}
+
+/// The manifest's work counters, one line.
+fn print_counters(folder: &Path) {
+    let Ok(text) = std::fs::read_to_string(folder.join("manifest.toml")) else {
+        return;
+    };
+    let Ok(doc) = text.parse::<toml::Table>() else {
+        return;
+    };
+    let mut parts: Vec<String> = Vec::new();
+    if let Some(t) = doc.get("wall_time_s").and_then(|v| v.as_float()) {
+        parts.push(format!("wall time {t:.2} s"));
+    }
+    if let Some(c) = doc.get("counters").and_then(|v| v.as_table()) {
+        parts.extend(c.iter().map(|(k, v)| format!("{k} {v}")));
+    }
+    if !parts.is_empty() {
+        println!("  work: {}", parts.join(", "));
+    }
+}
+
+fn list(dir: &Path) -> i32 {
+    let files = match collect_study_files(&[dir.to_path_buf()]) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 2;
+        }
+    };
+    let mut code = 0;
+    for f in files {
+        match Study::load(&f) {
+            Ok(s) => {
+                let sweep = s
+                    .resolved
+                    .sweep
+                    .as_ref()
+                    .map(|sw| format!(" [sweep: {} cases]", sw.n_cases()))
+                    .unwrap_or_default();
+                println!(
+                    "{:<44} {:<22} {}{sweep}",
+                    f.display(),
+                    drillprobe::study::kind_name(s.kind()),
+                    s.resolved.study.description
+                );
+            }
+            Err(e) => {
+                eprintln!("invalid: {e}");
+                code = 2;
             }
         }
     }
     code
+}
+
+fn view(run: &Path) -> i32 {
+    let rrd = if run.is_dir() {
+        run.join("recording.rrd")
+    } else {
+        run.to_path_buf()
+    };
+    if !rrd.is_file() {
+        eprintln!("error: {}: no recording.rrd here", run.display());
+        return 2;
+    }
+    let version = drillprobe::record::recording::RERUN_VERSION;
+    let viewer = std::env::var_os("RERUN_CLI")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("rerun"));
+    match std::process::Command::new(&viewer).arg(&rrd).status() {
+        Ok(status) if status.success() => 0,
+        Ok(status) => {
+            eprintln!("the rerun viewer exited with {status}");
+            1
+        }
+        Err(_) => {
+            eprintln!(
+                "the rerun viewer ({}) is not installed. The recording was written by rerun {version}; install the matching viewer with\n  pip install rerun-sdk=={version}\nor\n  cargo install rerun-cli --version ={version} --locked\nthen run `rerun {}` (or set RERUN_CLI to the viewer's path).",
+                viewer.display(),
+                rrd.display()
+            );
+            1
+        }
+    }
+}
+
+fn merge(shards: &[PathBuf], out: &Path) -> i32 {
+    match runner::merge_shards(shards, out) {
+        Ok(folder) => {
+            println!("merged {} shards -> {}", shards.len(), folder.display());
+            print_counters(&folder);
+            0
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+    }
 }
 
 fn paper(out: PathBuf, runs: PathBuf, quick: bool) -> i32 {

@@ -272,7 +272,18 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     for name in &names {
         let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
         let study = Study::load(&path)?;
-        let outcome = runner::run(&study, &opts.runs_dir)?;
+        // a sweep runs its quick cases here; the full sweep is `drillprobe run <study>`
+        let outcome = match study.resolved.sweep {
+            Some(_) => runner::run_sweep(
+                &study,
+                &opts.runs_dir,
+                runner::SweepOptions {
+                    shard: None,
+                    quick: true,
+                },
+            )?,
+            None => runner::run(&study, &opts.runs_dir)?,
+        };
         if let Some(e) = outcome.error {
             return Err(Error::Run(format!("{name}: {e}")));
         }

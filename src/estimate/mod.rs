@@ -465,7 +465,23 @@ pub fn fit_output_error(
         }
         Err(e) => (theta0, format!("solver error: {e}"), false),
     };
-    let (r, _) = problem.residuals_and_jacobian(&theta);
+    let (r, jac) = problem.residuals_and_jacobian(&theta);
+    // with noisy data "no damped step decreases the cost" at a point where even the full
+    // Gauss–Newton step would gain less than 0.01 in ½χ² (whitened residuals: noise units) is
+    // a converged fit — the rest is below what the data can tell apart
+    let (termination, converged) = if !converged && termination.contains("no decrease") {
+        let gain = gauss_newton_gain(&r, &jac);
+        if gain < 0.01 {
+            (
+                format!("{termination}; converged: the Gauss-Newton step would gain {gain:.1e} in 1/2 chi2"),
+                true,
+            )
+        } else {
+            (termination, false)
+        }
+    } else {
+        (termination, converged)
+    };
     let iterations = history.lock().map(|h| h.clone()).unwrap_or_default();
     OutputErrorResult {
         estimate: problem.decode(&theta),
@@ -476,4 +492,31 @@ pub fn fit_output_error(
         forward_solves: problem.forward_solves(),
         plain_solves: problem.plain_solves(),
     }
+}
+
+/// The decrease of ½‖r‖² that the full Gauss–Newton step would give: ½ gᵀ(JᵀJ)⁺g with
+/// g = Jᵀr (pseudo-inverse: directions with eigenvalue below 1e-12 λ_max left out).
+pub fn gauss_newton_gain(r: &[f64], jac: &[Vec<f64>]) -> f64 {
+    let p = jac.first().map_or(0, |row| row.len());
+    if p == 0 {
+        return 0.0;
+    }
+    let h = faer::Mat::from_fn(p, p, |a, b| {
+        jac.iter().map(|row| row[a] * row[b]).sum::<f64>()
+    });
+    let g: Vec<f64> = (0..p)
+        .map(|a| jac.iter().zip(r).map(|(row, v)| row[a] * v).sum())
+        .collect();
+    let Ok(eig) = h.self_adjoint_eigen(faer::Side::Lower) else {
+        return f64::INFINITY;
+    };
+    let (vals, vecs) = (eig.S().column_vector(), eig.U());
+    let lmax = (0..p).map(|i| vals[i]).fold(0.0, f64::max);
+    (0..p)
+        .filter(|&i| vals[i] > 1e-12 * lmax)
+        .map(|i| {
+            let proj: f64 = (0..p).map(|a| vecs[(a, i)] * g[a]).sum();
+            0.5 * proj * proj / vals[i]
+        })
+        .sum()
 }

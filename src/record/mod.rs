@@ -81,6 +81,8 @@ pub enum RunStatus {
     SucceededWithWarnings,
     /// Failed; `error` says why. Outputs written before the failure are kept.
     Failed,
+    /// Stopped by the user (Ctrl-C); outputs written before are kept.
+    Interrupted,
 }
 
 /// `manifest.toml`: everything needed to know what a run was and how it ended.

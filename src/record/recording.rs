@@ -4,6 +4,9 @@ use std::path::Path;
 
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
+/// The rerun version the recordings are written with (the viewer must match).
+pub const RERUN_VERSION: &str = "0.36.3";
+
 /// A rerun recording saved to a file.
 pub struct Recording {
     stream: RecordingStream,

@@ -83,15 +83,19 @@ impl Table {
 
     /// Writes `<dir>/<name>.parquet` and `<dir>/<name>.csv`.
     pub fn write(&self, dir: &Path) -> PolarsResult<()> {
-        let mut df = self.to_frame()?;
-        let parquet = File::create(dir.join(format!("{}.parquet", self.name)))?;
-        ParquetWriter::new(parquet)
-            .with_compression(ParquetCompression::Zstd(None))
-            .finish(&mut df)?;
-        let csv = File::create(dir.join(format!("{}.csv", self.name)))?;
-        CsvWriter::new(csv).include_header(true).finish(&mut df)?;
-        Ok(())
+        write_frame(&mut self.to_frame()?, dir, &self.name)
     }
+}
+
+/// Writes a frame as `<dir>/<name>.parquet` and `<dir>/<name>.csv`.
+pub fn write_frame(df: &mut DataFrame, dir: &Path, name: &str) -> PolarsResult<()> {
+    let parquet = File::create(dir.join(format!("{name}.parquet")))?;
+    ParquetWriter::new(parquet)
+        .with_compression(ParquetCompression::Zstd(None))
+        .finish(df)?;
+    let csv = File::create(dir.join(format!("{name}.csv")))?;
+    CsvWriter::new(csv).include_header(true).finish(df)?;
+    Ok(())
 }
 
 /// Reads a Parquet table back (for tests and for reusing runs).

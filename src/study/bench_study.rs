@@ -151,8 +151,9 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
             elapsed
         ));
         if let IntegrationStatus::Failed { time_s, reason } = &traj.status {
-            out.warnings.push(format!(
-                "{name}: the integration stopped at t = {time_s} s ({reason}); the samples up to there are kept"
+            out.failures.push(format!(
+                "{name}: the integration stopped at t = {time_s} s ({reason}; {} steps, {} rejected); the samples up to there are kept",
+                traj.counters.steps, traj.counters.rejected_steps
             ));
         }
         if let Some(tc) = section.clamp_start_s {

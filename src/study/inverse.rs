@@ -664,35 +664,46 @@ fn validate_estimation_sections(
     if noise.current_sigma_a <= 0.0 || noise.drive_speed_sigma_rad_s <= 0.0 {
         return Err(doc.error("noise", "the misfit weights 1/sigma need sigma > 0"));
     }
-    let meas = s.measurement.as_mut().ok_or_else(|| {
-        doc.error(
-            "measurement",
-            "missing section [measurement] with `file = \"...\"`",
-        )
-    })?;
-    let file = resolve_relative(path, &meas.file.to_string_lossy());
-    if !file.is_file() {
-        return Err(doc.error(
-            "measurement.file",
-            format!("{} does not exist", file.display()),
-        ));
-    }
-    Measurement::read(&file).map_err(|e| doc.error("measurement.file", e.to_string()))?;
-    meas.file = file;
-    if let Some(t) = &meas.truth {
-        let p = resolve_relative(path, &t.to_string_lossy());
-        if !p.is_file() {
+    if let Some(truth) = &s.truth_model {
+        // the data are generated in the run (a sweep over truths and noise seeds)
+        truth.validate(doc, "truth_model")?;
+        if s.measurement.is_some() {
             return Err(doc.error(
-                "measurement.truth",
-                format!("{} does not exist", p.display()),
+                "measurement",
+                "give either [measurement] (data from a file) or [truth_model] (data generated in the run), not both",
             ));
         }
-        meas.truth = Some(p);
-    }
-    if let Some(ch) = &meas.channels {
-        for c in ch {
-            if c != "current_a" && c != "drive_speed_rad_s" {
-                return Err(doc.error("measurement.channels", format!("unknown channel `{c}`")));
+    } else {
+        let meas = s.measurement.as_mut().ok_or_else(|| {
+            doc.error(
+                "measurement",
+                "missing section [measurement] with `file = \"...\"`",
+            )
+        })?;
+        let file = resolve_relative(path, &meas.file.to_string_lossy());
+        if !file.is_file() {
+            return Err(doc.error(
+                "measurement.file",
+                format!("{} does not exist", file.display()),
+            ));
+        }
+        Measurement::read(&file).map_err(|e| doc.error("measurement.file", e.to_string()))?;
+        meas.file = file;
+        if let Some(t) = &meas.truth {
+            let p = resolve_relative(path, &t.to_string_lossy());
+            if !p.is_file() {
+                return Err(doc.error(
+                    "measurement.truth",
+                    format!("{} does not exist", p.display()),
+                ));
+            }
+            meas.truth = Some(p);
+        }
+        if let Some(ch) = &meas.channels {
+            for c in ch {
+                if c != "current_a" && c != "drive_speed_rad_s" {
+                    return Err(doc.error("measurement.channels", format!("unknown channel `{c}`")));
+                }
             }
         }
     }
@@ -736,6 +747,35 @@ fn validate_estimation_sections(
 
 /// Runs `synthetic_measurement`.
 pub fn synthetic_measurement(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error> {
+    let (measurement, truth, mut out) = synthesize(study, s)?;
+    out.tables.insert(0, measurement.to_table("measurement"));
+    out.tables.insert(1, truth_table(&truth));
+    Ok(out)
+}
+
+/// The truth table (`parameter, unit, value`).
+fn truth_table(truth: &[(String, String, f64)]) -> Table {
+    Table::new("truth")
+        .with(
+            "parameter",
+            ColumnData::Str(truth.iter().map(|t| t.0.clone()).collect()),
+        )
+        .with(
+            "unit",
+            ColumnData::Str(truth.iter().map(|t| t.1.clone()).collect()),
+        )
+        .with(
+            "value",
+            ColumnData::F64(truth.iter().map(|t| t.2).collect()),
+        )
+}
+
+/// Synthetic data from `[truth_model]`, `[[truth_contact]]` and `[noise]` (with its seed): the
+/// measurement, the truth (parameter, unit, value) and the notes, counters and recording.
+fn synthesize(
+    study: &Study,
+    s: &InverseSections,
+) -> Result<(Measurement, Vec<(String, String, f64)>, StudyOutput), Error> {
     let exp_section = s.experiment.as_ref().expect("validated");
     let choice = s.truth_model.as_ref().expect("validated");
     let noise = s.noise.as_ref().expect("validated");
@@ -802,7 +842,6 @@ pub fn synthetic_measurement(study: &Study, s: &InverseSections) -> Result<Study
         current_a: want("current_a").then_some(current.clone()),
         drive_speed_rad_s: want("drive_speed_rad_s").then_some(speed.clone()),
     };
-    out.tables.push(measurement.to_table("measurement"));
     let mut truth: Vec<(String, String, f64)> = BenchParameter::ALL
         .iter()
         .map(|p| (p.name().to_string(), p.unit().to_string(), p.get(&model)))
@@ -815,21 +854,6 @@ pub fn synthetic_measurement(study: &Study, s: &InverseSections) -> Result<Study
             truth.push((p.name().to_string(), p.unit().to_string(), p.get(&model)));
         }
     }
-    out.tables.push(
-        Table::new("truth")
-            .with(
-                "parameter",
-                ColumnData::Str(truth.iter().map(|t| t.0.clone()).collect()),
-            )
-            .with(
-                "unit",
-                ColumnData::Str(truth.iter().map(|t| t.1.clone()).collect()),
-            )
-            .with(
-                "value",
-                ColumnData::F64(truth.iter().map(|t| t.2).collect()),
-            ),
-    );
     out.notes.push(format!(
         "truth model {} ({} states), noise seed {}, sigma_i = {} A, sigma_w = {} rad/s; truth: {}",
         model.label,
@@ -855,7 +879,7 @@ pub fn synthetic_measurement(study: &Study, s: &InverseSections) -> Result<Study
             values: values.clone(),
         });
     }
-    Ok(out)
+    Ok((measurement, truth, out))
 }
 
 /// Reads a `truth` table (CSV or Parquet with columns `parameter, value`).
@@ -887,6 +911,7 @@ fn read_truth(path: &Path) -> Result<BTreeMap<String, f64>, Error> {
 /// Runs `estimate`.
 pub fn estimate(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error> {
     let started = std::time::Instant::now();
+    let spinner = crate::progress::spinner(&format!("{}: estimation", study.name));
     let exp_section = s.experiment.as_ref().expect("validated");
     let choice = s.estimator.as_ref().expect("validated");
     let noise = s.noise.as_ref().expect("validated");
@@ -1005,9 +1030,12 @@ pub fn estimate(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error
         unc.condition_number
     ));
     if !result.converged {
-        out.warnings.push(format!(
-            "the output-error fit did not converge: {}",
-            result.termination
+        out.failures.push(format!(
+            "the output-error fit did not converge: {} after {} iterations (cost {:.6e}, gradient norm {:.3e})",
+            result.termination,
+            result.iterations.len().saturating_sub(1),
+            result.cost,
+            result.iterations.last().map_or(f64::NAN, |i| i.gradient_norm)
         ));
     }
     for dir in &unc.unidentifiable_directions {
@@ -1017,9 +1045,10 @@ pub fn estimate(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error
             .filter(|(_, w)| w.abs() > 0.05)
             .map(|(u, w)| format!("{w:+.3} ln {}", u.parameter.symbol()))
             .collect();
-        out.warnings.push(format!(
-            "not identifiable from these signals: the Fisher information is singular along {} (the data fix only the combinations orthogonal to it; the reported values along it are the start's)",
-            combo.join(" ")
+        out.failures.push(format!(
+            "not identifiable from these signals: the Fisher information is singular along {} (condition number {:.3e}; the data fix only the combinations orthogonal to it; the reported values along it are the start's)",
+            combo.join(" "),
+            unc.condition_number
         ));
     }
     let p = unknowns.len();
@@ -1172,6 +1201,7 @@ pub fn estimate(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error
             .with("predicted", ColumnData::F64(pred_v))
             .with("residual", ColumnData::F64(res_v)),
     );
+    spinner.finish_and_clear();
     Ok(out)
 }
 
@@ -1226,13 +1256,21 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
     let exp_section = s.experiment.as_ref().expect("validated");
     let choice = s.estimator.as_ref().expect("validated");
     let noise = s.noise.as_ref().expect("validated");
-    let meas_section = s.measurement.as_ref().expect("validated");
     let loc = s.localization.clone().unwrap_or_default();
-    let measurement =
-        Measurement::read(&meas_section.file).map_err(|e| Error::Run(e.to_string()))?;
-    let truth = match &meas_section.truth {
-        Some(p) => Some(read_truth(p)?),
-        None => None,
+    let (measurement, truth, synthetic) = match &s.measurement {
+        Some(meas_section) => (
+            Measurement::read(&meas_section.file).map_err(|e| Error::Run(e.to_string()))?,
+            match &meas_section.truth {
+                Some(p) => Some(read_truth(p)?),
+                None => None,
+            },
+            None,
+        ),
+        None => {
+            let (m, truth, synthetic) = synthesize(study, s)?;
+            let map: BTreeMap<String, f64> = truth.iter().map(|t| (t.0.clone(), t.2)).collect();
+            (m, Some(map), Some((truth, synthetic)))
+        }
     };
     let experiment = exp_section.experiment().map_err(Error::Run)?;
     let model = choice.build(&study.bench)?;
@@ -1256,8 +1294,19 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         current_a: noise.current_sigma_a,
         drive_speed_rad_s: noise.drive_speed_sigma_rad_s,
     };
+    let spinner = crate::progress::spinner(&format!("{}: localization", study.name));
     let mut out = StudyOutput::default();
+    if let Some((truth, synthetic)) = synthetic {
+        out.tables.push(measurement.to_table("measurement"));
+        out.tables.push(truth_table(&truth));
+        out.notes.extend(synthetic.notes);
+        out.counters.extend(synthetic.counters);
+    }
     let mut solves = 0usize;
+    crate::progress::stage(
+        &spinner,
+        &format!("{}: calibration on the contact-free run", study.name),
+    );
     // 0. calibration on the contact-free run: the calibrated unknowns are then held, their
     // relative standard deviations kept for the consider covariance
     let mut model = model;
@@ -1341,6 +1390,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         noise_levels,
         choice.settings(),
     );
+    crate::progress::stage(&spinner, &format!("{}: contact-free fit", study.name));
     // 1. the contact-free fit of the nuisance parameters (the null hypothesis)
     let nuisance0: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
     let (nuisance_fit, no_contact_cost) = if nuisance.is_empty() {
@@ -1352,6 +1402,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         solves += fit.forward_solves + fit.plain_solves;
         (fit.estimate.clone(), fit.cost)
     };
+    crate::progress::stage(&spinner, &format!("{}: convex screening", study.name));
     // 2. convex screening about the contact-free trajectory
     let positions: Vec<f64> = (0..loc.candidates)
         .map(|j| {
@@ -1385,6 +1436,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
             .map(|&j| (positions[j] * 1e3).round() / 1e3)
             .collect::<Vec<_>>()
     ));
+    crate::progress::stage(&spinner, &format!("{}: refinement", study.name));
     // 3. refinement from each shortlisted position (in parallel), then the misfit profile
     let mut contact_model = model.clone();
     contact_model.add_contact("contact", contact_at(positions[0], 0.01, &template));
@@ -1539,6 +1591,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
             minima.push(i);
         }
     }
+    crate::progress::stage(&spinner, &format!("{}: detection test", study.name));
     // 4. significance against the contact-free fit (residual variance scaled)
     let m_total = (base.channels.len() * base.measurement.len()) as f64;
     let best_cost = refined
@@ -1549,10 +1602,23 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
     let statistic = 2.0 * (no_contact_cost - best_cost) / s2;
     // χ²(2) at 99.9 %: 13.8
     let detected = !refined.is_empty() && statistic > 13.8;
+    if let Some(best) = refined.first().filter(|_| detected) {
+        if !best.fit.converged {
+            out.failures.push(format!(
+                "the refinement of the best contact did not converge: {} after {} iterations (x_c = {:.4} m, T_c0 = {:.4} N m, cost {:.1})",
+                best.fit.termination,
+                best.fit.iterations.len().saturating_sub(1),
+                best.fit.estimate[0],
+                best.fit.estimate[1],
+                best.fit.cost
+            ));
+        }
+    }
     out.notes.push(format!(
         "contact-free cost {no_contact_cost:.1}, best with a contact {best_cost:.1}: likelihood-ratio statistic {statistic:.1} (residual variance {s2:.2}); {}",
         if detected { "a contact is detected" } else { "no contact detected (statistic below the chi2(2) 99.9 % level 13.8)" }
     ));
+    crate::progress::stage(&spinner, &format!("{}: uncertainty", study.name));
     // 5. uncertainty of every reported minimum, and the misfit profile
     let truth_x = truth
         .as_ref()
@@ -1710,6 +1776,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         }
     }
     let elapsed = started.elapsed().as_secs_f64();
+    spinner.finish_and_clear();
     out.counters.insert("forward_solves".into(), solves as u64);
     out.notes.push(format!(
         "localization in {elapsed:.2} s with {solves} forward solves (contact-free fit {t_null:.2} s, screening {:.2} s, refinement {:.2} s, profile {:.2} s, uncertainty {:.2} s)",

@@ -5,6 +5,7 @@ pub mod bench_study;
 pub mod inverse;
 pub mod lumped_study;
 pub mod runner;
+pub mod sweep;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -57,6 +58,8 @@ impl StudyKind {
             StudyKind::ContactLocalization => &[
                 "bench",
                 "experiment",
+                "truth_model",
+                "truth_contact",
                 "estimator",
                 "noise",
                 "measurement",
@@ -556,6 +559,9 @@ pub struct StudyFile {
     /// `[localization]` (contact localization).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub localization: Option<inverse::LocalizationSection>,
+    /// `[sweep]`: expands the study into cases (any kind).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<sweep::SweepSection>,
 }
 
 impl StudyFile {
@@ -609,7 +615,18 @@ pub struct Study {
 impl Study {
     /// Reads, parses and validates a study file; nothing runs.
     pub fn load(path: &Path) -> Result<Self, InputError> {
-        let document = TomlDocument::read(path)?;
+        Self::from_document(TomlDocument::read(path)?)
+    }
+
+    /// Parses and validates study text that claims to come from `path` (relative references
+    /// resolve against it); used for the cases of a sweep.
+    pub fn load_text(path: &Path, text: String) -> Result<Self, InputError> {
+        Self::from_document(TomlDocument::from_text(path, text)?)
+    }
+
+    fn from_document(document: TomlDocument) -> Result<Self, InputError> {
+        let path_buf = document.path.clone();
+        let path = path_buf.as_path();
         let file: StudyFile = document.deserialize()?;
         let kind = file.study.kind;
         let used = kind.sections();
@@ -656,6 +673,13 @@ impl Study {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "study".into()),
         };
+        if let Some(sw) = &file.sweep {
+            sw.validate()
+                .map_err(|(key, reason)| document.error(&key, reason))?;
+            // every key must land in the document: try the first case
+            sweep::case_document(&document.text, &sw.case(0))
+                .map_err(|(key, reason)| document.error(&key, reason))?;
+        }
         let bench_ref = file.bench.clone().ok_or_else(|| {
             document.error("bench", "missing section [bench] with `file = \"...\"`")
         })?;
@@ -865,6 +889,11 @@ impl Study {
                     sections.unknowns = Some(BTreeMap::new());
                 }
                 inverse::validate_localization(&mut sections, &document, path)?;
+                inverse::validate_contacts(
+                    sections.truth_contact.as_deref().unwrap_or(&[]),
+                    bench.shaft_length_m,
+                    &document,
+                )?;
                 resolved.set_inverse_sections(sections);
             }
             StudyKind::Estimate => {

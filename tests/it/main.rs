@@ -1,11 +1,14 @@
 //! drillprobe's test suite: one binary (see Cargo.toml), one module per concern.
 
+mod bad_input;
+mod cli;
 mod common;
 mod continuous_analytic;
 mod continuous_paper;
 mod coupled_bench;
 mod estimation;
 mod friction_law;
+mod fuzz_inputs;
 mod localization;
 mod lumped_chain;
 mod lumped_damping;
@@ -15,3 +18,4 @@ mod sensitivities;
 mod signal_spectra;
 mod study_files;
 mod study_runs;
+mod sweeps;

@@ -1,0 +1,203 @@
+//! Bad input through the command line: every failure mode of the brief gets a message naming
+//! the file and the key (or row and column) with the reason, exit code 2, no panic and no run
+//! folder; a numerical failure is exit code 1 with its manifest kept.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::common::repo;
+
+fn drillprobe(args: &[&str], out: &Path) -> (i32, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_drillprobe"))
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .current_dir(repo())
+        .output()
+        .expect("the binary runs");
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn study_text(name: &str) -> String {
+    std::fs::read_to_string(repo().join("studies").join(name)).unwrap()
+}
+
+/// Writes `text` as a study next to the shipped ones (relative paths resolve the same way).
+fn scratch_study(tag: &str, text: &str) -> PathBuf {
+    let p = repo().join("studies").join(format!(".test_bad_{tag}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn scratch_measurement(tag: &str, text: &str) -> PathBuf {
+    let p = repo()
+        .join("data/measurements")
+        .join(format!(".test_bad_{tag}.csv"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn assert_rejected(tag: &str, study: &Path, needles: &[&str]) {
+    let out = tempfile::tempdir().unwrap();
+    let (code, err) = drillprobe(&["run", study.to_str().unwrap()], out.path());
+    assert_eq!(code, 2, "{tag}: exit code {code}, stderr: {err}");
+    assert!(!err.contains("panicked"), "{tag}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{tag}: `{n}` not in: {err}");
+    }
+    let left: Vec<_> = std::fs::read_dir(out.path()).unwrap().collect();
+    assert!(left.is_empty(), "{tag}: a run folder was created");
+}
+
+#[test]
+fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
+    let t3 = study_text("table3_natural_frequencies.toml");
+    let t4 = study_text("table4_lumped_frequency_fit.toml");
+    let fig2 = study_text("fig2_friction_law.toml");
+    let fig3 = study_text("fig3_clamp_test.toml");
+    let over = |kv: &str| {
+        t3.replacen(
+            "[bench]\n",
+            &format!("[bench]\noverrides = {{ {kv} }}\n"),
+            1,
+        )
+    };
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        ("unknown_key", t3.replace("[solver]", "[solver]\nfoo = 1"), vec!["solver.foo"]),
+        ("wrong_type", t3.replace("lambda_max = ", "lambda_max = \"x\" #"), vec!["solver.lambda_max"]),
+        ("missing_kind", t3.replacen("kind = ", "# kind = ", 1), vec!["kind"]),
+        ("duplicate_key", t3.replace("[solver]", "[solver]\nlambda_max = 1.0\nlambda_max = 2.0"), vec!["duplicate"]),
+        ("negative_length", over("\"shaft.length_m\" = -1.0"), vec!["shaft.length_m", "> 0"]),
+        ("zero_diameter", over("\"shaft.diameter_m\" = 0.0"), vec!["shaft.diameter_m", "> 0"]),
+        ("negative_inertia", over("\"rotors.rotor1_inertia_kg_m2\" = -0.01"), vec!["rotors.rotor1_inertia_kg_m2"]),
+        ("zero_stiffness", over("\"shaft.shear_modulus_pa\" = 0.0"), vec!["shaft.shear_modulus_pa"]),
+        ("rotor_outside", over("\"rotors.rotor2_position_m\" = 3.0"), vec!["rotors.rotor2_position_m", "not inside"]),
+        ("two_rotors_one_position", over("\"rotors.rotor2_position_m\" = 2.43"), vec!["two rotors at one position"]),
+        ("nan_override", over("\"shaft.length_m\" = nan"), vec!["not finite"]),
+        ("lambda_max_negative", t3.replace("lambda_max = ", "lambda_max = -1.0 #"), vec!["solver.lambda_max", "> 0"]),
+        ("n_below_3", t4.replace("n_dof = [", "n_dof = [2, "), vec!["fit.n_dof", "3..=200"]),
+        ("inf_anywhere", fig2.replace("eta_max = 5.0", "eta_max = inf"), vec!["friction_curve"]),
+        (
+            "voltage_times_not_increasing",
+            fig3.replace(
+                "[clamp_test]",
+                "[clamp_test]\nvoltage_program = { kind = \"piecewise_linear\", times_s = [0.0, 2.0, 1.0], values_v = [4.0, 4.0, 0.0] }",
+            ),
+            vec!["clamp_test.voltage_program"],
+        ),
+        ("missing_bench", t3.replace("paper_bench.toml", "no_such_bench.toml"), vec!["bench.file", "does not exist"]),
+        ("self_reference", t3.replace("../data/bench/paper_bench.toml", ".test_bad_self_reference.toml"), vec!["bench.file", "itself"]),
+        ("empty_study", String::new(), vec!["empty"]),
+    ];
+    for (tag, text, needles) in cases {
+        let p = scratch_study(tag, &text);
+        let mut n = needles.clone();
+        n.push(".test_bad_");
+        assert_rejected(tag, &p, &n);
+        std::fs::remove_file(&p).unwrap();
+    }
+}
+
+#[test]
+fn every_bad_measurement_file_is_exit_code_2_naming_file_row_and_column() {
+    let est = study_text("estimate_clamp_4v.toml");
+    let good =
+        std::fs::read_to_string(repo().join("data/measurements/clamp_4v_n40_seed1.csv")).unwrap();
+    let mut lines: Vec<String> = good.lines().take(50).map(String::from).collect();
+    let header = lines[0].clone();
+    let swapped = {
+        let mut l = lines.clone();
+        l.swap(10, 11);
+        l.join("\n")
+    };
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "missing_time",
+            {
+                let cols: Vec<&str> = header.split(',').collect();
+                let keep: Vec<usize> = (0..cols.len()).filter(|&i| cols[i] != "time_s").collect();
+                good.lines()
+                    .take(50)
+                    .map(|l| {
+                        let f: Vec<&str> = l.split(',').collect();
+                        keep.iter().map(|&i| f[i]).collect::<Vec<_>>().join(",")
+                    })
+                    .collect::<Vec<_>>()
+                    .join("\n")
+            },
+            vec!["time_s", "missing"],
+        ),
+        (
+            "wrong_unit",
+            {
+                let mut l = lines.clone();
+                l[0] = l[0].replace("current_a", "current_ma");
+                l.join("\n")
+            },
+            vec!["current_ma", "unit"],
+        ),
+        ("time_not_increasing", swapped, vec!["row", "time_s"]),
+        (
+            "nan_value",
+            {
+                let f: Vec<String> = lines[5].split(',').map(String::from).collect();
+                lines[5] = std::iter::once("NaN".to_string())
+                    .chain(f[1..].iter().cloned())
+                    .collect::<Vec<_>>()
+                    .join(",");
+                lines.join("\n")
+            },
+            vec!["row", "non-finite"],
+        ),
+        ("empty_file", String::new(), vec!["empty"]),
+        ("header_only", header.clone(), vec!["no rows"]),
+    ];
+    for (tag, csv, needles) in cases {
+        let m = scratch_measurement(tag, &csv);
+        let name = m.file_name().unwrap().to_string_lossy().into_owned();
+        let text = est.replace("clamp_4v_n40_seed1.csv", &name);
+        let p = scratch_study(&format!("meas_{tag}"), &text);
+        let mut n = needles.clone();
+        n.push(&name);
+        n.push("measurement.file");
+        assert_rejected(tag, &p, &n);
+        std::fs::remove_file(&p).unwrap();
+        std::fs::remove_file(&m).unwrap();
+    }
+    // a referenced file that does not exist
+    let p = scratch_study(
+        "meas_missing",
+        &est.replace("clamp_4v_n40_seed1.csv", "no_such.csv"),
+    );
+    assert_rejected("missing_file", &p, &["measurement.file", "does not exist"]);
+    std::fs::remove_file(&p).unwrap();
+}
+
+#[test]
+fn a_numerical_failure_is_exit_code_1_with_the_manifest_kept() {
+    // 2 ohm: the 4 V supply cannot break the drive's static friction, and the clamp-test study
+    // asks for the drive to start (r_sensitivity records it as a failure of that case)
+    let text =
+        study_text("estimate_clamp_4v.toml").replace("max_iterations = 30", "max_iterations = 1");
+    let p = scratch_study("numerical", &text);
+    let out = tempfile::tempdir().unwrap();
+    let (code, err) = drillprobe(&["run", p.to_str().unwrap()], out.path());
+    std::fs::remove_file(&p).unwrap();
+    assert!(!err.contains("panicked"), "{err}");
+    let runs: Vec<PathBuf> = std::fs::read_dir(out.path().join(".test_bad_numerical"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(runs.len(), 1);
+    let manifest = std::fs::read_to_string(runs[0].join("manifest.toml")).unwrap();
+    assert_eq!(code, 1, "{err}\n{manifest}");
+    assert!(manifest.contains("status = \"failed\""), "{manifest}");
+    assert!(manifest.contains("not converge"), "{manifest}");
+    // the partial results are kept
+    assert!(runs[0].join("tables/estimates.parquet").is_file());
+}

@@ -1,0 +1,137 @@
+//! The command line for daily use: `list`, `view`, `--help` with examples, counters printed at
+//! the end of a run, and an interrupted run leaving a manifest that says so.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use crate::common::repo;
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_drillprobe"));
+    c.current_dir(repo());
+    c
+}
+
+#[test]
+fn list_shows_every_shipped_study_with_what_it_reproduces() {
+    let o = bin().arg("list").output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    for entry in std::fs::read_dir(repo().join("studies")).unwrap().flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".toml") && !name.starts_with('.') {
+            assert!(text.contains(&name), "{name} not listed:\n{text}");
+        }
+    }
+    assert!(
+        text.contains("Table 3") && text.contains("[sweep: 12 cases]"),
+        "{text}"
+    );
+}
+
+#[test]
+fn every_command_has_help_with_examples() {
+    for cmd in ["run", "paper", "check", "list", "view", "merge"] {
+        let o = bin().args([cmd, "--help"]).output().unwrap();
+        assert!(o.status.success(), "{cmd}");
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            text.contains("Example"),
+            "{cmd} --help has no example:\n{text}"
+        );
+    }
+}
+
+#[test]
+fn view_without_the_viewer_says_how_to_install_the_matching_version() {
+    let out = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["run", "studies/fig2_friction_law.toml", "--quiet", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("work: wall time"),
+        "counters printed: {stdout}"
+    );
+    let run: PathBuf = std::fs::read_dir(out.path().join("fig2_friction_law"))
+        .unwrap()
+        .flatten()
+        .next()
+        .unwrap()
+        .path();
+    let o = bin()
+        .arg("view")
+        .arg(&run)
+        .env("RERUN_CLI", "/nonexistent/rerun")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("pip install rerun-sdk==0.36.3"), "{err}");
+    let o = bin().args(["view", "/nonexistent/run"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn verbose_logging_reports_each_run_with_its_counters() {
+    let out = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["-v", "run", "studies/fig2_friction_law.toml", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("[info] fig2_friction_law: running into"),
+        "{err}"
+    );
+    assert!(err.contains("Succeeded in"), "{err}");
+}
+
+#[cfg(unix)]
+#[test]
+fn an_interrupted_run_leaves_a_manifest_that_says_so() {
+    let out = tempfile::tempdir().unwrap();
+    let mut child = bin()
+        .args([
+            "run",
+            "studies/contact_localization.toml",
+            "--quiet",
+            "--out",
+        ])
+        .arg(out.path())
+        .spawn()
+        .unwrap();
+    // wait until the run folder and its manifest exist, then send SIGINT
+    let dir = out.path().join("contact_localization");
+    let t0 = std::time::Instant::now();
+    let manifest = loop {
+        if let Some(run) = std::fs::read_dir(&dir)
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| e.ok())
+        {
+            let m = run.path().join("manifest.toml");
+            if m.is_file() {
+                break m;
+            }
+        }
+        assert!(t0.elapsed().as_secs() < 60, "no run folder appeared");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    assert!(text.contains("status = \"interrupted\""), "{text}");
+    assert!(text.contains("interrupted by the user"), "{text}");
+}
