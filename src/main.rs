@@ -379,6 +379,9 @@ fn paper(out: PathBuf, runs: PathBuf, quick: bool) -> i32 {
             for f in report.figures.iter().chain(&report.tables) {
                 println!("wrote {}", f.display());
             }
+            for c in &report.failed_cases {
+                eprintln!("sweep with failed cases (kept in its tables): {c}");
+            }
             println!(
                 "paper regenerated in {:.1} s",
                 started.elapsed().as_secs_f64()

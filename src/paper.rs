@@ -34,6 +34,8 @@ pub struct PaperReport {
     pub tables: Vec<PathBuf>,
     /// The run folder of each study.
     pub runs: Vec<(String, PathBuf)>,
+    /// Sweep cases that failed (a sweep's statistics keep them; the paper is still drawn).
+    pub failed_cases: Vec<String>,
 }
 
 fn register_font() {
@@ -273,6 +275,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
         let study = Study::load(&path)?;
         // a sweep runs its quick cases here; the full sweep is `drillprobe run <study>`
+        let is_sweep = study.resolved.sweep.is_some();
         let outcome = match study.resolved.sweep {
             Some(_) => runner::run_sweep(
                 &study,
@@ -285,7 +288,12 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             None => runner::run(&study, &opts.runs_dir)?,
         };
         if let Some(e) = outcome.error {
-            return Err(Error::Run(format!("{name}: {e}")));
+            if !is_sweep {
+                return Err(Error::Run(format!("{name}: {e}")));
+            }
+            // a sweep's failed cases are results of the sweep (status and numbers in its
+            // `cases` table), not a reason to stop drawing the paper
+            report.failed_cases.push(format!("{name}: {e}"));
         }
         run_of.insert(name.to_string(), outcome.folder.clone());
         report.runs.push((name.to_string(), outcome.folder));

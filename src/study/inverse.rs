@@ -164,6 +164,24 @@ impl ModelChoice {
         })
     }
 
+    /// The converged operator that measures this estimator's model discrepancy: the modal model
+    /// with at least 24 modes (twice the estimator's if it is modal, at most 60), with the
+    /// estimator's modal damping (absolute for a lumped estimator).
+    pub fn discrepancy_reference(&self) -> ModelChoice {
+        ModelChoice {
+            operator: OperatorKind::Modal,
+            modal_modes: match self.operator {
+                OperatorKind::Lumped => 24,
+                OperatorKind::Modal => (2 * self.modal_modes).clamp(24, 60),
+            },
+            modal_damping: match self.operator {
+                OperatorKind::Lumped => ModalDamping::Absolute,
+                OperatorKind::Modal => self.modal_damping,
+            },
+            ..self.clone()
+        }
+    }
+
     /// Integrator settings.
     pub fn settings(&self) -> IntegratorSettings {
         IntegratorSettings {
@@ -989,18 +1007,7 @@ pub fn estimate(study: &Study, s: &InverseSections) -> Result<StudyOutput, Error
     // model discrepancy: the same parameters on a converged reference operator (the modal model
     // with 24 modes, or twice the estimator's modes), whose prediction difference is mapped to
     // the parameter shift it would cause
-    let reference_choice = ModelChoice {
-        operator: OperatorKind::Modal,
-        modal_modes: match choice.operator {
-            OperatorKind::Lumped => 24,
-            OperatorKind::Modal => (2 * choice.modal_modes).min(60),
-        },
-        modal_damping: match choice.operator {
-            OperatorKind::Lumped => ModalDamping::Absolute,
-            OperatorKind::Modal => choice.modal_damping,
-        },
-        ..choice.clone()
-    };
+    let reference_choice = choice.discrepancy_reference();
     let reference = reference_choice.build(&study.bench)?;
     let reference_problem = problem.with_model(reference);
     let r_ref = reference_problem.residuals(&theta);
@@ -1330,13 +1337,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         let lengths: Vec<usize> = cal.channels.iter().map(|_| cal.measurement.len()).collect();
         let unc = gauss_newton_uncertainty(&r, &jac, &lengths);
         // the model discrepancy against the converged modal reference, as in `estimate`
-        let reference = ModelChoice {
-            operator: OperatorKind::Modal,
-            modal_modes: 24,
-            modal_damping: ModalDamping::Absolute,
-            ..choice.clone()
-        }
-        .build(&study.bench)?;
+        let reference = choice.discrepancy_reference().build(&study.bench)?;
         let r_ref = cal.with_model(reference).residuals(&theta);
         solves += 2;
         let delta: Vec<f64> = r_ref.iter().zip(&r).map(|(a, b)| a - b).collect();
@@ -1421,11 +1422,26 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
     );
     solves += 1;
     let t_screen = started.elapsed().as_secs_f64();
-    let shortlist: Vec<usize> = local_minima(&screening.linear_profile)
+    let mut shortlist: Vec<usize> = local_minima(&screening.linear_profile)
         .into_iter()
         .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
         .take(loc.shortlist)
         .collect();
+    // the local speed has a kink at J2 (the twist shape changes slope there), and so has the
+    // misfit: a fit started on one side rarely crosses it. The best candidate of each shaft
+    // segment is therefore always a start too.
+    let l1 = study.bench.rotor2_position_m;
+    for in_segment in [|x: f64, l1: f64| x < l1, |x: f64, l1: f64| x > l1] {
+        let best = (0..positions.len())
+            .filter(|&j| in_segment(positions[j], l1))
+            .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
+            .min_by(|&a, &b| screening.linear_profile[a].total_cmp(&screening.linear_profile[b]));
+        if let Some(j) = best {
+            if !shortlist.contains(&j) {
+                shortlist.push(j);
+            }
+        }
+    }
     out.notes.push(format!(
         "screening ({} candidates, {}): linearized contact-free cost {:.1}, shortlist {:?} m",
         loc.candidates,
@@ -1474,11 +1490,11 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
         })
         .collect();
     solves += held.iter().map(|h| h.2).sum::<usize>();
-    // (b) everything free from the held fits that come near the best one: within a quarter of
+    // (b) everything free from the held fits that come near the best one: within a tenth of
     // its gain over the contact-free fit (a start that gains far less sits in another valley,
     // which the misfit profile still examines)
     let best_held = held.iter().map(|h| h.1.cost).fold(f64::INFINITY, f64::min);
-    let keep = best_held + 0.25 * (no_contact_cost - best_held).max(0.0);
+    let keep = best_held + 0.1 * (no_contact_cost - best_held).max(0.0);
     for (j, fit, _) in &held {
         out.notes.push(format!(
             "x_c held at {:.3} m: T_c0 = {:.4} N m, cost {:.1}{}",
@@ -1643,13 +1659,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
                 .collect();
             let unc = gauss_newton_uncertainty(&r, &jac, &lengths);
             // model discrepancy as for inverse problem I: the converged modal reference
-            let reference = ModelChoice {
-                operator: OperatorKind::Modal,
-                modal_modes: 24,
-                modal_damping: ModalDamping::Absolute,
-                ..choice.clone()
-            }
-            .build(&study.bench)?;
+            let reference = choice.discrepancy_reference().build(&study.bench)?;
             let mut reference = reference;
             for (param, _) in &considered {
                 param.set(&mut reference, param.get(&problem.model));

@@ -343,12 +343,7 @@ fn write_record(items: &[RecordItem], path: &Path, study: &str) -> Result<(), Er
 /// Runs a validated study into a fresh folder under `out_root`. A failure is recorded in the
 /// manifest (status `failed` with the reason) and reported in the outcome, not lost.
 pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
-    let folder = RunFolder::create(out_root, &study.name).map_err(|e| {
-        Error::Output(format!(
-            "cannot create a run folder under {}: {e}",
-            out_root.display()
-        ))
-    })?;
+    let folder = create_folder(out_root, &study.name)?;
     let mut manifest = new_manifest(study, &folder)?;
     manifest
         .write(&folder)
@@ -398,16 +393,7 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
                 exit_code: if failed { 1 } else { 0 },
             }
         }
-        Err(e) => {
-            manifest.status = RunStatus::Failed;
-            manifest.message = Some(e.to_string());
-            RunOutcome {
-                folder: folder.path.clone(),
-                status: RunStatus::Failed,
-                error: Some(e.to_string()),
-                exit_code: 1,
-            }
-        }
+        Err(e) => failed_outcome(&mut manifest, &folder, e.to_string()),
     };
     manifest
         .write(&folder)
@@ -426,6 +412,28 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
             .join(", ")
     );
     Ok(outcome)
+}
+
+/// A fresh run folder `<out_root>/<name>/<stamp>-<id>/`.
+fn create_folder(out_root: &Path, name: &str) -> Result<RunFolder, Error> {
+    RunFolder::create(out_root, name).map_err(|e| {
+        Error::Output(format!(
+            "cannot create a run folder under {}: {e}",
+            out_root.display()
+        ))
+    })
+}
+
+/// Marks the manifest failed with `message` and returns the outcome (exit code 1).
+fn failed_outcome(manifest: &mut Manifest, folder: &RunFolder, message: String) -> RunOutcome {
+    manifest.status = RunStatus::Failed;
+    manifest.message = Some(message.clone());
+    RunOutcome {
+        folder: folder.path.clone(),
+        status: RunStatus::Failed,
+        error: Some(message),
+        exit_code: 1,
+    }
 }
 
 /// The manifest of a run that is starting (status `running`).
@@ -516,12 +524,7 @@ pub fn run_sweep(
         .sweep
         .as_ref()
         .ok_or_else(|| Error::Run("the study has no [sweep]".into()))?;
-    let folder = RunFolder::create(out_root, &study.name).map_err(|e| {
-        Error::Output(format!(
-            "cannot create a run folder under {}: {e}",
-            out_root.display()
-        ))
-    })?;
+    let folder = create_folder(out_root, &study.name)?;
     let mut manifest = new_manifest(study, &folder)?;
     let total = sweep.n_cases();
     let mut selected = sweep::shard_cases(total, options.shard);
@@ -600,16 +603,7 @@ pub fn run_sweep(
                 exit_code: if failed == 0 { 0 } else { 1 },
             }
         }
-        Err(e) => {
-            manifest.status = RunStatus::Failed;
-            manifest.message = Some(e.to_string());
-            RunOutcome {
-                folder: folder.path.clone(),
-                status: RunStatus::Failed,
-                error: Some(e.to_string()),
-                exit_code: 1,
-            }
-        }
+        Err(e) => failed_outcome(&mut manifest, &folder, e.to_string()),
     };
     manifest
         .write(&folder)
@@ -912,8 +906,7 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
         .and_then(|v| v.as_str())
         .unwrap_or("sweep")
         .to_string();
-    let folder = RunFolder::create(out_root, &study)
-        .map_err(|e| Error::Output(format!("cannot create a run folder: {e}")))?;
+    let folder = create_folder(out_root, &study)?;
     let dir = folder.tables_dir();
     let mut names = Vec::new();
     for (name, df) in frames {

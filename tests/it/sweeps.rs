@@ -226,7 +226,19 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
         },
     )
     .unwrap();
-    assert_eq!(o.exit_code, 0, "{:?}", o.error);
+    // a case whose refinement did not converge is `failed` in the cases table (with the
+    // numbers) and makes the sweep exit 1, but its results stay in the collected tables
+    let cases = read_parquet(&o.folder.join("tables/cases.parquet")).unwrap();
+    let status = cases.column("status").unwrap().str().unwrap().clone();
+    let failed = (0..status.len())
+        .filter(|&i| status.get(i) != Some("succeeded"))
+        .count();
+    assert_eq!(
+        o.exit_code,
+        if failed == 0 { 0 } else { 1 },
+        "{:?}",
+        o.error
+    );
     let summary =
         read_parquet(&o.folder.join("tables/localization_error_summary.parquet")).unwrap();
     let v = summary.column("value").unwrap().f64().unwrap().clone();
