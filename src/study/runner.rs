@@ -661,20 +661,10 @@ fn collect_case_tables(
     let mut frames: BTreeMap<String, DataFrame> = BTreeMap::new();
     for (case, r) in results {
         let Ok(outcome) = r else { continue };
-        let Ok(entries) = std::fs::read_dir(outcome.folder.join("tables")) else {
+        let Ok(files) = parquet_tables(&outcome.folder.join("tables")) else {
             continue;
         };
-        let mut files: Vec<PathBuf> = entries
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|x| x == "parquet"))
-            .collect();
-        files.sort();
-        for f in files {
-            let name = f
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
+        for (name, f) in files {
             let df = crate::record::table::read_parquet(&f).map_err(err)?;
             let front = case_columns(&vec![case; df.height()])
                 .to_frame()
@@ -702,6 +692,24 @@ fn collect_case_tables(
         notes.push(summary_note(&summary));
     }
     Ok((names, notes))
+}
+
+/// The Parquet tables of a `tables/` folder as (name, path), sorted by name.
+fn parquet_tables(dir: &Path) -> std::io::Result<Vec<(String, PathBuf)>> {
+    let mut files: Vec<(String, PathBuf)> = std::fs::read_dir(dir)?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "parquet"))
+        .map(|p| {
+            let name = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (name, p)
+        })
+        .collect();
+    files.sort();
+    Ok(files)
 }
 
 /// The localization error distribution over the cases of a sweep (from the collected
@@ -858,18 +866,8 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
             .map_err(err)?
             .clone();
         seen.extend((0..idx.len()).filter_map(|i| idx.get(i)));
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-            .map_err(|e| bad(format!("{}: {e}", dir.display())))?
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|x| x == "parquet"))
-            .collect();
-        files.sort();
-        for f in files {
-            let name = f
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
+        let files = parquet_tables(&dir).map_err(|e| bad(format!("{}: {e}", dir.display())))?;
+        for (name, f) in files {
             if name == "localization_error_summary" {
                 continue; // recomputed from the merged tables
             }
