@@ -285,3 +285,61 @@ fn estimate_studies_reject_bad_input_before_running() {
         assert!(e.line.is_some(), "{msg}");
     }
 }
+
+#[test]
+fn an_encoder_quantizes_the_drive_speed_to_whole_counts_per_sample() {
+    // the synthetic generator with a 2000-count encoder and no other speed noise: every speed
+    // sample is a whole number of counts per sample interval, and its running sum follows the
+    // unquantized speed's to within one count plus the rectangle rule's error
+    let base = std::fs::read_to_string(repo().join("studies/synthetic/clamp_4v_n40_seed1.toml"))
+        .unwrap()
+        .replace(
+            "drive_speed_sigma_rad_s = 0.01",
+            "drive_speed_sigma_rad_s = 0.0",
+        );
+    assert!(base.contains("drive_speed_sigma_rad_s = 0.0"));
+    let counts = 2000u32;
+    let quantized = base.replace(
+        "drive_speed_sigma_rad_s = 0.0",
+        &format!("drive_speed_sigma_rad_s = 0.0\nencoder_counts_per_rev = {counts}"),
+    );
+    let out = tempfile::tempdir().unwrap();
+    let speeds: Vec<Vec<f64>> = [("plain", base), ("encoder", quantized)]
+        .iter()
+        .map(|(tag, text)| {
+            let path = repo().join(format!("studies/synthetic/.test_encoder_{tag}.toml"));
+            std::fs::write(&path, text).unwrap();
+            let study = Study::load(&path);
+            std::fs::remove_file(&path).unwrap();
+            let outcome = runner::run(&study.unwrap(), out.path()).unwrap();
+            assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
+            let m = read_parquet(&outcome.folder.join("tables/measurement.parquet")).unwrap();
+            f64_col(&m, "drive_speed_rad_s")
+        })
+        .collect();
+    let (true_speed, encoder) = (&speeds[0], &speeds[1]);
+    let q = 2.0 * std::f64::consts::PI / counts as f64;
+    let dt = 1e-3;
+    let mut sum_true = 0.0;
+    let mut sum_enc = 0.0;
+    let mut worst: f64 = 0.0;
+    let mut differs = 0;
+    for (k, (w, e)) in true_speed.iter().zip(encoder).enumerate().skip(1) {
+        let n = e * dt / q;
+        assert!((n - n.round()).abs() < 1e-6, "sample {k}: {n} counts");
+        sum_true += w * dt;
+        sum_enc += e * dt;
+        worst = worst.max((sum_true - sum_enc).abs());
+        if (w - e).abs() > 1e-9 {
+            differs += 1;
+        }
+    }
+    assert!(
+        worst <= q + 0.01,
+        "running sums differ by {worst} rad (one count {q})"
+    );
+    assert!(
+        differs > true_speed.len() / 2,
+        "quantization must change the samples"
+    );
+}
