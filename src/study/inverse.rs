@@ -427,64 +427,107 @@ impl Default for LocalizationSection {
     }
 }
 
-/// Validates the experiment section (shared by both kinds).
+/// The protocol fields shared by `[experiment]` and `[clamp_test]`, borrowed for one set of checks.
+pub struct ProtocolFields<'a> {
+    /// Constant voltage [V] (if no program).
+    pub voltage_v: f64,
+    /// Record length [s].
+    pub t_end_s: f64,
+    /// Sample interval [s].
+    pub sample_s: f64,
+    /// Clamp start [s].
+    pub clamp_start_s: Option<f64>,
+    /// Clamp release [s].
+    pub clamp_end_s: Option<f64>,
+    /// Penalty-brake gain [N·m·s/rad].
+    pub brake_gain_n_m_s_per_rad: f64,
+    /// Voltage program (a table file is resolved against the study file in place).
+    pub voltage_program: &'a mut Option<VoltageProgramSpec>,
+}
+
+/// Checks the protocol of a section (`experiment` or `clamp_test`); errors name
+/// `<section>.<key>`.
+pub fn validate_protocol(
+    p: ProtocolFields<'_>,
+    section: &str,
+    doc: &TomlDocument,
+    path: &Path,
+) -> Result<(), InputError> {
+    let key = |k: &str| format!("{section}.{k}");
+    for (k, v) in [("t_end_s", p.t_end_s), ("sample_s", p.sample_s)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(doc.error(&key(k), format!("{v} must be finite and > 0")));
+        }
+    }
+    if !p.voltage_v.is_finite() {
+        return Err(doc.error(&key("voltage_v"), "must be finite"));
+    }
+    if p.t_end_s / p.sample_s > 1e7 {
+        return Err(doc.error(
+            &key("sample_s"),
+            "more than 1e7 samples: choose a larger step",
+        ));
+    }
+    if let Some(t) = p.clamp_start_s {
+        if !(t.is_finite() && t >= 0.0 && t < p.t_end_s) {
+            return Err(doc.error(
+                &key("clamp_start_s"),
+                format!("{t} must lie in [0, t_end_s)"),
+            ));
+        }
+    }
+    if let Some(t) = p.clamp_end_s {
+        let start = p.clamp_start_s.unwrap_or(f64::INFINITY);
+        if !(t.is_finite() && t > start) {
+            return Err(doc.error(
+                &key("clamp_end_s"),
+                format!("{t} must be finite and after clamp_start_s ({start})"),
+            ));
+        }
+    }
+    if !(p.brake_gain_n_m_s_per_rad.is_finite() && p.brake_gain_n_m_s_per_rad > 0.0) {
+        return Err(doc.error(
+            &key("brake_gain_n_m_s_per_rad"),
+            format!("{} must be finite and > 0", p.brake_gain_n_m_s_per_rad),
+        ));
+    }
+    if let Some(spec) = p.voltage_program {
+        if let VoltageProgramSpec::Table { file } = spec {
+            let resolved = path.parent().unwrap_or(Path::new(".")).join(&*file);
+            if !resolved.is_file() {
+                return Err(doc.error(
+                    &key("voltage_program.file"),
+                    format!("{} does not exist", resolved.display()),
+                ));
+            }
+            *file = resolved;
+        }
+        spec.build()
+            .map_err(|e| doc.error(&key("voltage_program"), e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// Validates the experiment section (shared by the inverse-problem kinds).
 pub fn validate_experiment(
     e: &mut ExperimentSection,
     doc: &TomlDocument,
     path: &Path,
 ) -> Result<(), InputError> {
-    for (key, v) in [("t_end_s", e.t_end_s), ("sample_s", e.sample_s)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(doc.error(
-                &format!("experiment.{key}"),
-                format!("{v} must be finite and > 0"),
-            ));
-        }
-    }
-    if !e.voltage_v.is_finite() {
-        return Err(doc.error("experiment.voltage_v", "must be finite"));
-    }
-    if e.t_end_s / e.sample_s > 1e7 {
-        return Err(doc.error("experiment.sample_s", "more than 1e7 samples"));
-    }
-    if let Some(t) = e.clamp_start_s {
-        if !(t.is_finite() && t >= 0.0 && t < e.t_end_s) {
-            return Err(doc.error(
-                "experiment.clamp_start_s",
-                format!("{t} must lie in [0, t_end_s)"),
-            ));
-        }
-    }
-    if let Some(t) = e.clamp_end_s {
-        let s = e.clamp_start_s.unwrap_or(f64::INFINITY);
-        if !(t.is_finite() && t > s) {
-            return Err(doc.error(
-                "experiment.clamp_end_s",
-                format!("{t} must be after clamp_start_s"),
-            ));
-        }
-    }
-    if !(e.brake_gain_n_m_s_per_rad.is_finite() && e.brake_gain_n_m_s_per_rad > 0.0) {
-        return Err(doc.error(
-            "experiment.brake_gain_n_m_s_per_rad",
-            "must be finite and > 0",
-        ));
-    }
-    if let Some(spec) = &mut e.voltage_program {
-        if let VoltageProgramSpec::Table { file } = spec {
-            let p = path.parent().unwrap_or(Path::new(".")).join(&*file);
-            if !p.is_file() {
-                return Err(doc.error(
-                    "experiment.voltage_program.file",
-                    format!("{} does not exist", p.display()),
-                ));
-            }
-            *file = p;
-        }
-        spec.build()
-            .map_err(|e| doc.error("experiment.voltage_program", e))?;
-    }
-    Ok(())
+    validate_protocol(
+        ProtocolFields {
+            voltage_v: e.voltage_v,
+            t_end_s: e.t_end_s,
+            sample_s: e.sample_s,
+            clamp_start_s: e.clamp_start_s,
+            clamp_end_s: e.clamp_end_s,
+            brake_gain_n_m_s_per_rad: e.brake_gain_n_m_s_per_rad,
+            voltage_program: &mut e.voltage_program,
+        },
+        "experiment",
+        doc,
+        path,
+    )
 }
 
 /// Validates the sections of `synthetic_measurement`.

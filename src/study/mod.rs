@@ -787,35 +787,20 @@ impl Study {
                 if c.n_dof.is_empty() || c.n_dof.iter().any(|n| !(3..=200).contains(n)) {
                     return Err(document.error("clamp_test.n_dof", "list chain sizes in 3..=200"));
                 }
-                for (key, v) in [
-                    ("voltage_v", c.voltage_v.abs().max(f64::MIN_POSITIVE)),
-                    ("t_end_s", c.t_end_s),
-                    ("sample_s", c.sample_s),
-                ] {
-                    if !(v.is_finite() && v > 0.0) {
-                        return Err(document.error(
-                            &format!("clamp_test.{key}"),
-                            format!("{v} must be finite and > 0"),
-                        ));
-                    }
-                }
-                if !c.voltage_v.is_finite() {
-                    return Err(document.error("clamp_test.voltage_v", "must be finite"));
-                }
-                if c.t_end_s / c.sample_s > 1e7 {
-                    return Err(document.error(
-                        "clamp_test.sample_s",
-                        "more than 1e7 samples: choose a larger step",
-                    ));
-                }
-                if let Some(t) = c.clamp_start_s {
-                    if !(t.is_finite() && t >= 0.0 && t < c.t_end_s) {
-                        return Err(document.error(
-                            "clamp_test.clamp_start_s",
-                            format!("{t} must lie in [0, t_end_s)"),
-                        ));
-                    }
-                }
+                inverse::validate_protocol(
+                    inverse::ProtocolFields {
+                        voltage_v: c.voltage_v,
+                        t_end_s: c.t_end_s,
+                        sample_s: c.sample_s,
+                        clamp_start_s: c.clamp_start_s,
+                        clamp_end_s: c.clamp_end_s,
+                        brake_gain_n_m_s_per_rad: c.brake_gain_n_m_s_per_rad,
+                        voltage_program: &mut c.voltage_program,
+                    },
+                    "clamp_test",
+                    &document,
+                    path,
+                )?;
                 if !(1..=64).contains(&c.spectrum.zero_padding) {
                     return Err(
                         document.error("clamp_test.spectrum.zero_padding", "must lie in 1..=64")
@@ -823,21 +808,6 @@ impl Study {
                 }
                 if !(c.rtol > 0.0 && c.rtol < 1e-2) {
                     return Err(document.error("clamp_test.rtol", "must lie in (0, 1e-2)"));
-                }
-                if let Some(e) = c.clamp_end_s {
-                    let start = c.clamp_start_s.unwrap_or(f64::INFINITY);
-                    if !(e.is_finite() && e > start) {
-                        return Err(document.error(
-                            "clamp_test.clamp_end_s",
-                            format!("{e} must be finite and after clamp_start_s ({start})"),
-                        ));
-                    }
-                }
-                if !(c.brake_gain_n_m_s_per_rad.is_finite() && c.brake_gain_n_m_s_per_rad > 0.0) {
-                    return Err(document.error(
-                        "clamp_test.brake_gain_n_m_s_per_rad",
-                        format!("{} must be finite and > 0", c.brake_gain_n_m_s_per_rad),
-                    ));
                 }
                 if c.modal_modes.iter().any(|n| !(2..=60).contains(n)) {
                     return Err(document.error(
@@ -857,20 +827,6 @@ impl Study {
                 }
                 if c.twist_points < 2 || c.twist_points > 200 {
                     return Err(document.error("clamp_test.twist_points", "must lie in 2..=200"));
-                }
-                if let Some(spec) = &mut c.voltage_program {
-                    if let VoltageProgramSpec::Table { file } = spec {
-                        let resolved_file = path.parent().unwrap_or(Path::new(".")).join(&*file);
-                        if !resolved_file.is_file() {
-                            return Err(document.error(
-                                "clamp_test.voltage_program.file",
-                                format!("{} does not exist", resolved_file.display()),
-                            ));
-                        }
-                        *file = resolved_file;
-                    }
-                    spec.build()
-                        .map_err(|e| document.error("clamp_test.voltage_program", e.to_string()))?;
                 }
             }
             StudyKind::SyntheticMeasurement => {
