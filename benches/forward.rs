@@ -135,5 +135,31 @@ fn estimation(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, continuous, lumped, clamp_test, estimation);
+fn localization(c: &mut Criterion) {
+    use drillprobe::study::{runner, Study};
+    // the shipped localization studies (goal: < 10 s each, calibration + screening +
+    // refinement + profile + uncertainty); execute() only, no files written
+    let mut group = c.benchmark_group("localization");
+    group.sample_size(10);
+    group.measurement_time(std::time::Duration::from_secs(90));
+    for name in ["contact_localization", "contact_localization_seg2"] {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("studies/{name}.toml"));
+        let study = Study::load(&path).unwrap();
+        let out = runner::execute(&study).unwrap();
+        eprintln!("{name} counters: {:?}", out.counters);
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(runner::execute(&study).unwrap()))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    continuous,
+    lumped,
+    clamp_test,
+    estimation,
+    localization
+);
 criterion_main!(benches);
