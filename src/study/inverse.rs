@@ -1688,6 +1688,11 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
     let z = 1.959_963_984_540_054;
     let mut rows = ContactRows::default();
     if detected {
+        // the converged reference with the calibrated values, once for every minimum
+        let mut reference_without_contact = choice.discrepancy_reference().build(&study.bench)?;
+        for (param, _) in &considered {
+            param.set(&mut reference_without_contact, param.get(&model));
+        }
         for (rank, &i) in minima.iter().enumerate() {
             let (problem, fit) = (&refined[i].problem, &refined[i].fit);
             if fit.cost > best_cost + loc.misfit_margin * s2 {
@@ -1702,11 +1707,7 @@ pub fn contact_localization(study: &Study, s: &InverseSections) -> Result<StudyO
                 .collect();
             let unc = gauss_newton_uncertainty(&r, &jac, &lengths);
             // model discrepancy as for inverse problem I: the converged modal reference
-            let reference = choice.discrepancy_reference().build(&study.bench)?;
-            let mut reference = reference;
-            for (param, _) in &considered {
-                param.set(&mut reference, param.get(&problem.model));
-            }
+            let mut reference = reference_without_contact.clone();
             reference.add_contact(
                 "contact",
                 contact_at(fit.estimate[0], fit.estimate[1], &template),
