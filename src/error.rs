@@ -1,4 +1,7 @@
-//! Errors for bad input. Numerical non-convergence is not an error: solvers return a status.
+//! Errors. Bad input ([`InputError`], [`ModelError`]) stops a study before it runs (exit code
+//! 2); a numerical failure ([`NumericalError`]: a factorization, an integration or a convex
+//! program that failed) stops it after it started (exit code 1, results so far kept).
+//! Non-convergence of an optimizer is not an error: solvers return a status.
 
 use std::path::PathBuf;
 
@@ -51,6 +54,26 @@ impl InputError {
     }
 }
 
+/// A numerical step that failed: what was being computed and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{context}: {reason}")]
+pub struct NumericalError {
+    /// What was being computed (`symmetric eigen-decomposition`, `truth model`, …).
+    pub context: String,
+    /// What went wrong.
+    pub reason: String,
+}
+
+impl NumericalError {
+    /// A failure of `context` for `reason`.
+    pub fn new(context: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            context: context.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
 /// Everything that can stop a run; `exit_code` maps it to the CLI contract.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -60,6 +83,9 @@ pub enum Error {
     /// A physical parameter was rejected (exit code 2).
     #[error("unphysical parameter: {0}")]
     Model(#[from] ModelError),
+    /// A numerical failure (exit code 1).
+    #[error("numerical failure: {0}")]
+    Numerical(#[from] NumericalError),
     /// The run started but failed (exit code 1).
     #[error("run failed: {0}")]
     Run(String),
@@ -73,7 +99,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input(_) | Error::Model(_) => 2,
-            Error::Run(_) | Error::Output(_) => 1,
+            Error::Numerical(_) | Error::Run(_) | Error::Output(_) => 1,
         }
     }
 }

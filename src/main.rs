@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{ArgAction, Parser, Subcommand};
-use drillprobe::study::{collect_study_files, runner, Study};
+use drillprobe::study::{collect_study_files, runner, sweep_run, Study};
 
 #[derive(Parser)]
 #[command(
@@ -99,33 +99,28 @@ enum Command {
     },
 }
 
-/// Log lines on stderr at the level chosen with -v.
-struct StderrLogger;
-
-impl log::Log for StderrLogger {
-    fn enabled(&self, m: &log::Metadata) -> bool {
-        m.level() <= log::max_level()
-    }
-    fn log(&self, r: &log::Record) {
-        if self.enabled(r.metadata()) && r.target().starts_with("drillprobe") {
-            eprintln!("[{}] {}", r.level().as_str().to_lowercase(), r.args());
-        }
-    }
-    fn flush(&self) {}
-}
-
-static LOGGER: StderrLogger = StderrLogger;
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let _ = log::set_logger(&LOGGER);
-    log::set_max_level(match cli.verbose {
-        0 => log::LevelFilter::Warn,
-        1 => log::LevelFilter::Info,
-        2 => log::LevelFilter::Debug,
-        _ => log::LevelFilter::Trace,
-    });
+    // log lines on stderr (env_logger), drillprobe's own at the level chosen with -v
+    env_logger::Builder::new()
+        .filter_level(log::LevelFilter::Off)
+        .filter_module(
+            "drillprobe",
+            match cli.verbose {
+                0 => log::LevelFilter::Warn,
+                1 => log::LevelFilter::Info,
+                2 => log::LevelFilter::Debug,
+                _ => log::LevelFilter::Trace,
+            },
+        )
+        .format(|buf, record| {
+            use std::io::Write;
+            let level = record.level().as_str().to_lowercase();
+            writeln!(buf, "[{level}] {}", record.args())
+        })
+        .init();
     drillprobe::progress::set_quiet(cli.quiet);
+    drillprobe::numerics::sequential_kernels();
     watch_for_interrupt();
     let code = match cli.command {
         Command::Check { studies } => check(&studies),
@@ -143,32 +138,20 @@ fn main() -> ExitCode {
     ExitCode::from(code as u8)
 }
 
-/// Set by the SIGINT handler (the only thing it does: async-signal-safe).
-static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-extern "C" fn on_sigint(_: libc::c_int) {
-    INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst);
-}
-
-/// Ctrl-C: a watcher thread marks the manifests of the runs in progress as interrupted (what
-/// they wrote stays) and exits with 130.
+/// Ctrl-C: a thread waiting on SIGINT (signal-hook) marks the manifests of the runs in progress
+/// as interrupted (what they wrote stays) and exits with 130.
 fn watch_for_interrupt() {
-    #[cfg(unix)]
-    // SAFETY: installs a handler that only stores to an atomic.
-    unsafe {
-        libc::signal(
-            libc::SIGINT,
-            on_sigint as extern "C" fn(libc::c_int) as libc::sighandler_t,
-        );
-    }
-    std::thread::spawn(|| loop {
-        if INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) {
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT]) else {
+        log::warn!("cannot watch for Ctrl-C: interrupted runs will keep the status `running`");
+        return;
+    };
+    std::thread::spawn(move || {
+        if signals.forever().next().is_some() {
             for f in runner::mark_runs_interrupted() {
                 eprintln!("interrupted: {} (manifest marked)", f.display());
             }
             std::process::exit(130);
         }
-        std::thread::sleep(std::time::Duration::from_millis(50));
     });
 }
 
@@ -202,7 +185,7 @@ fn check(args: &[PathBuf]) -> i32 {
                 println!(
                     "ok: {} ({})",
                     s.path.display(),
-                    drillprobe::study::kind_name(s.kind())
+                    s.kind().name()
                 );
             }
             0
@@ -223,7 +206,7 @@ fn run(args: &[PathBuf], out: &Path, shard: Option<&str>, quick: bool) -> i32 {
         Ok(s) => s,
         Err(code) => return code,
     };
-    if shard.is_some() && studies.iter().all(|s| s.resolved.sweep.is_none()) {
+    if shard.is_some() && studies.iter().all(|s| s.sweep().is_none()) {
         eprintln!("error: --shard needs a study with a [sweep]");
         return 2;
     }
@@ -231,8 +214,8 @@ fn run(args: &[PathBuf], out: &Path, shard: Option<&str>, quick: bool) -> i32 {
     let mut code = 0;
     for s in &studies {
         bar.set_message(s.name.clone());
-        let result = match &s.resolved.sweep {
-            Some(_) => runner::run_sweep(s, out, runner::SweepOptions { shard, quick }),
+        let result = match s.sweep() {
+            Some(_) => sweep_run::run_sweep(s, out, sweep_run::SweepOptions { shard, quick }),
             None => runner::run(s, out),
         };
         match result {
@@ -297,16 +280,14 @@ fn list(dir: &Path) -> i32 {
         match Study::load(&f) {
             Ok(s) => {
                 let sweep = s
-                    .resolved
-                    .sweep
-                    .as_ref()
+                    .sweep()
                     .map(|sw| format!(" [sweep: {} cases]", sw.n_cases()))
                     .unwrap_or_default();
                 println!(
                     "{:<44} {:<22} {}{sweep}",
                     f.display(),
-                    drillprobe::study::kind_name(s.kind()),
-                    s.resolved.study.description
+                    s.kind().name(),
+                    s.description()
                 );
             }
             Err(e) => {
@@ -350,7 +331,7 @@ fn view(run: &Path) -> i32 {
 }
 
 fn merge(shards: &[PathBuf], out: &Path) -> i32 {
-    match runner::merge_shards(shards, out) {
+    match sweep_run::merge_shards(shards, out) {
         Ok(folder) => {
             println!("merged {} shards -> {}", shards.len(), folder.display());
             print_counters(&folder);

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
 
+use crate::forward::Channel;
 use crate::record::{ColumnData, Table};
 
 /// The recognized channels and their SI column names.
@@ -55,29 +56,7 @@ impl Measurement {
         if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) == 0 {
             return Err(err(None, None, "the file is empty".into()));
         }
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .unwrap_or("")
-            .to_ascii_lowercase();
-        let frame = match ext.as_str() {
-            "csv" => CsvReadOptions::default()
-                .with_has_header(true)
-                .with_infer_schema_length(None)
-                .try_into_reader_with_file_path(Some(path.to_path_buf()))
-                .and_then(|r| r.finish()),
-            "parquet" => std::fs::File::open(path)
-                .map_err(PolarsError::from)
-                .and_then(|f| ParquetReader::new(f).finish()),
-            _ => {
-                return Err(err(
-                    None,
-                    None,
-                    format!("unknown file type `.{ext}`: use .csv or .parquet"),
-                ))
-            }
-        }
-        .map_err(|e| err(None, None, format!("cannot be read: {e}")))?;
+        let frame = read_frame(path).map_err(|reason| err(None, None, reason))?;
         if frame.height() == 0 {
             return Err(err(None, None, "the file has a header but no rows".into()));
         }
@@ -107,33 +86,9 @@ impl Measurement {
             let Ok(col) = frame.column(name) else {
                 return Ok(None);
             };
-            let cast = col
-                .cast(&DataType::Float64)
-                .map_err(|e| err(None, Some(name), format!("not numeric: {e}")))?;
-            let ca = cast
-                .f64()
-                .map_err(|e| err(None, Some(name), format!("not numeric: {e}")))?;
-            let mut out = Vec::with_capacity(ca.len());
-            for k in 0..ca.len() {
-                match ca.get(k) {
-                    Some(v) if v.is_finite() => out.push(v),
-                    Some(v) => {
-                        return Err(err(
-                            Some(k + 1),
-                            Some(name),
-                            format!("non-finite value {v}"),
-                        ))
-                    }
-                    None => {
-                        return Err(err(
-                            Some(k + 1),
-                            Some(name),
-                            "missing or non-numeric value".into(),
-                        ))
-                    }
-                }
-            }
-            Ok(Some(out))
+            numeric(col, name)
+                .map(Some)
+                .map_err(|(row, reason)| err(row, Some(name), reason))
         };
         let time_s = column("time_s")?
             .ok_or_else(|| err(None, Some("time_s"), "required column is missing".into()))?;
@@ -201,4 +156,190 @@ impl Measurement {
         }
         t
     }
+}
+
+impl Measurement {
+    /// The values of a channel, if measured.
+    pub fn channel(&self, c: Channel) -> Option<&[f64]> {
+        match c {
+            Channel::Current => self.current_a.as_deref(),
+            Channel::DriveSpeed => self.drive_speed_rad_s.as_deref(),
+        }
+    }
+
+    /// The channels present, in [`Channel::ALL`] order.
+    pub fn channels(&self) -> Vec<Channel> {
+        Channel::ALL
+            .into_iter()
+            .filter(|c| self.channel(*c).is_some())
+            .collect()
+    }
+
+    /// Keeps only the channels in `keep` (the others are dropped).
+    pub fn retain_channels(&mut self, keep: &[Channel]) {
+        if !keep.contains(&Channel::Current) {
+            self.current_a = None;
+        }
+        if !keep.contains(&Channel::DriveSpeed) {
+            self.drive_speed_rad_s = None;
+        }
+    }
+}
+
+/// One measured channel with its noise level (the misfit weight 1/σ).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeasuredChannel {
+    /// Which channel.
+    pub channel: Channel,
+    /// The samples.
+    pub values: Vec<f64>,
+    /// σ of its noise (> 0), in the channel's unit.
+    pub sigma: f64,
+}
+
+/// What a misfit compares with: the time base, the input, and the weighted channels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeasuredData {
+    /// Where the data came from.
+    pub file: PathBuf,
+    /// t [s].
+    pub time_s: Vec<f64>,
+    /// v_A [V] (the input the protocol applied).
+    pub voltage_v: Vec<f64>,
+    /// The channels used, in [`Channel::ALL`] order.
+    pub channels: Vec<MeasuredChannel>,
+}
+
+impl MeasuredData {
+    /// Every channel of `m` with its σ from `sigma` (a channel without σ > 0 is an error).
+    pub fn new(m: &Measurement, sigma: impl Fn(Channel) -> f64) -> Result<Self, String> {
+        let mut channels = Vec::new();
+        for c in m.channels() {
+            let s = sigma(c);
+            if !(s.is_finite() && s > 0.0) {
+                return Err(format!(
+                    "channel {}: the misfit weight 1/sigma needs sigma > 0, got {s}",
+                    c.name()
+                ));
+            }
+            channels.push(MeasuredChannel {
+                channel: c,
+                values: m.channel(c).map(<[f64]>::to_vec).unwrap_or_default(),
+                sigma: s,
+            });
+        }
+        if channels.is_empty() {
+            return Err("no channel to fit".into());
+        }
+        Ok(Self {
+            file: m.file.clone(),
+            time_s: m.time_s.clone(),
+            voltage_v: m.voltage_v.clone(),
+            channels,
+        })
+    }
+
+    /// Number of samples per channel.
+    pub fn len(&self) -> usize {
+        self.time_s.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.time_s.is_empty()
+    }
+
+    /// The channels, in order.
+    pub fn channel_list(&self) -> Vec<Channel> {
+        self.channels.iter().map(|c| c.channel).collect()
+    }
+
+    /// The values of a channel, if used.
+    pub fn values(&self, c: Channel) -> Option<&[f64]> {
+        self.channels
+            .iter()
+            .find(|m| m.channel == c)
+            .map(|m| m.values.as_slice())
+    }
+
+    /// σ of a channel, if used.
+    pub fn sigma(&self, c: Channel) -> Option<f64> {
+        self.channels.iter().find(|m| m.channel == c).map(|m| m.sigma)
+    }
+
+    /// Total number of residuals (channels × samples).
+    pub fn residual_count(&self) -> usize {
+        self.channels.len() * self.len()
+    }
+}
+
+/// A voltage table `time_s, voltage_v` (CSV or Parquet, by extension), rows by increasing
+/// time; a rejection names the file, the 1-based data row and the column, like a measurement's.
+pub fn read_voltage_table(path: &Path) -> Result<(Vec<f64>, Vec<f64>), MeasurementError> {
+    let err = |row: Option<usize>, column: Option<&str>, reason: String| MeasurementError {
+        file: path.to_path_buf(),
+        row,
+        column: column.map(str::to_string),
+        reason,
+    };
+    let frame = read_frame(path).map_err(|reason| err(None, None, reason))?;
+    let column = |name: &str| -> Result<Vec<f64>, MeasurementError> {
+        let col = frame.column(name).map_err(|_| {
+            err(
+                None,
+                Some(name),
+                "required column is missing (the table needs time_s and voltage_v, SI units)".into(),
+            )
+        })?;
+        numeric(col, name).map_err(|(row, reason)| err(row, Some(name), reason))
+    };
+    let t = column("time_s")?;
+    let v = column("voltage_v")?;
+    if t.is_empty() {
+        return Err(err(None, None, "the voltage table has no rows".into()));
+    }
+    Ok((t, v))
+}
+
+/// Reads a CSV (header row) or Parquet file into a frame.
+fn read_frame(path: &Path) -> Result<DataFrame, String> {
+    if !path.is_file() {
+        return Err("the file does not exist".into());
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "csv" => CsvReadOptions::default()
+            .with_has_header(true)
+            .with_infer_schema_length(None)
+            .try_into_reader_with_file_path(Some(path.to_path_buf()))
+            .and_then(|r| r.finish()),
+        "parquet" => std::fs::File::open(path)
+            .map_err(PolarsError::from)
+            .and_then(|f| ParquetReader::new(f).finish()),
+        _ => return Err(format!("unknown file type `.{ext}`: use .csv or .parquet")),
+    }
+    .map_err(|e| format!("cannot be read: {e}"))
+}
+
+/// A column as finite f64 values; the error gives the 1-based row where one is not.
+fn numeric(col: &Column, name: &str) -> Result<Vec<f64>, (Option<usize>, String)> {
+    let cast = col
+        .cast(&DataType::Float64)
+        .map_err(|e| (None, format!("not numeric: {e}")))?;
+    let ca = cast
+        .f64()
+        .map_err(|e| (None, format!("not numeric: {e}")))?;
+    let mut out = Vec::with_capacity(ca.len());
+    for k in 0..ca.len() {
+        match ca.get(k) {
+            Some(v) if v.is_finite() => out.push(v),
+            Some(v) => return Err((Some(k + 1), format!("non-finite value {v} in `{name}`"))),
+            None => return Err((Some(k + 1), "missing or non-numeric value".into())),
+        }
+    }
+    Ok(out)
 }

@@ -9,7 +9,7 @@ use polars::prelude::*;
 
 use crate::error::Error;
 use crate::record::table::read_parquet;
-use crate::study::{runner, Study};
+use crate::study::{runner, sweep_run, Study};
 
 /// What to regenerate and where.
 #[derive(Debug, Clone)]
@@ -275,12 +275,12 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
         let study = Study::load(&path)?;
         // a sweep runs its quick cases here; the full sweep is `drillprobe run <study>`
-        let is_sweep = study.resolved.sweep.is_some();
-        let outcome = match study.resolved.sweep {
-            Some(_) => runner::run_sweep(
+        let is_sweep = study.sweep().is_some();
+        let outcome = match study.sweep() {
+            Some(_) => sweep_run::run_sweep(
                 &study,
                 &opts.runs_dir,
-                runner::SweepOptions {
+                sweep_run::SweepOptions {
                     shard: None,
                     quick: true,
                 },

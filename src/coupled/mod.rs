@@ -19,223 +19,18 @@
 
 pub mod dimensionless;
 pub mod parameters;
+pub mod structure;
 pub mod voltage;
 
 use std::sync::Arc;
 
 use crate::bench::Bench;
 use crate::continuous::modal::ConcentratedTorque;
-use crate::continuous::{ContinuousModel, ModeSet};
-use crate::error::ModelError;
+use crate::continuous::ContinuousModel;
+use crate::error::{ModelError, NumericalError};
+pub use structure::{ModalDamping, Shape, Structure};
 use crate::friction::FrictionTorque;
 use crate::lumped::{paper_n1, LumpedChain};
-
-/// How a concentrated torque or a measurement point sees the generalized coordinates: the local
-/// angle is Σ w_k q_k and a torque T adds T w_k to generalized force k.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Shape(pub Vec<(usize, f64)>);
-
-impl Shape {
-    /// Σ w_k x_k.
-    pub fn dot(&self, x: &[f64]) -> f64 {
-        self.0.iter().map(|&(k, w)| w * x[k]).sum()
-    }
-    /// out_k += torque · w_k.
-    pub fn add_scaled(&self, torque: f64, out: &mut [f64]) {
-        for &(k, w) in &self.0 {
-            out[k] += torque * w;
-        }
-    }
-}
-
-/// How the shaft damping D enters the models (ERRATA 14).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ModalDamping {
-    /// Eq. 23 as printed (the default): D acts on the absolute speed along the shaft, so it also
-    /// brakes the rigid rotation (a torque D l ω in free running). Its lumped form is a damper
-    /// to ground at each node, D l times the shaft inertia share of the node
-    /// ([`CoupledBench::lumped_distributed`]); the two converge as N and the modes grow.
-    #[default]
-    Absolute,
-    /// Eq. 23 without the rigid mode's row and column: D acts on the elastic modes only.
-    ElasticOnly,
-}
-
-/// The torsional forward operator inside the coupled bench.
-#[derive(Debug, Clone)]
-pub enum Structure {
-    /// A lumped chain (node angles).
-    Chain {
-        /// Node positions [m].
-        positions_m: Vec<f64>,
-        /// Node inertias [kg·m²].
-        inertias_kg_m2: Vec<f64>,
-        /// Segment stiffnesses [N·m/rad].
-        stiffness_n_m_per_rad: Vec<f64>,
-        /// Segment dampers [N·m·s/rad] (relative: they act on the twist rate).
-        dampers_n_m_s: Vec<f64>,
-        /// Node dampers to ground [N·m·s/rad] (absolute: the lumped form of Eq. 23's D).
-        ground_dampers_n_m_s: Vec<f64>,
-    },
-    /// The modal model (modal coordinates of M-orthonormal modes).
-    Modal {
-        /// ω_j [rad/s].
-        omegas_rad_s: Vec<f64>,
-        /// Modal damping [1/s], row-major n×n.
-        damping_per_s: Vec<f64>,
-        /// The modes.
-        modes: Box<ModeSet>,
-    },
-}
-
-impl Structure {
-    /// Number of generalized coordinates.
-    pub fn n(&self) -> usize {
-        match self {
-            Self::Chain { inertias_kg_m2, .. } => inertias_kg_m2.len(),
-            Self::Modal { omegas_rad_s, .. } => omegas_rad_s.len(),
-        }
-    }
-
-    /// Diagonal of M.
-    pub fn mass(&self, k: usize) -> f64 {
-        match self {
-            Self::Chain { inertias_kg_m2, .. } => inertias_kg_m2[k],
-            Self::Modal { .. } => 1.0,
-        }
-    }
-
-    /// The shape at position x [m]: for a chain the two neighbouring nodes with linear
-    /// interpolation weights (one node if x is a node); for the modal model Φ_j(x).
-    pub fn shape_at(&self, x_m: f64) -> Shape {
-        match self {
-            Self::Chain { positions_m, .. } => {
-                let n = positions_m.len();
-                if let Some(k) = positions_m.iter().position(|&p| (p - x_m).abs() < 1e-12) {
-                    return Shape(vec![(k, 1.0)]);
-                }
-                let k = positions_m.partition_point(|&p| p <= x_m).clamp(1, n - 1);
-                let (a, b) = (positions_m[k - 1], positions_m[k]);
-                let w = ((x_m - a) / (b - a)).clamp(0.0, 1.0);
-                Shape(vec![(k - 1, 1.0 - w), (k, w)])
-            }
-            Self::Modal { modes, .. } => Shape(
-                (0..modes.len())
-                    .map(|j| (j, modes.value_si(j, x_m)))
-                    .collect(),
-            ),
-        }
-    }
-
-    /// d shape/dx at x [m] (the sensitivity of a site to its position).
-    pub fn shape_slope_at(&self, x_m: f64) -> Shape {
-        match self {
-            Self::Chain { positions_m, .. } => {
-                let n = positions_m.len();
-                let k = positions_m.partition_point(|&p| p <= x_m).clamp(1, n - 1);
-                let h = positions_m[k] - positions_m[k - 1];
-                Shape(vec![(k - 1, -1.0 / h), (k, 1.0 / h)])
-            }
-            Self::Modal { modes, .. } => Shape(
-                (0..modes.len())
-                    .map(|j| (j, modes.slope_si(j, x_m)))
-                    .collect(),
-            ),
-        }
-    }
-
-    /// out = −K q − C q̇ (generalized internal forces of the shaft).
-    pub fn internal_force(&self, q: &[f64], qd: &[f64], out: &mut [f64]) {
-        match self {
-            Self::Chain {
-                stiffness_n_m_per_rad,
-                dampers_n_m_s,
-                ground_dampers_n_m_s,
-                ..
-            } => {
-                for (o, (c, v)) in out.iter_mut().zip(ground_dampers_n_m_s.iter().zip(qd)) {
-                    *o = -c * v;
-                }
-                for s in 0..stiffness_n_m_per_rad.len() {
-                    let t = stiffness_n_m_per_rad[s] * (q[s + 1] - q[s])
-                        + dampers_n_m_s[s] * (qd[s + 1] - qd[s]);
-                    out[s] += t;
-                    out[s + 1] -= t;
-                }
-            }
-            Self::Modal {
-                omegas_rad_s,
-                damping_per_s,
-                ..
-            } => {
-                let n = omegas_rad_s.len();
-                for j in 0..n {
-                    let row = &damping_per_s[j * n..(j + 1) * n];
-                    out[j] = -omegas_rad_s[j].powi(2) * q[j]
-                        - row.iter().zip(qd).map(|(d, v)| d * v).sum::<f64>();
-                }
-            }
-        }
-    }
-
-    /// ½ q̇ᵀ M q̇ [J].
-    pub fn kinetic_energy(&self, qd: &[f64]) -> f64 {
-        0.5 * qd
-            .iter()
-            .enumerate()
-            .map(|(k, v)| self.mass(k) * v * v)
-            .sum::<f64>()
-    }
-
-    /// ½ qᵀ K q [J].
-    pub fn elastic_energy(&self, q: &[f64]) -> f64 {
-        match self {
-            Self::Chain {
-                stiffness_n_m_per_rad,
-                ..
-            } => {
-                0.5 * stiffness_n_m_per_rad
-                    .iter()
-                    .enumerate()
-                    .map(|(s, k)| k * (q[s + 1] - q[s]).powi(2))
-                    .sum::<f64>()
-            }
-            Self::Modal { omegas_rad_s, .. } => {
-                0.5 * omegas_rad_s
-                    .iter()
-                    .zip(q)
-                    .map(|(w, x)| w * w * x * x)
-                    .sum::<f64>()
-            }
-        }
-    }
-
-    /// Generalized coordinates of a rigid rotation by 1 rad (every point of the shaft turns by
-    /// the same angle).
-    pub fn rigid_rotation(&self) -> Vec<f64> {
-        match self {
-            Self::Chain { inertias_kg_m2, .. } => vec![1.0; inertias_kg_m2.len()],
-            Self::Modal { modes, .. } => {
-                // only the rigid mode (λ = 0, constant shape) carries a rigid rotation
-                let mut r = vec![0.0; modes.len()];
-                if let Some(j) = modes.modes.iter().position(|m| m.lambda == 0.0) {
-                    r[j] = 1.0 / modes.value_si(j, 0.0);
-                }
-                r
-            }
-        }
-    }
-
-    /// rᵀ C r for the rigid rotation r: the shaft damping that brakes free running [N·m·s/rad].
-    pub fn rigid_damping_n_m_s(&self) -> f64 {
-        let r = self.rigid_rotation();
-        let zero = vec![0.0; r.len()];
-        let mut f = vec![0.0; r.len()];
-        self.internal_force(&zero, &r, &mut f);
-        -r.iter().zip(&f).map(|(a, b)| a * b).sum::<f64>()
-    }
-}
 
 /// A concentrated torque added to the bench (a rubbing contact, an impulse, a disturbance).
 #[derive(Clone)]
@@ -364,6 +159,9 @@ pub struct CoupledBench {
     pub rotor1: Shape,
     /// Shaft length [m].
     pub shaft_length_m: f64,
+    /// Position of J2 [m] (a concentrated inertia inside the shaft: the local speed has a
+    /// kink there).
+    pub rotor2_position_m: f64,
     /// n_R² C_m [N·m·s/rad] at the drive.
     pub reflected_motor_damping_n_m_s: f64,
     /// Drive bearing T_S0,3 (acts on θ_1).
@@ -401,6 +199,7 @@ impl CoupledBench {
             rotor2,
             structure,
             shaft_length_m: l,
+            rotor2_position_m: bench.rotor2_position_m,
             reflected_motor_damping_n_m_s: bench.reflected_motor_damping_n_m_s_per_rad(),
             drive_friction: bench.bearing_friction(bench.drive_friction_n_m),
             rotor2_friction: bench.bearing_friction(bench.rotor2_friction_n_m),
@@ -473,6 +272,17 @@ impl CoupledBench {
     /// The bench on the modal model of the continuous shaft (Eq. 20–25) with its first
     /// `n_modes` modes (the rigid mode included) and the shaft damping D of Eq. 23.
     pub fn modal(bench: &Bench, n_modes: usize, damping: ModalDamping) -> Result<Self, ModelError> {
+        Self::modal_with_root_tolerance(bench, n_modes, damping, 1e-14)
+    }
+
+    /// As [`CoupledBench::modal`], with the relative tolerance of the root search of the
+    /// continuous model's frequencies.
+    pub fn modal_with_root_tolerance(
+        bench: &Bench,
+        n_modes: usize,
+        damping: ModalDamping,
+        root_tolerance: f64,
+    ) -> Result<Self, ModelError> {
         if n_modes < 2 {
             return Err(ModelError::invalid(
                 "n_modes",
@@ -481,26 +291,12 @@ impl CoupledBench {
             ));
         }
         let continuous = ContinuousModel::from_bench(bench)?;
-        let lambdas = continuous.first_frequencies(n_modes, 1e-14)?.lambdas;
-        let modes = continuous.modes(&lambdas);
-        let t = continuous.shaft.time_scale_s();
-        let d = modes.damping_dimensionless(bench.distributed_damping_n_s);
-        let rigid = modes.modes.iter().position(|m| m.lambda == 0.0);
-        let mut damping_per_s = vec![0.0; n_modes * n_modes];
-        for i in 0..n_modes {
-            for j in 0..n_modes {
-                let elastic_only = damping == ModalDamping::ElasticOnly;
-                let touches_rigid = Some(i) == rigid || Some(j) == rigid;
-                if !(elastic_only && touches_rigid) {
-                    damping_per_s[i * n_modes + j] = d[(i, j)] / t;
-                }
-            }
-        }
-        let structure = Structure::Modal {
-            omegas_rad_s: modes.modes.iter().map(|m| m.lambda / t).collect(),
-            damping_per_s,
-            modes: Box::new(modes),
-        };
+        let lambdas = continuous.first_frequencies(n_modes, root_tolerance)?.lambdas;
+        let structure = Structure::modal(
+            continuous.modes(&lambdas),
+            bench.distributed_damping_n_s,
+            damping,
+        );
         let rotor2 = structure.shape_at(bench.rotor2_position_m);
         Ok(Self::with_structure(
             bench,
@@ -822,7 +618,7 @@ impl CoupledBench {
     pub fn linearized_eigenvalues(
         &self,
         lock_rotor1: bool,
-    ) -> Result<Vec<faer::complex::Complex<f64>>, ModelError> {
+    ) -> Result<Vec<faer::complex::Complex<f64>>, NumericalError> {
         let mut linear = self.clone();
         linear.energy_accounting = false;
         linear.site_torques.clear();
@@ -841,9 +637,7 @@ impl CoupledBench {
         let jac = linear.jacobian(0.0, &vec![0.0; m], 0.0, c);
         faer::Mat::from_fn(m, m, |i, j| jac[i * m + j])
             .eigenvalues()
-            .map_err(|e| {
-                ModelError::invalid("coupled bench", f64::NAN, format!("eigenvalues: {e:?}"))
-            })
+            .map_err(|e| NumericalError::new("linearized coupled bench", format!("eigenvalues: {e:?}")))
     }
 
     /// The energies stored and dissipated at state y.
@@ -872,7 +666,7 @@ impl CoupledBench {
     /// Free running at constant voltage: the whole shaft turns at one speed ω, and
     /// n_R k_t i = (n_R² C_m + rᵀCr) ω + Σ T_S(ω) with i = (v − n_R k_e ω)/R (rᵀCr: the
     /// shaft damping of a rigid rotation, 0 for a chain and for elastic-only modal damping).
-    /// Returns (ω [rad/s], i [A]) by bisection, or None if the voltage cannot break the static
+    /// Returns (ω [rad/s], i [A]) by Brent's method (argmin), or None if the voltage cannot break the static
     /// friction: the motor must beat the sum of the three breakaway levels at ω = ω0 (at 4 V
     /// that needs R < 1.83 Ω; the 1.86 Ω of the issue counts the drive bearing alone).
     pub fn free_running_steady_state(&self, voltage_v: f64) -> Option<(f64, f64)> {
@@ -893,19 +687,11 @@ impl CoupledBench {
         if balance(peak) <= 0.0 {
             return None;
         }
-        let (mut lo, mut hi) = (peak, voltage_v / emf);
+        let hi = voltage_v / emf;
         if balance(hi) > 0.0 {
             return None;
         }
-        for _ in 0..200 {
-            let mid = 0.5 * (lo + hi);
-            if balance(mid) > 0.0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let w = 0.5 * (lo + hi);
+        let w = brent_root(&balance, peak, hi)?;
         Some((w, (voltage_v - emf * w) / self.armature_resistance_ohm))
     }
 
@@ -953,4 +739,25 @@ impl CoupledBench {
         }
         Some(y)
     }
+}
+
+/// The root of a continuous f with a sign change on [lo, hi] (argmin's Brent, to 1e-15
+/// relative).
+fn brent_root(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> Option<f64> {
+    use argmin::core::{CostFunction, Executor, State};
+    struct Balance<'a>(&'a dyn Fn(f64) -> f64);
+    impl CostFunction for Balance<'_> {
+        type Param = f64;
+        type Output = f64;
+        fn cost(&self, w: &f64) -> Result<f64, argmin::core::Error> {
+            Ok((self.0)(*w))
+        }
+    }
+    let solver = argmin::solver::brent::BrentRoot::new(lo, hi, 1e-15 * hi);
+    let res = Executor::new(Balance(f), solver)
+        .configure(|s| s.param(0.5 * (lo + hi)).max_iters(200))
+        .run()
+        .ok()?;
+    let st = res.state();
+    st.get_best_param().or(st.get_param()).copied()
 }

@@ -77,46 +77,6 @@ impl VoltageProgram {
         Ok(Self { times_s, values_v })
     }
 
-    /// A table of `time_s, voltage_v` rows (CSV with that header) read from a file.
-    pub fn from_csv(path: &std::path::Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read the voltage table: {e}", path.display()))?;
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-        let (_, header) = lines
-            .next()
-            .ok_or_else(|| format!("{}: the voltage table is empty", path.display()))?;
-        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-        let it = cols.iter().position(|c| *c == "time_s");
-        let iv = cols.iter().position(|c| *c == "voltage_v");
-        let (Some(it), Some(iv)) = (it, iv) else {
-            return Err(format!(
-                "{}: line 1: the header needs the columns time_s and voltage_v (SI units), found {header:?}",
-                path.display()
-            ));
-        };
-        let (mut times, mut values) = (vec![], vec![]);
-        for (line_no, line) in lines {
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-            let parse = |k: usize, name: &str| -> Result<f64, String> {
-                fields
-                    .get(k)
-                    .ok_or_else(|| format!("missing {name}"))?
-                    .parse::<f64>()
-                    .map_err(|e| format!("{name}: {e}"))
-            };
-            let row = |e: String| format!("{}: line {}: {e}", path.display(), line_no + 1);
-            times.push(parse(it, "time_s").map_err(row)?);
-            values.push(parse(iv, "voltage_v").map_err(row)?);
-        }
-        if times.is_empty() {
-            return Err(format!("{}: the voltage table has no rows", path.display()));
-        }
-        Self::piecewise_linear(times, values).map_err(|e| format!("{}: {e}", path.display()))
-    }
-
     /// v_A(t), right-continuous at steps.
     pub fn at(&self, time_s: f64) -> f64 {
         self.evaluate(time_s, false)

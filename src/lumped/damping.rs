@@ -22,7 +22,8 @@ use faer::Mat;
 
 use super::LumpedChain;
 use crate::continuous::ModeSet;
-use crate::error::ModelError;
+use crate::coupled::CoupledBench;
+use crate::error::NumericalError;
 
 /// The impulse experiment of Eq. 29–30 in SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -532,6 +533,17 @@ impl DampingFit {
     }
 }
 
+/// The convex modal damping fit: segment dampers and how clarabel solved for them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModalDampingFit {
+    /// c_k ≥ 0 [N·m·s/rad].
+    pub dampers_n_m_s: Vec<f64>,
+    /// clarabel's status (`Solved` or `AlmostSolved`).
+    pub status: clarabel::solver::SolverStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+}
+
 /// Convex variant (clarabel): choose c ≥ 0 so that the lumped modal damping Φᵀ C Φ matches the
 /// continuous modal damping on the first N modes, each entry weighted by 1/√(d_ii d_jj):
 /// a nonnegative least-squares QP (the modal damping is linear in c).
@@ -540,9 +552,8 @@ pub fn convex_modal_damping_fit(
     modes: &ModeSet,
     distributed_damping_n_s: f64,
     motor_damping_n_m_s: f64,
-) -> Result<(Vec<f64>, String), ModelError> {
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
+) -> Result<ModalDampingFit, NumericalError> {
+    use crate::numerics::qp::{solve_qp, Constraint, QpTolerances};
     let n = chain.n_dof();
     let eig = chain.eigen()?;
     let r = chain.shaft.reference_inertia_kg_m2();
@@ -578,35 +589,17 @@ pub fn convex_modal_damping_fit(
     }
     let m = n - 1;
     let ata = |a: usize, b: usize| rows.iter().map(|r| r[a] * r[b]).sum::<f64>();
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
-    for b in 0..m {
-        for a in 0..=b {
-            rowval.push(a);
-            nzval.push(ata(a, b));
-        }
-        colptr.push(rowval.len());
-    }
-    let p = CscMatrix::new(m, m, colptr, rowval, nzval);
+    let p = Mat::from_fn(m, m, |a, b| ata(a.min(b), a.max(b)));
     let q: Vec<f64> = (0..m)
         .map(|a| -rows.iter().zip(&rhs).map(|(r, y)| r[a] * y).sum::<f64>())
         .collect();
-    let a = CscMatrix::new(m, m, (0..=m).collect(), (0..m).collect(), vec![-1.0; m]);
-    let b = vec![0.0; m];
-    let cones = [NonnegativeConeT(m)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-12)
-        .tol_gap_rel(1e-12)
-        .build()
-        .map_err(|e| ModelError::invalid("clarabel settings", 0.0, format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| ModelError::invalid("clarabel", 0.0, format!("{e:?}")))?;
-    solver.solve();
-    let status = format!("{:?}", solver.solution.status);
-    Ok((
-        solver.solution.x.iter().map(|v| v.max(0.0)).collect(),
-        status,
-    ))
+    let constraints: Vec<Constraint> = (0..m).map(|k| Constraint::lower(k, 0.0)).collect();
+    let solution = solve_qp(&p, &q, &constraints, QpTolerances { gap: Some(1e-12) })?;
+    Ok(ModalDampingFit {
+        dampers_n_m_s: solution.x.iter().map(|v| v.max(0.0)).collect(),
+        status: solution.status,
+        iterations: solution.iterations,
+    })
 }
 
 /// Is the damper chain C (with the motor damper) positive semi-definite? (smallest eigenvalue)
@@ -617,66 +610,13 @@ pub fn damping_min_eigenvalue(chain: &LumpedChain, c: &[f64], motor_damping_n_m_
         .unwrap_or(f64::NAN)
 }
 
-/// Largest real part of the eigenvalues of the coupled linearized bench (J1 free). A positive
-/// value means an unstable bench (ERRATA 12); the rigid rotation gives 0.
+/// Largest real part of the eigenvalues of the coupled linearized bench (J1 free) with the
+/// segment dampers c ([`CoupledBench::linearized_eigenvalues`]). A positive value means an
+/// unstable bench (ERRATA 12); the rigid rotation gives 0.
 pub fn coupled_max_real_part(chain: &LumpedChain, c: &[f64], bench: &crate::bench::Bench) -> f64 {
-    coupled_linear_eigenvalues(chain, c, bench, false)
+    CoupledBench::lumped(bench, chain, c.to_vec())
+        .ok()
+        .and_then(|model| model.linearized_eigenvalues(false).ok())
         .map(|ev| ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
         .unwrap_or(f64::NAN)
-}
-
-/// Eigenvalues [1/s] of the coupled linearized bench: the chain with dampers c, the armature
-/// L di/dt + R i + n_R k_e θ̇_1 = 0 and the drive torque n_R k_t i on θ_1 (friction linearized
-/// away); with `lock_rotor1` the last node is clamped (θ_N = 0, its rows removed).
-pub fn coupled_linear_eigenvalues(
-    chain: &LumpedChain,
-    c: &[f64],
-    bench: &crate::bench::Bench,
-    lock_rotor1: bool,
-) -> Result<Vec<faer::complex::Complex<f64>>, ModelError> {
-    // the mechanical block is the lumped system's; a locked J1 drops its θ and ω rows/columns
-    let n_all = chain.n_dof();
-    let mech = lumped_system(
-        chain,
-        c,
-        bench.reflected_motor_damping_n_m_s_per_rad(),
-        0,
-        &[],
-    )
-    .a;
-    let keep: Vec<usize> = (0..2 * n_all)
-        .filter(|&k| !(lock_rotor1 && (k == n_all - 1 || k == 2 * n_all - 1)))
-        .collect();
-    let n = keep.len() / 2;
-    let dim = 2 * n + 1;
-    let drive_inertia = chain.inertias_si()[0];
-    let (nr, kt, ke, l, r) = (
-        bench.gear_ratio,
-        bench.torque_constant_n_m_per_a,
-        bench.back_emf_constant_v_s_per_rad,
-        bench.armature_inductance_h,
-        bench.armature_resistance_ohm,
-    );
-    let a = Mat::from_fn(dim, dim, |i, j| match (i < 2 * n, j < 2 * n) {
-        (true, true) => mech[(keep[i], keep[j])],
-        // drive torque n_R k_t i on ω_1
-        (true, false) => {
-            if i == n {
-                nr * kt / drive_inertia
-            } else {
-                0.0
-            }
-        }
-        // armature: L di/dt = −R i − n_R k_e ω_1
-        (false, true) => {
-            if j == n {
-                -nr * ke / l
-            } else {
-                0.0
-            }
-        }
-        (false, false) => -r / l,
-    });
-    a.eigenvalues()
-        .map_err(|e| ModelError::invalid("coupled bench", f64::NAN, format!("eigenvalues: {e:?}")))
 }

@@ -15,15 +15,61 @@
 //! ∂λ²/∂p = φᵀ(∂K̃ − λ²∂Γ)φ through the chain rule of the parametrisation.
 
 use argmin::core::{
-    Error as ArgminError, Executor, IterState, Jacobian, Operator, Problem, Solver, State,
-    TerminationReason, TerminationStatus, KV,
+    Error as ArgminError, Executor, Jacobian, Operator, State, TerminationReason,
+    TerminationStatus, KV,
 };
-use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 use super::{paper_n1, LumpedChain};
 use crate::bench::Bench;
-use crate::error::ModelError;
+use crate::error::{ModelError, NumericalError};
+use crate::numerics::lm::{LmSettings, MinNormLevenbergMarquardt};
+
+/// The settings of a chain's frequency fit (the `[fit]` section of a study).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrequencyFitSettings {
+    /// The chain sizes N to fit (each ≥ 3).
+    #[serde(default = "default_fit_sizes")]
+    pub n_dof: Vec<usize>,
+    /// `paper` (Eq. 28) or `relative`.
+    #[serde(default)]
+    pub objective: FrequencyObjective,
+    /// Iteration limit per start.
+    #[serde(default = "default_fit_iterations")]
+    pub max_iterations: u64,
+    /// Seeded perturbed starts besides the paper's initial layout.
+    #[serde(default = "default_extra_starts")]
+    pub extra_starts: usize,
+    /// Seed of the perturbed starts.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_fit_sizes() -> Vec<usize> {
+    (3..=9).collect()
+}
+fn default_fit_iterations() -> u64 {
+    500
+}
+fn default_extra_starts() -> usize {
+    6
+}
+fn default_seed() -> u64 {
+    42
+}
+
+impl Default for FrequencyFitSettings {
+    fn default() -> Self {
+        Self {
+            n_dof: default_fit_sizes(),
+            objective: Default::default(),
+            max_iterations: default_fit_iterations(),
+            extra_starts: default_extra_starts(),
+            seed: default_seed(),
+        }
+    }
+}
 
 /// Which residuals the fit drives to zero.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -184,7 +230,7 @@ impl FrequencyFit {
     }
 
     /// Exact Jacobian ∂r_j/∂p (rows: elastic modes, columns: parameters).
-    pub fn jacobian_of(&self, p: &[f64]) -> Result<Vec<Vec<f64>>, ModelError> {
+    pub fn jacobian_of(&self, p: &[f64]) -> Result<Vec<Vec<f64>>, NumericalError> {
         let chain = self.decode(p);
         let eig = chain.eigen()?;
         let n = self.n();
@@ -278,10 +324,14 @@ impl FrequencyFit {
         let mut termination = String::new();
         let mut converged = false;
         for (phase, cut) in [(1, 1e-9), (2, 1e-14)] {
-            let solver = MinNormLevenbergMarquardt {
+            // the fit's own settings: a zero-residual problem (stall 1e-14, cost 1e-30)
+            let solver = MinNormLevenbergMarquardt::new(LmSettings {
+                initial_damping: 1e-3,
+                cost_tolerance: 1e-30,
+                stall_tolerance: 1e-14,
                 svd_cut: cut,
-                ..Default::default()
-            };
+                optimality_tolerance: 1e-4,
+            });
             let res = Executor::new(self.clone(), solver)
                 .configure(|s| {
                     s.param(param.clone())
@@ -372,193 +422,6 @@ impl<I: State<Float = f64>> argmin::core::observers::Observe<I> for HistoryObser
     }
 }
 
-/// Levenberg–Marquardt with minimum-norm steps, as an argmin solver for any
-/// `Operator<Output = residuals> + Jacobian` problem. Cost = ½‖r‖².
-///
-/// Step: δ = −(JᵀJ + μ D)⁺ Jᵀr solved through the SVD of J augmented with √μ rows (faer);
-/// accepted when the cost decreases (μ shrinks), rejected otherwise (μ grows). Converged when
-/// the cost is below `cost_tolerance`, the relative reduction stalls three times, or no damped
-/// step decreases the cost while the first-order optimality ‖Jᵀr‖/(‖J‖_F‖r‖) ≤ 1e-4 (a
-/// non-zero minimum, as for N = 4 where 3 frequencies meet 2 free parameters).
-#[derive(Debug, Clone)]
-pub struct MinNormLevenbergMarquardt {
-    /// Damping μ.
-    pub damping: f64,
-    /// Absolute cost at which the fit counts as converged.
-    pub cost_tolerance: f64,
-    /// Relative cost change below which it stops (converged to a non-zero minimum).
-    pub stall_tolerance: f64,
-    /// Singular values below `svd_cut`·σ_max are dropped from the step.
-    pub svd_cut: f64,
-    stalls: u32,
-    current: Option<(Vec<f64>, Vec<Vec<f64>>, f64)>,
-}
-
-impl Default for MinNormLevenbergMarquardt {
-    fn default() -> Self {
-        Self {
-            damping: 1e-3,
-            cost_tolerance: 1e-30,
-            stall_tolerance: 1e-14,
-            svd_cut: 1e-9,
-            stalls: 0,
-            current: None,
-        }
-    }
-}
-
-impl MinNormLevenbergMarquardt {
-    /// A solver with start damping μ, stall tolerance and SVD cut (see the fields).
-    pub fn new(damping: f64, stall_tolerance: f64, svd_cut: f64) -> Self {
-        Self {
-            damping,
-            stall_tolerance,
-            svd_cut,
-            ..Default::default()
-        }
-    }
-}
-
 fn half_norm2(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
-}
-
-impl<O> Solver<O, IterState<Vec<f64>, (), (), (), (), f64>> for MinNormLevenbergMarquardt
-where
-    O: Operator<Param = Vec<f64>, Output = Vec<f64>>
-        + Jacobian<Param = Vec<f64>, Jacobian = Vec<Vec<f64>>>,
-{
-    fn name(&self) -> &str {
-        "MinNormLevenbergMarquardt"
-    }
-
-    fn init(
-        &mut self,
-        problem: &mut Problem<O>,
-        state: IterState<Vec<f64>, (), (), (), (), f64>,
-    ) -> Result<(IterState<Vec<f64>, (), (), (), (), f64>, Option<KV>), ArgminError> {
-        let p = state
-            .get_param()
-            .cloned()
-            .ok_or_else(|| ArgminError::msg("initial parameter vector required"))?;
-        let r = problem.apply(&p)?;
-        let j = problem.jacobian(&p)?;
-        let c = half_norm2(&r);
-        self.current = Some((r, j, c));
-        Ok((state.cost(c), None))
-    }
-
-    fn next_iter(
-        &mut self,
-        problem: &mut Problem<O>,
-        mut state: IterState<Vec<f64>, (), (), (), (), f64>,
-    ) -> Result<(IterState<Vec<f64>, (), (), (), (), f64>, Option<KV>), ArgminError> {
-        let p = state
-            .take_param()
-            .ok_or_else(|| ArgminError::msg("parameter vector lost"))?;
-        let (r, jac, cost) = self
-            .current
-            .take()
-            .ok_or_else(|| ArgminError::msg("solver not initialised"))?;
-        let (m, n) = (r.len(), p.len());
-        // Levenberg damping μI: the parameters are all logarithms (log-gaps, log-inertias), so
-        // one unit means the same everywhere. Marquardt's √diag(JᵀJ) scaling is not used: it makes
-        // a parameter that barely moves the residuals (a node at a symmetric point, ∂λ²/∂x ≈ 0)
-        // as cheap to move as any other, and the step then runs off along it (observed: 1e5).
-        let col_norm = vec![1.0; n];
-        let mut accepted = None;
-        for _ in 0..60 {
-            let mu = self.damping;
-            let a = Mat::from_fn(m + n, n, |i, q| {
-                if i < m {
-                    jac[i][q]
-                } else if i - m == q {
-                    mu.sqrt() * col_norm[q]
-                } else {
-                    0.0
-                }
-            });
-            let rhs: Vec<f64> = (0..m + n)
-                .map(|i| if i < m { -r[i] } else { 0.0 })
-                .collect();
-            let mut step = min_norm_solve(&a, &rhs, self.svd_cut);
-            // trust region in parameter space (log-gaps, log-inertias): at most a factor e² per step
-            let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            if largest > 2.0 {
-                step.iter_mut().for_each(|v| *v *= 2.0 / largest);
-            }
-            let trial: Vec<f64> = p.iter().zip(&step).map(|(a, b)| a + b).collect();
-            let r_new = problem.apply(&trial)?;
-            let c_new = half_norm2(&r_new);
-            if c_new.is_finite() && c_new < cost {
-                self.damping = (mu / 3.0).max(1e-15);
-                accepted = Some((trial, r_new, c_new));
-                break;
-            }
-            self.damping = mu * 4.0;
-            if self.damping > 1e30 {
-                break;
-            }
-        }
-        match accepted {
-            Some((trial, r_new, c_new)) => {
-                let rel = (cost - c_new) / cost.max(1e-300);
-                self.stalls = if rel < self.stall_tolerance {
-                    self.stalls + 1
-                } else {
-                    0
-                };
-                let j_new = problem.jacobian(&trial)?;
-                self.current = Some((r_new, j_new, c_new));
-                let mut st = state.param(trial).cost(c_new);
-                if c_new <= self.cost_tolerance || self.stalls >= 3 {
-                    st = st.terminate_with(TerminationReason::SolverConverged);
-                }
-                Ok((st, None))
-            }
-            None => {
-                // no damped step decreases the cost: a (possibly non-zero) minimum if the
-                // first-order optimality measure ‖Jᵀr‖/(‖J‖_F‖r‖) is small, otherwise stuck
-                let g: Vec<f64> = (0..n)
-                    .map(|q| (0..m).map(|i| jac[i][q] * r[i]).sum())
-                    .collect();
-                let g_norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let j_norm = jac.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
-                let r_norm = (2.0 * cost).sqrt();
-                let optimality = g_norm / (j_norm * r_norm).max(1e-300);
-                self.current = Some((r, jac, cost));
-                // 1e-4: below this the remaining decrease per damped step is lost in the rounding
-                // of the eigenvalues (eps·λ²_max) — measured on the N = 4 fit (6.5e-5)
-                let reason = if optimality <= 1e-4 {
-                    TerminationReason::SolverConverged
-                } else {
-                    TerminationReason::SolverExit(format!(
-                        "no decrease along the damped step; first-order optimality {optimality:.2e}"
-                    ))
-                };
-                Ok((state.param(p).cost(cost).terminate_with(reason), None))
-            }
-        }
-    }
-}
-
-/// Minimum-norm least-squares solution of A x ≈ b by truncated SVD: singular values below
-/// cut·σ_max are dropped. In the paper objective the two low modes have residuals ~1e-11 and
-/// singular values ~1e-13·σ_max; keeping them turns the step into a huge move along directions
-/// that change the cost by nothing measurable (observed on N = 5: no GN step decreased the cost).
-fn min_norm_solve(a: &Mat<f64>, b: &[f64], cut: f64) -> Vec<f64> {
-    let svd = a.thin_svd().expect("SVD of a finite matrix");
-    let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
-    let k = s.nrows();
-    let smax = (0..k).map(|i| s[i]).fold(0.0, f64::max);
-    let mut x = vec![0.0; a.ncols()];
-    for i in 0..k {
-        if s[i] > cut * smax {
-            let coef: f64 = (0..a.nrows()).map(|r| u[(r, i)] * b[r]).sum::<f64>() / s[i];
-            for (q, xq) in x.iter_mut().enumerate() {
-                *xq += coef * v[(q, i)];
-            }
-        }
-    }
-    x
 }

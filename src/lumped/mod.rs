@@ -19,7 +19,7 @@ use faer::{Mat, Side};
 
 use crate::bench::Bench;
 use crate::continuous::UniformShaft;
-use crate::error::ModelError;
+use crate::error::{ModelError, NumericalError};
 
 /// A chain layout in dimensionless form.
 #[derive(Debug, Clone, PartialEq)]
@@ -248,14 +248,13 @@ impl LumpedChain {
     /// Eigenpairs of K̃φ = λ²Γφ (faer, symmetric tridiagonal through Γ^{-1/2}). Fails only for
     /// non-finite layouts (which [`LumpedChain::new`] rejects) or if the QR iteration does not
     /// converge.
-    pub fn eigen(&self) -> Result<LumpedEigen, ModelError> {
+    pub fn eigen(&self) -> Result<LumpedEigen, NumericalError> {
         if !(self.x_star.iter().chain(&self.gamma).all(|v| v.is_finite())
             && self.x_star.windows(2).all(|w| w[1] > w[0]))
         {
-            return Err(ModelError::invalid(
-                "layout",
-                f64::NAN,
-                "non-finite or unordered chain",
+            return Err(NumericalError::new(
+                "chain eigen-decomposition",
+                "non-finite or unordered chain (an optimizer left the admissible layouts)",
             ));
         }
         let n = self.n_dof();
@@ -278,11 +277,7 @@ impl LumpedChain {
             }
         });
         let evd = a.self_adjoint_eigen(Side::Lower).map_err(|e| {
-            ModelError::invalid(
-                "layout",
-                f64::NAN,
-                format!("eigen-decomposition failed: {e:?}"),
-            )
+            NumericalError::new("chain eigen-decomposition", format!("faer: {e:?}"))
         })?;
         let mu: Vec<f64> = evd.S().column_vector().iter().copied().collect();
         let u = evd.U();

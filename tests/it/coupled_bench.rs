@@ -535,14 +535,17 @@ fn voltage_programs_steps_ramps_and_tables() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("v.csv");
     std::fs::write(&file, "time_s,voltage_v\n0,0\n0.1,4\n3,4\n").unwrap();
-    let table = VoltageProgram::from_csv(&file).unwrap();
+    // a table read with polars (CSV here), rejected with the file, the data row and the column
+    use drillprobe::measurement::read_voltage_table;
+    let (t, v) = read_voltage_table(&file).unwrap();
+    let table = VoltageProgram::piecewise_linear(t, v).unwrap();
     assert!((table.at(0.05) - 2.0).abs() < 1e-12);
     std::fs::write(&file, "t,volts\n0,0\n").unwrap();
-    let err = VoltageProgram::from_csv(&file).unwrap_err();
-    assert!(err.contains("time_s") && err.contains("line 1"), "{err}");
+    let err = read_voltage_table(&file).unwrap_err().to_string();
+    assert!(err.contains("time_s") && err.contains("v.csv"), "{err}");
     std::fs::write(&file, "time_s,voltage_v\n0,0\n0.1,abc\n").unwrap();
-    let err = VoltageProgram::from_csv(&file).unwrap_err();
-    assert!(err.contains("line 3") && err.contains("voltage_v"), "{err}");
+    let err = read_voltage_table(&file).unwrap_err().to_string();
+    assert!(err.contains("row 2") && err.contains("voltage_v"), "{err}");
     // a step program: the integrator restarts at the steps, the trajectory is continuous
     let model = bench_on_chain(3, 0.01);
     let experiment = Experiment {
@@ -611,11 +614,11 @@ fn a_failed_integration_is_a_status_with_the_samples_kept() {
 fn lumped_and_modal_models_converge_on_the_clamp_test() {
     // the same physics on both operators: Eq. 23's distributed damping D (absolute), on the
     // chains in lumped form (dampers to ground). The reference is the modal model with 24 modes.
-    use drillprobe::study::bench_study::lumped_bench;
-    use drillprobe::study::{ChainLayout, FrequencyFitSection, LumpedDamping};
+    use drillprobe::forward::build::{lumped_bench, ChainLayout, LumpedDamping};
+    use drillprobe::lumped::fit::FrequencyFitSettings;
     let bench = paper_bench(Some("table3_l1"));
     let experiment = Experiment::clamp_test(4.0, 3.0, 1e-3, lock_at(1.2));
-    let fit = FrequencyFitSection::default();
+    let fit = FrequencyFitSettings::default();
     let run = |model: &CoupledBench| -> Vec<(f64, f64)> {
         let traj = simulate(model, &experiment, IntegratorSettings::default());
         assert_eq!(traj.times_s.len(), 3001, "{}", model.label);
@@ -637,7 +640,7 @@ fn lumped_and_modal_models_converge_on_the_clamp_test() {
     let lumped = |n, layout| {
         lumped_bench(&bench, n, layout, LumpedDamping::Distributed, &fit)
             .unwrap()
-            .0
+            .model
     };
     let modal = |m| CoupledBench::modal(&bench, m, ModalDamping::Absolute).unwrap();
     let rows: Vec<(&str, f64)> = vec![

@@ -111,24 +111,24 @@ fn check_located(folder: &std::path::Path, x_true: f64, t_true: f64) {
 
 #[test]
 fn calibrated_parameters_need_a_calibration_run_and_must_be_unknowns() {
-    for (edit, needle) in [
+    for (edit, needle, key) in [
         (
             (
-                "calibration_measurement = \"../data/measurements/clamp_4v_n40_seed1.csv\"\n",
+                "measurement = \"../data/measurements/clamp_4v_n40_seed1.csv\"\n",
                 "",
             ),
-            "needs `calibration_measurement`",
+            "missing field `measurement`",
+            "calibration",
         ),
         (
-            (
-                "calibrated = [\"rotor1_friction_n_m\"",
-                "calibrated = [\"shaft_damping\"",
-            ),
+            ("held = [\"rotor1_friction_n_m\"", "held = [\"shaft_damping\""),
             "is not one of the [unknowns]",
+            "calibration.held",
         ),
         (
             ("clamp_4v_n40_seed1.csv", "no_such_file.csv"),
             "does not exist",
+            "calibration.measurement",
         ),
     ] {
         let text = std::fs::read_to_string(repo().join("studies/contact_localization.toml"))
@@ -138,9 +138,14 @@ fn calibrated_parameters_need_a_calibration_run_and_must_be_unknowns() {
         std::fs::write(&path, text).unwrap();
         let err = Study::load(&path);
         std::fs::remove_file(&path).unwrap();
-        let msg = err.expect_err("must be rejected").to_string();
+        let err = err.expect_err("must be rejected");
+        let msg = err.to_string();
         assert!(msg.contains(needle), "{msg}");
-        assert!(msg.contains("localization.calibrat"), "{msg}");
+        assert!(
+            err.key.as_deref().is_some_and(|k| k.starts_with(key)),
+            "{key}: {msg}"
+        );
+        assert!(err.line.is_some(), "{msg}");
     }
 }
 

@@ -123,10 +123,11 @@ fn convex_damping_fit_is_nonnegative_psd_and_stable_while_the_paper_values_are_n
         let targets = continuous.first_frequencies(n, 1e-15).unwrap().lambdas;
         let modes = continuous.modes(&targets);
         let motor = bench.reflected_motor_damping_n_m_s_per_rad();
-        let (c, status) =
+        let convex =
             convex_modal_damping_fit(&fit.chain, &modes, bench.distributed_damping_n_s, motor)
                 .unwrap();
-        assert_eq!(status, "Solved");
+        assert_eq!(convex.status, clarabel::solver::SolverStatus::Solved);
+        let c = convex.dampers_n_m_s;
         assert!(c.iter().all(|&v| v >= 0.0), "{c:?}");
         assert!(c.iter().any(|&v| v > 0.0), "{c:?}");
         assert!(damping_min_eigenvalue(&fit.chain, &c, motor) >= -1e-12);

@@ -49,9 +49,11 @@ fn a_good_study_loads_and_fills_defaults() {
     let p = study_from(&d.path().join("studies"), "good.toml", GOOD);
     let s = Study::load(&p).unwrap();
     assert_eq!(s.name, "good");
-    let out = s.resolved.outputs.unwrap();
-    assert_eq!(out.mode_shape_points, 243);
-    assert_eq!(s.resolved.solver.unwrap().relative_tolerance, 1e-14);
+    let drillprobe::study::StudySpec::NaturalFrequencies(spec) = &s.spec else {
+        panic!("a natural_frequencies study: {:?}", s.spec.kind());
+    };
+    assert_eq!(spec.outputs.mode_shape_points, 243);
+    assert_eq!(spec.solver.relative_tolerance, 1e-14);
 }
 
 #[test]

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use drillprobe::record::table::read_parquet;
-use drillprobe::study::runner::{merge_shards, run_sweep, SweepOptions};
+use drillprobe::study::sweep_run::{merge_shards, run_sweep, SweepOptions};
 use drillprobe::study::sweep::{case_document, parse_shard, shard_cases, SweepSection};
 use drillprobe::study::Study;
 

@@ -2,24 +2,33 @@
 //!
 //! ```text
 //! H = JᵀJ (whitened residuals r, Jacobian J = ∂r/∂θ)
-//! nominal:   Cov = H⁻¹                              (white noise of the nominal σ)
-//! residual:  Cov = s² H⁻¹, s² = ‖r‖²/(m − p)        (white noise of the observed size)
-//! HAC:       Cov = H⁻¹ S H⁻¹, S = Σ_{|l|≤L} (1 − |l|/(L+1)) Σ_t g_t g_{t−l}ᵀ, g_t = J_tᵀ r_t
+//! nominal:   Cov = H⁺                               (white noise of the nominal σ)
+//! residual:  Cov = s² H⁺, s² = ‖r‖²/(m − p)         (white noise of the observed size)
+//! HAC:       Cov = H⁺ S H⁺, S = Σ_{|l|≤L} (1 − |l|/(L+1)) Σ_t g_t g_{t−l}ᵀ, g_t = J_tᵀ r_t
 //! ```
 //! The last (Newey–West, Bartlett weights) is what the tables report: it takes the residuals as
 //! they are — larger than the sensor noise and correlated over many samples when the model is
 //! coarser than the truth — and needs no model of the discrepancy. The bandwidth L per channel
 //! is twice the lag at which the residual autocorrelation first drops below 0.05 (at most m/4).
-//! Sums run within a channel (no lag crosses from one channel into the next).
+//! Sums run within a channel (no lag crosses from one channel into the next). H⁺ drops the
+//! eigenvalues below `eigenvalue_cut · λ_max` (default 1e-10): those directions are reported as
+//! not identifiable.
+//!
+//! Two first-order shifts complete an interval (one Gauss–Newton step from the optimum, where
+//! Jᵀr = 0): the model discrepancy Δθ = −H⁺Jᵀδ for the prediction difference δ of a finer
+//! reference model, and a consider term of the same form for a held parameter off by its σ.
 
 use faer::Mat;
+
+use crate::error::NumericalError;
+use crate::numerics::linalg::{gradient, gram, SymmetricPseudoInverse};
 
 /// The covariances and what they say about identifiability.
 #[derive(Debug, Clone)]
 pub struct Uncertainty {
-    /// σ(θ) from H⁻¹ (nominal noise).
+    /// σ(θ) from H⁺ (nominal noise).
     pub nominal_std: Vec<f64>,
-    /// σ(θ) from s² H⁻¹.
+    /// σ(θ) from s² H⁺.
     pub residual_std: Vec<f64>,
     /// σ(θ) from the HAC sandwich (reported).
     pub honest_std: Vec<f64>,
@@ -31,8 +40,8 @@ pub struct Uncertainty {
     pub bandwidths: Vec<usize>,
     /// λ_max/λ_min of H.
     pub condition_number: f64,
-    /// Eigenvectors of H with λ < 1e-10 λ_max: directions the data do not determine,
-    /// as unit vectors over the unknowns.
+    /// Eigenvectors of H with λ ≤ cut·λ_max: directions the data do not determine, as unit
+    /// vectors over the unknowns.
     pub unidentifiable_directions: Vec<Vec<f64>>,
 }
 
@@ -41,32 +50,12 @@ pub fn gauss_newton_uncertainty(
     r: &[f64],
     jac: &[Vec<f64>],
     channel_lengths: &[usize],
-) -> Uncertainty {
+    eigenvalue_cut: f64,
+) -> Result<Uncertainty, NumericalError> {
     let m = r.len();
     let p = jac.first().map(|row| row.len()).unwrap_or(0);
-    let h = Mat::from_fn(p, p, |a, b| {
-        jac.iter().map(|row| row[a] * row[b]).sum::<f64>()
-    });
-    // pseudo-inverse through the eigen-decomposition (H is symmetric PSD)
-    let eig = h
-        .self_adjoint_eigen(faer::Side::Lower)
-        .expect("eigen-decomposition of a finite symmetric matrix");
-    let (vals, vecs) = (eig.S().column_vector(), eig.U());
-    let lmax = (0..p).map(|i| vals[i]).fold(0.0, f64::max);
-    let lmin = (0..p).map(|i| vals[i]).fold(f64::INFINITY, f64::min);
-    let cut = 1e-10 * lmax;
-    let mut unidentifiable = Vec::new();
-    let hinv = Mat::from_fn(p, p, |a, b| {
-        (0..p)
-            .filter(|&i| vals[i] > cut)
-            .map(|i| vecs[(a, i)] * vecs[(b, i)] / vals[i])
-            .sum::<f64>()
-    });
-    for i in 0..p {
-        if vals[i] <= cut {
-            unidentifiable.push((0..p).map(|a| vecs[(a, i)]).collect());
-        }
-    }
+    let pinv = SymmetricPseudoInverse::new(&gram(jac), eigenvalue_cut)?;
+    let hinv = pinv.matrix();
     let rss: f64 = r.iter().map(|v| v * v).sum();
     let s2 = rss / (m.saturating_sub(p)).max(1) as f64;
     // HAC meat, channel by channel
@@ -114,20 +103,16 @@ pub fn gauss_newton_uncertainty(
                 .collect()
         })
         .collect();
-    Uncertainty {
+    Ok(Uncertainty {
         nominal_std,
         residual_std,
         honest_std,
         correlation,
         residual_rms: (rss / m.max(1) as f64).sqrt(),
         bandwidths,
-        condition_number: if lmin > 0.0 {
-            lmax / lmin
-        } else {
-            f64::INFINITY
-        },
-        unidentifiable_directions: unidentifiable,
-    }
+        condition_number: pinv.condition_number(),
+        unidentifiable_directions: pinv.null_directions(),
+    })
 }
 
 /// Twice the first lag where the autocorrelation of `r` drops below 0.05 (at most len/4).
@@ -148,31 +133,19 @@ fn bandwidth(r: &[f64]) -> usize {
     max_lag
 }
 
-/// The shift Δθ = −H⁺ Jᵀ δ the estimate would make if the estimation model were replaced by a
-/// finer reference model: δ = (ŷ_ref − ŷ)/σ at the estimate (whitened), one Gauss–Newton step
-/// (Jᵀr = 0 at the optimum). |Δθ| is the model-discrepancy term of the reported intervals.
-pub fn discrepancy_shift(jac: &[Vec<f64>], delta: &[f64]) -> Vec<f64> {
-    let p = jac.first().map(|row| row.len()).unwrap_or(0);
-    let h = Mat::from_fn(p, p, |a, b| {
-        jac.iter().map(|row| row[a] * row[b]).sum::<f64>()
-    });
-    let g: Vec<f64> = (0..p)
-        .map(|a| jac.iter().zip(delta).map(|(row, d)| row[a] * d).sum())
-        .collect();
-    let eig = h
-        .self_adjoint_eigen(faer::Side::Lower)
-        .expect("eigen-decomposition of a finite symmetric matrix");
-    let (vals, vecs) = (eig.S().column_vector(), eig.U());
-    let lmax = (0..p).map(|i| vals[i]).fold(0.0, f64::max);
-    (0..p)
-        .map(|a| {
-            -(0..p)
-                .filter(|&i| vals[i] > 1e-10 * lmax)
-                .map(|i| {
-                    let proj: f64 = (0..p).map(|b| vecs[(b, i)] * g[b]).sum();
-                    vecs[(a, i)] * proj / vals[i]
-                })
-                .sum::<f64>()
-        })
-        .collect()
+/// The shift Δθ = −H⁺ Jᵀ δ the estimate would make for a change δ of the whitened residuals
+/// (one Gauss–Newton step from the optimum, where Jᵀr = 0): with δ = (ŷ_ref − ŷ)/σ of a finer
+/// reference model it is the model-discrepancy term of the intervals; with δ = ∂r/∂c · σ_c of a
+/// held parameter c it is that parameter's consider term.
+pub fn first_order_shift(
+    jac: &[Vec<f64>],
+    delta: &[f64],
+    eigenvalue_cut: f64,
+) -> Result<Vec<f64>, NumericalError> {
+    let pinv = SymmetricPseudoInverse::new(&gram(jac), eigenvalue_cut)?;
+    Ok(pinv
+        .apply(&gradient(jac, delta))
+        .into_iter()
+        .map(|v| -v)
+        .collect())
 }

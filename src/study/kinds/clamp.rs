@@ -3,85 +3,21 @@
 
 use std::f64::consts::PI;
 
-use crate::bench::Bench;
-use crate::continuous::ContinuousModel;
 use crate::coupled::CoupledBench;
 use crate::error::Error;
-use crate::lumped::damping::convex_modal_damping_fit;
-use crate::lumped::LumpedChain;
+use crate::forward::build::lumped_bench;
 use crate::record::{ColumnData, Table};
-use crate::simulate::{simulate, Experiment, IntegrationStatus, IntegratorSettings, Trajectory};
-use crate::study::lumped_study::fitted_chain;
-use crate::study::runner::{RecordItem, StudyOutput};
-use crate::study::{ChainLayout, ClampTestSection, LumpedDamping, Study};
-
-/// The experiment declared in `[clamp_test]` (the same protocol keys as `[experiment]`).
-pub fn experiment_of(section: &ClampTestSection) -> Result<Experiment, Error> {
-    crate::study::inverse::ExperimentSection {
-        voltage_v: section.voltage_v,
-        voltage_program: section.voltage_program.clone(),
-        t_end_s: section.t_end_s,
-        sample_s: section.sample_s,
-        clamp_start_s: section.clamp_start_s,
-        clamp_end_s: section.clamp_end_s,
-        clamp_mode: section.clamp_mode,
-        brake_gain_n_m_s_per_rad: section.brake_gain_n_m_s_per_rad,
-    }
-    .experiment()
-    .map_err(Error::Run)
-}
-
-/// The lumped chain of N nodes, damped as declared: the lumped form of Eq. 23, or segment
-/// dampers from the convex modal damping fit. Returns the model, the chain, its segment dampers
-/// and a note on how they were obtained.
-pub fn lumped_bench(
-    bench: &Bench,
-    n: usize,
-    layout: ChainLayout,
-    damping: LumpedDamping,
-    fit: &crate::study::FrequencyFitSection,
-) -> Result<(CoupledBench, LumpedChain, Vec<f64>, String), Error> {
-    let continuous = ContinuousModel::from_bench(bench)?;
-    let targets = continuous.first_frequencies(n, 1e-15)?.lambdas;
-    let chain = match layout {
-        ChainLayout::Fitted => fitted_chain(bench, n, &targets, fit)?.1,
-        ChainLayout::Uniform => LumpedChain::uniform(bench, n)?,
-    };
-    let (mut model, dampers, note) = match damping {
-        LumpedDamping::Distributed => (
-            CoupledBench::lumped_distributed(bench, &chain)?,
-            vec![0.0; n - 1],
-            "dampers to ground D l x (shaft inertia share) (lumped Eq. 23)".to_string(),
-        ),
-        LumpedDamping::ModalFit => {
-            let (dampers, status) = convex_modal_damping_fit(
-                &chain,
-                &continuous.modes(&targets),
-                bench.distributed_damping_n_s,
-                bench.reflected_motor_damping_n_m_s_per_rad(),
-            )?;
-            (
-                CoupledBench::lumped(bench, &chain, dampers.clone())?,
-                dampers.clone(),
-                format!("segment dampers {dampers:?} N m s/rad from the convex modal damping fit ({status})"),
-            )
-        }
-    };
-    model.label = format!(
-        "lumped_n{n}_{}",
-        match layout {
-            ChainLayout::Fitted => "fitted",
-            ChainLayout::Uniform => "uniform",
-        }
-    );
-    Ok((model, chain, dampers, note))
-}
+use crate::simulate::{simulate, IntegrationStatus, IntegratorSettings, Trajectory};
+use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::spec::forward_kinds::ClampTestSection;
+use crate::study::spec::ClampTestSpec;
+use crate::study::Study;
 
 /// Fig. 3 and Fig. 4: every declared model (lumped N, modal modes) for every declared R.
-pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
-    let fit_section = study.resolved.fit.clone().unwrap_or_default();
-    let section = study.resolved.clamp_test.clone().unwrap_or_default();
-    let experiment = experiment_of(&section)?;
+pub fn clamp_test(study: &Study, spec: &ClampTestSpec) -> Result<StudyOutput, Error> {
+    let fit_section = spec.fit.clone();
+    let section = spec.clamp_test.clone();
+    let experiment = section.protocol().experiment().map_err(Error::Run)?;
     let resistances = if section.resistance_ohm.is_empty() {
         vec![study.bench.armature_resistance_ohm]
     } else {
@@ -98,16 +34,16 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
             format!("_r{r}")
         };
         for &n in &section.n_dof {
-            let (mut model, chain, dampers, note) = lumped_bench(
+            let built = lumped_bench(
                 &bench,
                 n,
                 section.layout,
                 section.lumped_damping,
                 &fit_section,
             )?;
-            out.notes.push(format!("{}: {note}", model.label));
+            let mut model = built.model;
+            out.notes.push(format!("{}: {}", model.label, built.note));
             model.label.push_str(&suffix);
-            let _ = (chain, dampers);
             cases.push(model);
         }
         for &m in &section.modal_modes {
@@ -126,7 +62,7 @@ pub fn clamp_test(study: &Study) -> Result<StudyOutput, Error> {
         model.energy_accounting = section.energy_accounting;
         let started = std::time::Instant::now();
         let mut experiment = experiment.clone();
-        if section.initial_state == crate::study::InitialStateName::FreeRunning {
+        if section.initial_state == crate::study::spec::forward_kinds::InitialStateName::FreeRunning {
             let v0 = experiment.voltage.at(0.0);
             let y0 = model.free_running_state(v0).ok_or_else(|| {
                 Error::Run(format!(

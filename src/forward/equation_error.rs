@@ -1,4 +1,4 @@
-//! Convex equation-error start for the output-error fit (clarabel): given a state trajectory,
+//! The convex equation-error start of the bench operator (clarabel): along a state trajectory
 //! the armature equation and the rigid-body momentum balance are linear in R, k_t, k_e, the
 //! friction levels, C_m and D, so their least-squares fit with bounds is a QP.
 //!
@@ -10,37 +10,44 @@
 //! per unit D. Measured current and drive speed are used where present; H, the rotor speeds and
 //! the shaft terms come from the trajectory of the model at the current estimate (so the scheme
 //! alternates: estimate, simulate, estimate). Rows are weighted by the torque/voltage error a
-//! current error of σ_i makes.
+//! current error of σ_i makes. A small ridge towards the current values (1e-3 × the mean
+//! diagonal of AᵀA) holds the combinations the equations cannot separate.
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
+use faer::Mat;
 
-use super::{OutputErrorProblem, Unknown};
+use super::bench::BenchOperator;
+use super::{Channel, ConvexStart, Unknown};
 use crate::coupled::parameters::BenchParameter;
-use crate::simulate::simulate;
+use crate::error::NumericalError;
+use crate::measurement::MeasuredData;
+use crate::numerics::qp::{solve_qp, Constraint, QpTolerances};
 
-/// The equation-error estimate at the trajectory of `p_current`; returns the new values (SI)
-/// and clarabel's status. Unknowns that no equation sees keep their current value.
+/// The equation-error estimate at the trajectory of `p_current` (SI, in the order of
+/// `unknowns`). Unknowns that no equation sees keep their current value.
 pub fn equation_error_estimate(
-    problem: &OutputErrorProblem,
+    operator: &BenchOperator,
+    data: &MeasuredData,
+    unknowns: &[Unknown<BenchParameter>],
     p_current: &[f64],
-) -> (Vec<f64>, String) {
-    let model = problem.model_at(p_current);
-    let traj = simulate(&model, &problem.experiment, problem.settings);
-    let meas = &problem.measurement;
-    let m = meas.len().min(traj.states.len());
+) -> Result<ConvexStart, NumericalError> {
+    let mut model = operator.model.clone();
+    for (u, v) in unknowns.iter().zip(p_current) {
+        u.parameter.set(&mut model, *v);
+    }
+    let mut at_current = operator.clone();
+    at_current.model = model.clone();
+    let traj = at_current.trajectory().map_err(|e| {
+        NumericalError::new("equation-error start", e.to_string())
+    })?;
+    let m = data.len().min(traj.states.len());
     let n = model.n_coordinates();
     let ic = model.current_index();
-    let t = &meas.time_s;
-    let i_of = |k: usize| {
-        meas.current_a
-            .as_ref()
-            .map(|c| c[k])
-            .unwrap_or(traj.states[k][ic])
-    };
+    let t = &data.time_s;
+    let measured_current = data.values(Channel::Current);
+    let measured_speed = data.values(Channel::DriveSpeed);
+    let i_of = |k: usize| measured_current.map(|c| c[k]).unwrap_or(traj.states[k][ic]);
     let wd_of = |k: usize| {
-        meas.drive_speed_rad_s
-            .as_ref()
+        measured_speed
             .map(|w| w[k])
             .unwrap_or_else(|| model.drive.dot(&traj.states[k][n..2 * n]))
     };
@@ -52,12 +59,11 @@ pub fn equation_error_estimate(
             .sum::<f64>()
     };
     let nr = model.gear_ratio;
-    let clamp_start = problem
+    let clamp_start = operator
         .experiment
         .clamp
         .map(|c| c.start_s)
         .unwrap_or(f64::INFINITY);
-    let unknowns: &[Unknown] = &problem.unknowns;
     let index = |p: BenchParameter| unknowns.iter().position(|u| u.parameter == p);
     let value = |p: BenchParameter| match index(p) {
         Some(q) => p_current[q],
@@ -66,7 +72,7 @@ pub fn equation_error_estimate(
     let np = unknowns.len();
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut rhs: Vec<f64> = Vec::new();
-    let sigma_i = problem.noise.current_a.max(1e-12);
+    let sigma_i = data.sigma(Channel::Current).unwrap_or(0.0).max(1e-12);
     // armature rows
     if index(BenchParameter::ArmatureResistanceOhm).is_some()
         || index(BenchParameter::BackEmfConstantVsPerRad).is_some()
@@ -75,7 +81,7 @@ pub fn equation_error_estimate(
         for k in 1..m.saturating_sub(1) {
             let didt = (i_of(k + 1) - i_of(k - 1)) / (t[k + 1] - t[k - 1]);
             let mut row = vec![0.0; np];
-            let mut b = meas.voltage_v[k] - model.armature_inductance_h * didt;
+            let mut b = data.voltage_v[k] - model.armature_inductance_h * didt;
             let terms = [
                 (BenchParameter::ArmatureResistanceOhm, i_of(k)),
                 (BenchParameter::BackEmfConstantVsPerRad, nr * wd_of(k)),
@@ -155,38 +161,35 @@ pub fn equation_error_estimate(
 fn bounded_least_squares(
     rows: &[Vec<f64>],
     rhs: &[f64],
-    unknowns: &[Unknown],
+    unknowns: &[Unknown<BenchParameter>],
     p_current: &[f64],
-) -> (Vec<f64>, String) {
+) -> Result<ConvexStart, NumericalError> {
     let np = unknowns.len();
     let scale: Vec<f64> = p_current.iter().map(|v| v.abs().max(1e-12)).collect();
     let seen: Vec<bool> = (0..np).map(|q| rows.iter().any(|r| r[q] != 0.0)).collect();
     if rows.is_empty() || !seen.iter().any(|s| *s) {
-        return (p_current.to_vec(), "no equation sees the unknowns".into());
+        return Ok(ConvexStart {
+            values: p_current.to_vec(),
+            equations: 0,
+            full_accuracy: true,
+        });
     }
     let ata =
         |a: usize, b: usize| rows.iter().map(|r| r[a] * r[b]).sum::<f64>() * scale[a] * scale[b];
-    // a small ridge towards the current values holds the combinations the equations cannot
-    // separate (e.g. the bearing levels while every rotor slides at one speed) where they are
     let mean_diag = (0..np).filter(|&a| seen[a]).map(|a| ata(a, a)).sum::<f64>()
         / seen.iter().filter(|s| **s).count().max(1) as f64;
     let ridge = 1e-3 * mean_diag;
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
-    for b in 0..np {
-        for a in 0..=b {
-            let mut v = ata(a, b);
-            if a == b {
-                v += ridge;
-            }
-            if a == b && !seen[a] {
-                v = 1.0; // pins an unseen unknown at its current value (q below)
-            }
-            rowval.push(a);
-            nzval.push(v);
+    let p = Mat::from_fn(np, np, |a, b| {
+        let (a, b) = (a.min(b), a.max(b));
+        let mut v = ata(a, b);
+        if a == b {
+            v += ridge;
         }
-        colptr.push(rowval.len());
-    }
-    let p = CscMatrix::new(np, np, colptr, rowval, nzval);
+        if a == b && !seen[a] {
+            v = 1.0; // pins an unseen unknown at its current value (q below)
+        }
+        v
+    });
     let q: Vec<f64> = (0..np)
         .map(|a| {
             if seen[a] {
@@ -196,35 +199,15 @@ fn bounded_least_squares(
             }
         })
         .collect();
-    // constraints on z = x/scale: −z ≤ −lower/scale, z ≤ upper/scale
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
-    for a in 0..np {
-        rowval.push(a);
-        nzval.push(-1.0);
-        rowval.push(np + a);
-        nzval.push(1.0);
-        colptr.push(rowval.len());
-    }
-    let amat = CscMatrix::new(2 * np, np, colptr, rowval, nzval);
-    let mut bvec = vec![0.0; 2 * np];
-    for a in 0..np {
-        bvec[a] = -unknowns[a].lower / scale[a];
-        bvec[np + a] = unknowns[a].upper / scale[a];
-    }
-    let cones = [NonnegativeConeT(2 * np)];
-    let settings = match DefaultSettingsBuilder::default().verbose(false).build() {
-        Ok(s) => s,
-        Err(e) => return (p_current.to_vec(), format!("clarabel settings: {e:?}")),
-    };
-    let mut solver = match DefaultSolver::new(&p, &q, &amat, &bvec, &cones, settings) {
-        Ok(s) => s,
-        Err(e) => return (p_current.to_vec(), format!("clarabel: {e:?}")),
-    };
-    solver.solve();
-    let status = format!("{:?}", solver.solution.status);
-    let x: Vec<f64> = (0..np)
+    // z = x/scale: −z ≤ −lower/scale, z ≤ upper/scale
+    let mut constraints: Vec<Constraint> = (0..np)
+        .map(|a| Constraint::lower(a, unknowns[a].lower / scale[a]))
+        .collect();
+    constraints.extend((0..np).map(|a| Constraint::upper(a, unknowns[a].upper / scale[a])));
+    let solution = solve_qp(&p, &q, &constraints, QpTolerances::default())?;
+    let values = (0..np)
         .map(|a| {
-            let v = solver.solution.x[a] * scale[a];
+            let v = solution.x[a] * scale[a];
             if v.is_finite() {
                 v.clamp(unknowns[a].lower, unknowns[a].upper)
             } else {
@@ -232,5 +215,9 @@ fn bounded_least_squares(
             }
         })
         .collect();
-    (x, status)
+    Ok(ConvexStart {
+        values,
+        equations: rows.len(),
+        full_accuracy: solution.is_exact(),
+    })
 }

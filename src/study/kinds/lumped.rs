@@ -1,30 +1,17 @@
-//! Study kinds of the lumped model: the frequency fit of Table 4.
+//! Study kinds of the lumped model: the frequency fit of Table 4 and the damping fit of Table 5.
 
 use crate::continuous::ContinuousModel;
 use crate::error::Error;
 use crate::lumped::fit::FrequencyFit;
 use crate::record::{ColumnData, Table};
-use crate::study::runner::{RecordItem, StudyOutput};
+use crate::forward::build::fitted_chain;
+use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::spec::{DampingFitSpec, LumpedFrequencyFitSpec};
 use crate::study::Study;
 
-/// The best chain of an N-node frequency fit (all starts of `[fit]`), with its problem.
-pub(crate) fn fitted_chain(
-    bench: &crate::bench::Bench,
-    n: usize,
-    targets: &[f64],
-    section: &crate::study::FrequencyFitSection,
-) -> Result<(FrequencyFit, crate::lumped::LumpedChain), Error> {
-    let fit = FrequencyFit::paper(bench, n, targets, section.objective)?;
-    let chain = fit
-        .solve_multistart(section.max_iterations, section.extra_starts, section.seed)
-        .remove(0)
-        .chain;
-    Ok((fit, chain))
-}
-
 /// Table 4: fit an N-node chain to the continuous frequencies for every requested N.
-pub fn lumped_frequency_fit(study: &Study) -> Result<StudyOutput, Error> {
-    let section = study.resolved.fit.clone().unwrap_or_default();
+pub fn lumped_frequency_fit(study: &Study, spec: &LumpedFrequencyFitSpec) -> Result<StudyOutput, Error> {
+    let section = spec.fit.clone();
     let bench = &study.bench;
     let reference = study.reference_tables()?;
     let n_max = section.n_dof.iter().copied().max().unwrap_or(3);
@@ -234,13 +221,13 @@ impl FitRows {
 }
 
 /// Table 5: fit the dampers of frequency-fitted chains to the continuous impulse response.
-pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
+pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, Error> {
     use crate::lumped::damping::{
         continuous_system, convex_modal_damping_fit, coupled_max_real_part, damping_min_eigenvalue,
         DamperBounds, DampingFit, ImpulseExperiment,
     };
-    let fit_section = study.resolved.fit.clone().unwrap_or_default();
-    let section = study.resolved.damping.clone().unwrap_or_default();
+    let fit_section = spec.fit.clone();
+    let section = spec.damping.clone();
     let bench = &study.bench;
     let reference = study.reference_tables()?;
     let continuous = ContinuousModel::from_bench(bench)?;
@@ -310,8 +297,9 @@ pub fn damping_fit(study: &Study) -> Result<StudyOutput, Error> {
             target: target.clone(),
         };
         let modes_n = continuous.modes(&targets[..n]);
-        let (c_convex, status) =
-            convex_modal_damping_fit(&chain, &modes_n, bench.distributed_damping_n_s, motor)?;
+        let convex = convex_modal_damping_fit(&chain, &modes_n, bench.distributed_damping_n_s, motor)?;
+        let c_convex = convex.dampers_n_m_s.clone();
+        let status = format!("{:?}", convex.status);
         let mut candidates: Vec<(String, Vec<f64>, u64, String)> = Vec::new();
         if let Some(row) = reference
             .as_ref()

@@ -1,0 +1,303 @@
+//! The output-error fit: minimum-norm Levenberg–Marquardt ([`crate::numerics::lm`]) on an
+//! [`OutputErrorProblem`], with its iterates and a typed [`FitStatus`].
+//!
+//! **Noise floor.** With noisy data a fit whose remaining possible gain is below what the data
+//! can tell apart has converged: at the point where the optimizer stopped (no damped step
+//! decreased the cost, or the iteration limit), the full Gauss–Newton step would decrease ½χ²
+//! (whitened residuals, noise units) by
+//!
+//! ```text
+//! ΔG = ½ gᵀ (JᵀJ)⁺ g,    g = Jᵀr       (pseudo-inverse: eigenvalues below 1e-12 λ_max left out)
+//! ```
+//! and ΔG < `noise_floor_gain` (default 0.01, a hundredth of one unit of ½χ²) is
+//! [`FitStatus::NoiseFloor`]: converged. A larger ΔG is a real failure to converge.
+
+use std::sync::{Arc, Mutex};
+
+use argmin::core::{
+    observers::{Observe, ObserverMode},
+    Error as ArgminError, Executor, State, TerminationReason, TerminationStatus, KV,
+};
+use serde::{Deserialize, Serialize};
+
+use super::problem::{OutputErrorProblem, SolveCounts};
+use crate::forward::ForwardOperator;
+use crate::numerics::linalg::{gradient, gram, SymmetricPseudoInverse};
+use crate::numerics::lm::{LmExit, LmSettings, MinNormLevenbergMarquardt};
+
+/// Settings of one output-error fit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitSettings {
+    /// Iteration limit.
+    pub max_iterations: u64,
+    /// The Levenberg–Marquardt solver.
+    #[serde(default)]
+    pub lm: LmSettings,
+    /// Predicted Gauss–Newton gain in ½χ² below which a stopped fit is at the noise floor.
+    #[serde(default = "default_noise_floor_gain")]
+    pub noise_floor_gain: f64,
+}
+
+/// 0.01: a hundredth of one unit of ½χ².
+pub fn default_noise_floor_gain() -> f64 {
+    0.01
+}
+
+impl FitSettings {
+    /// `max_iterations` with the default solver and noise-floor test.
+    pub fn iterations(max_iterations: u64) -> Self {
+        Self {
+            max_iterations,
+            lm: LmSettings::default(),
+            noise_floor_gain: default_noise_floor_gain(),
+        }
+    }
+
+    /// The same with another iteration limit.
+    pub fn with_iterations(self, max_iterations: u64) -> Self {
+        Self {
+            max_iterations,
+            ..self
+        }
+    }
+}
+
+/// How a fit ended. Callers match on it; [`FitStatus::is_converged`] says whether the estimate
+/// is a minimum.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FitStatus {
+    /// The solver's own convergence test (see [`LmExit`]).
+    Converged(LmExit),
+    /// Stopped with a predicted Gauss–Newton gain below the noise-floor threshold.
+    NoiseFloor {
+        /// ΔG in ½χ².
+        predicted_gain: f64,
+        /// Why the optimizer stopped there.
+        stopped_by: StopCause,
+    },
+    /// Stopped above the noise floor.
+    NotConverged {
+        /// ΔG in ½χ².
+        predicted_gain: f64,
+        /// Why the optimizer stopped there.
+        stopped_by: StopCause,
+    },
+    /// A forward solve or a factorization failed where the fit could not step around it.
+    NumericalFailure {
+        /// What failed.
+        reason: String,
+    },
+}
+
+/// What stopped an optimizer short of its own convergence test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StopCause {
+    /// The iteration limit.
+    IterationLimit,
+    /// No damped step decreased the cost, with this first-order optimality.
+    NoDecrease {
+        /// ‖Jᵀr‖/(‖J‖_F‖r‖).
+        optimality: f64,
+    },
+}
+
+impl FitStatus {
+    /// Converged by the solver's test or at the noise floor.
+    pub fn is_converged(&self) -> bool {
+        matches!(self, Self::Converged(_) | Self::NoiseFloor { .. })
+    }
+}
+
+impl std::fmt::Display for FitStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let cause = |c: &StopCause| match c {
+            StopCause::IterationLimit => "iteration limit".to_string(),
+            StopCause::NoDecrease { optimality } => format!(
+                "no decrease along the damped step (first-order optimality {optimality:.2e})"
+            ),
+        };
+        match self {
+            Self::Converged(exit) => write!(f, "converged: {exit}"),
+            Self::NoiseFloor {
+                predicted_gain,
+                stopped_by,
+            } => write!(
+                f,
+                "converged at the noise floor: {}; the Gauss-Newton step would gain {predicted_gain:.1e} in 1/2 chi2",
+                cause(stopped_by)
+            ),
+            Self::NotConverged {
+                predicted_gain,
+                stopped_by,
+            } => write!(
+                f,
+                "not converged: {}; the Gauss-Newton step would still gain {predicted_gain:.3e} in 1/2 chi2",
+                cause(stopped_by)
+            ),
+            Self::NumericalFailure { reason } => write!(f, "numerical failure: {reason}"),
+        }
+    }
+}
+
+/// One iterate of a fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Iterate {
+    /// Iteration number (0 = start).
+    pub iteration: u64,
+    /// ½‖r‖².
+    pub cost: f64,
+    /// ‖Jᵀr‖ in θ.
+    pub gradient_norm: f64,
+    /// Parameters (SI, in the order of the unknowns).
+    pub parameters: Vec<f64>,
+}
+
+/// The result of a fit.
+#[derive(Debug, Clone)]
+pub struct FitReport {
+    /// Estimates (SI), in the order of the unknowns.
+    pub estimate: Vec<f64>,
+    /// ½‖r‖² at the estimate.
+    pub cost: f64,
+    /// Start and iterates.
+    pub iterations: Vec<Iterate>,
+    /// How it ended.
+    pub status: FitStatus,
+    /// The forward solves of this fit.
+    pub counts: SolveCounts,
+}
+
+impl FitReport {
+    /// Iterations taken (the start not counted).
+    pub fn iteration_count(&self) -> usize {
+        self.iterations.len().saturating_sub(1)
+    }
+}
+
+struct IterateObserver<O: ForwardOperator> {
+    problem: OutputErrorProblem<O>,
+    out: Arc<Mutex<Vec<Iterate>>>,
+}
+
+impl<O: ForwardOperator, I: State<Float = f64, Param = Vec<f64>>> Observe<I> for IterateObserver<O> {
+    fn observe_iter(&mut self, state: &I, _kv: &KV) -> Result<(), ArgminError> {
+        if let Some(theta) = state.get_param() {
+            let (r, j) = self
+                .problem
+                .residuals_and_jacobian(theta)
+                .map_err(|e| ArgminError::msg(e.to_string()))?;
+            if let Ok(mut h) = self.out.lock() {
+                h.push(Iterate {
+                    iteration: state.get_iter(),
+                    cost: state.get_cost(),
+                    gradient_norm: norm(&gradient(&j, &r)),
+                    parameters: self.problem.decode(theta),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// The decrease of ½‖r‖² that the full Gauss–Newton step would give: ½ gᵀ(JᵀJ)⁺g, g = Jᵀr
+/// (eigenvalues below 1e-12 λ_max left out).
+pub fn gauss_newton_gain(r: &[f64], jac: &[Vec<f64>]) -> f64 {
+    if jac.first().map_or(0, |row| row.len()) == 0 {
+        return 0.0;
+    }
+    match SymmetricPseudoInverse::new(&gram(jac), 1e-12) {
+        Ok(h) => 0.5 * h.quadratic_form(&gradient(jac, r)),
+        Err(_) => f64::INFINITY,
+    }
+}
+
+fn half_norm2(r: &[f64]) -> f64 {
+    0.5 * r.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// Runs the fit from `start` (SI values, in the order of the unknowns).
+pub fn fit_output_error<O: ForwardOperator>(
+    problem: &OutputErrorProblem<O>,
+    start: &[f64],
+    settings: &FitSettings,
+) -> FitReport {
+    let theta0 = problem.encode(start);
+    let failed = |reason: String, iterations: Vec<Iterate>| FitReport {
+        estimate: start.to_vec(),
+        cost: f64::NAN,
+        iterations,
+        status: FitStatus::NumericalFailure { reason },
+        counts: problem.counts(),
+    };
+    let (r0, j0) = match problem.residuals_and_jacobian(&theta0) {
+        Ok(x) => x,
+        Err(e) => return failed(format!("at the start: {e}"), vec![]),
+    };
+    let history = Arc::new(Mutex::new(vec![Iterate {
+        iteration: 0,
+        cost: half_norm2(&r0),
+        gradient_norm: norm(&gradient(&j0, &r0)),
+        parameters: start.to_vec(),
+    }]));
+    let observer = IterateObserver {
+        problem: problem.clone(),
+        out: history.clone(),
+    };
+    let run = Executor::new(problem.clone(), MinNormLevenbergMarquardt::new(settings.lm))
+        .configure(|s| s.param(theta0.clone()).max_iters(settings.max_iterations))
+        .add_observer(observer, ObserverMode::Always)
+        .run();
+    let iterations = || history.lock().map(|h| h.clone()).unwrap_or_default();
+    let (theta, exit, limit) = match run {
+        Ok(res) => {
+            let limit = matches!(
+                res.state().get_termination_status(),
+                TerminationStatus::Terminated(TerminationReason::MaxItersReached)
+            );
+            let theta = res.state().get_best_param().cloned().unwrap_or(theta0);
+            (theta, res.solver.exit, limit)
+        }
+        Err(e) => return failed(e.to_string(), iterations()),
+    };
+    let (r, jac) = match problem.residuals_and_jacobian(&theta) {
+        Ok(x) => x,
+        Err(e) => return failed(format!("at the estimate: {e}"), iterations()),
+    };
+    let stopped = |stopped_by: StopCause| {
+        let predicted_gain = gauss_newton_gain(&r, &jac);
+        if predicted_gain < settings.noise_floor_gain {
+            FitStatus::NoiseFloor {
+                predicted_gain,
+                stopped_by,
+            }
+        } else {
+            FitStatus::NotConverged {
+                predicted_gain,
+                stopped_by,
+            }
+        }
+    };
+    let status = match exit {
+        Some(e) if e.is_converged() => FitStatus::Converged(e),
+        Some(LmExit::NoDecrease { optimality, .. }) => {
+            stopped(StopCause::NoDecrease { optimality })
+        }
+        Some(e) => FitStatus::Converged(e),
+        None if limit => stopped(StopCause::IterationLimit),
+        None => FitStatus::NumericalFailure {
+            reason: "the optimizer stopped without a reason".into(),
+        },
+    };
+    FitReport {
+        estimate: problem.decode(&theta),
+        cost: half_norm2(&r),
+        iterations: iterations(),
+        status,
+        counts: problem.counts(),
+    }
+}

@@ -1,0 +1,830 @@
+//! Inverse problem II as a library function: where along the shaft does a rubbing contact sit,
+//! seen from the drive side only.
+//!
+//! ```text
+//! (contact operator, data, nuisance unknowns, calibration, settings) → LocalizationReport
+//! ```
+//! In this order:
+//! 0. optional calibration on a contact-free run of the same protocol: every nuisance unknown
+//!    fitted; the `held` ones are then fixed, their σ carried into the intervals as a consider
+//!    covariance;
+//! 1. the contact-free fit (the null hypothesis);
+//! 2. the convex screening ([`screening`]) on a grid of candidate positions; its linear profile
+//!    gives the shortlist and a start level per candidate;
+//! 3. for each shortlisted start, plus the best candidate of each shaft segment (the local
+//!    speed, and so the misfit, has a kink at each concentrated inertia, which a fit rarely
+//!    crosses), in parallel: a fit with x_c held (level and nuisance), then a free fit for the
+//!    starts whose held fit comes within `keep_fraction` of the best one's gain;
+//! 4. the misfit profile (x_c held at each point, level and nuisance refitted); a profile point
+//!    clearly below the best refinement restarts the refinement from there;
+//! 5. a likelihood-ratio test against the contact-free fit (χ²(2) at the false-alarm
+//!    probability, residual variance scaled), and intervals = HAC sandwich ⊕ model
+//!    discrepancy (a finer reference operator) ⊕ consider terms of the calibrated values.
+
+pub mod screening;
+pub mod settings;
+
+use rayon::prelude::*;
+
+pub use screening::{local_minima, screen, Screening};
+pub use settings::LocalizationSettings;
+
+use super::estimation::{normal_quantile, Interval, IntervalParts};
+use super::fit::{fit_output_error, FitReport, FitStatus};
+use super::problem::{OutputErrorProblem, SolveCounts};
+use super::uncertainty::{first_order_shift, gauss_newton_uncertainty};
+use crate::forward::{ContactOperator, ModelParameter, Unknown};
+use crate::measurement::MeasuredData;
+
+/// A contact-free run of the same protocol and the nuisance parameters it fixes.
+#[derive(Debug, Clone)]
+pub struct Calibration<P> {
+    /// The contact-free data.
+    pub data: MeasuredData,
+    /// The nuisance unknowns held at their calibrated values in the localization.
+    pub held: Vec<P>,
+}
+
+/// One calibrated value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibratedValue<P> {
+    /// Which parameter.
+    pub parameter: P,
+    /// Fitted value [SI].
+    pub value: f64,
+    /// Standard deviation [SI] (HAC ⊕ model discrepancy).
+    pub std: f64,
+    /// Whether the localization holds it.
+    pub held: bool,
+}
+
+/// The calibration on the contact-free run.
+#[derive(Debug, Clone)]
+pub struct CalibrationReport<P> {
+    /// The fit.
+    pub fit: FitReport,
+    /// Every nuisance unknown.
+    pub values: Vec<CalibratedValue<P>>,
+}
+
+/// A fit with x_c held at a shortlisted candidate.
+#[derive(Debug, Clone)]
+pub struct HeldFit {
+    /// x_c [m].
+    pub position_m: f64,
+    /// Start level [N·m].
+    pub start_level_n_m: f64,
+    /// The fit (level, then the nuisance).
+    pub fit: FitReport,
+    /// Whether it went on to the free refinement.
+    pub refined: bool,
+}
+
+/// A free refinement of (x_c, T_c0, nuisance).
+#[derive(Debug, Clone)]
+pub struct Refinement<P> {
+    /// Start position [m].
+    pub start_position_m: f64,
+    /// Start level [N·m].
+    pub start_level_n_m: f64,
+    /// The unknowns (x_c, T_c0, then the nuisance) with their starts.
+    pub unknowns: Vec<Unknown<P>>,
+    /// The fit.
+    pub fit: FitReport,
+}
+
+/// One point of the misfit profile.
+#[derive(Debug, Clone)]
+pub struct ProfilePoint {
+    /// x_c [m].
+    pub position_m: f64,
+    /// The fit with x_c held there.
+    pub fit: FitReport,
+}
+
+/// The likelihood-ratio test against the contact-free fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// ½χ² of the contact-free fit.
+    pub no_contact_cost: f64,
+    /// ½χ² of the best contact.
+    pub best_cost: f64,
+    /// Residual variance s² = max(2·best/m, 1) the statistic is scaled by.
+    pub residual_variance: f64,
+    /// 2 (no_contact − best) / s².
+    pub statistic: f64,
+    /// The χ²(2) quantile it is compared with.
+    pub threshold: f64,
+    /// Whether a contact is detected.
+    pub detected: bool,
+}
+
+/// A reported contact (one per distinct minimum within the misfit margin of the best).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactEstimate {
+    /// 1 = best.
+    pub rank: usize,
+    /// x_c [m] with its interval.
+    pub position_m: f64,
+    /// Interval of x_c.
+    pub position: Interval,
+    /// T_c0 [N·m].
+    pub level_n_m: f64,
+    /// Interval of T_c0.
+    pub level: Interval,
+    /// ½χ² at this minimum.
+    pub misfit: f64,
+    /// Index into the report's refinements.
+    pub refinement: usize,
+}
+
+/// Something the localization found that the caller must know about.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LocalizationIssue {
+    /// The refinement of the best contact did not converge (a failure).
+    BestNotConverged {
+        /// Its status.
+        status: FitStatus,
+        /// x_c [m].
+        position_m: f64,
+        /// T_c0 [N·m].
+        level_n_m: f64,
+        /// ½χ².
+        cost: f64,
+        /// Iterations.
+        iterations: usize,
+    },
+    /// A second position explains the data within the misfit margin (warning).
+    Ambiguous {
+        /// x_c [m] of the other minimum.
+        position_m: f64,
+        /// Its ½χ².
+        cost: f64,
+        /// The best ½χ².
+        best_cost: f64,
+    },
+    /// A stage could not be computed (a failure): the contact-free fit, the screening, the
+    /// calibration, an interval.
+    StageFailed {
+        /// Which stage.
+        stage: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// The convex screening program failed; the shortlist comes from the linear profile alone
+    /// (warning).
+    ScreeningProgramFailed(String),
+}
+
+impl LocalizationIssue {
+    /// Whether the run must be marked failed.
+    pub fn is_failure(&self) -> bool {
+        matches!(self, Self::BestNotConverged { .. } | Self::StageFailed { .. })
+    }
+
+    /// The sentence for the manifest.
+    pub fn message(&self) -> String {
+        match self {
+            Self::BestNotConverged {
+                status,
+                position_m,
+                level_n_m,
+                cost,
+                iterations,
+            } => format!(
+                "the refinement of the best contact did not converge: {status} after {iterations} iterations (x_c = {position_m:.4} m, T_c0 = {level_n_m:.4} N m, cost {cost:.1})"
+            ),
+            Self::Ambiguous {
+                position_m,
+                cost,
+                best_cost,
+            } => format!(
+                "ambiguous: a second position x_c = {position_m:.3} m explains the data within the misfit margin (cost {cost:.1} vs best {best_cost:.1})"
+            ),
+            Self::StageFailed { stage, reason } => format!("{stage} failed: {reason}"),
+            Self::ScreeningProgramFailed(r) => format!(
+                "the convex screening program failed ({r}); the shortlist comes from the linearized profile"
+            ),
+        }
+    }
+}
+
+/// Wall time per stage [s].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageSeconds {
+    /// Calibration and contact-free fit.
+    pub null: f64,
+    /// Convex screening.
+    pub screening: f64,
+    /// Held and free refinements.
+    pub refinement: f64,
+    /// Misfit profile and restarts.
+    pub profile: f64,
+    /// Detection and intervals.
+    pub uncertainty: f64,
+}
+
+/// What a localization found.
+#[derive(Debug, Clone)]
+pub struct LocalizationReport<P> {
+    /// The calibration, if one was run.
+    pub calibration: Option<CalibrationReport<P>>,
+    /// The nuisance unknowns of the localization (after the calibration), with the
+    /// contact-free fit's values as their starts.
+    pub nuisance: Vec<Unknown<P>>,
+    /// The contact-free fit (None without nuisance unknowns).
+    pub null_fit: Option<FitReport>,
+    /// ½χ² of the contact-free fit.
+    pub no_contact_cost: f64,
+    /// The screening (None if it failed).
+    pub screening: Option<Screening>,
+    /// Indices of the shortlisted candidates.
+    pub shortlist: Vec<usize>,
+    /// The held fits.
+    pub held: Vec<HeldFit>,
+    /// The free refinements, best (lowest cost) first.
+    pub refinements: Vec<Refinement<P>>,
+    /// The misfit profile.
+    pub profile: Vec<ProfilePoint>,
+    /// Positions the profile restarted the refinement from [m].
+    pub restarts_m: Vec<f64>,
+    /// The detection test (None if there was no refinement).
+    pub detection: Option<Detection>,
+    /// The reported contacts, best first (empty: no contact detected).
+    pub contacts: Vec<ContactEstimate>,
+    /// The interval parts of each reported contact, in words.
+    pub interval_notes: Vec<String>,
+    /// Predicted channels of the best contact (None without one).
+    pub best_prediction: Option<Vec<Vec<f64>>>,
+    /// Predicted channels of the contact-free fit.
+    pub null_prediction: Option<Vec<Vec<f64>>>,
+    /// Findings.
+    pub issues: Vec<LocalizationIssue>,
+    /// Every forward solve.
+    pub counts: SolveCounts,
+    /// Wall time per stage.
+    pub seconds: StageSeconds,
+    /// The shaft length [m].
+    pub length_m: f64,
+}
+
+impl<P: ModelParameter> LocalizationReport<P> {
+    /// Whether any issue is a failure.
+    pub fn failed(&self) -> bool {
+        self.issues.iter().any(|i| i.is_failure())
+    }
+
+    /// The best contact, if one is reported.
+    pub fn best(&self) -> Option<&ContactEstimate> {
+        self.contacts.first()
+    }
+}
+
+fn fit_at_position<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    unknowns: &[Unknown<O::Parameter>],
+    position_m: f64,
+    settings: &LocalizationSettings,
+    iterations: u64,
+) -> FitReport {
+    let mut op = contact_op.clone();
+    op.set_value(op.contact_position(0), position_m);
+    let problem = base.with_operator(op).with_unknowns(unknowns[1..].to_vec());
+    let start: Vec<f64> = unknowns[1..].iter().map(|u| u.initial).collect();
+    fit_output_error(&problem, &start, &settings.fit(iterations))
+}
+
+fn refine<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    unknowns: &[Unknown<O::Parameter>],
+    position_m: f64,
+    held: &[f64],
+    settings: &LocalizationSettings,
+) -> Refinement<O::Parameter> {
+    let mut u = unknowns.to_vec();
+    u[0].initial = position_m.clamp(u[0].lower, u[0].upper);
+    for (k, v) in held.iter().enumerate() {
+        u[k + 1].initial = v.clamp(u[k + 1].lower, u[k + 1].upper);
+    }
+    let problem = base
+        .with_operator(contact_op.clone())
+        .with_unknowns(u.clone());
+    let start: Vec<f64> = u.iter().map(|x| x.initial).collect();
+    let fit = fit_output_error(&problem, &start, &settings.fit(settings.free_iterations));
+    Refinement {
+        start_position_m: u[0].initial,
+        start_level_n_m: u[1].initial,
+        unknowns: u,
+        fit,
+    }
+}
+
+/// Runs the localization (see the module docs). `operator` carries no contact; `reference`
+/// (finer, no contact) gives the model-discrepancy term. `stage` is told each stage's name.
+pub fn localize<O: ContactOperator>(
+    operator: &O,
+    reference: Option<&O>,
+    data: MeasuredData,
+    nuisance: Vec<Unknown<O::Parameter>>,
+    calibration: Option<Calibration<O::Parameter>>,
+    settings: &LocalizationSettings,
+    stage: &(dyn Fn(&str) + Sync),
+) -> LocalizationReport<O::Parameter> {
+    crate::numerics::sequential_kernels();
+    let started = std::time::Instant::now();
+    let l = operator.length_m();
+    let mut issues = Vec::new();
+    let mut op = operator.clone();
+    let mut nuisance = nuisance;
+    let mut considered: Vec<(O::Parameter, f64)> = Vec::new();
+    let root = OutputErrorProblem::new(op.clone(), data.clone(), nuisance.clone());
+    // 0. calibration on the contact-free run
+    let mut calibration_report = None;
+    if let Some(cal) = &calibration {
+        stage("calibration on the contact-free run");
+        let problem = root.with_data(cal.data.clone());
+        let start: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
+        let fit = fit_output_error(
+            &problem,
+            &start,
+            &settings.fit(settings.calibration_iterations),
+        );
+        let theta = problem.encode(&fit.estimate);
+        let rel = problem
+            .residuals_and_jacobian(&theta)
+            .map_err(|e| e.to_string())
+            .and_then(|(r, jac)| {
+                let lengths: Vec<usize> =
+                    problem.data.channels.iter().map(|c| c.values.len()).collect();
+                let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut)
+                    .map_err(|e| e.to_string())?;
+                let shift = match reference {
+                    Some(reference) => {
+                        let r_ref = problem.with_operator(reference.clone()).residuals(&theta);
+                        let delta: Vec<f64> = r_ref.iter().zip(&r).map(|(a, b)| a - b).collect();
+                        first_order_shift(&jac, &delta, settings.eigenvalue_cut)
+                            .map_err(|e| e.to_string())?
+                    }
+                    None => vec![0.0; nuisance.len()],
+                };
+                Ok((0..nuisance.len())
+                    .map(|k| unc.honest_std[k].hypot(shift[k]))
+                    .collect::<Vec<f64>>())
+            });
+        let rel = match rel {
+            Ok(v) if v.iter().all(|x| x.is_finite()) => v,
+            Ok(_) => {
+                issues.push(LocalizationIssue::StageFailed {
+                    stage: "calibration",
+                    reason: "non-finite calibration uncertainty".into(),
+                });
+                vec![f64::NAN; nuisance.len()]
+            }
+            Err(reason) => {
+                issues.push(LocalizationIssue::StageFailed {
+                    stage: "calibration",
+                    reason,
+                });
+                vec![f64::NAN; nuisance.len()]
+            }
+        };
+        if !fit.status.is_converged() {
+            issues.push(LocalizationIssue::StageFailed {
+                stage: "calibration",
+                reason: format!("the fit did not converge: {}", fit.status),
+            });
+        }
+        let mut values = Vec::new();
+        for (k, u) in nuisance.iter().enumerate() {
+            let held = cal.held.contains(&u.parameter);
+            values.push(CalibratedValue {
+                parameter: u.parameter,
+                value: fit.estimate[k],
+                std: fit.estimate[k] * rel[k],
+                held,
+            });
+            if held {
+                op.set_value(u.parameter, fit.estimate[k]);
+                considered.push((u.parameter, rel[k]));
+            }
+        }
+        nuisance = nuisance
+            .iter()
+            .zip(&fit.estimate)
+            .filter(|(u, _)| !cal.held.contains(&u.parameter))
+            .map(|(u, v)| Unknown { initial: *v, ..*u })
+            .collect();
+        calibration_report = Some(CalibrationReport { fit, values });
+    }
+    let base = root.with_operator(op.clone()).with_unknowns(nuisance.clone());
+    // 1. the contact-free fit
+    stage("contact-free fit");
+    let nuisance0: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
+    let (null_fit, nuisance_fit, no_contact_cost) = if nuisance.is_empty() {
+        let r = base.residuals(&[]);
+        (None, vec![], 0.5 * r.iter().map(|v| v * v).sum::<f64>())
+    } else {
+        let fit = fit_output_error(&base, &nuisance0, &settings.fit(settings.null_iterations));
+        let (e, c) = (fit.estimate.clone(), fit.cost);
+        (Some(fit), e, c)
+    };
+    if !no_contact_cost.is_finite() {
+        issues.push(LocalizationIssue::StageFailed {
+            stage: "contact-free fit",
+            reason: null_fit
+                .as_ref()
+                .map_or("the forward solve failed".to_string(), |f| f.status.to_string()),
+        });
+    }
+    let null_prediction = base.predict_plain(&nuisance_fit).ok();
+    let nuisance_after: Vec<Unknown<O::Parameter>> = nuisance
+        .iter()
+        .zip(&nuisance_fit)
+        .map(|(u, v)| Unknown { initial: *v, ..*u })
+        .collect();
+    let t_null = started.elapsed().as_secs_f64();
+    // 2. convex screening about the contact-free trajectory
+    stage("convex screening");
+    let positions: Vec<f64> = (0..settings.candidates)
+        .map(|j| {
+            l * (settings.range[0]
+                + (settings.range[1] - settings.range[0]) * j as f64
+                    / (settings.candidates - 1) as f64)
+        })
+        .collect();
+    let mut report = LocalizationReport {
+        calibration: calibration_report,
+        nuisance: nuisance_after,
+        null_fit,
+        no_contact_cost,
+        screening: None,
+        shortlist: vec![],
+        held: vec![],
+        refinements: vec![],
+        profile: vec![],
+        restarts_m: vec![],
+        detection: None,
+        contacts: vec![],
+        interval_notes: vec![],
+        best_prediction: None,
+        null_prediction,
+        issues: vec![],
+        counts: SolveCounts::default(),
+        seconds: StageSeconds {
+            null: t_null,
+            ..Default::default()
+        },
+        length_m: l,
+    };
+    let screening = if no_contact_cost.is_finite() {
+        match screen(&base, &nuisance_fit, &positions, settings.level_max_n_m) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                issues.push(LocalizationIssue::StageFailed {
+                    stage: "contact screening",
+                    reason: e.to_string(),
+                });
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let t_screen = started.elapsed().as_secs_f64();
+    report.seconds.screening = t_screen - t_null;
+    let Some(screening) = screening else {
+        report.issues = issues;
+        report.counts = base.pipeline_counts();
+        return report;
+    };
+    if let Err(e) = &screening.convex {
+        issues.push(LocalizationIssue::ScreeningProgramFailed(e.to_string()));
+    }
+    let mut shortlist: Vec<usize> = local_minima(&screening.linear_profile)
+        .into_iter()
+        .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
+        .take(settings.shortlist)
+        .collect();
+    // the best candidate of each shaft segment is always a start too
+    let mut bounds = vec![f64::NEG_INFINITY];
+    bounds.extend(op.kinks_m());
+    bounds.push(f64::INFINITY);
+    for seg in bounds.windows(2) {
+        let best = (0..positions.len())
+            .filter(|&j| positions[j] > seg[0] && positions[j] < seg[1])
+            .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
+            .min_by(|&a, &b| screening.linear_profile[a].total_cmp(&screening.linear_profile[b]));
+        if let Some(j) = best {
+            if !shortlist.contains(&j) {
+                shortlist.push(j);
+            }
+        }
+    }
+    // 3. refinement from each shortlisted position (in parallel)
+    stage("refinement");
+    let mut contact_op = op.clone();
+    contact_op.add_contact(positions[0], 0.01);
+    let k_contact = contact_op.contact_count() - 1;
+    let mut unknowns = vec![
+        Unknown {
+            parameter: contact_op.contact_position(k_contact),
+            initial: positions[0],
+            lower: l * settings.range[0].min(0.01),
+            upper: l * settings.range[1].max(0.99),
+        },
+        Unknown {
+            parameter: contact_op.contact_level(k_contact),
+            initial: 0.01,
+            lower: settings.level_min_n_m,
+            upper: settings.level_max_n_m,
+        },
+    ];
+    unknowns.extend(report.nuisance.iter().copied());
+    let start_level = |j: usize| {
+        screening.single_levels_n_m[j].clamp(
+            settings.start_level_min_n_m,
+            settings.level_max_n_m * settings.start_level_max_fraction,
+        )
+    };
+    // (a) level and nuisance with x_c held at each shortlisted candidate
+    let held: Vec<(usize, f64, FitReport)> = shortlist
+        .par_iter()
+        .map(|&j| {
+            let mut u = unknowns.clone();
+            u[1].initial = start_level(j);
+            let fit = fit_at_position(
+                &base,
+                &contact_op,
+                &u,
+                positions[j],
+                settings,
+                settings.held_iterations,
+            );
+            (j, u[1].initial, fit)
+        })
+        .collect();
+    // (b) everything free from the held fits within `keep_fraction` of the best one's gain
+    let best_held = held.iter().map(|h| h.2.cost).fold(f64::INFINITY, f64::min);
+    let keep = best_held + settings.keep_fraction * (no_contact_cost - best_held).max(0.0);
+    let mut refined: Vec<Refinement<O::Parameter>> = held
+        .par_iter()
+        .filter(|h| h.2.cost <= keep)
+        .map(|(j, _, fit)| refine(&base, &contact_op, &unknowns, positions[*j], &fit.estimate, settings))
+        .collect();
+    report.held = held
+        .into_iter()
+        .map(|(j, level, fit)| HeldFit {
+            position_m: positions[j],
+            start_level_n_m: level,
+            refined: fit.cost <= keep,
+            fit,
+        })
+        .collect();
+    let t_refine = started.elapsed().as_secs_f64();
+    report.seconds.refinement = t_refine - t_screen;
+    refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+    // 4. the misfit profile, from the best solution
+    stage("misfit profile");
+    let m_total = data.residual_count() as f64;
+    if let Some(best) = refined.first().cloned() {
+        let px: Vec<f64> = (0..settings.profile_points)
+            .map(|k| {
+                l * (settings.range[0]
+                    + (settings.range[1] - settings.range[0]) * k as f64
+                        / (settings.profile_points - 1) as f64)
+            })
+            .collect();
+        let u: Vec<Unknown<O::Parameter>> = best
+            .unknowns
+            .iter()
+            .zip(&best.fit.estimate)
+            .map(|(u, v)| Unknown { initial: *v, ..*u })
+            .collect();
+        let points: Vec<ProfilePoint> = px
+            .par_iter()
+            .map(|&x| ProfilePoint {
+                position_m: x,
+                fit: fit_at_position(&base, &contact_op, &u, x, settings, settings.profile_iterations),
+            })
+            .collect();
+        let pm: Vec<f64> = points.iter().map(|p| p.fit.cost).collect();
+        // a profile point clearly below the best refinement is a minimum the shortlist missed
+        let s2 = (2.0 * best.fit.cost / m_total).max(1.0);
+        let mut restarts: Vec<(f64, Vec<f64>)> = Vec::new();
+        for k in local_minima(&pm) {
+            if pm[k] < best.fit.cost - settings.misfit_margin * s2
+                && restarts.len() < settings.shortlist
+            {
+                restarts.push((px[k], points[k].fit.estimate.clone()));
+            }
+        }
+        if !restarts.is_empty() {
+            report.restarts_m = restarts.iter().map(|r| r.0).collect();
+            let more: Vec<Refinement<O::Parameter>> = restarts
+                .par_iter()
+                .map(|(x, held)| refine(&base, &contact_op, &unknowns, *x, held, settings))
+                .collect();
+            refined.extend(more);
+            refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+        }
+        report.profile = points;
+    }
+    let t_profile = started.elapsed().as_secs_f64();
+    report.seconds.profile = t_profile - t_refine;
+    // distinct minima (positions more than `minima_separation` l apart)
+    let mut minima: Vec<usize> = Vec::new();
+    for (i, r) in refined.iter().enumerate() {
+        if minima.iter().all(|&m| {
+            (refined[m].fit.estimate[0] - r.fit.estimate[0]).abs() > settings.minima_separation * l
+        }) {
+            minima.push(i);
+        }
+    }
+    // 5. detection against the contact-free fit (residual variance scaled)
+    stage("detection test and intervals");
+    if let Some(best) = refined.first() {
+        let best_cost = best.fit.cost;
+        let s2 = (2.0 * best_cost / m_total).max(1.0);
+        let statistic = 2.0 * (no_contact_cost - best_cost) / s2;
+        let threshold = settings.detection_threshold();
+        let detected = statistic > threshold;
+        report.detection = Some(Detection {
+            no_contact_cost,
+            best_cost,
+            residual_variance: s2,
+            statistic,
+            threshold,
+            detected,
+        });
+        if detected && !best.fit.status.is_converged() {
+            issues.push(LocalizationIssue::BestNotConverged {
+                status: best.fit.status.clone(),
+                position_m: best.fit.estimate[0],
+                level_n_m: best.fit.estimate[1],
+                cost: best.fit.cost,
+                iterations: best.fit.iteration_count(),
+            });
+        }
+        if detected {
+            let z = normal_quantile(settings.confidence_level);
+            // the finer reference with the calibrated values, once for every minimum
+            let reference_without_contact = reference.map(|r| {
+                let mut r = r.clone();
+                for (param, _) in &considered {
+                    r.set_value(*param, op.value(*param));
+                }
+                r
+            });
+            for (rank, &i) in minima.iter().enumerate() {
+                let fit = &refined[i].fit;
+                if fit.cost > best_cost + settings.misfit_margin * s2 {
+                    continue;
+                }
+                match contact_interval(
+                    &base,
+                    &contact_op,
+                    &refined[i],
+                    reference_without_contact.as_ref(),
+                    &considered,
+                    settings,
+                    z,
+                ) {
+                    Ok((position, level, note)) => {
+                        report.interval_notes.push(note);
+                        report.contacts.push(ContactEstimate {
+                            rank: rank + 1,
+                            position_m: fit.estimate[0],
+                            position,
+                            level_n_m: fit.estimate[1],
+                            level,
+                            misfit: fit.cost,
+                            refinement: i,
+                        });
+                        if rank > 0 {
+                            issues.push(LocalizationIssue::Ambiguous {
+                                position_m: fit.estimate[0],
+                                cost: fit.cost,
+                                best_cost,
+                            });
+                        }
+                    }
+                    Err(reason) => issues.push(LocalizationIssue::StageFailed {
+                        stage: "contact interval",
+                        reason,
+                    }),
+                }
+            }
+        }
+        let problem = base
+            .with_operator(contact_op.clone())
+            .with_unknowns(best.unknowns.clone());
+        report.best_prediction = problem.predict_plain(&best.fit.estimate).ok();
+    }
+    report.seconds.uncertainty = started.elapsed().as_secs_f64() - t_profile;
+    report.screening = Some(screening);
+    report.shortlist = shortlist;
+    report.refinements = refined;
+    report.issues = issues;
+    report.counts = base.pipeline_counts();
+    report
+}
+
+type ContactInterval = (Interval, Interval, String);
+
+/// The intervals of x_c and T_c0 at a refinement: HAC ⊕ model discrepancy ⊕ consider terms.
+fn contact_interval<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    refinement: &Refinement<O::Parameter>,
+    reference_without_contact: Option<&O>,
+    considered: &[(O::Parameter, f64)],
+    settings: &LocalizationSettings,
+    z: f64,
+) -> Result<ContactInterval, String> {
+    let problem = base
+        .with_operator(contact_op.clone())
+        .with_unknowns(refinement.unknowns.clone());
+    let fit = &refinement.fit;
+    let theta = problem.encode(&fit.estimate);
+    let (r, jac) = problem
+        .residuals_and_jacobian(&theta)
+        .map_err(|e| e.to_string())?;
+    let lengths: Vec<usize> = problem.data.channels.iter().map(|c| c.values.len()).collect();
+    let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut)
+        .map_err(|e| e.to_string())?;
+    let shift = match reference_without_contact {
+        Some(reference) => {
+            let mut reference = reference.clone();
+            reference.add_contact(fit.estimate[0], fit.estimate[1]);
+            let r_ref = problem.with_operator(reference).residuals(&theta);
+            let delta: Vec<f64> = r_ref.iter().zip(&r).map(|(a, b)| a - b).collect();
+            if !delta.iter().all(|d| d.is_finite()) {
+                return Err("the model-discrepancy reference failed to solve".into());
+            }
+            first_order_shift(&jac, &delta, settings.eigenvalue_cut).map_err(|e| e.to_string())?
+        }
+        None => vec![0.0; fit.estimate.len()],
+    };
+    let mut rel_x = vec![unc.honest_std[0], shift[0]];
+    let mut rel_t = vec![unc.honest_std[1], shift[1]];
+    let mut note = format!(
+        "relative std of x_c / T_c0: sandwich {:.2e} / {:.2e}, model discrepancy {:.2e} / {:.2e}",
+        unc.honest_std[0],
+        unc.honest_std[1],
+        shift[0].abs(),
+        shift[1].abs()
+    );
+    let mut consider_x = Vec::new();
+    let mut consider_t = Vec::new();
+    // consider covariance: each calibrated value off by its standard deviation moves the
+    // estimate by the Gauss–Newton response to that residual change
+    if !considered.is_empty() {
+        let mut u = problem.unknowns.clone();
+        let mut p = fit.estimate.clone();
+        for (param, _) in considered {
+            let v = problem.operator.value(*param);
+            u.push(Unknown {
+                parameter: *param,
+                initial: v,
+                lower: v * 1e-3,
+                upper: v * 1e3,
+            });
+            p.push(v);
+        }
+        let ext = problem.with_unknowns(u);
+        let (_, jac_ext) = ext
+            .residuals_and_jacobian(&ext.encode(&p))
+            .map_err(|e| e.to_string())?;
+        let na = fit.estimate.len();
+        for (k, (param, rel)) in considered.iter().enumerate() {
+            let delta: Vec<f64> = jac_ext.iter().map(|row| row[na + k] * rel).collect();
+            let c = first_order_shift(&jac, &delta, settings.eigenvalue_cut)
+                .map_err(|e| e.to_string())?;
+            rel_x.push(c[0]);
+            rel_t.push(c[1]);
+            consider_x.push((param.name().to_string(), fit.estimate[0] * c[0]));
+            consider_t.push((param.name().to_string(), fit.estimate[1] * c[1]));
+            note += &format!(
+                ", calibrated {} {:.2e} / {:.2e}",
+                param.name(),
+                c[0].abs(),
+                c[1].abs()
+            );
+        }
+    }
+    let (x, t) = (fit.estimate[0], fit.estimate[1]);
+    let parts = |e: f64, q: usize, consider: Vec<(String, f64)>| IntervalParts {
+        nominal: e * unc.nominal_std[q],
+        residual_white: e * unc.residual_std[q],
+        sandwich: e * unc.honest_std[q],
+        discrepancy: e * shift[q],
+        consider,
+    };
+    Ok((
+        Interval::from_relative(x, &rel_x, z, parts(x, 0, consider_x)),
+        Interval::from_relative(t, &rel_t, z, parts(t, 1, consider_t)),
+        note,
+    ))
+}

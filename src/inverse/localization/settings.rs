@@ -1,0 +1,246 @@
+//! The knobs of the localization, every one with its documented default (the `[localization]`
+//! section of a study; the resolved values go into the run manifest).
+
+use serde::{Deserialize, Serialize};
+
+use crate::inverse::estimation::{check_open_unit, default_confidence, default_eigenvalue_cut};
+use crate::inverse::fit::{default_noise_floor_gain, FitSettings};
+use crate::numerics::lm::LmSettings;
+
+/// Settings of [`super::localize`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LocalizationSettings {
+    /// Candidate positions of the convex screening, evenly spaced over the searched range.
+    #[serde(default = "default_candidates")]
+    pub candidates: usize,
+    /// Searched range as fractions of the shaft length.
+    #[serde(default = "default_range")]
+    pub range: [f64; 2],
+    /// Shortlisted screening minima refined (the best candidate of each shaft segment is
+    /// always refined too).
+    #[serde(default = "default_shortlist")]
+    pub shortlist: usize,
+    /// Upper bound of the contact level [N·m].
+    #[serde(default = "default_level_max")]
+    pub level_max_n_m: f64,
+    /// Lower bound of the contact level [N·m] (> 0: the fits work in ln T_c0).
+    #[serde(default = "default_level_min")]
+    pub level_min_n_m: f64,
+    /// Start level of a refinement: the candidate's linearized level, clamped to
+    /// [`start_level_min_n_m`, `start_level_max_fraction` · `level_max_n_m`] (the linearization
+    /// about the contact-free run overstates it where the contact makes the rotors stick).
+    #[serde(default = "default_start_level_min")]
+    pub start_level_min_n_m: f64,
+    /// See `start_level_min_n_m`.
+    #[serde(default = "default_start_level_max_fraction")]
+    pub start_level_max_fraction: f64,
+    /// Levenberg–Marquardt steps of the calibration on the contact-free run.
+    #[serde(default = "default_calibration_iterations")]
+    pub calibration_iterations: u64,
+    /// Levenberg–Marquardt steps of the contact-free fit (the null hypothesis).
+    #[serde(default = "default_null_iterations")]
+    pub null_iterations: u64,
+    /// Steps of each refinement with x_c held at its start (level and nuisance free).
+    #[serde(default = "default_held_iterations")]
+    pub held_iterations: u64,
+    /// Held fits that come within this fraction of the best held fit's gain over the
+    /// contact-free fit go on to the free refinement.
+    #[serde(default = "default_keep_fraction")]
+    pub keep_fraction: f64,
+    /// Steps of each refinement with everything free.
+    #[serde(default = "default_free_iterations")]
+    pub free_iterations: u64,
+    /// Points of the misfit profile over x_c (each a fit with x_c held).
+    #[serde(default = "default_profile_points")]
+    pub profile_points: usize,
+    /// Levenberg–Marquardt steps (level and nuisance refitted) at each profile point.
+    #[serde(default = "default_profile_iterations")]
+    pub profile_iterations: u64,
+    /// Local minima within this much of the best (½χ², residual variance scaled) are reported
+    /// as alternative positions; a profile point this far below the best refinement restarts it.
+    #[serde(default = "default_margin")]
+    pub misfit_margin: f64,
+    /// Minima closer than this fraction of the shaft length are one minimum.
+    #[serde(default = "default_separation")]
+    pub minima_separation: f64,
+    /// False-alarm probability of the likelihood-ratio test against the contact-free fit
+    /// (χ²(2) quantile: 13.8 at 0.001).
+    #[serde(default = "default_false_alarm")]
+    pub false_alarm_probability: f64,
+    /// Confidence level of the intervals.
+    #[serde(default = "default_confidence")]
+    pub confidence_level: f64,
+    /// The Levenberg–Marquardt solver of every fit.
+    #[serde(default)]
+    pub lm: LmSettings,
+    /// Predicted Gauss–Newton gain in ½χ² below which a stopped fit is at the noise floor.
+    #[serde(default = "default_noise_floor_gain")]
+    pub noise_floor_gain: f64,
+    /// Eigenvalue cut of the pseudo-inverses of the intervals (fraction of the largest).
+    #[serde(default = "default_eigenvalue_cut")]
+    pub eigenvalue_cut: f64,
+}
+
+fn default_candidates() -> usize {
+    24
+}
+fn default_range() -> [f64; 2] {
+    [0.03, 0.97]
+}
+fn default_shortlist() -> usize {
+    3
+}
+fn default_level_max() -> f64 {
+    0.5
+}
+fn default_level_min() -> f64 {
+    1e-5
+}
+fn default_start_level_min() -> f64 {
+    2e-3
+}
+fn default_start_level_max_fraction() -> f64 {
+    0.2
+}
+fn default_calibration_iterations() -> u64 {
+    30
+}
+fn default_null_iterations() -> u64 {
+    15
+}
+fn default_held_iterations() -> u64 {
+    4
+}
+fn default_keep_fraction() -> f64 {
+    0.1
+}
+fn default_free_iterations() -> u64 {
+    12
+}
+fn default_profile_points() -> usize {
+    12
+}
+fn default_profile_iterations() -> u64 {
+    2
+}
+fn default_margin() -> f64 {
+    10.0
+}
+fn default_separation() -> f64 {
+    0.02
+}
+fn default_false_alarm() -> f64 {
+    1e-3
+}
+
+impl Default for LocalizationSettings {
+    fn default() -> Self {
+        Self {
+            candidates: default_candidates(),
+            range: default_range(),
+            shortlist: default_shortlist(),
+            level_max_n_m: default_level_max(),
+            level_min_n_m: default_level_min(),
+            start_level_min_n_m: default_start_level_min(),
+            start_level_max_fraction: default_start_level_max_fraction(),
+            calibration_iterations: default_calibration_iterations(),
+            null_iterations: default_null_iterations(),
+            held_iterations: default_held_iterations(),
+            keep_fraction: default_keep_fraction(),
+            free_iterations: default_free_iterations(),
+            profile_points: default_profile_points(),
+            profile_iterations: default_profile_iterations(),
+            misfit_margin: default_margin(),
+            minima_separation: default_separation(),
+            false_alarm_probability: default_false_alarm(),
+            confidence_level: default_confidence(),
+            lm: LmSettings::default(),
+            noise_floor_gain: default_noise_floor_gain(),
+            eigenvalue_cut: default_eigenvalue_cut(),
+        }
+    }
+}
+
+impl LocalizationSettings {
+    /// Checks the values; the reason names the field (relative to the section).
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let err = |k: &str, r: &str| Err((k.to_string(), r.to_string()));
+        if !(4..=200).contains(&self.candidates) {
+            return err("candidates", "must lie in 4..=200");
+        }
+        if !(self.range[0] > 0.0 && self.range[0] < self.range[1] && self.range[1] < 1.0) {
+            return err(
+                "range",
+                "need 0 < range[0] < range[1] < 1 (fractions of l)",
+            );
+        }
+        if !(1..=10).contains(&self.shortlist) {
+            return err("shortlist", "must lie in 1..=10");
+        }
+        if !(self.level_max_n_m.is_finite() && self.level_max_n_m > 0.0) {
+            return err("level_max_n_m", "must be finite and > 0");
+        }
+        if !(self.level_min_n_m > 0.0 && self.level_min_n_m < self.level_max_n_m) {
+            return err("level_min_n_m", "must lie in (0, level_max_n_m)");
+        }
+        if !(self.start_level_min_n_m >= self.level_min_n_m
+            && self.start_level_min_n_m < self.level_max_n_m)
+        {
+            return err(
+                "start_level_min_n_m",
+                "must lie in [level_min_n_m, level_max_n_m)",
+            );
+        }
+        if !(self.start_level_max_fraction > 0.0 && self.start_level_max_fraction <= 1.0) {
+            return err("start_level_max_fraction", "must lie in (0, 1]");
+        }
+        if !(2..=200).contains(&self.profile_points) {
+            return err("profile_points", "must lie in 2..=200");
+        }
+        for (k, v) in [
+            ("calibration_iterations", self.calibration_iterations),
+            ("null_iterations", self.null_iterations),
+            ("held_iterations", self.held_iterations),
+            ("free_iterations", self.free_iterations),
+            ("profile_iterations", self.profile_iterations),
+        ] {
+            if !(1..=1000).contains(&v) {
+                return err(k, "must lie in 1..=1000");
+            }
+        }
+        if !(self.misfit_margin.is_finite() && self.misfit_margin >= 0.0) {
+            return err("misfit_margin", "must be finite and >= 0");
+        }
+        if !(self.keep_fraction.is_finite() && self.keep_fraction >= 0.0) {
+            return err("keep_fraction", "must be finite and >= 0");
+        }
+        if !(self.minima_separation > 0.0 && self.minima_separation < 1.0) {
+            return err("minima_separation", "must lie in (0, 1)");
+        }
+        check_open_unit("false_alarm_probability", self.false_alarm_probability)?;
+        check_open_unit("confidence_level", self.confidence_level)?;
+        check_open_unit("eigenvalue_cut", self.eigenvalue_cut)?;
+        if !(self.noise_floor_gain.is_finite() && self.noise_floor_gain > 0.0) {
+            return err("noise_floor_gain", "must be finite and > 0");
+        }
+        self.lm.validate().map_err(|(k, r)| (format!("lm.{k}"), r))
+    }
+
+    /// A fit of `iterations` steps with these solver settings.
+    pub fn fit(&self, iterations: u64) -> FitSettings {
+        FitSettings {
+            max_iterations: iterations,
+            lm: self.lm,
+            noise_floor_gain: self.noise_floor_gain,
+        }
+    }
+
+    /// The χ²(2) quantile of the detection test.
+    pub fn detection_threshold(&self) -> f64 {
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        ChiSquared::new(2.0)
+            .map(|d| d.inverse_cdf(1.0 - self.false_alarm_probability))
+            .unwrap_or(f64::NAN)
+    }
+}

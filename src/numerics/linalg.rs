@@ -1,0 +1,162 @@
+//! Dense least-squares pieces: JᵀJ, Jᵀr, the pseudo-inverse of a symmetric positive
+//! semi-definite matrix through its eigen-decomposition, and the minimum-norm solution of an
+//! over- or under-determined system through the truncated SVD.
+//!
+//! ```text
+//! H⁺ = Σ_{λ_i > cut·λ_max} v_i v_iᵀ / λ_i          (H = Σ λ_i v_i v_iᵀ, symmetric PSD)
+//! x  = Σ_{σ_i > cut·σ_max} v_i (u_iᵀ b) / σ_i      (A = U Σ Vᵀ)
+//! ```
+
+use faer::{Mat, Side};
+
+use crate::error::NumericalError;
+
+/// H = JᵀJ for a Jacobian stored by rows (`jac[sample][parameter]`).
+pub fn gram(jac: &[Vec<f64>]) -> Mat<f64> {
+    let p = jac.first().map_or(0, |row| row.len());
+    Mat::from_fn(p, p, |a, b| {
+        jac.iter().map(|row| row[a] * row[b]).sum::<f64>()
+    })
+}
+
+/// g = Jᵀr.
+pub fn gradient(jac: &[Vec<f64>], r: &[f64]) -> Vec<f64> {
+    let p = jac.first().map_or(0, |row| row.len());
+    (0..p)
+        .map(|a| jac.iter().zip(r).map(|(row, v)| row[a] * v).sum())
+        .collect()
+}
+
+/// The eigen-decomposition of a symmetric positive semi-definite matrix with a relative cut:
+/// eigenvalues at or below `cut · λ_max` are treated as zero (directions the data do not see).
+#[derive(Debug, Clone)]
+pub struct SymmetricPseudoInverse {
+    values: Vec<f64>,
+    vectors: Mat<f64>,
+    cut: f64,
+}
+
+impl SymmetricPseudoInverse {
+    /// Decomposes `h` (only its lower triangle is read) with the relative cut `relative_cut`.
+    pub fn new(h: &Mat<f64>, relative_cut: f64) -> Result<Self, NumericalError> {
+        let eig = h.self_adjoint_eigen(Side::Lower).map_err(|e| {
+            NumericalError::new(
+                "symmetric eigen-decomposition",
+                format!("faer did not converge: {e:?}"),
+            )
+        })?;
+        let p = h.nrows();
+        let values: Vec<f64> = (0..p).map(|i| eig.S().column_vector()[i]).collect();
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(NumericalError::new(
+                "symmetric eigen-decomposition",
+                "non-finite eigenvalues (the matrix holds NaN or infinity)",
+            ));
+        }
+        let vectors = eig.U().to_owned();
+        let lmax = values.iter().copied().fold(0.0, f64::max);
+        Ok(Self {
+            values,
+            vectors,
+            cut: relative_cut * lmax,
+        })
+    }
+
+    /// Dimension.
+    pub fn dim(&self) -> usize {
+        self.values.len()
+    }
+
+    /// The eigenvalues, ascending.
+    pub fn eigenvalues(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// λ_max / λ_min (infinite when λ_min ≤ 0).
+    pub fn condition_number(&self) -> f64 {
+        let lmax = self.values.iter().copied().fold(0.0, f64::max);
+        let lmin = self.values.iter().copied().fold(f64::INFINITY, f64::min);
+        if lmin > 0.0 {
+            lmax / lmin
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn kept(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.dim()).filter(|&i| self.values[i] > self.cut)
+    }
+
+    /// v_iᵀ g for eigenvector i.
+    fn project(&self, i: usize, g: &[f64]) -> f64 {
+        (0..self.dim()).map(|a| self.vectors[(a, i)] * g[a]).sum()
+    }
+
+    /// H⁺ g.
+    pub fn apply(&self, g: &[f64]) -> Vec<f64> {
+        let proj: Vec<(usize, f64)> = self.kept().map(|i| (i, self.project(i, g))).collect();
+        (0..self.dim())
+            .map(|a| {
+                proj.iter()
+                    .map(|&(i, c)| self.vectors[(a, i)] * c / self.values[i])
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// gᵀ H⁺ g.
+    pub fn quadratic_form(&self, g: &[f64]) -> f64 {
+        self.kept()
+            .map(|i| {
+                let c = self.project(i, g);
+                c * c / self.values[i]
+            })
+            .sum()
+    }
+
+    /// H⁺ as a matrix.
+    pub fn matrix(&self) -> Mat<f64> {
+        let p = self.dim();
+        let kept: Vec<usize> = self.kept().collect();
+        Mat::from_fn(p, p, |a, b| {
+            kept.iter()
+                .map(|&i| self.vectors[(a, i)] * self.vectors[(b, i)] / self.values[i])
+                .sum::<f64>()
+        })
+    }
+
+    /// The unit eigenvectors whose eigenvalue is cut (the null space as the data see it).
+    pub fn null_directions(&self) -> Vec<Vec<f64>> {
+        (0..self.dim())
+            .filter(|&i| self.values[i] <= self.cut)
+            .map(|i| (0..self.dim()).map(|a| self.vectors[(a, i)]).collect())
+            .collect()
+    }
+}
+
+/// Minimum-norm least-squares solution of A x ≈ b by truncated SVD: singular values at or
+/// below `cut · σ_max` are dropped.
+pub fn min_norm_solve(a: &Mat<f64>, b: &[f64], cut: f64) -> Result<Vec<f64>, NumericalError> {
+    let svd = a.thin_svd().map_err(|e| {
+        NumericalError::new("singular value decomposition", format!("faer: {e:?}"))
+    })?;
+    let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
+    let k = s.nrows();
+    let smax = (0..k).map(|i| s[i]).fold(0.0, f64::max);
+    if !smax.is_finite() {
+        return Err(NumericalError::new(
+            "singular value decomposition",
+            "non-finite singular values",
+        ));
+    }
+    let mut x = vec![0.0; a.ncols()];
+    for i in 0..k {
+        if s[i] > cut * smax {
+            let coef: f64 = (0..a.nrows()).map(|r| u[(r, i)] * b[r]).sum::<f64>() / s[i];
+            for (q, xq) in x.iter_mut().enumerate() {
+                *xq += coef * v[(q, i)];
+            }
+        }
+    }
+    Ok(x)
+}

@@ -1,0 +1,304 @@
+//! Levenberg–Marquardt with minimum-norm steps, as an argmin [`Solver`] for any
+//! `Operator<Output = residuals> + Jacobian` problem. Cost = ½‖r‖².
+//!
+//! ```text
+//! δ = −(JᵀJ + μI)⁺ Jᵀr       (truncated SVD of [J; √μ I], faer; steps capped at 2 per component)
+//! ```
+//! A step is accepted when the cost decreases (μ ← μ/3), rejected otherwise (μ ← 4μ); a
+//! non-finite trial cost (a forward solve that failed) is a rejected step. The solver stops with
+//! a typed [`LmExit`] that the callers match on:
+//! - `CostTolerance`: ½‖r‖² ≤ the absolute tolerance (a zero-residual fit);
+//! - `Stalled`: three accepted steps in a row reduced the cost by less than the relative stall
+//!   tolerance;
+//! - `NoDecrease`: no damped step decreases the cost; `optimality` = ‖Jᵀr‖/(‖J‖_F‖r‖) says
+//!   whether that point is a (possibly non-zero) minimum (≤ `optimality_tolerance`) or stuck.
+//!
+//! The Levenberg damping is μI, not Marquardt's diag(JᵀJ): the callers' parameters are all
+//! logarithms, so one unit means the same everywhere, and Marquardt's scaling makes a parameter
+//! that barely moves the residuals as cheap to move as any other (observed on the frequency
+//! fit: steps of 1e5 along a node at a symmetric point).
+
+use argmin::core::{
+    Error as ArgminError, IterState, Jacobian, Operator, Problem, Solver, State,
+    TerminationReason, KV,
+};
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+use super::linalg::min_norm_solve;
+
+/// Settings of the Levenberg–Marquardt solver (every one recorded in run manifests by the
+/// callers that expose it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LmSettings {
+    /// Initial damping μ.
+    #[serde(default = "default_damping")]
+    pub initial_damping: f64,
+    /// Absolute cost ½‖r‖² at which the fit counts as converged.
+    #[serde(default = "default_cost_tolerance")]
+    pub cost_tolerance: f64,
+    /// Relative cost reduction below which an accepted step counts as a stall (three in a row:
+    /// converged).
+    #[serde(default = "default_stall")]
+    pub stall_tolerance: f64,
+    /// Singular values at or below `svd_cut · σ_max` are dropped from the step.
+    #[serde(default = "default_svd_cut")]
+    pub svd_cut: f64,
+    /// First-order optimality ‖Jᵀr‖/(‖J‖_F‖r‖) at or below which a point without a decreasing
+    /// step is a minimum.
+    #[serde(default = "default_optimality")]
+    pub optimality_tolerance: f64,
+}
+
+fn default_damping() -> f64 {
+    1e-2
+}
+fn default_cost_tolerance() -> f64 {
+    1e-30
+}
+fn default_stall() -> f64 {
+    1e-6
+}
+fn default_svd_cut() -> f64 {
+    1e-10
+}
+fn default_optimality() -> f64 {
+    1e-4
+}
+
+impl Default for LmSettings {
+    /// The estimators' settings: μ = 1e-2, stall 1e-6, SVD cut 1e-10, optimality 1e-4.
+    fn default() -> Self {
+        Self {
+            initial_damping: default_damping(),
+            cost_tolerance: default_cost_tolerance(),
+            stall_tolerance: default_stall(),
+            svd_cut: default_svd_cut(),
+            optimality_tolerance: default_optimality(),
+        }
+    }
+}
+
+impl LmSettings {
+    /// Checks the values; the reason names the field.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        for (name, v) in [
+            ("initial_damping", self.initial_damping),
+            ("stall_tolerance", self.stall_tolerance),
+            ("svd_cut", self.svd_cut),
+            ("optimality_tolerance", self.optimality_tolerance),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((name.into(), format!("{v} must be finite and > 0")));
+            }
+        }
+        if !(self.cost_tolerance.is_finite() && self.cost_tolerance >= 0.0) {
+            return Err((
+                "cost_tolerance".into(),
+                format!("{} must be finite and >= 0", self.cost_tolerance),
+            ));
+        }
+        if self.svd_cut >= 1.0 {
+            return Err(("svd_cut".into(), "must be < 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// Why the solver stopped (when it stopped on its own; an iteration limit is argmin's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LmExit {
+    /// ½‖r‖² reached the absolute cost tolerance.
+    CostTolerance,
+    /// Three accepted steps in a row with a relative decrease below the stall tolerance.
+    Stalled,
+    /// No damped step decreases the cost.
+    NoDecrease {
+        /// ‖Jᵀr‖/(‖J‖_F‖r‖) at the point.
+        optimality: f64,
+        /// Whether `optimality` is at or below the tolerance (a minimum).
+        at_minimum: bool,
+    },
+}
+
+impl LmExit {
+    /// Whether the exit is a converged fit by the solver's own tests.
+    pub fn is_converged(&self) -> bool {
+        match self {
+            Self::CostTolerance | Self::Stalled => true,
+            Self::NoDecrease { at_minimum, .. } => *at_minimum,
+        }
+    }
+}
+
+impl std::fmt::Display for LmExit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::CostTolerance => write!(f, "cost below the absolute tolerance"),
+            Self::Stalled => write!(f, "relative cost decrease stalled"),
+            Self::NoDecrease {
+                optimality,
+                at_minimum,
+            } => write!(
+                f,
+                "no decrease along the damped step; first-order optimality {optimality:.2e}{}",
+                if *at_minimum { " (a minimum)" } else { "" }
+            ),
+        }
+    }
+}
+
+/// The solver (see the module docs).
+#[derive(Debug, Clone)]
+pub struct MinNormLevenbergMarquardt {
+    settings: LmSettings,
+    damping: f64,
+    stalls: u32,
+    current: Option<(Vec<f64>, Vec<Vec<f64>>, f64)>,
+    /// How it stopped (None while running, or when argmin's iteration limit stopped it).
+    pub exit: Option<LmExit>,
+}
+
+impl MinNormLevenbergMarquardt {
+    /// A solver with these settings.
+    pub fn new(settings: LmSettings) -> Self {
+        Self {
+            settings,
+            damping: settings.initial_damping,
+            stalls: 0,
+            current: None,
+            exit: None,
+        }
+    }
+}
+
+fn half_norm2(r: &[f64]) -> f64 {
+    0.5 * r.iter().map(|v| v * v).sum::<f64>()
+}
+
+type LmState = IterState<Vec<f64>, (), (), (), (), f64>;
+
+impl<O> Solver<O, LmState> for MinNormLevenbergMarquardt
+where
+    O: Operator<Param = Vec<f64>, Output = Vec<f64>>
+        + Jacobian<Param = Vec<f64>, Jacobian = Vec<Vec<f64>>>,
+{
+    fn name(&self) -> &str {
+        "MinNormLevenbergMarquardt"
+    }
+
+    fn init(
+        &mut self,
+        problem: &mut Problem<O>,
+        state: LmState,
+    ) -> Result<(LmState, Option<KV>), ArgminError> {
+        let p = state
+            .get_param()
+            .cloned()
+            .ok_or_else(|| ArgminError::msg("initial parameter vector required"))?;
+        let r = problem.apply(&p)?;
+        let c = half_norm2(&r);
+        if !c.is_finite() {
+            return Err(ArgminError::msg(
+                "the residuals at the start are not finite (the forward solve failed)",
+            ));
+        }
+        let j = problem.jacobian(&p)?;
+        self.current = Some((r, j, c));
+        Ok((state.cost(c), None))
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut Problem<O>,
+        mut state: LmState,
+    ) -> Result<(LmState, Option<KV>), ArgminError> {
+        let p = state
+            .take_param()
+            .ok_or_else(|| ArgminError::msg("parameter vector lost"))?;
+        let (r, jac, cost) = self
+            .current
+            .take()
+            .ok_or_else(|| ArgminError::msg("solver not initialised"))?;
+        let (m, n) = (r.len(), p.len());
+        let mut accepted = None;
+        for _ in 0..60 {
+            let mu = self.damping;
+            let a = Mat::from_fn(m + n, n, |i, q| {
+                if i < m {
+                    jac[i][q]
+                } else if i - m == q {
+                    mu.sqrt()
+                } else {
+                    0.0
+                }
+            });
+            let rhs: Vec<f64> = (0..m + n)
+                .map(|i| if i < m { -r[i] } else { 0.0 })
+                .collect();
+            let mut step = min_norm_solve(&a, &rhs, self.settings.svd_cut)
+                .map_err(|e| ArgminError::msg(e.to_string()))?;
+            // trust region in parameter space (logarithms): at most a factor e² per step
+            let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if largest > 2.0 {
+                step.iter_mut().for_each(|v| *v *= 2.0 / largest);
+            }
+            let trial: Vec<f64> = p.iter().zip(&step).map(|(a, b)| a + b).collect();
+            let r_new = problem.apply(&trial)?;
+            let c_new = half_norm2(&r_new);
+            if c_new.is_finite() && c_new < cost {
+                self.damping = (mu / 3.0).max(1e-15);
+                accepted = Some((trial, r_new, c_new));
+                break;
+            }
+            self.damping = mu * 4.0;
+            if self.damping > 1e30 {
+                break;
+            }
+        }
+        match accepted {
+            Some((trial, r_new, c_new)) => {
+                let rel = (cost - c_new) / cost.max(1e-300);
+                self.stalls = if rel < self.settings.stall_tolerance {
+                    self.stalls + 1
+                } else {
+                    0
+                };
+                let j_new = problem.jacobian(&trial)?;
+                self.current = Some((r_new, j_new, c_new));
+                let mut st = state.param(trial).cost(c_new);
+                if c_new <= self.settings.cost_tolerance {
+                    self.exit = Some(LmExit::CostTolerance);
+                    st = st.terminate_with(TerminationReason::SolverConverged);
+                } else if self.stalls >= 3 {
+                    self.exit = Some(LmExit::Stalled);
+                    st = st.terminate_with(TerminationReason::SolverConverged);
+                }
+                Ok((st, None))
+            }
+            None => {
+                let g: Vec<f64> = (0..n)
+                    .map(|q| (0..m).map(|i| jac[i][q] * r[i]).sum())
+                    .collect();
+                let g_norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let j_norm = jac.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+                let r_norm = (2.0 * cost).sqrt();
+                let optimality = g_norm / (j_norm * r_norm).max(1e-300);
+                self.current = Some((r, jac, cost));
+                let at_minimum = optimality <= self.settings.optimality_tolerance;
+                let exit = LmExit::NoDecrease {
+                    optimality,
+                    at_minimum,
+                };
+                self.exit = Some(exit);
+                let reason = if at_minimum {
+                    TerminationReason::SolverConverged
+                } else {
+                    TerminationReason::SolverExit(exit.to_string())
+                };
+                Ok((state.param(p).cost(cost).terminate_with(reason), None))
+            }
+        }
+    }
+}

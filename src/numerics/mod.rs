@@ -1,0 +1,23 @@
+//! Numerical building blocks shared by every solver in the crate, each written once:
+//!
+//! - [`linalg`]: Gram matrices, the symmetric pseudo-inverse (eigen-decomposition, faer) and the
+//!   minimum-norm least-squares solution (truncated SVD, faer);
+//! - [`qp`]: convex quadratic programs with linear inequality constraints (clarabel), with the
+//!   solver status checked before a solution is used;
+//! - [`lm`]: the minimum-norm Levenberg–Marquardt solver (an argmin `Solver`) with a typed exit,
+//!   used by the frequency fit of the lumped chain and by the output-error estimators.
+//!
+//! Nothing here knows about the bench: these are plain matrices and vectors.
+
+pub mod linalg;
+pub mod lm;
+pub mod qp;
+
+/// Makes faer's dense kernels sequential (process-wide). The estimators parallelize over fits
+/// (rayon), not inside the small factorizations; a parallel reduction inside faer (the SVD of a
+/// tall Jacobian) would make the rounding, and through the integrators' step control a fit's
+/// path, depend on how many threads happened to be free. Called by every pipeline entry point;
+/// idempotent.
+pub fn sequential_kernels() {
+    faer::set_global_parallelism(faer::Par::Seq);
+}

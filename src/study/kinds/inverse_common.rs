@@ -1,0 +1,186 @@
+//! Pieces shared by the inverse kinds' runs: the truth table reader, the measured data from a
+//! spec, the operators of an `[estimator]`, the tables of an estimation's residuals and trace.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::bench::Bench;
+use crate::error::Error;
+use crate::forward::bench::BenchOperator;
+use crate::forward::build::OperatorChoice;
+use crate::forward::ModelParameter;
+use crate::inverse::fit::FitReport;
+use crate::measurement::{MeasuredData, Measurement};
+use crate::record::{ColumnData, Table};
+use crate::simulate::Experiment;
+use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::spec::common::NoiseSection;
+use crate::synthetic::TruthValue;
+
+/// Reads a `truth` table (CSV or Parquet with columns `parameter, value`).
+pub fn read_truth(path: &Path) -> Result<BTreeMap<String, f64>, Error> {
+    use polars::prelude::*;
+    let frame = if path.extension().is_some_and(|e| e == "parquet") {
+        crate::record::table::read_parquet(path)
+    } else {
+        CsvReadOptions::default()
+            .with_has_header(true)
+            .try_into_reader_with_file_path(Some(path.to_path_buf()))
+            .and_then(|r| r.finish())
+    }
+    .map_err(|e| Error::Run(format!("{}: {e}", path.display())))?;
+    let names = frame
+        .column("parameter")
+        .and_then(|c| c.str().cloned())
+        .map_err(|e| Error::Run(format!("{}: {e}", path.display())))?;
+    let values = frame
+        .column("value")
+        .and_then(|c| c.cast(&DataType::Float64))
+        .map_err(|e| Error::Run(format!("{}: {e}", path.display())))?;
+    let values = values.f64().map_err(|e| Error::Run(e.to_string()))?.clone();
+    Ok((0..frame.height())
+        .filter_map(|i| Some((names.get(i)?.to_string(), values.get(i)?)))
+        .collect())
+}
+
+/// The truth table (`parameter, unit, value`).
+pub fn truth_table(truth: &[TruthValue]) -> Table {
+    Table::new("truth")
+        .with(
+            "parameter",
+            ColumnData::Str(truth.iter().map(|t| t.name.clone()).collect()),
+        )
+        .with(
+            "unit",
+            ColumnData::Str(truth.iter().map(|t| t.unit.clone()).collect()),
+        )
+        .with(
+            "value",
+            ColumnData::F64(truth.iter().map(|t| t.value).collect()),
+        )
+}
+
+/// The weighted data of a measurement (σ from `[noise]`).
+pub fn measured_data(m: &Measurement, noise: &NoiseSection) -> Result<MeasuredData, Error> {
+    MeasuredData::new(m, |c| noise.sigma(c)).map_err(|e| Error::Run(format!("{}: {e}", m.file.display())))
+}
+
+/// The estimator's operator and its model-discrepancy reference on `bench`.
+pub fn operators(
+    choice: &OperatorChoice,
+    bench: &Bench,
+    experiment: &Experiment,
+) -> Result<(BenchOperator, BenchOperator), Error> {
+    let estimator = BenchOperator::new(choice.build(bench)?, experiment.clone(), choice.settings());
+    let reference_choice = choice.discrepancy_reference();
+    let reference = BenchOperator::new(
+        reference_choice.build(bench)?,
+        experiment.clone(),
+        reference_choice.settings(),
+    );
+    Ok((estimator, reference))
+}
+
+/// The `iterations` table of a fit and its series on the `iteration` timeline.
+pub fn iterations_table<P: ModelParameter>(
+    fit: &FitReport,
+    parameters: &[P],
+    prefix: &str,
+    out: &mut StudyOutput,
+) -> Table {
+    let index: Vec<i64> = fit.iterations.iter().map(|i| i.iteration as i64).collect();
+    let mut it = Table::new("iterations")
+        .with("iteration", ColumnData::I64(index.clone()))
+        .with(
+            "cost",
+            ColumnData::F64(fit.iterations.iter().map(|i| i.cost).collect()),
+        )
+        .with(
+            "gradient_norm",
+            ColumnData::F64(fit.iterations.iter().map(|i| i.gradient_norm).collect()),
+        );
+    for (q, p) in parameters.iter().enumerate() {
+        let values: Vec<f64> = fit.iterations.iter().map(|i| i.parameters[q]).collect();
+        it = it.with(p.name(), ColumnData::F64(values.clone()));
+        out.record.push(RecordItem::SeriesByIndex {
+            entity: format!("{prefix}/{}", p.name()),
+            timeline: "iteration".into(),
+            index: index.clone(),
+            values,
+        });
+    }
+    out.record.push(RecordItem::SeriesByIndex {
+        entity: format!("{prefix}/cost"),
+        timeline: "iteration".into(),
+        index,
+        values: fit.iterations.iter().map(|i| i.cost).collect(),
+    });
+    it
+}
+
+/// The `residuals` table (measured, predicted, residual per channel) and its series.
+pub fn residuals_table(
+    data: &MeasuredData,
+    predicted: &[Vec<f64>],
+    out: &mut StudyOutput,
+) -> Table {
+    let m = data.len();
+    let (mut ch, mut tt, mut meas_v, mut pred_v, mut res_v) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    for (ci, c) in data.channels.iter().enumerate() {
+        let pred = &predicted[ci];
+        for k in 0..m {
+            ch.push(c.channel.name().to_string());
+            tt.push(data.time_s[k]);
+            meas_v.push(c.values[k]);
+            pred_v.push(pred[k]);
+            res_v.push(pred[k] - c.values[k]);
+        }
+        for (what, values) in [("measured", c.values.clone()), ("predicted", pred.clone())] {
+            out.record.push(RecordItem::SeriesByTime {
+                entity: format!("signals/{}/{what}", c.channel.name()),
+                timeline: "time".into(),
+                times_s: data.time_s.clone(),
+                values,
+            });
+        }
+        out.record.push(RecordItem::SeriesByTime {
+            entity: format!("residuals/{}", c.channel.name()),
+            timeline: "time".into(),
+            times_s: data.time_s.clone(),
+            values: (0..m).map(|k| pred[k] - c.values[k]).collect(),
+        });
+    }
+    Table::new("residuals")
+        .with("channel", ColumnData::Str(ch))
+        .with("time_s", ColumnData::F64(tt))
+        .with("measured", ColumnData::F64(meas_v))
+        .with("predicted", ColumnData::F64(pred_v))
+        .with("residual", ColumnData::F64(res_v))
+}
+
+/// Solve counters into the output (`<prefix>plain_solves`, …, seconds per solve as µs).
+pub fn solve_counters(counts: &crate::inverse::problem::SolveCounts, out: &mut StudyOutput) {
+    out.counters.insert("plain_solves".into(), counts.plain_solves);
+    out.counters
+        .insert("sensitivity_solves".into(), counts.sensitivity_solves);
+    out.counters.insert("failed_solves".into(), counts.failed_solves);
+    if counts.plain_solves > 0 {
+        out.counters.insert(
+            "microseconds_per_plain_solve".into(),
+            (1e6 * counts.seconds_per_plain_solve()).round() as u64,
+        );
+    }
+    if counts.sensitivity_solves > 0 {
+        out.counters.insert(
+            "microseconds_per_sensitivity_solve".into(),
+            (1e6 * counts.seconds_per_sensitivity_solve()).round() as u64,
+        );
+    }
+    if counts.failed_solves > 0 {
+        out.notes.push(format!(
+            "{} forward solves failed inside the optimizers (each a rejected step)",
+            counts.failed_solves
+        ));
+    }
+}

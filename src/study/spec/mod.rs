@@ -1,0 +1,192 @@
+//! Typed study specs: `[study].kind` is read first, then the whole file is deserialized into
+//! that kind's struct with unknown keys rejected. A section another kind uses is named as such;
+//! every error names the file, the key and the line.
+
+pub mod common;
+pub mod forward_kinds;
+pub mod inverse_kinds;
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+pub use common::{StudyHeader, StudyKind};
+use common::{BenchRef, KeyError};
+pub use forward_kinds::{
+    ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec,
+    NaturalFrequenciesSpec,
+};
+pub use inverse_kinds::{ContactLocalizationSpec, EstimateSpec, SyntheticMeasurementSpec};
+
+use crate::error::InputError;
+use crate::input::TomlDocument;
+use crate::study::sweep::SweepSection;
+
+/// A study of one kind, every section typed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StudySpec {
+    /// `natural_frequencies`.
+    NaturalFrequencies(NaturalFrequenciesSpec),
+    /// `friction_law`.
+    FrictionLaw(FrictionLawSpec),
+    /// `lumped_frequency_fit`.
+    LumpedFrequencyFit(LumpedFrequencyFitSpec),
+    /// `damping_fit`.
+    DampingFit(DampingFitSpec),
+    /// `clamp_test`.
+    ClampTest(ClampTestSpec),
+    /// `synthetic_measurement`.
+    SyntheticMeasurement(SyntheticMeasurementSpec),
+    /// `estimate`.
+    Estimate(EstimateSpec),
+    /// `contact_localization`.
+    ContactLocalization(ContactLocalizationSpec),
+}
+
+/// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
+macro_rules! each_kind {
+    ($spec:expr, $s:ident => $body:expr) => {
+        match $spec {
+            StudySpec::NaturalFrequencies($s) => $body,
+            StudySpec::FrictionLaw($s) => $body,
+            StudySpec::LumpedFrequencyFit($s) => $body,
+            StudySpec::DampingFit($s) => $body,
+            StudySpec::ClampTest($s) => $body,
+            StudySpec::SyntheticMeasurement($s) => $body,
+            StudySpec::Estimate($s) => $body,
+            StudySpec::ContactLocalization($s) => $body,
+        }
+    };
+}
+
+/// Every top-level section some kind reads.
+const ALL_SECTIONS: &[&str] = &[
+    "study",
+    "bench",
+    "sweep",
+    "model",
+    "solver",
+    "outputs",
+    "friction_curve",
+    "fit",
+    "damping",
+    "clamp_test",
+    "experiment",
+    "truth_model",
+    "estimator",
+    "noise",
+    "measurement",
+    "unknowns",
+    "estimation",
+    "truth_contact",
+    "calibration",
+    "localization",
+];
+
+#[derive(Deserialize)]
+struct KindProbe {
+    study: HeaderProbe,
+}
+
+#[derive(Deserialize)]
+struct HeaderProbe {
+    kind: StudyKind,
+}
+
+impl StudyKind {
+    /// The sections this kind reads besides `[study]`, `[bench]`, `[sweep]`.
+    pub fn sections(self) -> &'static [&'static str] {
+        match self {
+            Self::NaturalFrequencies => NaturalFrequenciesSpec::SECTIONS,
+            Self::FrictionLaw => FrictionLawSpec::SECTIONS,
+            Self::LumpedFrequencyFit => LumpedFrequencyFitSpec::SECTIONS,
+            Self::DampingFit => DampingFitSpec::SECTIONS,
+            Self::ClampTest => ClampTestSpec::SECTIONS,
+            Self::SyntheticMeasurement => SyntheticMeasurementSpec::SECTIONS,
+            Self::Estimate => EstimateSpec::SECTIONS,
+            Self::ContactLocalization => ContactLocalizationSpec::SECTIONS,
+        }
+    }
+}
+
+impl StudySpec {
+    /// Reads the kind, rejects sections of other kinds, and deserializes the whole document.
+    pub fn parse(doc: &TomlDocument) -> Result<Self, InputError> {
+        let kind = doc.deserialize::<KindProbe>()?.study.kind;
+        for section in ALL_SECTIONS {
+            let own = ["study", "bench", "sweep"].contains(section)
+                || kind.sections().contains(section);
+            if !own && doc.has_key(section) {
+                return Err(doc.error(
+                    section,
+                    format!(
+                        "section [{section}] is not used by kind `{}`; remove it",
+                        kind.name()
+                    ),
+                ));
+            }
+        }
+        if !doc.has_key("bench") {
+            return Err(doc.error("bench", "missing section [bench] with `file = \"...\"`"));
+        }
+        Ok(match kind {
+            StudyKind::NaturalFrequencies => Self::NaturalFrequencies(doc.deserialize()?),
+            StudyKind::FrictionLaw => Self::FrictionLaw(doc.deserialize()?),
+            StudyKind::LumpedFrequencyFit => Self::LumpedFrequencyFit(doc.deserialize()?),
+            StudyKind::DampingFit => Self::DampingFit(doc.deserialize()?),
+            StudyKind::ClampTest => Self::ClampTest(doc.deserialize()?),
+            StudyKind::SyntheticMeasurement => Self::SyntheticMeasurement(doc.deserialize()?),
+            StudyKind::Estimate => Self::Estimate(doc.deserialize()?),
+            StudyKind::ContactLocalization => Self::ContactLocalization(doc.deserialize()?),
+        })
+    }
+
+    /// The kind.
+    pub fn kind(&self) -> StudyKind {
+        self.header().kind
+    }
+
+    /// `[study]`.
+    pub fn header(&self) -> &StudyHeader {
+        each_kind!(self, s => &s.study)
+    }
+
+    /// `[study]`, mutable.
+    pub fn header_mut(&mut self) -> &mut StudyHeader {
+        each_kind!(self, s => &mut s.study)
+    }
+
+    /// `[bench]`.
+    pub fn bench_ref(&self) -> &BenchRef {
+        each_kind!(self, s => &s.bench)
+    }
+
+    /// `[sweep]`, if any.
+    pub fn sweep(&self) -> Option<&SweepSection> {
+        each_kind!(self, s => s.sweep.as_ref())
+    }
+
+    /// The resolved study as TOML (every default filled in).
+    pub fn to_toml(&self) -> Result<toml::Value, toml::ser::Error> {
+        each_kind!(self, s => toml::Value::try_from(s))
+    }
+
+    /// Checks every value against the loaded bench, resolves relative files in place; returns
+    /// the path of the reference tables, if the kind names one.
+    pub fn validate(
+        &mut self,
+        study_file: &Path,
+        shaft_length_m: f64,
+    ) -> Result<Option<PathBuf>, KeyError> {
+        match self {
+            Self::NaturalFrequencies(s) => s.validate(study_file),
+            Self::FrictionLaw(s) => s.validate().map(|_| None),
+            Self::LumpedFrequencyFit(s) => s.validate(study_file),
+            Self::DampingFit(s) => s.validate(study_file),
+            Self::ClampTest(s) => s.validate(study_file).map(|_| None),
+            Self::SyntheticMeasurement(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+            Self::Estimate(s) => s.validate(study_file).map(|_| None),
+            Self::ContactLocalization(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+        }
+    }
+}

@@ -1,0 +1,484 @@
+//! Sweeps run: the cases of a study with a `[sweep]` in parallel into one sweep folder, the
+//! collected tables, the localization error summary, and the merge of shards.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::runner::{
+    create_folder, failed_outcome, new_manifest, register_run, run, unregister_run, RunOutcome,
+};
+use crate::error::Error;
+use crate::record::{utc_stamp, ColumnData, Manifest, RunStatus, Table};
+use crate::study::{sweep, Study};
+
+/// How to run a sweep.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SweepOptions {
+    /// Only the K-th of N slices (1-based K).
+    pub shard: Option<(usize, usize)>,
+    /// Only the first `quick_cases` cases.
+    pub quick: bool,
+}
+
+/// Runs the cases of a study with a `[sweep]` (in parallel on the local cores) into one sweep
+/// folder: `cases/<name>/<stamp>/` per case, and `tables/` with one table per kind, the case
+/// index and values as leading columns, plus the `cases` table (status of each case).
+pub fn run_sweep(
+    study: &Study,
+    out_root: &Path,
+    options: SweepOptions,
+) -> Result<RunOutcome, Error> {
+    use rayon::prelude::*;
+    let sweep = study
+        .sweep()
+        .ok_or_else(|| Error::Run("the study has no [sweep]".into()))?;
+    let folder = create_folder(out_root, &study.name)?;
+    let mut manifest = new_manifest(study, &folder)?;
+    let total = sweep.n_cases();
+    let mut selected = sweep::shard_cases(total, options.shard);
+    if options.quick {
+        let q = sweep.quick_cases.unwrap_or(total);
+        selected.retain(|&i| i < q);
+    }
+    manifest.counters.insert("cases_total".into(), total as u64);
+    manifest
+        .counters
+        .insert("cases_selected".into(), selected.len() as u64);
+    if let Some((k, n)) = options.shard {
+        manifest.counters.insert("shard_index".into(), k as u64);
+        manifest.counters.insert("shard_count".into(), n as u64);
+    }
+    manifest.notes.push(format!(
+        "sweep of {total} cases; this run: {} ({}{})",
+        selected.len(),
+        match options.shard {
+            Some((k, n)) => format!("shard {k}/{n}"),
+            None => "all shards".into(),
+        },
+        if options.quick { ", quick" } else { "" }
+    ));
+    manifest
+        .write(&folder)
+        .map_err(|e| Error::Output(format!("manifest: {e}")))?;
+    register_run(&folder.path);
+    let start = Instant::now();
+    let cases_root = folder.path.join("cases");
+    let progress = crate::progress::bar(selected.len() as u64, &format!("{} cases", study.name));
+    crate::progress::set_in_sweep(true);
+    let results: Vec<(sweep::Case, Result<RunOutcome, String>)> = selected
+        .par_iter()
+        .map(|&i| {
+            let case = sweep.case(i);
+            let result = sweep::case_document(&study.document.text, &case)
+                .map_err(|(k, r)| format!("{k}: {r}"))
+                .and_then(|text| Study::load_text(&study.path, text).map_err(|e| e.to_string()))
+                .and_then(|mut s| {
+                    s.name = format!("case_{i:05}");
+                    run(&s, &cases_root).map_err(|e| e.to_string())
+                });
+            progress.inc(1);
+            (case, result)
+        })
+        .collect();
+    progress.finish_and_clear();
+    crate::progress::set_in_sweep(false);
+    let collected = collect_case_tables(&folder.path, &results);
+    let (ok, failed) = results.iter().fold((0u64, 0u64), |(a, b), (_, r)| match r {
+        Ok(o) if o.exit_code == 0 => (a + 1, b),
+        _ => (a, b + 1),
+    });
+    manifest.counters.insert("cases_succeeded".into(), ok);
+    manifest.counters.insert("cases_failed".into(), failed);
+    manifest.finished_utc = Some(utc_stamp(std::time::SystemTime::now(), false));
+    manifest.wall_time_s = Some(start.elapsed().as_secs_f64());
+    let outcome = match collected {
+        Ok((tables, notes)) => {
+            manifest.tables = tables;
+            manifest.notes.extend(notes);
+            if failed == 0 {
+                manifest.status = RunStatus::Succeeded;
+            } else {
+                manifest.status = RunStatus::Failed;
+                manifest.message = Some(format!(
+                    "{failed} of {} cases failed (see the `cases` table)",
+                    results.len()
+                ));
+            }
+            RunOutcome {
+                folder: folder.path.clone(),
+                status: manifest.status.clone(),
+                error: manifest.message.clone(),
+                exit_code: if failed == 0 { 0 } else { 1 },
+            }
+        }
+        Err(e) => failed_outcome(&mut manifest, &folder, e.to_string()),
+    };
+    manifest
+        .write(&folder)
+        .map_err(|e| Error::Output(format!("manifest: {e}")))?;
+    unregister_run(&folder.path);
+    Ok(outcome)
+}
+
+/// Writes the `cases` table and every case table kind, concatenated in case order with the case
+/// columns in front, into `<folder>/tables/`. Returns the table names and summary notes.
+fn collect_case_tables(
+    folder: &Path,
+    results: &[(sweep::Case, Result<RunOutcome, String>)],
+) -> Result<(Vec<String>, Vec<String>), Error> {
+    use polars::prelude::*;
+    let err = |e: PolarsError| Error::Output(format!("sweep tables: {e}"));
+    let keys: Vec<String> = results
+        .first()
+        .map(|(c, _)| c.values.iter().map(|(k, _)| k.clone()).collect())
+        .unwrap_or_default();
+    let case_columns = |cases: &[&sweep::Case]| -> Table {
+        let mut t = Table::new("cases").with(
+            "case",
+            ColumnData::I64(cases.iter().map(|c| c.index as i64).collect()),
+        );
+        for (j, k) in keys.iter().enumerate() {
+            let vals: Vec<&toml::Value> = cases.iter().map(|c| &c.values[j].1).collect();
+            t = t.with(sweep::column_name(k), sweep::key_column(&vals));
+        }
+        t
+    };
+    let all: Vec<&sweep::Case> = results.iter().map(|(c, _)| c).collect();
+    let mut cases = case_columns(&all);
+    let status: Vec<String> = results
+        .iter()
+        .map(|(_, r)| match r {
+            Ok(o) => format!("{:?}", o.status).to_lowercase(),
+            Err(_) => "invalid".into(),
+        })
+        .collect();
+    let message: Vec<String> = results
+        .iter()
+        .map(|(_, r)| match r {
+            Ok(o) => o.error.clone().unwrap_or_default(),
+            Err(e) => e.clone(),
+        })
+        .collect();
+    cases = cases
+        .with("status", ColumnData::Str(status))
+        .with("message", ColumnData::Str(message));
+    let dir = folder.join("tables");
+    cases.write(&dir).map_err(err)?;
+    let mut names = vec!["cases".to_string()];
+    // every table kind of the succeeded cases
+    let mut frames: BTreeMap<String, DataFrame> = BTreeMap::new();
+    for (case, r) in results {
+        let Ok(outcome) = r else { continue };
+        let Ok(files) = parquet_tables(&outcome.folder.join("tables")) else {
+            continue;
+        };
+        for (name, f) in files {
+            let df = crate::record::table::read_parquet(&f).map_err(err)?;
+            let front = case_columns(&vec![case; df.height()])
+                .to_frame()
+                .map_err(err)?;
+            let joined = front.hstack(df.columns()).map_err(err)?;
+            match frames.get_mut(&name) {
+                Some(acc) => {
+                    acc.vstack_mut(&joined).map_err(err)?;
+                }
+                None => {
+                    frames.insert(name, joined);
+                }
+            }
+        }
+    }
+    let mut notes = Vec::new();
+    for (name, mut df) in frames {
+        df.align_chunks();
+        crate::record::table::write_frame(&mut df, &dir, &name).map_err(err)?;
+        names.push(name);
+    }
+    if let Some(summary) = localization_error_summary(&dir)? {
+        summary.write(&dir).map_err(err)?;
+        names.push(summary.name.clone());
+        notes.push(summary_note(&summary));
+    }
+    Ok((names, notes))
+}
+
+/// The Parquet tables of a `tables/` folder as (name, path), sorted by name.
+fn parquet_tables(dir: &Path) -> std::io::Result<Vec<(String, PathBuf)>> {
+    let mut files: Vec<(String, PathBuf)> = std::fs::read_dir(dir)?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "parquet"))
+        .map(|p| {
+            let name = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (name, p)
+        })
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// The localization error distribution over the cases of a sweep (from the collected
+/// `contact_estimate` and `cases` tables), if there is one: median and 95th percentile of
+/// |x̂_c − x_c| (also relative to the shaft length) and of |T̂_c0 − T_c0|/T_c0, the best-ranked
+/// contact of each case; a case without a reported contact counts as not detected.
+pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
+    use crate::record::table::read_parquet;
+    let path = dir.join("contact_estimate.parquet");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let err = |e: polars::prelude::PolarsError| Error::Output(format!("summary: {e}"));
+    let df = read_parquet(&path).map_err(err)?;
+    let cases = read_parquet(&dir.join("cases.parquet")).map_err(err)?;
+    let f = |name: &str| -> Result<Vec<f64>, Error> {
+        let c = df
+            .column(name)
+            .map_err(err)?
+            .cast(&polars::prelude::DataType::Float64)
+            .map_err(err)?;
+        let ca = c.f64().map_err(err)?.clone();
+        Ok((0..ca.len())
+            .map(|i| ca.get(i).unwrap_or(f64::NAN))
+            .collect())
+    };
+    let (case, rank) = (f("case")?, f("contact")?);
+    let (x, xt, t, tt) = (
+        f("position_m")?,
+        f("truth_position_m")?,
+        f("torque_nm")?,
+        f("truth_torque_nm")?,
+    );
+    let (lo, hi) = (f("ci95_low_m")?, f("ci95_high_m")?);
+    let mut dx = Vec::new();
+    let mut dt = Vec::new();
+    let mut covered = 0usize;
+    for i in 0..case.len() {
+        if rank[i] == 1.0 && xt[i].is_finite() {
+            dx.push((x[i] - xt[i]).abs());
+            dt.push(((t[i] - tt[i]) / tt[i]).abs());
+            if lo[i] <= xt[i] && xt[i] <= hi[i] {
+                covered += 1;
+            }
+        }
+    }
+    let n_cases = cases.height();
+    let pct = |v: &[f64], q: f64| -> f64 {
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        // linear interpolation between order statistics
+        let pos = q * (s.len() - 1) as f64;
+        let (i, frac) = (pos.floor() as usize, pos - pos.floor());
+        s[i] + frac * (s[(i + 1).min(s.len() - 1)] - s[i])
+    };
+    Ok(Some(
+        Table::new("localization_error_summary")
+            .with(
+                "statistic",
+                ColumnData::Str(
+                    [
+                        "cases",
+                        "located",
+                        "position_interval_covers",
+                        "position_error_median_m",
+                        "position_error_p95_m",
+                        "level_error_median_rel",
+                        "level_error_p95_rel",
+                    ]
+                    .map(String::from)
+                    .to_vec(),
+                ),
+            )
+            .with(
+                "value",
+                ColumnData::F64(vec![
+                    n_cases as f64,
+                    dx.len() as f64,
+                    covered as f64,
+                    pct(&dx, 0.5),
+                    pct(&dx, 0.95),
+                    pct(&dt, 0.5),
+                    pct(&dt, 0.95),
+                ]),
+            ),
+    ))
+}
+
+fn summary_note(t: &Table) -> String {
+    let v = match t.columns.get(1).map(|c| &c.1) {
+        Some(ColumnData::F64(v)) => v.clone(),
+        _ => vec![],
+    };
+    if v.len() < 7 {
+        return String::new();
+    }
+    format!(
+        "localization over {} cases: {} located, position interval covers the truth in {}; |x_c error| median {:.4} m, 95th percentile {:.4} m; |T_c0 error| median {:.2} %, 95th percentile {:.2} %",
+        v[0], v[1], v[2], v[3], v[4], 100.0 * v[5], 100.0 * v[6]
+    )
+}
+
+/// Joins the shard folders of one sweep (`run --shard K/N`) into a new run folder under
+/// `out_root` with the tables a single run would have written (rows in case order). The shards
+/// must come from the same study and together hold every case exactly once.
+pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Error> {
+    use crate::record::table::{read_parquet, write_frame};
+    use polars::prelude::*;
+    let bad = |reason: String| Error::Run(format!("merge: {reason}"));
+    let err = |e: PolarsError| Error::Output(format!("merge: {e}"));
+    let mut first: Option<toml::Table> = None;
+    let mut seen: Vec<i64> = Vec::new();
+    let mut frames: BTreeMap<String, DataFrame> = BTreeMap::new();
+    let mut total = 0u64;
+    for shard in shards {
+        let text = std::fs::read_to_string(shard.join("manifest.toml"))
+            .map_err(|e| bad(format!("{}: no manifest.toml ({e})", shard.display())))?;
+        let m: toml::Table = text
+            .parse()
+            .map_err(|e| bad(format!("{}: manifest: {e}", shard.display())))?;
+        let cases_total = m
+            .get("counters")
+            .and_then(|c| c.get("cases_total"))
+            .and_then(|v| v.as_integer())
+            .ok_or_else(|| bad(format!("{}: not a sweep run", shard.display())))?;
+        match &first {
+            None => {
+                total = cases_total as u64;
+                first = Some(m.clone());
+            }
+            Some(f) => {
+                for key in ["study", "resolved_study", "bench"] {
+                    if f.get(key) != m.get(key) {
+                        return Err(bad(format!(
+                            "{} is from another sweep (its `{key}` differs)",
+                            shard.display()
+                        )));
+                    }
+                }
+                if cases_total as u64 != total {
+                    return Err(bad(format!("{}: another number of cases", shard.display())));
+                }
+            }
+        }
+        let dir = shard.join("tables");
+        let cases = read_parquet(&dir.join("cases.parquet")).map_err(err)?;
+        let idx = cases
+            .column("case")
+            .map_err(err)?
+            .i64()
+            .map_err(err)?
+            .clone();
+        seen.extend((0..idx.len()).filter_map(|i| idx.get(i)));
+        let files = parquet_tables(&dir).map_err(|e| bad(format!("{}: {e}", dir.display())))?;
+        for (name, f) in files {
+            if name == "localization_error_summary" {
+                continue; // recomputed from the merged tables
+            }
+            let df = read_parquet(&f).map_err(err)?;
+            match frames.get_mut(&name) {
+                Some(acc) => {
+                    acc.vstack_mut(&df).map_err(err)?;
+                }
+                None => {
+                    frames.insert(name, df);
+                }
+            }
+        }
+    }
+    let first = first.ok_or_else(|| bad("no shards given".into()))?;
+    seen.sort_unstable();
+    let n = seen.len();
+    seen.dedup();
+    if seen.len() != n {
+        return Err(bad("a case appears in more than one shard".into()));
+    }
+    let missing: Vec<i64> = (0..total as i64)
+        .filter(|i| seen.binary_search(i).is_err())
+        .collect();
+    if !missing.is_empty() {
+        return Err(bad(format!(
+            "{} of {total} cases are in no shard (first: {:?})",
+            missing.len(),
+            &missing[..missing.len().min(10)]
+        )));
+    }
+    let study = first
+        .get("study")
+        .and_then(|v| v.as_str())
+        .unwrap_or("sweep")
+        .to_string();
+    let folder = create_folder(out_root, &study)?;
+    let dir = folder.tables_dir();
+    let mut names = Vec::new();
+    for (name, df) in frames {
+        let mut sorted = df
+            .sort(
+                ["case"],
+                SortMultipleOptions::default().with_maintain_order(true),
+            )
+            .map_err(err)?;
+        sorted.align_chunks();
+        write_frame(&mut sorted, &dir, &name).map_err(err)?;
+        names.push(name);
+    }
+    let mut notes = vec![format!(
+        "merged from {} shards: {}",
+        shards.len(),
+        shards
+            .iter()
+            .map(|s| s.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    )];
+    if let Some(summary) = localization_error_summary(&dir)? {
+        summary.write(&dir).map_err(err)?;
+        names.push(summary.name.clone());
+        notes.push(summary_note(&summary));
+    }
+    let manifest = Manifest {
+        run_id: folder.id.clone(),
+        study,
+        study_file: first
+            .get("study_file")
+            .and_then(|v| v.as_str())
+            .unwrap_or_default()
+            .to_string(),
+        status: RunStatus::Succeeded,
+        message: None,
+        crate_version: env!("CARGO_PKG_VERSION").to_string(),
+        git_commit: first
+            .get("git_commit")
+            .and_then(|v| v.as_str())
+            .unwrap_or_default()
+            .to_string(),
+        started_utc: folder.started_utc.clone(),
+        finished_utc: Some(utc_stamp(std::time::SystemTime::now(), false)),
+        wall_time_s: None,
+        counters: BTreeMap::from([
+            ("cases_total".to_string(), total),
+            ("cases_selected".to_string(), total),
+            ("shards_merged".to_string(), shards.len() as u64),
+        ]),
+        notes,
+        tables: names,
+        recording: None,
+        resolved_study: first
+            .get("resolved_study")
+            .cloned()
+            .unwrap_or(toml::Value::Table(Default::default())),
+        bench: first
+            .get("bench")
+            .cloned()
+            .unwrap_or(toml::Value::Table(Default::default())),
+    };
+    manifest
+        .write(&folder)
+        .map_err(|e| Error::Output(format!("manifest: {e}")))?;
+    Ok(folder.path)
+}
