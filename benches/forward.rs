@@ -64,8 +64,8 @@ fn lumped(c: &mut Criterion) {
 fn clamp_test(c: &mut Criterion) {
     use drillprobe::coupled::{CoupledBench, ModalDamping};
     use drillprobe::simulate::{simulate, Clamp, ClampMode, Experiment, IntegratorSettings};
-    use drillprobe::study::bench_study::lumped_bench;
-    use drillprobe::study::{ChainLayout, FrequencyFitSection, LumpedDamping};
+    use drillprobe::forward::build::{lumped_bench, ChainLayout, LumpedDamping};
+    use drillprobe::lumped::fit::FrequencyFitSettings;
     let experiment =
         Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
@@ -74,7 +74,7 @@ fn clamp_test(c: &mut Criterion) {
         overrides: Default::default(),
     };
     let bench = Bench::load(&path, &sel, None).unwrap();
-    let fit = FrequencyFitSection::default();
+    let fit = FrequencyFitSettings::default();
     let mut group = c.benchmark_group("clamp_test_3s_rtol1e-8");
     group.sample_size(20);
     // the study's models: fitted chains with dampers from the convex modal fit (N = 30 uniform:
@@ -88,7 +88,7 @@ fn clamp_test(c: &mut Criterion) {
             &fit,
         )
         .unwrap()
-        .0,
+        .model,
         lumped_bench(
             &bench,
             9,
@@ -97,7 +97,7 @@ fn clamp_test(c: &mut Criterion) {
             &fit,
         )
         .unwrap()
-        .0,
+        .model,
         lumped_bench(
             &bench,
             30,
@@ -106,7 +106,7 @@ fn clamp_test(c: &mut Criterion) {
             &fit,
         )
         .unwrap()
-        .0,
+        .model,
         CoupledBench::modal(&bench, 12, ModalDamping::ElasticOnly).unwrap(),
     ];
     for model in models {
@@ -119,37 +119,166 @@ fn clamp_test(c: &mut Criterion) {
     group.finish();
 }
 
+/// The shipped estimation's inputs, built without the study runner: the paper bench, the
+/// 4 V clamp test, the fitted N = 9 estimator and its modal-24 discrepancy reference, the data
+/// of `clamp_4v_n40_seed1.csv`, four unknowns.
+fn estimation_inputs() -> (
+    drillprobe::forward::bench::BenchOperator,
+    drillprobe::forward::bench::BenchOperator,
+    drillprobe::measurement::MeasuredData,
+    Vec<drillprobe::forward::Unknown<drillprobe::coupled::parameters::BenchParameter>>,
+) {
+    use drillprobe::coupled::parameters::BenchParameter as P;
+    use drillprobe::forward::bench::BenchOperator;
+    use drillprobe::forward::build::{ChainLayout, LumpedDamping, OperatorChoice, OperatorKind};
+    use drillprobe::forward::{Channel, Unknown};
+    use drillprobe::measurement::{MeasuredData, Measurement};
+    use drillprobe::simulate::{Clamp, ClampMode, Experiment};
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let sel = BenchSelection {
+        variant: Some("table3_l1".into()),
+        overrides: Default::default(),
+    };
+    let bench = Bench::load(&root.join("data/bench/paper_bench.toml"), &sel, None).unwrap();
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let choice = OperatorChoice {
+        operator: OperatorKind::Lumped,
+        n_dof: 9,
+        layout: ChainLayout::Fitted,
+        lumped_damping: LumpedDamping::Distributed,
+        modal_modes: 12,
+        modal_damping: Default::default(),
+        rtol: 1e-7,
+        root_tolerance: 1e-14,
+    };
+    let reference = choice.discrepancy_reference();
+    let op = BenchOperator::new(choice.build(&bench).unwrap(), experiment.clone(), choice.settings());
+    let reference =
+        BenchOperator::new(reference.build(&bench).unwrap(), experiment, reference.settings());
+    let m = Measurement::read(&root.join("data/measurements/clamp_4v_n40_seed1.csv")).unwrap();
+    let data = MeasuredData::new(&m, |c| match c {
+        Channel::Current => 0.005,
+        Channel::DriveSpeed => 0.01,
+    })
+    .unwrap();
+    let u = |parameter, initial, lower, upper| Unknown {
+        parameter,
+        initial,
+        lower,
+        upper,
+    };
+    let unknowns = vec![
+        u(P::ArmatureResistanceOhm, 1.0, 0.1, 10.0),
+        u(P::DriveFrictionNm, 2.1678, 0.1, 10.0),
+        u(P::Rotor1FrictionNm, 0.0256, 1e-4, 1.0),
+        u(P::Rotor2FrictionNm, 0.0071, 1e-4, 1.0),
+    ];
+    (op, reference, data, unknowns)
+}
+
 fn estimation(c: &mut Criterion) {
-    use drillprobe::study::{runner, Study};
-    // the shipped estimate study: 4 unknowns, 3 s of 1 kHz data, fitted N = 9 chain; the
-    // study's execute() is timed (convex start, LM fit, uncertainty; no files written)
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("studies/estimate_clamp_4v.toml");
-    let study = Study::load(&path).unwrap();
-    let out = runner::execute(&study).unwrap();
-    eprintln!("estimate_clamp_4v counters: {:?}", out.counters);
+    use drillprobe::inverse::{estimate, EstimationSettings};
+    // inverse problem I as the library function: convex start, LM fit, intervals
+    let (op, reference, data, unknowns) = estimation_inputs();
+    let settings = EstimationSettings::default();
+    let report = estimate(&op, Some(&reference), data.clone(), unknowns.clone(), &settings);
+    eprintln!(
+        "estimation: {} in {:.2} s, {:?}",
+        report.fit.status, report.wall_seconds, report.counts
+    );
     let mut group = c.benchmark_group("estimation");
     group.sample_size(10);
     group.bench_function("estimate_clamp_4v_n9_4_unknowns", |b| {
-        b.iter(|| black_box(runner::execute(&study).unwrap()))
+        b.iter(|| {
+            black_box(estimate(
+                &op,
+                Some(&reference),
+                data.clone(),
+                unknowns.clone(),
+                &settings,
+            ))
+        })
     });
     group.finish();
 }
 
 fn localization(c: &mut Criterion) {
-    use drillprobe::study::{runner, Study};
-    // the shipped localization studies (goal: < 10 s each, calibration + screening +
-    // refinement + profile + uncertainty); execute() only, no files written
+    use drillprobe::coupled::parameters::BenchParameter as P;
+    use drillprobe::forward::bench::BenchOperator;
+    use drillprobe::forward::build::{OperatorChoice, OperatorKind};
+    use drillprobe::forward::Channel;
+    use drillprobe::inverse::localization::{localize, Calibration, LocalizationSettings};
+    use drillprobe::measurement::{MeasuredData, Measurement};
+    // inverse problem II as the library function, on the shipped data of both segments: the
+    // modal-6 estimator, the rotor bearings calibrated on a contact-free run (the settings of
+    // studies/contact_localization*.toml)
+    let (lumped, _, calibration_data, unknowns) = estimation_inputs();
+    let choice = OperatorChoice {
+        operator: OperatorKind::Modal,
+        modal_modes: 6,
+        rtol: 1e-6,
+        ..Default::default()
+    };
+    let sel = BenchSelection {
+        variant: Some("table3_l1".into()),
+        overrides: Default::default(),
+    };
+    let bench = Bench::load(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml"),
+        &sel,
+        None,
+    )
+    .unwrap();
+    let op = BenchOperator::new(choice.build(&bench).unwrap(), lumped.experiment.clone(), choice.settings());
+    let rc = choice.discrepancy_reference();
+    let reference =
+        BenchOperator::new(rc.build(&bench).unwrap(), lumped.experiment.clone(), rc.settings());
+    let settings = LocalizationSettings {
+        candidates: 16,
+        shortlist: 2,
+        profile_points: 10,
+        free_iterations: 20,
+        ..Default::default()
+    };
     let mut group = c.benchmark_group("localization");
     group.sample_size(10);
-    group.measurement_time(std::time::Duration::from_secs(90));
-    for name in ["contact_localization", "contact_localization_seg2"] {
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("studies/{name}.toml"));
-        let study = Study::load(&path).unwrap();
-        let out = runner::execute(&study).unwrap();
-        eprintln!("{name} counters: {:?}", out.counters);
-        group.bench_function(name, |b| {
-            b.iter(|| black_box(runner::execute(&study).unwrap()))
-        });
+    group.measurement_time(std::time::Duration::from_secs(60));
+    for (name, file) in [
+        ("contact_localization", "contact_seg1_seed11.csv"),
+        ("contact_localization_seg2", "contact_seg2_seed12.csv"),
+    ] {
+        let m = Measurement::read(
+            &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/measurements").join(file),
+        )
+        .unwrap();
+        let sigma = |c: Channel| match c {
+            Channel::Current => 0.005,
+            Channel::DriveSpeed => 0.01,
+        };
+        let data = MeasuredData::new(&m, sigma).unwrap();
+        let run = || {
+            localize(
+                &op,
+                Some(&reference),
+                data.clone(),
+                unknowns.clone(),
+                Some(Calibration {
+                    data: calibration_data.clone(),
+                    held: vec![P::Rotor1FrictionNm, P::Rotor2FrictionNm],
+                }),
+                &settings,
+                &|_| {},
+            )
+        };
+        let report = run();
+        eprintln!(
+            "{name}: best {:?}, {:?}, {:?}",
+            report.best().map(|c| c.position_m),
+            report.counts,
+            report.seconds
+        );
+        group.bench_function(name, |b| b.iter(|| black_box(run())));
     }
     group.finish();
 }

@@ -90,6 +90,22 @@ fn default_root_tolerance() -> f64 {
     1e-14
 }
 
+impl Default for OperatorChoice {
+    /// The modal model with 12 modes and Eq. 23's absolute damping, rtol 1e-7.
+    fn default() -> Self {
+        Self {
+            operator: OperatorKind::Modal,
+            n_dof: default_n(),
+            layout: ChainLayout::default(),
+            lumped_damping: LumpedDamping::default(),
+            modal_modes: default_modes(),
+            modal_damping: ModalDamping::default(),
+            rtol: default_rtol(),
+            root_tolerance: default_root_tolerance(),
+        }
+    }
+}
+
 impl OperatorChoice {
     /// The coupled bench of this choice on `bench`.
     pub fn build(&self, bench: &Bench) -> Result<CoupledBench, Error> {

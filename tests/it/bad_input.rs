@@ -42,7 +42,7 @@ fn scratch_measurement(tag: &str, text: &str) -> PathBuf {
 }
 
 fn assert_rejected(tag: &str, study: &Path, needles: &[&str]) {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let (code, err) = drillprobe(&["run", study.to_str().unwrap()], out.path());
     assert_eq!(code, 2, "{tag}: exit code {code}, stderr: {err}");
     assert!(!err.contains("panicked"), "{tag}: {err}");
@@ -184,7 +184,7 @@ fn a_numerical_failure_is_exit_code_1_with_the_manifest_kept() {
     let text =
         study_text("estimate_clamp_4v.toml").replace("max_iterations = 30", "max_iterations = 1");
     let p = scratch_study("numerical", &text);
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let (code, err) = drillprobe(&["run", p.to_str().unwrap()], out.path());
     std::fs::remove_file(&p).unwrap();
     assert!(!err.contains("panicked"), "{err}");

@@ -44,7 +44,7 @@ fn every_command_has_help_with_examples() {
 
 #[test]
 fn view_without_the_viewer_says_how_to_install_the_matching_version() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let o = bin()
         .args(["run", "studies/fig2_friction_law.toml", "--quiet", "--out"])
         .arg(out.path())
@@ -77,7 +77,7 @@ fn view_without_the_viewer_says_how_to_install_the_matching_version() {
 
 #[test]
 fn verbose_logging_reports_each_run_with_its_counters() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let o = bin()
         .args(["-v", "run", "studies/fig2_friction_law.toml", "--out"])
         .arg(out.path())
@@ -95,7 +95,7 @@ fn verbose_logging_reports_each_run_with_its_counters() {
 #[cfg(unix)]
 #[test]
 fn an_interrupted_run_leaves_a_manifest_that_says_so() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let mut child = bin()
         .args([
             "run",

@@ -67,3 +67,35 @@ pub fn assert_jacobian_matches_fd(
         }
     }
 }
+
+/// A scratch folder removed when dropped (the tests' only use of temporary files; written here
+/// rather than taken from `tempfile`, whose `rustix/fs` feature would make `cargo test` rebuild
+/// half of the dependency tree that `cargo run` built without it).
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// The folder.
+    pub fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A new, empty scratch folder under the system's temporary folder.
+pub fn tempdir() -> std::io::Result<TempDir> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let p = std::env::temp_dir().join(format!(
+        "drillprobe-test-{}-{}",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
+    let _ = std::fs::remove_dir_all(&p);
+    std::fs::create_dir_all(&p)?;
+    Ok(TempDir(p))
+}

@@ -532,7 +532,7 @@ fn voltage_programs_steps_ramps_and_tables() {
     assert!(ramp.discontinuities().is_empty());
     assert!(VoltageProgram::piecewise_linear(vec![0.0, 1.0, 0.5], vec![0.0; 3]).is_err());
     assert!(VoltageProgram::piecewise_linear(vec![0.0, f64::NAN], vec![0.0; 2]).is_err());
-    let dir = tempfile::tempdir().unwrap();
+    let dir = crate::common::tempdir().unwrap();
     let file = dir.path().join("v.csv");
     std::fs::write(&file, "time_s,voltage_v\n0,0\n0.1,4\n3,4\n").unwrap();
     // a table read with polars (CSV here), rejected with the file, the data row and the column

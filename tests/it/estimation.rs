@@ -17,7 +17,7 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 
 #[test]
 fn measurement_files_are_validated_with_file_row_and_column() {
-    let d = tempfile::tempdir().unwrap();
+    let d = crate::common::tempdir().unwrap();
     let good = "time_s,voltage_v,current_a,drive_speed_rad_s\n0,4,0,0\n0.001,4,2.5,0.01\n0.003,4,2.4,0.05\n";
     let m = Measurement::read(&write(d.path(), "good.csv", good)).unwrap();
     assert_eq!(m.len(), 3);
@@ -130,7 +130,7 @@ fn f64_col(df: &DataFrame, name: &str) -> Vec<f64> {
 #[test]
 fn shipped_synthetic_data_regenerates_from_its_study() {
     // the study in studies/synthetic/ reproduces the shipped file (same seed, same model)
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run(
         &repo().join("studies/synthetic/clamp_4v_n40_seed1.toml"),
         out.path(),
@@ -192,7 +192,7 @@ fn estimate_on_seed(seed: u32, out: &Path) -> Vec<(String, f64, f64, f64, f64)> 
 
 #[test]
 fn estimation_targets_on_shipped_data_and_honest_intervals_over_seeds() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let (mut covered, mut total) = (0, 0);
     for seed in 1..=5 {
         for (name, e, lo, hi, t) in estimate_on_seed(seed, out.path()) {
@@ -229,7 +229,7 @@ fn a_non_identifiable_request_is_reported_as_such() {
     std::fs::write(&path, text).unwrap();
     let study = Study::load(&path);
     std::fs::remove_file(&path).unwrap();
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let outcome = runner::run(&study.unwrap(), out.path()).unwrap();
     let manifest = std::fs::read_to_string(outcome.folder.join("manifest.toml")).unwrap();
     assert!(manifest.contains("succeeded_with_warnings"), "{manifest}");
@@ -303,7 +303,7 @@ fn an_encoder_quantizes_the_drive_speed_to_whole_counts_per_sample() {
         "drive_speed_sigma_rad_s = 0.0",
         &format!("drive_speed_sigma_rad_s = 0.0\nencoder_counts_per_rev = {counts}"),
     );
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let speeds: Vec<Vec<f64>> = [("plain", base), ("encoder", quantized)]
         .iter()
         .map(|(tag, text)| {

@@ -142,7 +142,7 @@ proptest! {
         let good = std::fs::read_to_string(repo().join("data/measurements/clamp_4v_n40_seed1.csv")).unwrap();
         let head: String = good.lines().take(40).collect::<Vec<_>>().join("\n");
         let mutated = mutate(&head, seed, rounds);
-        let dir = tempfile::tempdir().unwrap();
+        let dir = crate::common::tempdir().unwrap();
         let path = dir.path().join(if parquet { "m.parquet" } else { "m.csv" });
         std::fs::write(&path, &mutated).unwrap();
         let r = catch_unwind(AssertUnwindSafe(|| Measurement::read(&path).map(|_| ())));

@@ -10,7 +10,7 @@ use drillprobe::study::{runner, Study};
 
 use crate::common::repo;
 
-fn run_variant(name: &str, edits: &[(&str, &str)]) -> (tempfile::TempDir, PathBuf) {
+fn run_variant(name: &str, edits: &[(&str, &str)]) -> (crate::common::TempDir, PathBuf) {
     run_study_variant("contact_localization", name, edits)
 }
 
@@ -18,7 +18,7 @@ fn run_study_variant(
     study: &str,
     name: &str,
     edits: &[(&str, &str)],
-) -> (tempfile::TempDir, PathBuf) {
+) -> (crate::common::TempDir, PathBuf) {
     let mut text = std::fs::read_to_string(repo().join(format!("studies/{study}.toml"))).unwrap();
     // a coarser profile keeps the test short; the estimate itself is unchanged
     text = text.replace("profile_points = 10", "profile_points = 3");
@@ -29,7 +29,7 @@ fn run_study_variant(
     std::fs::write(&path, text).unwrap();
     let study = Study::load(&path);
     std::fs::remove_file(&path).unwrap();
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let outcome = runner::run(&study.unwrap(), out.path()).unwrap();
     assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
     (out, outcome.folder)

@@ -7,7 +7,7 @@ use crate::common::repo;
 
 #[test]
 fn paper_quick_mode_writes_every_figure_and_table_deterministically() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = crate::common::tempdir().unwrap();
     let opts = PaperOptions {
         repo_root: repo(),
         out_dir: dir.path().join("paper"),

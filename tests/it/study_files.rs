@@ -13,8 +13,8 @@ fn study_from(dir: &Path, name: &str, text: &str) -> PathBuf {
     p
 }
 
-fn scratch() -> tempfile::TempDir {
-    let d = tempfile::tempdir().unwrap();
+fn scratch() -> crate::common::TempDir {
+    let d = crate::common::tempdir().unwrap();
     std::fs::create_dir_all(d.path().join("data/bench")).unwrap();
     std::fs::copy(
         repo().join("data/bench/paper_bench.toml"),

@@ -41,7 +41,7 @@ fn column_f64(df: &DataFrame, name: &str) -> Vec<Option<f64>> {
 
 #[test]
 fn table3_study_writes_a_complete_run_folder() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run_shipped("table3_natural_frequencies.toml", out.path());
     let manifest: toml::Value =
         toml::from_str(&std::fs::read_to_string(folder.join("manifest.toml")).unwrap()).unwrap();
@@ -90,7 +90,7 @@ fn table3_study_writes_a_complete_run_folder() {
 
 #[test]
 fn runs_never_overwrite_each_other() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let a = run_shipped("fig2_friction_law.toml", out.path());
     let b = run_shipped("fig2_friction_law.toml", out.path());
     assert_ne!(a, b);
@@ -104,7 +104,7 @@ fn runs_never_overwrite_each_other() {
 #[test]
 fn a_failing_run_leaves_a_manifest_saying_why() {
     // an output root that is a file: no folder can be made, and the error says where
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let blocker = out.path().join("blocked");
     std::fs::write(&blocker, "not a folder").unwrap();
     let study = Study::load(&repo().join("studies/fig2_friction_law.toml")).unwrap();
@@ -112,7 +112,7 @@ fn a_failing_run_leaves_a_manifest_saying_why() {
     assert!(e.to_string().contains("cannot create a run folder"), "{e}");
 
     // a reference file that disappears after validation: the run starts, fails, and says why
-    let scratch = tempfile::tempdir().unwrap();
+    let scratch = crate::common::tempdir().unwrap();
     for dir in ["studies", "data/bench", "data/reference"] {
         std::fs::create_dir_all(scratch.path().join(dir)).unwrap();
     }
@@ -152,7 +152,7 @@ fn a_failing_run_leaves_a_manifest_saying_why() {
 
 #[test]
 fn recordings_load_in_the_matching_rerun_tooling() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run_shipped("table3_natural_frequencies.toml", out.path());
     let rrd = folder.join("recording.rrd");
     assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
@@ -199,7 +199,7 @@ fn recordings_load_in_the_matching_rerun_tooling() {
 
 #[test]
 fn table4_study_writes_fit_layout_and_frequency_tables() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run_shipped("table4_lumped_frequency_fit.toml", out.path());
     let fit = read_parquet(&folder.join("tables/lumped_fit.parquet")).unwrap();
     assert_eq!(fit.height(), 7);
@@ -236,7 +236,7 @@ fn table4_study_writes_fit_layout_and_frequency_tables() {
 
 #[test]
 fn table5_study_flags_the_printed_dampers_and_fits_physical_ones() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run_shipped("table5_damping_fit.toml", out.path());
     let df = read_parquet(&folder.join("tables/damping_fit.parquet")).unwrap();
     let method = df.column("method").unwrap().str().unwrap().clone();
@@ -266,7 +266,7 @@ fn table5_study_flags_the_printed_dampers_and_fits_physical_ones() {
 
 #[test]
 fn fig3_clamp_study_locks_j1_and_its_three_models_agree() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run_shipped("fig3_clamp_test.toml", out.path());
     let sig = read_parquet(&folder.join("tables/signals.parquet")).unwrap();
     // rows 0..3001 are lumped N = 3, then fitted N = 9, then the modal model with 12 modes
@@ -319,7 +319,7 @@ fn fig3_clamp_study_locks_j1_and_its_three_models_agree() {
 
 #[test]
 fn r_sensitivity_study_shows_the_bench_never_starts_at_2_ohm() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run_shipped("r_sensitivity.toml", out.path());
     let summary = read_parquet(&folder.join("tables/summary.parquet")).unwrap();
     let model = summary.column("model").unwrap().str().unwrap().clone();
@@ -349,7 +349,7 @@ fn r_sensitivity_study_shows_the_bench_never_starts_at_2_ohm() {
 /// 1.46 Hz with J1 locked (not the free pendulum's 0.66 / 1.68 Hz).
 #[test]
 fn coupled_low_modes_match_errata_14_and_the_spectra_are_written() {
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let folder = run_shipped("fig3_clamp_test.toml", out.path());
     let lin = read_parquet(&folder.join("tables/linearized_frequencies.parquet")).unwrap();
     let model = lin.column("model").unwrap().str().unwrap().clone();

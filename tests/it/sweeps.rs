@@ -171,7 +171,7 @@ fn a_sharded_sweep_merges_into_the_tables_of_a_single_run() {
     let study = Study::load(&path);
     std::fs::remove_file(&path).unwrap();
     let study = study.unwrap();
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let single = run_sweep(&study, out.path(), SweepOptions::default()).unwrap();
     assert_eq!(single.exit_code, 0, "{:?}", single.error);
     let shards: Vec<PathBuf> = (1..=3)
@@ -216,7 +216,7 @@ fn a_sharded_sweep_merges_into_the_tables_of_a_single_run() {
 #[test]
 fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
     let study = Study::load(&repo().join("studies/localization_monte_carlo.toml")).unwrap();
-    let out = tempfile::tempdir().unwrap();
+    let out = crate::common::tempdir().unwrap();
     let o = run_sweep(
         &study,
         out.path(),
