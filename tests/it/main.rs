@@ -8,6 +8,7 @@ mod continuous_paper;
 mod coupled_bench;
 mod estimation;
 mod friction_law;
+mod inverse_layer;
 mod fuzz_inputs;
 mod localization;
 mod lumped_chain;

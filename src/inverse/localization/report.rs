@@ -1,0 +1,245 @@
+//! What a localization reports: every stage's result, the reported contacts with their
+//! intervals, the detection test, typed issues, work and timing.
+
+use crate::forward::{ModelParameter, Unknown};
+use crate::inverse::estimation::Interval;
+use crate::inverse::fit::{FitReport, FitStatus};
+use crate::inverse::problem::SolveCounts;
+
+use super::screening::Screening;
+
+/// One calibrated value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibratedValue<P> {
+    /// Which parameter.
+    pub parameter: P,
+    /// Fitted value [SI].
+    pub value: f64,
+    /// Standard deviation [SI] (HAC ⊕ model discrepancy).
+    pub std: f64,
+    /// Whether the localization holds it.
+    pub held: bool,
+}
+
+/// The calibration on the contact-free run.
+#[derive(Debug, Clone)]
+pub struct CalibrationReport<P> {
+    /// The fit.
+    pub fit: FitReport,
+    /// Every nuisance unknown.
+    pub values: Vec<CalibratedValue<P>>,
+}
+
+/// A fit with x_c held at a shortlisted candidate.
+#[derive(Debug, Clone)]
+pub struct HeldFit {
+    /// x_c [m].
+    pub position_m: f64,
+    /// Start level [N·m].
+    pub start_level_n_m: f64,
+    /// The fit (level, then the nuisance).
+    pub fit: FitReport,
+    /// Whether it went on to the free refinement.
+    pub refined: bool,
+}
+
+/// A free refinement of (x_c, T_c0, nuisance).
+#[derive(Debug, Clone)]
+pub struct Refinement<P> {
+    /// Start position [m].
+    pub start_position_m: f64,
+    /// Start level [N·m].
+    pub start_level_n_m: f64,
+    /// The unknowns (x_c, T_c0, then the nuisance) with their starts.
+    pub unknowns: Vec<Unknown<P>>,
+    /// The fit.
+    pub fit: FitReport,
+}
+
+/// One point of the misfit profile.
+#[derive(Debug, Clone)]
+pub struct ProfilePoint {
+    /// x_c [m].
+    pub position_m: f64,
+    /// The fit with x_c held there.
+    pub fit: FitReport,
+}
+
+/// The likelihood-ratio test against the contact-free fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// ½χ² of the contact-free fit.
+    pub no_contact_cost: f64,
+    /// ½χ² of the best contact.
+    pub best_cost: f64,
+    /// Residual variance s² = max(2·best/m, 1) the statistic is scaled by.
+    pub residual_variance: f64,
+    /// 2 (no_contact − best) / s².
+    pub statistic: f64,
+    /// The χ²(2) quantile it is compared with.
+    pub threshold: f64,
+    /// Whether a contact is detected.
+    pub detected: bool,
+}
+
+/// A reported contact (one per distinct minimum within the misfit margin of the best).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactEstimate {
+    /// 1 = best.
+    pub rank: usize,
+    /// x_c [m] with its interval.
+    pub position_m: f64,
+    /// Interval of x_c.
+    pub position: Interval,
+    /// T_c0 [N·m].
+    pub level_n_m: f64,
+    /// Interval of T_c0.
+    pub level: Interval,
+    /// ½χ² at this minimum.
+    pub misfit: f64,
+    /// Index into the report's refinements.
+    pub refinement: usize,
+}
+
+/// Something the localization found that the caller must know about.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LocalizationIssue {
+    /// The refinement of the best contact did not converge (a failure).
+    BestNotConverged {
+        /// Its status.
+        status: FitStatus,
+        /// x_c [m].
+        position_m: f64,
+        /// T_c0 [N·m].
+        level_n_m: f64,
+        /// ½χ².
+        cost: f64,
+        /// Iterations.
+        iterations: usize,
+    },
+    /// A second position explains the data within the misfit margin (warning).
+    Ambiguous {
+        /// x_c [m] of the other minimum.
+        position_m: f64,
+        /// Its ½χ².
+        cost: f64,
+        /// The best ½χ².
+        best_cost: f64,
+    },
+    /// A stage could not be computed (a failure): the contact-free fit, the screening, the
+    /// calibration, an interval.
+    StageFailed {
+        /// Which stage.
+        stage: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// The convex screening program failed; the shortlist comes from the linear profile alone
+    /// (warning).
+    ScreeningProgramFailed(String),
+}
+
+impl LocalizationIssue {
+    /// Whether the run must be marked failed.
+    pub fn is_failure(&self) -> bool {
+        matches!(self, Self::BestNotConverged { .. } | Self::StageFailed { .. })
+    }
+
+    /// The sentence for the manifest.
+    pub fn message(&self) -> String {
+        match self {
+            Self::BestNotConverged {
+                status,
+                position_m,
+                level_n_m,
+                cost,
+                iterations,
+            } => format!(
+                "the refinement of the best contact did not converge: {status} after {iterations} iterations (x_c = {position_m:.4} m, T_c0 = {level_n_m:.4} N m, cost {cost:.1})"
+            ),
+            Self::Ambiguous {
+                position_m,
+                cost,
+                best_cost,
+            } => format!(
+                "ambiguous: a second position x_c = {position_m:.3} m explains the data within the misfit margin (cost {cost:.1} vs best {best_cost:.1})"
+            ),
+            Self::StageFailed { stage, reason } => format!("{stage} failed: {reason}"),
+            Self::ScreeningProgramFailed(r) => format!(
+                "the convex screening program failed ({r}); the shortlist comes from the linearized profile"
+            ),
+        }
+    }
+}
+
+/// Wall time per stage [s].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageSeconds {
+    /// Calibration and contact-free fit.
+    pub null: f64,
+    /// Convex screening.
+    pub screening: f64,
+    /// Held and free refinements.
+    pub refinement: f64,
+    /// Misfit profile and restarts.
+    pub profile: f64,
+    /// Detection and intervals.
+    pub uncertainty: f64,
+}
+
+/// What a localization found.
+#[derive(Debug, Clone)]
+pub struct LocalizationReport<P> {
+    /// The calibration, if one was run.
+    pub calibration: Option<CalibrationReport<P>>,
+    /// The nuisance unknowns of the localization (after the calibration), with the
+    /// contact-free fit's values as their starts.
+    pub nuisance: Vec<Unknown<P>>,
+    /// The contact-free fit (None without nuisance unknowns).
+    pub null_fit: Option<FitReport>,
+    /// ½χ² of the contact-free fit.
+    pub no_contact_cost: f64,
+    /// The screening (None if it failed).
+    pub screening: Option<Screening>,
+    /// Indices of the shortlisted candidates.
+    pub shortlist: Vec<usize>,
+    /// The held fits.
+    pub held: Vec<HeldFit>,
+    /// The free refinements, best (lowest cost) first.
+    pub refinements: Vec<Refinement<P>>,
+    /// The misfit profile.
+    pub profile: Vec<ProfilePoint>,
+    /// Positions the profile restarted the refinement from [m].
+    pub restarts_m: Vec<f64>,
+    /// The detection test (None if there was no refinement).
+    pub detection: Option<Detection>,
+    /// The reported contacts, best first (empty: no contact detected).
+    pub contacts: Vec<ContactEstimate>,
+    /// The interval parts of each reported contact, in words.
+    pub interval_notes: Vec<String>,
+    /// Predicted channels of the best contact (None without one).
+    pub best_prediction: Option<Vec<Vec<f64>>>,
+    /// Predicted channels of the contact-free fit.
+    pub null_prediction: Option<Vec<Vec<f64>>>,
+    /// Findings.
+    pub issues: Vec<LocalizationIssue>,
+    /// Every forward solve.
+    pub counts: SolveCounts,
+    /// Wall time per stage.
+    pub seconds: StageSeconds,
+    /// The shaft length [m].
+    pub length_m: f64,
+}
+
+impl<P: ModelParameter> LocalizationReport<P> {
+    /// Whether any issue is a failure.
+    pub fn failed(&self) -> bool {
+        self.issues.iter().any(|i| i.is_failure())
+    }
+
+    /// The best contact, if one is reported.
+    pub fn best(&self) -> Option<&ContactEstimate> {
+        self.contacts.first()
+    }
+}
+

@@ -1,0 +1,371 @@
+//! The inverse layer proven on an operator with a known answer: a model linear in its
+//! parameters, y(t) = Σ_q p_q φ_q(t). The output-error fit must reach the weighted
+//! least-squares solution p* = (ΦᵀΦ)⁻¹Φᵀy, its nominal interval must equal the analytic
+//! covariance σ²(ΦᵀΦ)⁻¹, the intervals must cover at their level over repeated noise, and a
+//! forward solve that fails inside the optimizer must be counted and stepped around. Also the
+//! shared numerics: the pseudo-inverse, the QP status check, the fit statuses.
+
+use drillprobe::forward::{
+    Channel, ForwardFailure, ForwardOperator, ModelParameter, Prediction, SensitivePrediction,
+    Unknown,
+};
+use drillprobe::inverse::fit::{fit_output_error, FitSettings, FitStatus, StopCause};
+use drillprobe::inverse::{estimate, EstimationSettings, OutputErrorProblem};
+use drillprobe::measurement::{MeasuredChannel, MeasuredData};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+/// Parameter q of the linear operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Coefficient(usize);
+
+const NAMES: [&str; 3] = ["p0", "p1", "p2"];
+
+impl ModelParameter for Coefficient {
+    fn name(&self) -> &'static str {
+        NAMES[self.0]
+    }
+    fn symbol(&self) -> &'static str {
+        NAMES[self.0]
+    }
+    fn unit(&self) -> &'static str {
+        "1"
+    }
+}
+
+/// y(t) = Σ p_q φ_q(t) with φ = (1, t, sin 3t) on the current channel; the solve "fails" when
+/// p0 lies in `fails_for_p0` (a stand-in for an integration that stops).
+#[derive(Debug, Clone)]
+struct LinearOperator {
+    times: Vec<f64>,
+    p: [f64; 3],
+    fails_for_p0: Option<(f64, f64)>,
+}
+
+fn basis(q: usize, t: f64) -> f64 {
+    match q {
+        0 => 1.0,
+        1 => t,
+        _ => (3.0 * t).sin(),
+    }
+}
+
+impl LinearOperator {
+    fn check(&self) -> Result<(), ForwardFailure> {
+        match self.fails_for_p0 {
+            Some((a, b)) if self.p[0] > a && self.p[0] < b => Err(ForwardFailure {
+                time_s: 0.0,
+                reason: format!("p0 = {} lies in the failing band", self.p[0]),
+            }),
+            _ => Ok(()),
+        }
+    }
+    fn signal(&self) -> Vec<f64> {
+        self.times
+            .iter()
+            .map(|&t| (0..3).map(|q| self.p[q] * basis(q, t)).sum())
+            .collect()
+    }
+}
+
+impl ForwardOperator for LinearOperator {
+    type Parameter = Coefficient;
+    fn label(&self) -> String {
+        "linear".into()
+    }
+    fn sample_times_s(&self) -> &[f64] {
+        &self.times
+    }
+    fn set_sample_times_s(&mut self, times_s: Vec<f64>) {
+        self.times = times_s;
+    }
+    fn channels(&self) -> Vec<Channel> {
+        vec![Channel::Current]
+    }
+    fn value(&self, p: Coefficient) -> f64 {
+        self.p[p.0]
+    }
+    fn set_value(&mut self, p: Coefficient, value: f64) {
+        self.p[p.0] = value;
+    }
+    fn predict(&self, channels: &[Channel]) -> Result<Prediction, ForwardFailure> {
+        self.check()?;
+        Ok(Prediction {
+            signals: channels.iter().map(|_| self.signal()).collect(),
+        })
+    }
+    fn predict_with_sensitivities(
+        &self,
+        channels: &[Channel],
+        wrt: &[Coefficient],
+    ) -> Result<SensitivePrediction, ForwardFailure> {
+        self.check()?;
+        Ok(SensitivePrediction {
+            signals: channels.iter().map(|_| self.signal()).collect(),
+            sensitivities: channels
+                .iter()
+                .map(|_| {
+                    wrt.iter()
+                        .map(|q| self.times.iter().map(|&t| basis(q.0, t)).collect())
+                        .collect()
+                })
+                .collect(),
+        })
+    }
+}
+
+const SIGMA: f64 = 0.05;
+const TRUTH: [f64; 3] = [2.0, 0.5, 1.5];
+
+fn times() -> Vec<f64> {
+    (0..400).map(|k| k as f64 * 0.01).collect()
+}
+
+fn data(seed: u64) -> MeasuredData {
+    let op = LinearOperator {
+        times: times(),
+        p: TRUTH,
+        fails_for_p0: None,
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, SIGMA).unwrap();
+    let values = op
+        .signal()
+        .into_iter()
+        .map(|v| v + noise.sample(&mut rng))
+        .collect();
+    MeasuredData {
+        file: "synthetic".into(),
+        time_s: times(),
+        voltage_v: vec![0.0; 400],
+        channels: vec![MeasuredChannel {
+            channel: Channel::Current,
+            values,
+            sigma: SIGMA,
+        }],
+    }
+}
+
+fn unknowns(start: [f64; 3]) -> Vec<Unknown<Coefficient>> {
+    (0..3)
+        .map(|q| Unknown {
+            parameter: Coefficient(q),
+            initial: start[q],
+            lower: 1e-3,
+            upper: 100.0,
+        })
+        .collect()
+}
+
+/// The weighted least-squares solution and its covariance σ²(ΦᵀΦ)⁻¹ (3×3, by Cramer's rule).
+fn least_squares(d: &MeasuredData) -> ([f64; 3], [[f64; 3]; 3]) {
+    let t = &d.time_s;
+    let y = &d.channels[0].values;
+    let mut a = [[0.0; 3]; 3];
+    let mut b = [0.0; 3];
+    for (k, &tk) in t.iter().enumerate() {
+        for i in 0..3 {
+            b[i] += basis(i, tk) * y[k];
+            for j in 0..3 {
+                a[i][j] += basis(i, tk) * basis(j, tk);
+            }
+        }
+    }
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d0 = det(a);
+    let mut x = [0.0; 3];
+    for i in 0..3 {
+        let mut m = a;
+        for r in 0..3 {
+            m[r][i] = b[r];
+        }
+        x[i] = det(m) / d0;
+    }
+    let mut inv = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            let mut e = [0.0; 3];
+            e[j] = 1.0;
+            let mut m = a;
+            for r in 0..3 {
+                m[r][i] = e[r];
+            }
+            inv[i][j] = SIGMA * SIGMA * det(m) / d0;
+        }
+    }
+    (x, inv)
+}
+
+fn operator() -> LinearOperator {
+    LinearOperator {
+        times: vec![],
+        p: [1.0, 1.0, 1.0],
+        fails_for_p0: None,
+    }
+}
+
+#[test]
+fn the_fit_reaches_the_least_squares_solution_and_the_nominal_interval_is_the_analytic_one() {
+    let d = data(7);
+    let (p_star, cov) = least_squares(&d);
+    let report = estimate(
+        &operator(),
+        None,
+        d,
+        unknowns([1.0, 1.0, 1.0]),
+        &EstimationSettings::default(),
+    );
+    assert!(report.fit.status.is_converged(), "{}", report.fit.status);
+    assert!(report.issues.is_empty(), "{:?}", report.issues);
+    for q in 0..3 {
+        let e = &report.estimates[q];
+        assert!(
+            ((e.estimate - p_star[q]) / p_star[q]).abs() < 1e-9,
+            "p{q}: {} vs least squares {}",
+            e.estimate,
+            p_star[q]
+        );
+        let analytic = cov[q][q].sqrt();
+        assert!(
+            ((e.interval.parts.nominal - analytic) / analytic).abs() < 1e-8,
+            "p{q}: nominal std {} vs analytic {analytic}",
+            e.interval.parts.nominal
+        );
+        // no reference operator: no model-discrepancy term
+        assert_eq!(e.interval.parts.discrepancy, 0.0);
+        // white residuals of the nominal size: the sandwich agrees with the analytic std
+        assert!(
+            (e.interval.parts.sandwich / analytic - 1.0).abs() < 0.2,
+            "p{q}: sandwich {} vs analytic {analytic}",
+            e.interval.parts.sandwich
+        );
+    }
+    // the convex start is optional: this operator has none, the fit starts from the initial
+    assert!(report.convex_rounds.is_empty());
+    assert!(report.fit.counts.sensitivity_solves > 0);
+}
+
+#[test]
+fn the_intervals_cover_the_truth_at_their_level_over_repeated_noise() {
+    let settings = EstimationSettings::default();
+    let n = 200;
+    let mut covered = [0usize; 3];
+    for seed in 0..n {
+        let report = estimate(&operator(), None, data(1000 + seed), unknowns(TRUTH), &settings);
+        assert!(report.fit.status.is_converged());
+        for q in 0..3 {
+            if report.estimates[q].interval.covers(TRUTH[q]) {
+                covered[q] += 1;
+            }
+        }
+    }
+    for (q, c) in covered.iter().enumerate() {
+        let rate = *c as f64 / n as f64;
+        // 95 % nominal; the binomial σ over 200 cases is 1.5 %; the HAC interval is a little
+        // wider or narrower than the exact one at this sample size
+        assert!(
+            (0.90..=0.99).contains(&rate),
+            "p{q}: coverage {rate} over {n} noise draws"
+        );
+    }
+}
+
+#[test]
+fn a_failed_forward_solve_is_counted_and_stepped_around() {
+    let d = data(3);
+    let (p_star, _) = least_squares(&d);
+    // the path from p0 = 0.01 to 2 passes 0.01 e² = 0.074 and 0.074 e² = 0.55: the band fails
+    let op = LinearOperator {
+        fails_for_p0: Some((0.4, 0.7)),
+        ..operator()
+    };
+    let problem = OutputErrorProblem::new(op, d, unknowns([0.01, 1.0, 1.0]));
+    let fit = fit_output_error(&problem, &[0.01, 1.0, 1.0], &FitSettings::iterations(60));
+    assert!(
+        fit.counts.failed_solves >= 1,
+        "no failed solve: {:?}",
+        fit.counts
+    );
+    assert!(fit.status.is_converged(), "{}", fit.status);
+    assert!(((fit.estimate[0] - p_star[0]) / p_star[0]).abs() < 1e-8);
+    assert_eq!(problem.pipeline_counts().failed_solves, fit.counts.failed_solves);
+}
+
+#[test]
+fn a_fit_stopped_far_from_the_minimum_is_not_converged_and_says_why() {
+    let d = data(5);
+    let problem = OutputErrorProblem::new(operator(), d, unknowns([0.01, 0.01, 0.01]));
+    let fit = fit_output_error(&problem, &[0.01, 0.01, 0.01], &FitSettings::iterations(1));
+    match &fit.status {
+        FitStatus::NotConverged {
+            predicted_gain,
+            stopped_by: StopCause::IterationLimit,
+        } => assert!(*predicted_gain > 1.0, "{predicted_gain}"),
+        other => panic!("expected NotConverged at the iteration limit, got {other}"),
+    }
+    assert!(!fit.status.is_converged());
+    // a start whose first solve fails is a numerical failure, not a panic
+    let failing = LinearOperator {
+        fails_for_p0: Some((0.0, 10.0)),
+        ..operator()
+    };
+    let problem = OutputErrorProblem::new(failing, data(5), unknowns([1.0, 1.0, 1.0]));
+    let fit = fit_output_error(&problem, &[1.0, 1.0, 1.0], &FitSettings::iterations(5));
+    assert!(
+        matches!(fit.status, FitStatus::NumericalFailure { .. }),
+        "{}",
+        fit.status
+    );
+}
+
+#[test]
+fn the_pseudo_inverse_is_the_minimum_norm_solution_and_names_the_null_space() {
+    use drillprobe::numerics::linalg::SymmetricPseudoInverse;
+    // H = v vᵀ + 2 w wᵀ with v ⟂ w in R³: rank 2, null direction u = v × w
+    let v = [1.0, 1.0, 0.0];
+    let w = [0.0, 0.0, 1.0];
+    let h = faer::Mat::from_fn(3, 3, |i, j| v[i] * v[j] + 2.0 * w[i] * w[j]);
+    let pinv = SymmetricPseudoInverse::new(&h, 1e-12).unwrap();
+    let null = pinv.null_directions();
+    assert_eq!(null.len(), 1);
+    let u = &null[0];
+    assert!((u[0] + u[1]).abs() < 1e-12 && u[2].abs() < 1e-12);
+    // H⁺ g for g in the range: the solution orthogonal to the null space
+    let g = [3.0, 3.0, 4.0];
+    let x = pinv.apply(&g);
+    let hx: Vec<f64> = (0..3).map(|i| (0..3).map(|j| h[(i, j)] * x[j]).sum()).collect();
+    for i in 0..3 {
+        assert!((hx[i] - g[i]).abs() < 1e-12, "{hx:?}");
+    }
+    assert!((x[0] * u[0] + x[1] * u[1] + x[2] * u[2]).abs() < 1e-12);
+    assert!(pinv.condition_number().is_infinite());
+}
+
+#[test]
+fn a_quadratic_program_is_used_only_if_clarabel_solved_it() {
+    use drillprobe::numerics::qp::{solve_qp, Constraint, QpTolerances};
+    let p = faer::Mat::from_fn(1, 1, |_, _| 1.0);
+    // min ½(x − 2)² subject to x ≤ 1: x = 1
+    let ok = solve_qp(&p, &[-2.0], &[Constraint::upper(0, 1.0)], QpTolerances::default()).unwrap();
+    assert!((ok.x[0] - 1.0).abs() < 1e-7);
+    // x ≤ −1 and x ≥ 1: infeasible, a failure with clarabel's status
+    let err = solve_qp(
+        &p,
+        &[-2.0],
+        &[Constraint::upper(0, -1.0), Constraint::lower(0, 1.0)],
+        QpTolerances::default(),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            err.status,
+            Some(clarabel::solver::SolverStatus::PrimalInfeasible)
+                | Some(clarabel::solver::SolverStatus::AlmostPrimalInfeasible)
+        ),
+        "{err}"
+    );
+}
