@@ -4,29 +4,50 @@
 //! pendulum bench of the paper in `shared/paper/` (with the corrections of `ERRATA.md`).
 //!
 //! ## Module tour
+//! The layers, from the physics up; each uses only the ones above it.
+//!
+//! - [`error`]: bad input ([`InputError`], [`ModelError`]: exit code 2) and numerical failures
+//!   ([`NumericalError`]: exit code 1); an optimizer that does not converge is a status.
 //! - [`bench`]: the physical parameter set (SI, unit in every name) from `data/bench/*.toml`,
-//!   with sources, flagged assumptions, variants and overrides.
+//!   with sources, flagged assumptions, variants and overrides. [`input`]: TOML with positions.
 //! - [`friction`]: the Ψ2 law (Eq. 4–7) and friction torques.
 //! - [`continuous`]: the wave-equation model (Eq. 13–25): complete, pole-free root finding,
-//!   M-orthonormal modes, modal matrices, eigenvalue sensitivities, and the modal forward
-//!   operator ([`continuous::modal`]) driven by concentrated torques at any position.
+//!   M-orthonormal modes ([`continuous::modes`]), modal matrices, eigenvalue sensitivities, and
+//!   the concentrated torques that act on the modal model ([`continuous::modal`]).
 //! - [`lumped`]: the N-DOF chain (Eq. 8–12), the frequency fit (Table 4) and damping fits
 //!   (Table 5).
-//! - [`coupled`]: the electromechanical bench (Eq. 1–3, SI) on either forward operator —
-//!   lumped chain or modal model — with voltage programs, the clamp, site torques, the energy
-//!   ledger, the dimensionless form and the parameter derivatives ∂f/∂p.
+//! - [`coupled`]: the electromechanical bench (Eq. 1–3, SI) on either structure
+//!   ([`coupled::structure`]: lumped chain or modal model) with voltage programs, the clamp,
+//!   site torques and rubbing contacts, the energy ledger, the dimensionless form and the
+//!   parameter derivatives ∂f/∂p.
 //! - [`simulate`]: diffsol BDF integration in phases between events (voltage steps, clamp),
 //!   with forward sensitivities.
-//! - [`measurement`]: motor-side measurement files (CSV/Parquet) and their validation.
-//! - [`estimate`]: inverse problem I — equation-error (clarabel) start, output-error
-//!   Levenberg–Marquardt (argmin), Gauss–Newton and HAC uncertainty.
-//! - [`study`]: study files (TOML), validation with file/key/line, the runner.
-//! - [`paper`]: regenerates the paper's figures (plotters) and tables from run tables.
+//! - [`numerics`]: the numerical pieces every solver shares, each written once: Gram matrices,
+//!   the symmetric pseudo-inverse and the truncated-SVD solve ([`numerics::linalg`], faer),
+//!   convex QPs with their status checked ([`numerics::qp`], clarabel), and the minimum-norm
+//!   Levenberg–Marquardt solver with a typed exit ([`numerics::lm`], an argmin `Solver`).
+//! - [`forward`]: the forward-operator traits the inverse layer sees
+//!   ([`forward::ForwardOperator`]: parameters, predicted channels, predictions with
+//!   sensitivities; [`forward::ContactOperator`]: rubbing contacts as parameters), their
+//!   implementation for the coupled bench ([`forward::bench::BenchOperator`], with its convex
+//!   equation-error start), and operators built from a declarative choice ([`forward::build`]).
+//! - [`measurement`]: motor-side measurement files (CSV/Parquet, polars) and the weighted data a
+//!   misfit compares with ([`measurement::MeasuredData`]). [`synthetic`]: data from a finer
+//!   truth model and seeded sensor noise (no inverse crime).
+//! - [`inverse`]: the estimators as library functions, generic over the operator traits —
+//!   [`inverse::estimate`] (inverse problem I) and [`inverse::localize`] (inverse problem II),
+//!   on the output-error problem ([`inverse::problem`]), the fit with its [`inverse::FitStatus`]
+//!   ([`inverse::fit`]) and the intervals ([`inverse::uncertainty`]); typed reports, no I/O.
+//! - [`signal`]: spectra (rustfft), windows, peaks.
+//! - [`study`]: study files as a typed spec per kind ([`study::spec`]), one module per kind
+//!   turning a spec into library inputs and a report into tables ([`study::kinds`]), the runner
+//!   (run folder, manifest) and sweeps.
 //! - [`record`]: sinks — run folder + manifest, polars tables (Parquet + CSV), rerun recording.
-//! - [`reference`]: the paper's printed tables with their tolerances.
+//! - [`paper`]: regenerates the paper's figures (plotters) and tables from run tables.
+//! - [`reference`]: the paper's printed tables with their tolerances. [`progress`]: bars.
 //!
-//! Physics modules write no files and print nothing.
-//!
+//! Physics, numerics, forward and inverse modules write no files and print nothing.
+
 //! ## Paper symbols and code names
 //! | paper | meaning | code |
 //! |---|---|---|

@@ -15,6 +15,7 @@
 
 pub mod estimation;
 pub mod fit;
+pub mod information;
 pub mod localization;
 pub mod problem;
 pub mod uncertainty;

@@ -5,6 +5,7 @@
 pub mod clamp;
 pub mod estimate;
 pub mod frequencies;
+pub mod information;
 pub mod inverse_common;
 pub mod localization;
 pub mod lumped;
@@ -25,5 +26,6 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::SyntheticMeasurement(s) => synthetic::run(study, s),
         StudySpec::Estimate(s) => estimate::run(study, s),
         StudySpec::ContactLocalization(s) => localization::run(study, s),
+        StudySpec::InformationLimit(s) => information::run(study, s),
     }
 }

@@ -40,6 +40,8 @@ pub enum StudyKind {
     Estimate,
     /// Where along the shaft a rubbing contact sits, from motor-side signals (inverse problem II).
     ContactLocalization,
+    /// The Cramér–Rao bound of the contact position along the shaft.
+    InformationLimit,
 }
 
 impl StudyKind {
@@ -54,6 +56,7 @@ impl StudyKind {
             Self::SyntheticMeasurement => "synthetic_measurement",
             Self::Estimate => "estimate",
             Self::ContactLocalization => "contact_localization",
+            Self::InformationLimit => "information_limit",
         }
     }
 }

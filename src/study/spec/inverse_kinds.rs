@@ -273,3 +273,156 @@ impl ContactLocalizationSpec {
             .collect()
     }
 }
+
+/// `[information]`: where along the shaft and at which levels the Cramér–Rao bound of the
+/// contact position is computed, and which nuisance parameters the data must pay for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InformationSection {
+    /// Positions evenly spaced over this range (fractions of l).
+    #[serde(default = "default_information_range")]
+    pub range: [f64; 2],
+    /// Number of positions.
+    #[serde(default = "default_information_points")]
+    pub points: usize,
+    /// Extra positions [m] (e.g. next to J2 and the drive).
+    #[serde(default)]
+    pub extra_positions_m: Vec<f64>,
+    /// Contact levels [N·m].
+    #[serde(default = "default_information_levels")]
+    pub levels_n_m: Vec<f64>,
+    /// Sets of nuisance parameters estimated with the contact (each a list of names; the
+    /// others are known). One row per position, level and set.
+    #[serde(default = "default_nuisance_sets")]
+    pub nuisance_sets: Vec<Vec<String>>,
+}
+
+fn default_information_range() -> [f64; 2] {
+    [0.03, 0.97]
+}
+fn default_information_points() -> usize {
+    48
+}
+fn default_information_levels() -> Vec<f64> {
+    vec![0.02, 0.05]
+}
+fn default_nuisance_sets() -> Vec<Vec<String>> {
+    vec![vec![
+        "armature_resistance_ohm".to_string(),
+        "drive_friction_n_m".to_string(),
+    ]]
+}
+
+impl Default for InformationSection {
+    fn default() -> Self {
+        Self {
+            range: default_information_range(),
+            points: default_information_points(),
+            extra_positions_m: vec![],
+            levels_n_m: default_information_levels(),
+            nuisance_sets: default_nuisance_sets(),
+        }
+    }
+}
+
+impl InformationSection {
+    /// The positions [m] on a shaft of length `l`, sorted.
+    pub fn positions_m(&self, l: f64) -> Vec<f64> {
+        let mut x: Vec<f64> = (0..self.points)
+            .map(|k| {
+                l * (self.range[0]
+                    + (self.range[1] - self.range[0]) * k as f64 / (self.points - 1) as f64)
+            })
+            .collect();
+        x.extend(&self.extra_positions_m);
+        x.sort_by(f64::total_cmp);
+        x
+    }
+}
+
+/// Study kind `information_limit`: the Cramér–Rao bound of the contact position along the
+/// shaft, from the Fisher information of the truth model for the protocol and the noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InformationLimitSpec {
+    /// `[study]`.
+    pub study: StudyHeader,
+    /// `[bench]`: the true bench.
+    pub bench: BenchRef,
+    /// `[experiment]`: the protocol.
+    #[serde(default)]
+    pub experiment: ExperimentSection,
+    /// `[truth_model]`: the model whose information is computed.
+    pub truth_model: OperatorChoice,
+    /// `[noise]`: σ per channel (the channels used).
+    pub noise: NoiseSection,
+    /// `[information]`.
+    #[serde(default)]
+    pub information: InformationSection,
+    /// `[sweep]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<SweepSection>,
+}
+
+impl InformationLimitSpec {
+    /// The sections besides `[study]`, `[bench]`, `[sweep]`.
+    pub const SECTIONS: &'static [&'static str] =
+        &["experiment", "truth_model", "noise", "information"];
+
+    /// Checks the values.
+    pub fn validate(&mut self, study_file: &Path, shaft_length_m: f64) -> Result<(), KeyError> {
+        self.experiment
+            .validate(study_file)
+            .map_err(in_section("experiment"))?;
+        self.truth_model
+            .validate()
+            .map_err(in_section("truth_model"))?;
+        weights_positive(&self.noise)?;
+        let i = &self.information;
+        if !(i.range[0] > 0.0 && i.range[0] < i.range[1] && i.range[1] < 1.0) {
+            return Err((
+                "information.range".into(),
+                "need 0 < range[0] < range[1] < 1 (fractions of l)".into(),
+            ));
+        }
+        if !(2..=1000).contains(&i.points) {
+            return Err(("information.points".into(), "must lie in 2..=1000".into()));
+        }
+        if let Some(x) = i
+            .extra_positions_m
+            .iter()
+            .find(|x| !(x.is_finite() && **x > 0.0 && **x < shaft_length_m))
+        {
+            return Err((
+                "information.extra_positions_m".into(),
+                format!("{x} must lie inside the shaft (0, {shaft_length_m}) m"),
+            ));
+        }
+        if i.levels_n_m.is_empty() || i.levels_n_m.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err((
+                "information.levels_n_m".into(),
+                "list levels, each finite and > 0".into(),
+            ));
+        }
+        if i.nuisance_sets.is_empty() {
+            return Err((
+                "information.nuisance_sets".into(),
+                "list at least one set (an empty set: every nuisance known)".into(),
+            ));
+        }
+        for set in &i.nuisance_sets {
+            for name in set {
+                match BenchParameter::from_name(name) {
+                    Some(BenchParameter::ContactPositionM(_) | BenchParameter::ContactLevelNm(_)) | None => {
+                        return Err((
+                            "information.nuisance_sets".into(),
+                            format!("`{name}` is not a nuisance parameter of the bench"),
+                        ))
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+        Ok(())
+    }
+}

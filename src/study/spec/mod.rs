@@ -16,7 +16,9 @@ pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec,
     NaturalFrequenciesSpec,
 };
-pub use inverse_kinds::{ContactLocalizationSpec, EstimateSpec, SyntheticMeasurementSpec};
+pub use inverse_kinds::{
+    ContactLocalizationSpec, EstimateSpec, InformationLimitSpec, SyntheticMeasurementSpec,
+};
 
 use crate::error::InputError;
 use crate::input::TomlDocument;
@@ -41,6 +43,8 @@ pub enum StudySpec {
     Estimate(EstimateSpec),
     /// `contact_localization`.
     ContactLocalization(ContactLocalizationSpec),
+    /// `information_limit`.
+    InformationLimit(InformationLimitSpec),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -55,6 +59,7 @@ macro_rules! each_kind {
             StudySpec::SyntheticMeasurement($s) => $body,
             StudySpec::Estimate($s) => $body,
             StudySpec::ContactLocalization($s) => $body,
+            StudySpec::InformationLimit($s) => $body,
         }
     };
 }
@@ -81,6 +86,7 @@ const ALL_SECTIONS: &[&str] = &[
     "truth_contact",
     "calibration",
     "localization",
+    "information",
 ];
 
 #[derive(Deserialize)]
@@ -105,6 +111,7 @@ impl StudyKind {
             Self::SyntheticMeasurement => SyntheticMeasurementSpec::SECTIONS,
             Self::Estimate => EstimateSpec::SECTIONS,
             Self::ContactLocalization => ContactLocalizationSpec::SECTIONS,
+            Self::InformationLimit => InformationLimitSpec::SECTIONS,
         }
     }
 }
@@ -138,6 +145,7 @@ impl StudySpec {
             StudyKind::SyntheticMeasurement => Self::SyntheticMeasurement(doc.deserialize()?),
             StudyKind::Estimate => Self::Estimate(doc.deserialize()?),
             StudyKind::ContactLocalization => Self::ContactLocalization(doc.deserialize()?),
+            StudyKind::InformationLimit => Self::InformationLimit(doc.deserialize()?),
         })
     }
 
@@ -187,6 +195,7 @@ impl StudySpec {
             Self::SyntheticMeasurement(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::Estimate(s) => s.validate(study_file).map(|_| None),
             Self::ContactLocalization(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+            Self::InformationLimit(s) => s.validate(study_file, shaft_length_m).map(|_| None),
         }
     }
 }
