@@ -117,7 +117,7 @@ fn calibrated_parameters_need_a_calibration_run_and_must_be_unknowns() {
                 "measurement = \"../data/measurements/clamp_4v_n40_seed1.csv\"\n",
                 "",
             ),
-            "missing field `measurement`",
+            "missing `measurement`",
             "calibration",
         ),
         (

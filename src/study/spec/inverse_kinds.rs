@@ -134,11 +134,18 @@ impl EstimateSpec {
 /// the localization, their calibration uncertainty carried into the contact's intervals as a
 /// consider covariance. Between J2 and J1 the contact and the two rotor bearings act alike on
 /// what the motor sees, so these are the rotor bearing levels.
+///
+/// The run comes from `measurement`, or, with generated data (`[truth_model]`), is generated
+/// too: the truth model without its contacts, read by the same sensors with `noise_seed`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CalibrationSection {
     /// The contact-free measurement, relative to the study file.
-    pub measurement: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<PathBuf>,
+    /// Noise seed of a generated calibration run (default: the data's seed + 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_seed: Option<u64>,
     /// The nuisance unknowns held at their calibrated values.
     #[serde(default)]
     pub held: Vec<String>,
@@ -240,16 +247,33 @@ impl ContactLocalizationSpec {
             ));
         }
         if let Some(c) = &mut self.calibration {
-            let file = resolve_relative(study_file, &c.measurement.to_string_lossy());
-            if !file.is_file() {
+            match (&c.measurement, &self.truth_model) {
+                (Some(m), _) => {
+                    let file = resolve_relative(study_file, &m.to_string_lossy());
+                    if !file.is_file() {
+                        return Err((
+                            "calibration.measurement".into(),
+                            format!("{} does not exist", file.display()),
+                        ));
+                    }
+                    Measurement::read(&file)
+                        .map_err(|e| ("calibration.measurement".to_string(), e.to_string()))?;
+                    c.measurement = Some(file);
+                }
+                (None, Some(_)) => {}
+                (None, None) => {
+                    return Err((
+                        "calibration".into(),
+                        "missing `measurement` (the contact-free run; it can be generated only with [truth_model])".into(),
+                    ))
+                }
+            }
+            if c.measurement.is_some() && c.noise_seed.is_some() {
                 return Err((
-                    "calibration.measurement".into(),
-                    format!("{} does not exist", file.display()),
+                    "calibration.noise_seed".into(),
+                    "only for a generated calibration run (no `measurement`)".into(),
                 ));
             }
-            Measurement::read(&file)
-                .map_err(|e| ("calibration.measurement".to_string(), e.to_string()))?;
-            c.measurement = file;
             for name in &c.held {
                 if !self.unknowns.contains_key(name) {
                     return Err((
