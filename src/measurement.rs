@@ -6,11 +6,50 @@ use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
 
-use crate::forward::Channel;
+use serde::{Deserialize, Serialize};
+
 use crate::record::{ColumnData, Table};
 
 /// The recognized channels and their SI column names.
 pub const CHANNELS: [&str; 4] = ["time_s", "voltage_v", "current_a", "drive_speed_rad_s"];
+
+/// A measured (and predicted) signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Channel {
+    /// Armature current i [A].
+    #[serde(rename = "current_a")]
+    Current,
+    /// Drive speed ω_d [rad/s] (the gearbox output).
+    #[serde(rename = "drive_speed_rad_s")]
+    DriveSpeed,
+}
+
+impl Channel {
+    /// Every channel, in table order.
+    pub const ALL: [Channel; 2] = [Channel::Current, Channel::DriveSpeed];
+
+    /// Column name (SI unit in the name).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Current => "current_a",
+            Self::DriveSpeed => "drive_speed_rad_s",
+        }
+    }
+
+    /// SI unit.
+    pub fn unit(&self) -> &'static str {
+        match self {
+            Self::Current => "A",
+            Self::DriveSpeed => "rad/s",
+        }
+    }
+
+    /// Parses a column name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
+}
 
 /// A measurement file that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -761,3 +761,14 @@ fn brent_root(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> Option<f64> {
     let st = res.state();
     st.get_best_param().or(st.get_param()).copied()
 }
+
+/// Largest real part of the eigenvalues of the coupled linearized bench (J1 free) on a chain
+/// with the segment dampers c ([`CoupledBench::linearized_eigenvalues`]). A positive value means
+/// an unstable bench (ERRATA 12); the rigid rotation gives 0.
+pub fn lumped_max_real_part(chain: &LumpedChain, c: &[f64], bench: &Bench) -> f64 {
+    CoupledBench::lumped(bench, chain, c.to_vec())
+        .ok()
+        .and_then(|model| model.linearized_eigenvalues(false).ok())
+        .map(|ev| ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
+        .unwrap_or(f64::NAN)
+}

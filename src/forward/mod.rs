@@ -17,9 +17,8 @@ pub mod equation_error;
 
 use std::fmt::Debug;
 
-use serde::{Deserialize, Serialize};
-
 use crate::error::NumericalError;
+pub use crate::measurement::Channel;
 use crate::measurement::MeasuredData;
 
 /// A parameter an operator can set and differentiate by.
@@ -30,44 +29,6 @@ pub trait ModelParameter: Copy + Eq + Debug + Send + Sync + 'static {
     fn symbol(&self) -> &'static str;
     /// SI unit.
     fn unit(&self) -> &'static str;
-}
-
-/// A measured (and predicted) signal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Channel {
-    /// Armature current i [A].
-    #[serde(rename = "current_a")]
-    Current,
-    /// Drive speed ω_d [rad/s] (the gearbox output).
-    #[serde(rename = "drive_speed_rad_s")]
-    DriveSpeed,
-}
-
-impl Channel {
-    /// Every channel, in table order.
-    pub const ALL: [Channel; 2] = [Channel::Current, Channel::DriveSpeed];
-
-    /// Column name (SI unit in the name).
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::Current => "current_a",
-            Self::DriveSpeed => "drive_speed_rad_s",
-        }
-    }
-
-    /// SI unit.
-    pub fn unit(&self) -> &'static str {
-        match self {
-            Self::Current => "A",
-            Self::DriveSpeed => "rad/s",
-        }
-    }
-
-    /// Parses a column name.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|c| c.name() == name)
-    }
 }
 
 /// Predicted channels: `signals[c][k]` for the requested channels c at the operator's samples.

@@ -22,7 +22,6 @@ use faer::Mat;
 
 use super::LumpedChain;
 use crate::continuous::ModeSet;
-use crate::coupled::CoupledBench;
 use crate::error::NumericalError;
 
 /// The impulse experiment of Eq. 29–30 in SI units.
@@ -607,16 +606,5 @@ pub fn damping_min_eigenvalue(chain: &LumpedChain, c: &[f64], motor_damping_n_m_
     let cm = chain.damping_matrix_si(c, motor_damping_n_m_s);
     cm.self_adjoint_eigenvalues(faer::Side::Lower)
         .map(|e| e.iter().cloned().fold(f64::INFINITY, f64::min))
-        .unwrap_or(f64::NAN)
-}
-
-/// Largest real part of the eigenvalues of the coupled linearized bench (J1 free) with the
-/// segment dampers c ([`CoupledBench::linearized_eigenvalues`]). A positive value means an
-/// unstable bench (ERRATA 12); the rigid rotation gives 0.
-pub fn coupled_max_real_part(chain: &LumpedChain, c: &[f64], bench: &crate::bench::Bench) -> f64 {
-    CoupledBench::lumped(bench, chain, c.to_vec())
-        .ok()
-        .and_then(|model| model.linearized_eigenvalues(false).ok())
-        .map(|ev| ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max))
         .unwrap_or(f64::NAN)
 }

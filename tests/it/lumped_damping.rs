@@ -2,8 +2,9 @@
 //! the physical checks of ERRATA 12.
 
 use drillprobe::continuous::ContinuousModel;
+use drillprobe::coupled::lumped_max_real_part;
 use drillprobe::lumped::damping::{
-    continuous_system, convex_modal_damping_fit, coupled_max_real_part, damping_min_eigenvalue,
+    continuous_system, convex_modal_damping_fit, damping_min_eigenvalue,
     expm, lumped_system, DampingFit, ImpulseExperiment,
 };
 use drillprobe::lumped::fit::{FrequencyFit, FrequencyObjective};
@@ -131,14 +132,14 @@ fn convex_damping_fit_is_nonnegative_psd_and_stable_while_the_paper_values_are_n
         assert!(c.iter().all(|&v| v >= 0.0), "{c:?}");
         assert!(c.iter().any(|&v| v > 0.0), "{c:?}");
         assert!(damping_min_eigenvalue(&fit.chain, &c, motor) >= -1e-12);
-        assert!(coupled_max_real_part(&fit.chain, &c, &bench) <= 1e-6);
+        assert!(lumped_max_real_part(&fit.chain, &c, &bench) <= 1e-6);
         // ERRATA 12: the printed dampers give an indefinite C and an unstable coupled bench
         assert!(
             damping_min_eigenvalue(&fit.chain, &printed, motor) < 0.0,
             "N = {n}"
         );
         assert!(
-            coupled_max_real_part(&fit.chain, &printed, &bench) > 1e-6,
+            lumped_max_real_part(&fit.chain, &printed, &bench) > 1e-6,
             "N = {n}"
         );
     }

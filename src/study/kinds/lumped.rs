@@ -222,8 +222,9 @@ impl FitRows {
 
 /// Table 5: fit the dampers of frequency-fitted chains to the continuous impulse response.
 pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, Error> {
+    use crate::coupled::lumped_max_real_part;
     use crate::lumped::damping::{
-        continuous_system, convex_modal_damping_fit, coupled_max_real_part, damping_min_eigenvalue,
+        continuous_system, convex_modal_damping_fit, damping_min_eigenvalue,
         DamperBounds, DampingFit, ImpulseExperiment,
     };
     let fit_section = spec.fit.clone();
@@ -348,7 +349,7 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
         for (method, c, iters, how) in candidates {
             let phi = problem.phi(&c);
             let min_eig = damping_min_eigenvalue(&chain, &c, motor);
-            let max_re = coupled_max_real_part(&chain, &c, bench);
+            let max_re = lumped_max_real_part(&chain, &c, bench);
             let psd = min_eig >= -1e-12 * motor.max(1e-12);
             // the rigid rotation is a zero eigenvalue, computed to ~eps·‖A‖ (‖A‖ ~ ω² ~ 1e7 here);
             // 1e-6 1/s is far below the growth rates of the printed dampers (1e-2 1/s)
