@@ -12,8 +12,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use diffsol::{
-    FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason,
-    SensitivitiesOdeSolverMethod, Vector,
+    FaerLU, FaerMat, FaerSparseLU, FaerSparseMat, OdeBuilder, OdeSolverMethod,
+    OdeSolverStopReason, SensitivitiesOdeSolverMethod, Vector,
 };
 
 use crate::coupled::parameters::BenchParameter;
@@ -155,6 +155,9 @@ pub struct IntegratorSettings {
     /// gradients for the estimators at about a quarter of the steps. On, the sensitivities are
     /// also accurate as solutions of the continuous sensitivity equations (to rtol/atol).
     pub sensitivity_error_control: bool,
+    /// Above this many states the linear solves use a sparse LU (faer, the Jacobian's sparsity
+    /// detected from J·v): a long chain's Jacobian is nearly tridiagonal. None: always dense.
+    pub sparse_above_states: Option<usize>,
 }
 
 impl Default for IntegratorSettings {
@@ -164,6 +167,7 @@ impl Default for IntegratorSettings {
             atol: 1e-10,
             max_steps: 2_000_000,
             sensitivity_error_control: false,
+            sparse_above_states: Some(120),
         }
     }
 }
@@ -277,30 +281,40 @@ where
     let nstates = y0.len();
     let rhs_count = Arc::new(AtomicUsize::new(0));
     let jv_count = Arc::new(AtomicUsize::new(0));
-    let (rc, jc) = (rhs_count.clone(), jv_count.clone());
     let start = y0.to_vec();
     let mut counters = IntegratorCounters {
         phases: 1,
         ..Default::default()
     };
+    let rhs = Arc::new(rhs);
+    let jacobian_times = Arc::new(jacobian_times);
     let fail =
         |t: f64, e: String, out: Vec<Vec<f64>>, c: IntegratorCounters| (out, c, Some((t, e)));
-    let built = OdeBuilder::<FaerMat<f64>>::new()
+    // dense LU for small systems; sparse LU (faer, sparsity detected by diffsol from J·v) for
+    // large chains, where a dense factorization is O(n³) for a tridiagonal-like Jacobian
+    macro_rules! integrate {
+        ($M:ty, $LS:ty) => {{
+    let (rc, jc) = (rhs_count.clone(), jv_count.clone());
+    let (f, jv) = (rhs.clone(), jacobian_times.clone());
+    let built = OdeBuilder::<$M>::new()
         .t0(t0)
         .rtol(settings.rtol)
         .atol(vec![settings.atol; nstates])
         .rhs_implicit(
             move |x: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
                 rc.fetch_add(1, Ordering::Relaxed);
-                rhs(t, x, y)
+                f(t, x, y)
             },
             move |x: &[f64], _p: &[f64], t: f64, v: &[f64], y: &mut [f64]| {
                 jc.fetch_add(1, Ordering::Relaxed);
-                jacobian_times(t, x, v, y)
+                jv(t, x, v, y)
             },
         )
         .init(
-            move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&start),
+            {
+                let start = start.clone();
+                move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&start)
+            },
             nstates,
         )
         .build();
@@ -316,7 +330,7 @@ where
         }
     };
     problem.ode_options.max_number_timesteps = settings.max_steps;
-    let mut solver = match problem.bdf::<FaerLU<f64>>() {
+    let mut solver = match problem.bdf::<$LS>() {
         Ok(s) => s,
         Err(e) => return fail(t0, format!("BDF setup: {e}"), vec![], counters),
     };
@@ -360,6 +374,13 @@ where
     counters.jacobian_vector_products = jv_count.load(Ordering::Relaxed);
     counters.jacobian_evaluations = counters.jacobian_vector_products / nstates.max(1);
     (out, counters, failure)
+        }};
+    }
+    if settings.sparse_above_states.is_some_and(|limit| nstates > limit) {
+        integrate!(FaerSparseMat<f64>, FaerSparseLU<f64>)
+    } else {
+        integrate!(FaerMat<f64>, FaerLU<f64>)
+    }
 }
 
 /// Forward sensitivities ∂y/∂p of one phase with diffsol's `bdf_sens`: returns the states and,

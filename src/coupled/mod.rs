@@ -17,6 +17,7 @@
 //! State y = (q, q̇, i) and, with energy accounting on, eight running integrals
 //! ([`EnergyLedger`]). SI throughout; the dimensionless form of Eq. 1 is in [`dimensionless`].
 
+pub mod contact_chain;
 pub mod dimensionless;
 pub mod parameters;
 pub mod structure;
@@ -30,7 +31,7 @@ use crate::continuous::ContinuousModel;
 use crate::error::{ModelError, NumericalError};
 pub use structure::{ModalDamping, Shape, Structure};
 use crate::friction::FrictionTorque;
-use crate::lumped::{paper_n1, LumpedChain};
+use crate::lumped::LumpedChain;
 
 /// A concentrated torque added to the bench (a rubbing contact, an impulse, a disturbance).
 #[derive(Clone)]
@@ -187,6 +188,9 @@ pub struct CoupledBench {
     /// The shaft damping D [N·s] the shaft dampers were built from (every shaft damper is
     /// proportional to it).
     pub shaft_damping_n_s: f64,
+    /// For a chain that re-meshes around its contacts ([`CoupledBench::contact_chain`]): its
+    /// fixed nodes and shaft properties. None for every other model.
+    pub mesh: Option<contact_chain::ContactMesh>,
 }
 
 impl CoupledBench {
@@ -212,6 +216,54 @@ impl CoupledBench {
             site_torques: Vec::new(),
             energy_accounting: false,
             shaft_damping_n_s: bench.distributed_damping_n_s,
+            mesh: None,
+        }
+    }
+
+    /// The bench on a chain that re-meshes around its rubbing contacts
+    /// ([`contact_chain`]): `n_fixed` nodes laid out as [`LumpedChain::uniform`] (the rotors on
+    /// nodes, even spacing in each segment), Eq. 23's damping lumped to ground, plus one node at
+    /// every contact added later.
+    pub fn contact_chain(bench: &Bench, n_fixed: usize) -> Result<Self, ModelError> {
+        let chain = LumpedChain::uniform(bench, n_fixed)?;
+        let shaft = LumpedChain::bench_shaft(bench);
+        let mesh = contact_chain::ContactMesh {
+            fixed_m: chain.positions_m(),
+            rotors: [
+                (0.0, bench.gear_ratio.powi(2) * bench.drive_rotor_inertia_kg_m2),
+                (bench.rotor2_position_m, bench.rotor2_inertia_kg_m2),
+                (bench.shaft_length_m, bench.rotor1_inertia_kg_m2),
+            ],
+            inertia_per_m: shaft.density_kg_m3 * shaft.polar_moment_m4,
+            torsional_rigidity: shaft.shear_modulus_pa * shaft.polar_moment_m4,
+            damping_per_m: bench.distributed_damping_n_s,
+            min_gap_fraction: 0.25,
+        };
+        let (structure, _) = contact_chain::mesh_chain(&mesh, &[]);
+        let rotor2 = structure.shape_at(bench.rotor2_position_m);
+        let mut model = Self::with_structure(
+            bench,
+            format!("contact_chain_n{n_fixed}"),
+            structure,
+            rotor2,
+        );
+        model.mesh = Some(mesh);
+        Ok(model)
+    }
+
+    /// Rebuilds a contact chain around its current contacts (every shape recomputed).
+    fn remesh(&mut self) {
+        let Some(mesh) = &self.mesh else {
+            return;
+        };
+        let positions: Vec<f64> = self.contacts().iter().map(|c| c.position_m).collect();
+        let (structure, _) = contact_chain::mesh_chain(mesh, &positions);
+        self.structure = structure;
+        self.drive = self.structure.shape_at(0.0);
+        self.rotor1 = self.structure.shape_at(self.shaft_length_m);
+        self.rotor2 = self.structure.shape_at(self.rotor2_position_m);
+        for s in &mut self.site_torques {
+            s.shape = self.structure.shape_at(s.law.position_m());
         }
     }
 
@@ -238,12 +290,20 @@ impl CoupledBench {
             dampers_n_m_s,
             ground_dampers_n_m_s: vec![0.0; n],
         };
-        let node2 = paper_n1(n, bench.rotor2_relative_position());
+        // J2 sits on the node at its position (N1 + 1 of Eq. 3 for the paper's layouts)
+        let rotor2 = structure.shape_at(bench.rotor2_position_m);
+        if rotor2.0.len() != 1 {
+            return Err(ModelError::invalid(
+                "rotors.rotor2_position_m",
+                bench.rotor2_position_m,
+                "the chain has no node at J2's position",
+            ));
+        }
         Ok(Self::with_structure(
             bench,
             format!("lumped_n{n}"),
             structure,
-            Shape(vec![(node2, 1.0)]),
+            rotor2,
         ))
     }
 
@@ -317,6 +377,15 @@ impl CoupledBench {
         });
     }
 
+    /// The node of a contact chain that carries contact k (None for other models).
+    pub fn contact_node(&self, k: usize) -> Option<usize> {
+        self.mesh.as_ref()?;
+        match self.contact_site(k)?.shape.0[..] {
+            [(node, _)] => Some(node),
+            _ => None,
+        }
+    }
+
     /// Adds a rubbing contact (a site torque whose position and level the inverse problems can
     /// estimate: `BenchParameter::ContactPositionM(k)`, `ContactLevelNm(k)` for the k-th one).
     pub fn add_contact(&mut self, label: impl Into<String>, contact: ContactFriction) {
@@ -327,6 +396,7 @@ impl CoupledBench {
             law: Arc::new(contact),
             contact: Some(contact),
         });
+        self.remesh();
     }
 
     /// The contacts, in order.
@@ -355,6 +425,7 @@ impl CoupledBench {
             site.law = Arc::new(contact);
             site.contact = Some(contact);
         }
+        self.remesh();
     }
 
     /// Number of generalized coordinates.

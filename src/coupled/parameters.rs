@@ -284,6 +284,26 @@ impl CoupledBench {
                         }
                     }
                 }
+                BenchParameter::ContactPositionM(k) if self.mesh.is_some() => {
+                    // the contact's node moves with x_c: the chain itself changes
+                    // (contact_chain::position_derivative), the torque's shape does not
+                    if let (Some(mesh), Some(node)) = (&self.mesh, self.contact_node(k)) {
+                        let mut u = vec![0.0; n];
+                        self.forces(t, y, c, &mut u);
+                        for (i, v) in u.iter_mut().enumerate() {
+                            *v /= self.structure.mass(i);
+                        }
+                        super::contact_chain::position_derivative(
+                            mesh,
+                            &self.structure,
+                            node,
+                            &y[..n],
+                            qd,
+                            &u,
+                            force,
+                        );
+                    }
+                }
                 BenchParameter::ContactPositionM(k) => {
                     // d/dx [b(x) T(b(x)·q̇)] = b' T + b T'(ω) (b'·q̇)
                     if let Some(site) = self.contact_site(k) {

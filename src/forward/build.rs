@@ -45,6 +45,10 @@ pub enum OperatorKind {
     Lumped,
     /// The modal model.
     Modal,
+    /// A chain that re-meshes around its rubbing contacts (`n_dof` fixed nodes laid out as the
+    /// uniform chain, plus one node at each contact; Eq. 23's damping lumped):
+    /// [`CoupledBench::contact_chain`].
+    ContactChain,
 }
 
 /// A forward operator as declared in a study (`[estimator]`, `[truth_model]`).
@@ -53,7 +57,7 @@ pub enum OperatorKind {
 pub struct OperatorChoice {
     /// Lumped or modal.
     pub operator: OperatorKind,
-    /// Chain size (lumped).
+    /// Chain size (lumped; the fixed nodes of a contact chain).
     #[serde(default = "default_n")]
     pub n_dof: usize,
     /// Chain layout (lumped).
@@ -120,6 +124,11 @@ impl OperatorChoice {
                 )?
                 .model
             }
+            OperatorKind::ContactChain => {
+                let mut m = CoupledBench::contact_chain(bench, self.n_dof)?;
+                m.label = format!("contact_chain_n{}", self.n_dof);
+                m
+            }
             OperatorKind::Modal => {
                 CoupledBench::modal_with_root_tolerance(
                     bench,
@@ -133,16 +142,23 @@ impl OperatorChoice {
 
     /// The converged operator that measures this estimator's model discrepancy: the modal model
     /// with at least 24 modes (twice the estimator's if it is modal, at most 60), with the
-    /// estimator's modal damping (absolute for a lumped estimator).
+    /// estimator's modal damping (absolute for a lumped estimator); for a contact chain the
+    /// contact chain with three times its fixed nodes (at least 40).
     pub fn discrepancy_reference(&self) -> OperatorChoice {
+        if self.operator == OperatorKind::ContactChain {
+            return OperatorChoice {
+                n_dof: (3 * self.n_dof).clamp(40, 200),
+                ..self.clone()
+            };
+        }
         OperatorChoice {
             operator: OperatorKind::Modal,
             modal_modes: match self.operator {
-                OperatorKind::Lumped => 24,
+                OperatorKind::Lumped | OperatorKind::ContactChain => 24,
                 OperatorKind::Modal => (2 * self.modal_modes).clamp(24, 60),
             },
             modal_damping: match self.operator {
-                OperatorKind::Lumped => ModalDamping::Absolute,
+                OperatorKind::Lumped | OperatorKind::ContactChain => ModalDamping::Absolute,
                 OperatorKind::Modal => self.modal_damping,
             },
             ..self.clone()

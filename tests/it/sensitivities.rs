@@ -106,3 +106,210 @@ fn forward_sensitivities_match_finite_differences_across_the_clamp() {
         }
     }
 }
+
+fn contact_chain(bench: &drillprobe::bench::Bench, n_fixed: usize, x_c: f64) -> CoupledBench {
+    let mut model = CoupledBench::contact_chain(bench, n_fixed).unwrap();
+    model.add_contact(
+        "contact",
+        drillprobe::coupled::ContactFriction {
+            position_m: x_c,
+            law: bench.bearing_friction(0.05),
+            active_from_s: None,
+            active_until_s: None,
+        },
+    );
+    model
+}
+
+#[test]
+fn a_contact_chain_moves_its_contact_node_and_its_position_derivative_is_exact() {
+    // the contact node moves with x_c (stiffness, inertia and damping shares of the neighbours
+    // change): ∂f/∂x_c against central differences of the re-meshed chain, free and locked,
+    // for contacts in both segments and next to J2
+    let bench = paper_bench(Some("table3_l1"));
+    for x_c in [0.52, 1.70, 2.2] {
+        let model = contact_chain(&bench, 8, x_c);
+        assert_eq!(model.n_coordinates(), 9, "one node added at {x_c}");
+        let node = model.contact_node(0).unwrap();
+        let positions = match &model.structure {
+            drillprobe::coupled::Structure::Chain { positions_m, .. } => positions_m.clone(),
+            _ => unreachable!(),
+        };
+        assert!((positions[node] - x_c).abs() < 1e-12);
+        let n = model.n_coordinates();
+        let mut y: Vec<f64> = (0..n).map(|k| 1e-3 * k as f64 * (k as f64 - 3.0)).collect();
+        y.extend((0..n).map(|k| 0.7 + 0.1 * k as f64));
+        y.push(1.3);
+        for c in [
+            RotorConstraint::default(),
+            RotorConstraint {
+                lock_rotor1: true,
+                brake_gain_n_m_s_per_rad: 0.0,
+            },
+        ] {
+            for p in [
+                BenchParameter::ContactPositionM(0),
+                BenchParameter::ContactLevelNm(0),
+            ] {
+                let mut d = vec![0.0; y.len()];
+                model.parameter_derivative(p, 0.0, &y, c, &mut d);
+                let v = p.get(&model);
+                let h = 1e-6 * v.abs();
+                let f = |value: f64| {
+                    let mut m = model.clone();
+                    p.set(&mut m, value);
+                    let mut dy = vec![0.0; y.len()];
+                    m.rhs(0.0, &y, 4.0, c, &mut dy);
+                    dy
+                };
+                let (up, dn) = (f(v + h), f(v - h));
+                for r in 0..y.len() {
+                    let fd = (up[r] - dn[r]) / (2.0 * h);
+                    assert!(
+                        (fd - d[r]).abs()
+                            <= 1e-5 * (fd.abs() + d[r].abs())
+                                + 1e-9 * (up[r].abs() + 1.0) / h * 1e-7,
+                        "x_c = {x_c}, {}: row {r}: {} vs fd {fd}",
+                        p.name(),
+                        d[r]
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn contact_chain_sensitivities_to_the_contact_match_finite_differences_across_the_clamp() {
+    let bench = paper_bench(Some("table3_l1"));
+    let model = contact_chain(&bench, 8, 1.55);
+    let experiment =
+        Experiment::clamp_test(4.0, 2.0, 1e-2, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let params = [
+        BenchParameter::ContactPositionM(0),
+        BenchParameter::ContactLevelNm(0),
+        BenchParameter::DriveFrictionNm,
+    ];
+    let tight = IntegratorSettings {
+        rtol: 1e-10,
+        atol: 1e-12,
+        ..Default::default()
+    };
+    let st = simulate_with_sensitivities(&model, &experiment, &params, tight);
+    assert_eq!(st.trajectory.times_s.len(), 201);
+    let ic = model.current_index();
+    for (q, p) in params.iter().enumerate() {
+        let v = p.get(&model);
+        let h = 1e-5 * v;
+        let run = |value: f64| {
+            let mut m = model.clone();
+            p.set(&mut m, value);
+            simulate(&m, &experiment, tight)
+        };
+        let (up, dn) = (run(v + h), run(v - h));
+        for k in [50, 110, 125, 150, 200] {
+            for what in ["current", "drive speed"] {
+                let value = |m: &CoupledBench, y: &[f64]| match what {
+                    "current" => y[ic],
+                    _ => m.speeds(y).0,
+                };
+                let fd = (value(&model, &up.states[k]) - value(&model, &dn.states[k])) / (2.0 * h);
+                let n = model.n_coordinates();
+                let s = match what {
+                    "current" => st.sensitivities[k][q][ic],
+                    _ => model.drive.dot(&st.sensitivities[k][q][n..2 * n]),
+                };
+                let scale = fd.abs().max(s.abs()).max(1e-6);
+                assert!(
+                    (fd - s).abs() < 5e-3 * scale + 1e-7,
+                    "d {what}/d {} at t = {}: sens {s} vs fd {fd}",
+                    p.name(),
+                    st.trajectory.times_s[k]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_node_at_the_contact_converges_faster_than_a_fine_uniform_chain() {
+    // predicted current and drive speed (4 V clamp test) of a contact 4 cm left of J2, against
+    // a 160-node uniform chain, in noise units (σ = 5 mA, 0.01 rad/s): the contact chain with
+    // 12 fixed nodes beats a uniform chain of 40; without contacts it is the uniform chain
+    let bench = paper_bench(Some("table3_l1"));
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let settings = IntegratorSettings {
+        rtol: 1e-8,
+        atol: 1e-11,
+        ..Default::default()
+    };
+    let x_c = 1.70;
+    let with_contact = |mut m: CoupledBench| {
+        m.add_contact(
+            "contact",
+            drillprobe::coupled::ContactFriction {
+                position_m: x_c,
+                law: bench.bearing_friction(0.05),
+                active_from_s: None,
+                active_until_s: None,
+            },
+        );
+        m
+    };
+    let signals = |m: &CoupledBench| -> Vec<(f64, f64)> {
+        let traj = simulate(m, &experiment, settings);
+        assert_eq!(traj.times_s.len(), 3001, "{}", m.label);
+        traj.states
+            .iter()
+            .map(|y| (y[m.current_index()], m.speeds(y).0))
+            .collect()
+    };
+    let uniform = |n| {
+        CoupledBench::lumped_distributed(&bench, &LumpedChain::uniform(&bench, n).unwrap())
+            .unwrap()
+    };
+    let reference = signals(&with_contact(uniform(160)));
+    let half_chi2 = |s: &[(f64, f64)]| {
+        0.5 * s
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| ((a.0 - b.0) / 0.005).powi(2) + ((a.1 - b.1) / 0.01).powi(2))
+            .sum::<f64>()
+    };
+    let uniform40 = half_chi2(&signals(&with_contact(uniform(40))));
+    let contact12 = half_chi2(&signals(&contact_chain(&bench, 12, x_c)));
+    let contact24 = half_chi2(&signals(&contact_chain(&bench, 24, x_c)));
+    assert!(
+        contact12 < uniform40 / 5.0,
+        "contact chain 12: {contact12}, uniform 40: {uniform40}"
+    );
+    assert!(contact24 < contact12, "24: {contact24}, 12: {contact12}");
+    // no contact: the contact chain is the uniform chain
+    use drillprobe::coupled::Structure;
+    let parts = |m: &CoupledBench| match &m.structure {
+        Structure::Chain {
+            positions_m,
+            inertias_kg_m2,
+            stiffness_n_m_per_rad,
+            ground_dampers_n_m_s,
+            ..
+        } => [
+            positions_m.clone(),
+            inertias_kg_m2.clone(),
+            stiffness_n_m_per_rad.clone(),
+            ground_dampers_n_m_s.clone(),
+        ],
+        _ => unreachable!(),
+    };
+    let (plain, u9) = (
+        parts(&CoupledBench::contact_chain(&bench, 9).unwrap()),
+        parts(&uniform(9)),
+    );
+    for (a, b) in plain.iter().zip(&u9) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-12 * x.abs().max(y.abs()), "{a:?} vs {b:?}");
+        }
+    }
+}

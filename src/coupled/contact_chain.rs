@@ -1,0 +1,144 @@
+//! A lumped chain that re-meshes around its rubbing contacts: the fixed nodes (the three rotors
+//! and an even grid in each rotor-bounded segment) plus one node at every contact.
+//!
+//! A concentrated torque on a node is exact statics for the (nearly massless) shaft segments on
+//! either side; shared between two nodes of a fixed grid by linear interpolation it is not, and
+//! near J2 that difference dominates what the drive sees of a contact. Measured against a
+//! converged 320-node chain for a contact 4 cm left of J2 (½χ² of the predicted current and
+//! drive speed in noise units, 4 V clamp test): uniform 40 nodes 41, modal 24 modes 42, modal 6
+//! modes 653 — 12 fixed nodes plus the contact node 1.9, 20 plus it 0.8.
+//!
+//! ```text
+//! nodes  x_i: fixed ∪ {x_c}; a fixed interior node closer than `min_gap_fraction` × its grid
+//!        spacing to a contact is dropped (no stiff, underdamped tiny segment)
+//! I_i = ρJ (x_{i+1} − x_{i−1})/2 (+ a rotor),  k_i = GJ/(x_{i+1} − x_i),
+//! g_i = D (x_{i+1} − x_{i−1})/2  (Eq. 23's absolute damping, lumped)
+//! contact node c between a = c−1 and b = c+1, moving with x_c:
+//! ∂k_{a,c}/∂x_c = −k²/GJ,  ∂k_{c,b}/∂x_c = +k²/GJ,  ∂I_a = −∂I_b = ρJ/2,  ∂g_a = −∂g_b = D/2
+//! ∂q̈/∂x_c = P M⁻¹ (∂F − ∂M M⁻¹F)
+//! ```
+
+use super::structure::Structure;
+
+/// The fixed part of a contact chain and the shaft properties it is meshed with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactMesh {
+    /// The fixed nodes [m], sorted (0, J2 and l among them).
+    pub fixed_m: Vec<f64>,
+    /// The rotors: (x [m], I [kg·m²]) for the drive (n_R² J_m), J2 and J1.
+    pub rotors: [(f64, f64); 3],
+    /// ρJ [kg·m] (shaft inertia per length).
+    pub inertia_per_m: f64,
+    /// GJ [N·m²].
+    pub torsional_rigidity: f64,
+    /// D [N·s] (absolute shaft damping per length).
+    pub damping_per_m: f64,
+    /// A fixed interior node closer than this fraction of its grid spacing to a contact is
+    /// dropped.
+    pub min_gap_fraction: f64,
+}
+
+/// The chain of a mesh with contacts at `contacts_m`, and the node of each contact.
+pub fn mesh_chain(mesh: &ContactMesh, contacts_m: &[f64]) -> (Structure, Vec<usize>) {
+    let length = *mesh.fixed_m.last().unwrap_or(&0.0);
+    let is_rotor = |x: f64| mesh.rotors.iter().any(|r| (r.0 - x).abs() <= 1e-12 * length.max(1.0));
+    let spacing = |i: usize| {
+        let f = &mesh.fixed_m;
+        let left = if i > 0 { f[i] - f[i - 1] } else { f64::INFINITY };
+        let right = if i + 1 < f.len() { f[i + 1] - f[i] } else { f64::INFINITY };
+        left.min(right)
+    };
+    let mut nodes: Vec<f64> = mesh
+        .fixed_m
+        .iter()
+        .enumerate()
+        .filter(|&(i, &x)| {
+            is_rotor(x)
+                || !contacts_m
+                    .iter()
+                    .any(|&c| (c - x).abs() < mesh.min_gap_fraction * spacing(i))
+        })
+        .map(|(_, &x)| x)
+        .collect();
+    for &c in contacts_m {
+        // a contact on a rotor (or on another contact) shares its node
+        if !nodes.iter().any(|&x| (x - c).abs() <= 1e-12 * length.max(1.0)) {
+            nodes.push(c);
+        }
+    }
+    nodes.sort_by(f64::total_cmp);
+    let n = nodes.len();
+    let mut inertias = vec![0.0; n];
+    let mut ground = vec![0.0; n];
+    let mut stiffness = Vec::with_capacity(n - 1);
+    for s in 0..n - 1 {
+        let h = nodes[s + 1] - nodes[s];
+        inertias[s] += 0.5 * mesh.inertia_per_m * h;
+        inertias[s + 1] += 0.5 * mesh.inertia_per_m * h;
+        ground[s] += 0.5 * mesh.damping_per_m * h;
+        ground[s + 1] += 0.5 * mesh.damping_per_m * h;
+        stiffness.push(mesh.torsional_rigidity / h);
+    }
+    for (x, inertia) in mesh.rotors {
+        if let Some(i) = nodes.iter().position(|&p| (p - x).abs() <= 1e-12 * length.max(1.0)) {
+            inertias[i] += inertia;
+        }
+    }
+    let contact_nodes = contacts_m
+        .iter()
+        .map(|&c| {
+            nodes
+                .iter()
+                .enumerate()
+                .min_by(|a, b| (a.1 - c).abs().total_cmp(&(b.1 - c).abs()))
+                .map_or(0, |(i, _)| i)
+        })
+        .collect();
+    (
+        Structure::Chain {
+            positions_m: nodes,
+            inertias_kg_m2: inertias,
+            stiffness_n_m_per_rad: stiffness,
+            dampers_n_m_s: vec![0.0; n - 1],
+            ground_dampers_n_m_s: ground,
+        },
+        contact_nodes,
+    )
+}
+
+/// ∂F/∂x_c − ∂M u of the structure for the contact node `c` (u = M⁻¹F, the unconstrained
+/// accelerations), added to `out` (generalized forces).
+pub fn position_derivative(
+    mesh: &ContactMesh,
+    structure: &Structure,
+    c: usize,
+    q: &[f64],
+    qd: &[f64],
+    u: &[f64],
+    out: &mut [f64],
+) {
+    let Structure::Chain {
+        stiffness_n_m_per_rad: k,
+        ..
+    } = structure
+    else {
+        return;
+    };
+    let n = q.len();
+    if c == 0 || c + 1 >= n {
+        return;
+    }
+    let (a, b) = (c - 1, c + 1);
+    let gj = mesh.torsional_rigidity;
+    // segment (a, c): dk = −k²/GJ; segment (c, b): dk = +k²/GJ; t_s = k_s (q_{s+1} − q_s)
+    let dt_left = -k[a] * k[a] / gj * (q[c] - q[a]);
+    let dt_right = k[c] * k[c] / gj * (q[b] - q[c]);
+    out[a] += dt_left;
+    out[c] -= dt_left;
+    out[c] += dt_right;
+    out[b] -= dt_right;
+    // ground dampers and inertia shares of the neighbours
+    let (dg, dm) = (0.5 * mesh.damping_per_m, 0.5 * mesh.inertia_per_m);
+    out[a] -= dg * qd[a] + dm * u[a];
+    out[b] += dg * qd[b] + dm * u[b];
+}
