@@ -10,7 +10,10 @@
 //!
 //! ```text
 //! nodes  x_i: fixed ∪ {x_c}; a fixed interior node closer than `min_gap_fraction` × its grid
-//!        spacing to a contact is dropped (no stiff, underdamped tiny segment)
+//!        spacing to a contact is dropped; a contact closer than `rotor_gap_m` to a rotor gets
+//!        no node of its own but an auxiliary node at the rotor ± `rotor_gap_m`, and is shared
+//!        between the two by linear interpolation (continuous at the switch, where it sits on
+//!        the auxiliary node)
 //! I_i = ρJ (x_{i+1} − x_{i−1})/2 (+ a rotor),  k_i = GJ/(x_{i+1} − x_i),
 //! g_i = D (x_{i+1} − x_{i−1})/2  (Eq. 23's absolute damping, lumped)
 //! contact node c between a = c−1 and b = c+1, moving with x_c:
@@ -36,6 +39,26 @@ pub struct ContactMesh {
     /// A fixed interior node closer than this fraction of its grid spacing to a contact is
     /// dropped.
     pub min_gap_fraction: f64,
+    /// Closer than this to a rotor [m], a contact is interpolated between the rotor and an
+    /// auxiliary node this far from it: a light contact node on a very short, stiff segment
+    /// chatters between stick and slip on the falling branch of Ψ2 (measured: 4.7k BDF steps
+    /// 4 cm from J2, 35k at 1.2 cm, 1.6M at 1.5 mm).
+    pub rotor_gap_m: f64,
+}
+
+impl ContactMesh {
+    /// The rotor within `rotor_gap_m` of `x` (not at it), if any.
+    pub(crate) fn rotor_near(&self, x: f64) -> Option<f64> {
+        self.rotors
+            .iter()
+            .map(|r| r.0)
+            .find(|&r| (x - r).abs() < self.rotor_gap_m && (x - r).abs() > 1e-12)
+    }
+
+    /// Whether `x` is a rotor's position.
+    pub fn is_rotor(&self, x: f64) -> bool {
+        self.rotors.iter().any(|r| (r.0 - x).abs() <= 1e-12)
+    }
 }
 
 /// The chain of a mesh with contacts at `contacts_m`, and the node of each contact.
@@ -61,9 +84,14 @@ pub fn mesh_chain(mesh: &ContactMesh, contacts_m: &[f64]) -> (Structure, Vec<usi
         .map(|(_, &x)| x)
         .collect();
     for &c in contacts_m {
+        let at = match mesh.rotor_near(c) {
+            // next to a rotor: an auxiliary node, the contact interpolated onto it
+            Some(r) => r + (c - r).signum() * mesh.rotor_gap_m,
+            None => c,
+        };
         // a contact on a rotor (or on another contact) shares its node
-        if !nodes.iter().any(|&x| (x - c).abs() <= 1e-12 * length.max(1.0)) {
-            nodes.push(c);
+        if !nodes.iter().any(|&x| (x - at).abs() <= 1e-12 * length.max(1.0)) {
+            nodes.push(at);
         }
     }
     nodes.sort_by(f64::total_cmp);

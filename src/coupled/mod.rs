@@ -238,6 +238,7 @@ impl CoupledBench {
             torsional_rigidity: shaft.shear_modulus_pa * shaft.polar_moment_m4,
             damping_per_m: bench.distributed_damping_n_s,
             min_gap_fraction: 0.25,
+            rotor_gap_m: 0.01 * bench.shaft_length_m,
         };
         let (structure, _) = contact_chain::mesh_chain(&mesh, &[]);
         let rotor2 = structure.shape_at(bench.rotor2_position_m);
@@ -377,11 +378,14 @@ impl CoupledBench {
         });
     }
 
-    /// The node of a contact chain that carries contact k (None for other models).
+    /// The node of a contact chain that carries contact k and moves with it (None for other
+    /// models, and for a contact interpolated next to a rotor).
     pub fn contact_node(&self, k: usize) -> Option<usize> {
-        self.mesh.as_ref()?;
-        match self.contact_site(k)?.shape.0[..] {
-            [(node, _)] => Some(node),
+        let mesh = self.mesh.as_ref()?;
+        let site = self.contact_site(k)?;
+        let x = site.contact?.position_m;
+        match site.shape.0[..] {
+            [(node, _)] if !mesh.is_rotor(x) && mesh.rotor_near(x).is_none() => Some(node),
             _ => None,
         }
     }

@@ -284,7 +284,7 @@ impl CoupledBench {
                         }
                     }
                 }
-                BenchParameter::ContactPositionM(k) if self.mesh.is_some() => {
+                BenchParameter::ContactPositionM(k) if self.contact_node(k).is_some() => {
                     // the contact's node moves with x_c: the chain itself changes
                     // (contact_chain::position_derivative), the torque's shape does not
                     if let (Some(mesh), Some(node)) = (&self.mesh, self.contact_node(k)) {

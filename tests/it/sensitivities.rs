@@ -127,15 +127,18 @@ fn a_contact_chain_moves_its_contact_node_and_its_position_derivative_is_exact()
     // change): ∂f/∂x_c against central differences of the re-meshed chain, free and locked,
     // for contacts in both segments and next to J2
     let bench = paper_bench(Some("table3_l1"));
-    for x_c in [0.52, 1.70, 2.2] {
+    // 1.73 m lies within 1 % of l of J2: interpolated onto an auxiliary node, no moving node
+    for x_c in [0.52, 1.70, 1.73, 2.2] {
         let model = contact_chain(&bench, 8, x_c);
-        assert_eq!(model.n_coordinates(), 9, "one node added at {x_c}");
-        let node = model.contact_node(0).unwrap();
+        assert_eq!(model.n_coordinates(), 9, "one node added for {x_c}");
         let positions = match &model.structure {
             drillprobe::coupled::Structure::Chain { positions_m, .. } => positions_m.clone(),
             _ => unreachable!(),
         };
-        assert!((positions[node] - x_c).abs() < 1e-12);
+        match model.contact_node(0) {
+            Some(node) => assert!((positions[node] - x_c).abs() < 1e-12),
+            None => assert!((x_c - bench.rotor2_position_m).abs() < 0.01 * bench.shaft_length_m),
+        }
         let n = model.n_coordinates();
         let mut y: Vec<f64> = (0..n).map(|k| 1e-3 * k as f64 * (k as f64 - 3.0)).collect();
         y.extend((0..n).map(|k| 0.7 + 0.1 * k as f64));
@@ -177,6 +180,27 @@ fn a_contact_chain_moves_its_contact_node_and_its_position_derivative_is_exact()
             }
         }
     }
+}
+
+#[test]
+fn the_contact_chain_is_continuous_where_a_contact_switches_to_interpolation_next_to_j2() {
+    let bench = paper_bench(Some("table3_l1"));
+    let switch = bench.rotor2_position_m - 0.01 * bench.shaft_length_m;
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-2, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let tight = IntegratorSettings {
+        rtol: 1e-9,
+        atol: 1e-12,
+        ..Default::default()
+    };
+    let drive = |x: f64| {
+        let m = contact_chain(&bench, 10, x);
+        let traj = simulate(&m, &experiment, tight);
+        traj.states.iter().map(|y| m.speeds(y).0).collect::<Vec<f64>>()
+    };
+    let (a, b) = (drive(switch - 1e-7), drive(switch + 1e-7));
+    let gap = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(gap < 1e-4, "drive speed jumps by {gap} rad/s at the switch");
 }
 
 #[test]
