@@ -401,15 +401,17 @@ fn integrate_phase_sensitivities(
     let np = params.len();
     let rhs_count = Arc::new(AtomicUsize::new(0));
     let jv_count = Arc::new(AtomicUsize::new(0));
+    macro_rules! integrate {
+        ($M:ty, $LS:ty) => {{
     let (rc, jc) = (rhs_count.clone(), jv_count.clone());
     let (m1, m2, m3) = (model.clone(), model.clone(), model.clone());
-    let (v1, v2) = (voltage.clone(), voltage);
+    let (v1, v2) = (voltage.clone(), voltage.clone());
     let params_owned = params.to_vec();
     let start = y0.to_vec();
     let start_sens = s0.to_vec();
     let c = constraint;
     let p0: Vec<f64> = params.iter().map(|p| p.get(model)).collect();
-    let mut builder = OdeBuilder::<FaerMat<f64>>::new()
+    let mut builder = OdeBuilder::<$M>::new()
         .t0(t0)
         .rtol(settings.rtol)
         .atol(vec![settings.atol; nstates]);
@@ -458,7 +460,7 @@ fn integrate_phase_sensitivities(
     let mut problem = problem.map_err(|e| format!("building the sensitivity problem: {e}"))?;
     problem.ode_options.max_number_timesteps = settings.max_steps;
     let mut solver = problem
-        .bdf_sens::<FaerLU<f64>>()
+        .bdf_sens::<$LS>()
         .map_err(|e| format!("BDF setup: {e}"))?;
     let (ys, sens, _stop) = solver.solve_dense_sensitivities(t_eval).map_err(|e| {
         format!(
@@ -490,6 +492,13 @@ fn integrate_phase_sensitivities(
         })
         .collect();
     Ok((states, sensitivities, counters))
+        }};
+    }
+    if settings.sparse_above_states.is_some_and(|limit| nstates > limit) {
+        integrate!(FaerSparseMat<f64>, FaerSparseLU<f64>)
+    } else {
+        integrate!(FaerMat<f64>, FaerLU<f64>)
+    }
 }
 
 /// A trajectory with its forward sensitivities: `sensitivities[sample][parameter][state]`.

@@ -146,8 +146,12 @@ impl OperatorChoice {
     /// contact chain with three times its fixed nodes (at least 40).
     pub fn discrepancy_reference(&self) -> OperatorChoice {
         if self.operator == OperatorKind::ContactChain {
+            // 8 more fixed nodes: a finer mesh is not a better reference next to J2, where a
+            // light contact node chatters between stick and slip and the cost grows with the
+            // mesh (contact 2.4 cm from J2, 4 V clamp test, rtol 1e-6: 12 fixed nodes 4.0k BDF
+            // steps, 20 nodes 51k, 24 nodes 0.33M, 40 nodes 3.6M)
             return OperatorChoice {
-                n_dof: (3 * self.n_dof).clamp(40, 200),
+                n_dof: self.n_dof + 8,
                 ..self.clone()
             };
         }

@@ -93,6 +93,8 @@ pub enum FitStatus {
 /// What stopped an optimizer short of its own convergence test.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StopCause {
+    /// The predicted Gauss–Newton gain fell below the noise-floor threshold before a step.
+    GainTest,
     /// The iteration limit.
     IterationLimit,
     /// No damped step decreased the cost, with this first-order optimality.
@@ -112,6 +114,7 @@ impl FitStatus {
 impl std::fmt::Display for FitStatus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let cause = |c: &StopCause| match c {
+            StopCause::GainTest => "stopped by the gain test".to_string(),
             StopCause::IterationLimit => "iteration limit".to_string(),
             StopCause::NoDecrease { optimality } => format!(
                 "no decrease along the damped step (first-order optimality {optimality:.2e})"
@@ -248,7 +251,11 @@ pub fn fit_output_error<O: ForwardOperator>(
         problem: problem.clone(),
         out: history.clone(),
     };
-    let run = Executor::new(problem.clone(), MinNormLevenbergMarquardt::new(settings.lm))
+    let lm = LmSettings {
+        gain_tolerance: Some(settings.noise_floor_gain),
+        ..settings.lm
+    };
+    let run = Executor::new(problem.clone(), MinNormLevenbergMarquardt::new(lm))
         .configure(|s| s.param(theta0.clone()).max_iters(settings.max_iterations))
         .add_observer(observer, ObserverMode::Always)
         .run();
@@ -283,6 +290,10 @@ pub fn fit_output_error<O: ForwardOperator>(
         }
     };
     let status = match exit {
+        Some(LmExit::GainBelowTolerance { predicted_gain }) => FitStatus::NoiseFloor {
+            predicted_gain,
+            stopped_by: StopCause::GainTest,
+        },
         Some(e) if e.is_converged() => FitStatus::Converged(e),
         Some(LmExit::NoDecrease { optimality, .. }) => {
             stopped(StopCause::NoDecrease { optimality })

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::{paper_n1, LumpedChain};
 use crate::bench::Bench;
 use crate::error::{ModelError, NumericalError};
-use crate::numerics::lm::{LmSettings, MinNormLevenbergMarquardt};
+use crate::numerics::lm::{DampingStrategy, LmSettings, MinNormLevenbergMarquardt};
 
 /// The settings of a chain's frequency fit (the `[fit]` section of a study).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -327,10 +327,12 @@ impl FrequencyFit {
             // the fit's own settings: a zero-residual problem (stall 1e-14, cost 1e-30)
             let solver = MinNormLevenbergMarquardt::new(LmSettings {
                 initial_damping: 1e-3,
+                strategy: DampingStrategy::Fixed,
                 cost_tolerance: 1e-30,
                 stall_tolerance: 1e-14,
                 svd_cut: cut,
                 optimality_tolerance: 1e-4,
+                gain_tolerance: None,
             });
             let res = Executor::new(self.clone(), solver)
                 .configure(|s| {

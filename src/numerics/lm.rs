@@ -4,7 +4,10 @@
 //! ```text
 //! δ = −(JᵀJ + μI)⁺ Jᵀr       (truncated SVD of [J; √μ I], faer; steps capped at 2 per component)
 //! ```
-//! A step is accepted when the cost decreases (μ ← μ/3), rejected otherwise (μ ← 4μ); a
+//! Two damping strategies: `Nielsen` (the estimators' default; μ₀ = τ max diag(JᵀJ), and with
+//! the gain ratio ρ = actual / predicted decrease, an accepted step sets
+//! μ ← μ max(1/3, 1 − (2ρ − 1)³), a rejected one μ ← νμ, ν ← 2ν; H. B. Nielsen 1999), and
+//! `Fixed` (the frequency fit's: μ₀ = τ absolute, accepted μ ← μ/3, rejected μ ← 4μ). A
 //! non-finite trial cost (a forward solve that failed) is a rejected step. The solver stops with
 //! a typed [`LmExit`] that the callers match on:
 //! - `CostTolerance`: ½‖r‖² ≤ the absolute tolerance (a zero-residual fit);
@@ -27,14 +30,29 @@ use serde::{Deserialize, Serialize};
 
 use super::linalg::min_norm_solve;
 
+/// How the damping μ adapts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DampingStrategy {
+    /// Gain-ratio updates from μ₀ = τ max diag(JᵀJ) (few rejected trial steps on nonlinear
+    /// misfits, each of which costs a forward solve).
+    #[default]
+    Nielsen,
+    /// μ₀ = τ; accepted: μ/3, rejected: 4μ.
+    Fixed,
+}
+
 /// Settings of the Levenberg–Marquardt solver (every one recorded in run manifests by the
 /// callers that expose it).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LmSettings {
-    /// Initial damping μ.
+    /// Initial damping τ: relative to max diag(JᵀJ) (`Nielsen`) or absolute (`Fixed`).
     #[serde(default = "default_damping")]
     pub initial_damping: f64,
+    /// How the damping adapts.
+    #[serde(default)]
+    pub strategy: DampingStrategy,
     /// Absolute cost ½‖r‖² at which the fit counts as converged.
     #[serde(default = "default_cost_tolerance")]
     pub cost_tolerance: f64,
@@ -49,10 +67,15 @@ pub struct LmSettings {
     /// step is a minimum.
     #[serde(default = "default_optimality")]
     pub optimality_tolerance: f64,
+    /// Stop as converged when the full Gauss–Newton step would decrease ½‖r‖² by less than this
+    /// (noisy data: the rest is below what the data tell apart). None: no such test (a
+    /// zero-residual fit). The callers with noisy data set it to their noise-floor gain.
+    #[serde(skip)]
+    pub gain_tolerance: Option<f64>,
 }
 
 fn default_damping() -> f64 {
-    1e-2
+    1e-3
 }
 fn default_cost_tolerance() -> f64 {
     1e-30
@@ -68,14 +91,17 @@ fn default_optimality() -> f64 {
 }
 
 impl Default for LmSettings {
-    /// The estimators' settings: μ = 1e-2, stall 1e-6, SVD cut 1e-10, optimality 1e-4.
+    /// The estimators' settings: Nielsen damping from τ = 1e-3, stall 1e-6, SVD cut 1e-10,
+    /// optimality 1e-4.
     fn default() -> Self {
         Self {
             initial_damping: default_damping(),
+            strategy: DampingStrategy::default(),
             cost_tolerance: default_cost_tolerance(),
             stall_tolerance: default_stall(),
             svd_cut: default_svd_cut(),
             optimality_tolerance: default_optimality(),
+            gain_tolerance: None,
         }
     }
 }
@@ -113,6 +139,11 @@ pub enum LmExit {
     CostTolerance,
     /// Three accepted steps in a row with a relative decrease below the stall tolerance.
     Stalled,
+    /// The full Gauss–Newton step would gain less than the gain tolerance.
+    GainBelowTolerance {
+        /// ½ gᵀ(JᵀJ)⁺g at the point.
+        predicted_gain: f64,
+    },
     /// No damped step decreases the cost.
     NoDecrease {
         /// ‖Jᵀr‖/(‖J‖_F‖r‖) at the point.
@@ -126,7 +157,7 @@ impl LmExit {
     /// Whether the exit is a converged fit by the solver's own tests.
     pub fn is_converged(&self) -> bool {
         match self {
-            Self::CostTolerance | Self::Stalled => true,
+            Self::CostTolerance | Self::Stalled | Self::GainBelowTolerance { .. } => true,
             Self::NoDecrease { at_minimum, .. } => *at_minimum,
         }
     }
@@ -137,6 +168,10 @@ impl std::fmt::Display for LmExit {
         match self {
             Self::CostTolerance => write!(f, "cost below the absolute tolerance"),
             Self::Stalled => write!(f, "relative cost decrease stalled"),
+            Self::GainBelowTolerance { predicted_gain } => write!(
+                f,
+                "the Gauss-Newton step would gain {predicted_gain:.1e} in 1/2 chi2 (noise floor)"
+            ),
             Self::NoDecrease {
                 optimality,
                 at_minimum,
@@ -154,6 +189,8 @@ impl std::fmt::Display for LmExit {
 pub struct MinNormLevenbergMarquardt {
     settings: LmSettings,
     damping: f64,
+    nu: f64,
+    scaled: bool,
     stalls: u32,
     current: Option<(Vec<f64>, Vec<Vec<f64>>, f64)>,
     /// How it stopped (None while running, or when argmin's iteration limit stopped it).
@@ -166,6 +203,8 @@ impl MinNormLevenbergMarquardt {
         Self {
             settings,
             damping: settings.initial_damping,
+            nu: 2.0,
+            scaled: false,
             stalls: 0,
             current: None,
             exit: None,
@@ -222,6 +261,32 @@ where
             .take()
             .ok_or_else(|| ArgminError::msg("solver not initialised"))?;
         let (m, n) = (r.len(), p.len());
+        if let Some(tolerance) = self.settings.gain_tolerance {
+            let gain = super::linalg::SymmetricPseudoInverse::new(&super::linalg::gram(&jac), 1e-12)
+                .map(|h| 0.5 * h.quadratic_form(&super::linalg::gradient(&jac, &r)))
+                .unwrap_or(f64::INFINITY);
+            if gain < tolerance {
+                self.exit = Some(LmExit::GainBelowTolerance {
+                    predicted_gain: gain,
+                });
+                self.current = Some((r, jac, cost));
+                return Ok((
+                    state
+                        .param(p)
+                        .cost(cost)
+                        .terminate_with(TerminationReason::SolverConverged),
+                    None,
+                ));
+            }
+        }
+        let nielsen = self.settings.strategy == DampingStrategy::Nielsen;
+        if nielsen && !self.scaled {
+            let max_diag = (0..n)
+                .map(|q| jac.iter().map(|row| row[q] * row[q]).sum::<f64>())
+                .fold(0.0, f64::max);
+            self.damping = self.settings.initial_damping * max_diag.max(1e-300);
+            self.scaled = true;
+        }
         let mut accepted = None;
         for _ in 0..60 {
             let mu = self.damping;
@@ -247,14 +312,39 @@ where
             let trial: Vec<f64> = p.iter().zip(&step).map(|(a, b)| a + b).collect();
             let r_new = problem.apply(&trial)?;
             let c_new = half_norm2(&r_new);
-            if c_new.is_finite() && c_new < cost {
-                self.damping = (mu / 3.0).max(1e-15);
-                accepted = Some((trial, r_new, c_new));
-                break;
-            }
-            self.damping = mu * 4.0;
-            if self.damping > 1e30 {
-                break;
+            if nielsen {
+                // predicted decrease of the linear model: ½‖r‖² − ½‖r + J h‖²
+                let linear: f64 = (0..m)
+                    .map(|i| {
+                        let v = r[i] + (0..n).map(|q| jac[i][q] * step[q]).sum::<f64>();
+                        v * v
+                    })
+                    .sum();
+                let predicted = cost - 0.5 * linear;
+                let actual = cost - c_new;
+                if c_new.is_finite() && actual > 0.0 {
+                    let rho = if predicted > 0.0 { actual / predicted } else { 1.0 };
+                    self.damping = (mu * (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3)))
+                        .max(1e-300);
+                    self.nu = 2.0;
+                    accepted = Some((trial, r_new, c_new));
+                    break;
+                }
+                self.damping = mu * self.nu;
+                self.nu *= 2.0;
+                if !self.damping.is_finite() || self.damping > 1e300 {
+                    break;
+                }
+            } else {
+                if c_new.is_finite() && c_new < cost {
+                    self.damping = (mu / 3.0).max(1e-15);
+                    accepted = Some((trial, r_new, c_new));
+                    break;
+                }
+                self.damping = mu * 4.0;
+                if self.damping > 1e30 {
+                    break;
+                }
             }
         }
         match accepted {

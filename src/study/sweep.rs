@@ -40,6 +40,10 @@ pub struct SweepSection {
     /// With `--quick`, only the first this many cases.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quick_cases: Option<usize>,
+    /// Explicit cases after the grid × draws ones: each sets some of the grid and random keys
+    /// (the others take the grid's first value or their draw), e.g. positions next to a rotor.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_cases: Vec<BTreeMap<String, toml::Value>>,
 }
 
 fn default_draws() -> usize {
@@ -113,6 +117,22 @@ impl SweepSection {
         if self.draws == 0 {
             return Err(("sweep.draws".into(), "must be at least 1".into()));
         }
+        for (k, case) in self.extra_cases.iter().enumerate() {
+            for (key, v) in case {
+                if !self.grid.contains_key(key) && !self.random.contains_key(key) {
+                    return Err((
+                        "sweep.extra_cases".into(),
+                        format!("case {k}: `{key}` is neither a grid nor a random key (every case has the same columns)"),
+                    ));
+                }
+                if v.as_float().is_some_and(|x| !x.is_finite()) {
+                    return Err((
+                        "sweep.extra_cases".into(),
+                        format!("case {k}: `{key}` must be finite"),
+                    ));
+                }
+            }
+        }
         if self.quick_cases == Some(0) {
             return Err(("sweep.quick_cases".into(), "must be at least 1".into()));
         }
@@ -120,7 +140,10 @@ impl SweepSection {
             .grid
             .values()
             .try_fold(1usize, |acc, v| acc.checked_mul(v.len()));
-        match grid_points.and_then(|g| g.checked_mul(self.draws)) {
+        match grid_points
+            .and_then(|g| g.checked_mul(self.draws))
+            .and_then(|n| n.checked_add(self.extra_cases.len()))
+        {
             Some(n) if n <= MAX_CASES => Ok(()),
             _ => Err((
                 "sweep".into(),
@@ -131,16 +154,28 @@ impl SweepSection {
 
     /// Number of cases.
     pub fn n_cases(&self) -> usize {
+        self.grid_cases() + self.extra_cases.len()
+    }
+
+    fn grid_cases(&self) -> usize {
         self.grid.values().map(Vec::len).product::<usize>() * self.draws
     }
 
-    /// Case `index` (grid point `index / draws`, draw `index % draws`).
+    /// Case `index` (grid point `index / draws`, draw `index % draws`; after those, the
+    /// explicit cases).
     pub fn case(&self, index: usize) -> Case {
+        let extra = index
+            .checked_sub(self.grid_cases())
+            .and_then(|k| self.extra_cases.get(k));
         let mut values = Vec::new();
         let mut g = index / self.draws;
         let mut grid: Vec<(String, toml::Value)> = Vec::new();
         for (key, list) in self.grid.iter().rev() {
-            grid.push((key.clone(), list[g % list.len()].clone()));
+            let v = match extra {
+                Some(e) => e.get(key).unwrap_or(&list[0]).clone(),
+                None => list[g % list.len()].clone(),
+            };
+            grid.push((key.clone(), v));
             g /= list.len();
         }
         grid.reverse();
@@ -154,6 +189,7 @@ impl SweepSection {
                 Draw::Uniform([a, b]) => toml::Value::Float(rng.random_range(*a..=*b)),
                 Draw::Integers([lo, hi]) => toml::Value::Integer(rng.random_range(*lo..=*hi)),
             };
+            let v = extra.and_then(|e| e.get(key)).cloned().unwrap_or(v);
             values.push((key.clone(), v));
         }
         Case { index, values }

@@ -221,13 +221,16 @@ fn parquet_tables(dir: &Path) -> std::io::Result<Vec<(String, PathBuf)>> {
     Ok(files)
 }
 
-/// The localization error distribution over the cases of a sweep (from the collected
-/// `contact_estimate` and `cases` tables), if there is one: median and 95th percentile of
-/// |x̂_c − x_c| (also relative to the shaft length) and of |T̂_c0 − T_c0|/T_c0, the best-ranked
-/// contact of each case; a case without a reported contact counts as not detected.
+/// The localization error distribution over the cases of a sweep, from the collected
+/// `localization_result` and `cases` tables, if there are any: detections and false alarms
+/// (cases whose true contact has level 0 are the negative controls), failures, the median and
+/// 95th percentile of the position error (% of l) and of the level error (%), the coverage and
+/// median width of the 95 % intervals, the fraction within the goal max(0.5 % of l, 3 σ_CRB),
+/// the wall time per localization and per forward solve. A positive case without a detection
+/// counts against the goal and the coverage.
 pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
     use crate::record::table::read_parquet;
-    let path = dir.join("contact_estimate.parquet");
+    let path = dir.join("localization_result.parquet");
     if !path.is_file() {
         return Ok(None);
     }
@@ -245,82 +248,107 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
             .map(|i| ca.get(i).unwrap_or(f64::NAN))
             .collect())
     };
-    let (case, rank) = (f("case")?, f("contact")?);
-    let (x, xt, t, tt) = (
-        f("position_m")?,
-        f("truth_position_m")?,
-        f("torque_nm")?,
-        f("truth_torque_nm")?,
+    let detected = f("detected")?;
+    let (x, lo, hi) = (f("position_m")?, f("position_ci95_low_m")?, f("position_ci95_high_m")?);
+    let (t, tlo, thi) = (f("level_n_m")?, f("level_ci95_low_n_m")?, f("level_ci95_high_n_m")?);
+    let (xt, tt) = (f("truth_position_m")?, f("truth_level_n_m")?);
+    let (crb, l) = (f("crb_position_std_m")?, f("shaft_length_m")?);
+    let (wall, ts, tp) = (
+        f("localization_s")?,
+        f("seconds_per_sensitivity_solve")?,
+        f("seconds_per_plain_solve")?,
     );
-    let (lo, hi) = (f("ci95_low_m")?, f("ci95_high_m")?);
-    let mut dx = Vec::new();
-    let mut dt = Vec::new();
-    let mut covered = 0usize;
-    for i in 0..case.len() {
-        if rank[i] == 1.0 && xt[i].is_finite() {
-            dx.push((x[i] - xt[i]).abs());
-            dt.push(((t[i] - tt[i]) / tt[i]).abs());
-            if lo[i] <= xt[i] && xt[i] <= hi[i] {
-                covered += 1;
+    let status = cases
+        .column("status")
+        .and_then(|c| c.str().cloned())
+        .map_err(err)?;
+    let failed = (0..status.len())
+        .filter(|&i| status.get(i) == Some("failed"))
+        .count();
+    let (mut dx, mut dt, mut wx, mut wt) = (vec![], vec![], vec![], vec![]);
+    let (mut positives, mut negatives, mut located, mut false_alarms) = (0, 0, 0, 0);
+    let (mut covers_x, mut covers_t, mut within) = (0, 0, 0);
+    for i in 0..x.len() {
+        if !(tt[i] > 0.0) {
+            negatives += 1;
+            if detected[i] > 0.5 {
+                false_alarms += 1;
             }
+            continue;
         }
+        positives += 1;
+        if detected[i] < 0.5 {
+            continue;
+        }
+        located += 1;
+        let e = (x[i] - xt[i]).abs();
+        dx.push(100.0 * e / l[i]);
+        dt.push(100.0 * ((t[i] - tt[i]) / tt[i]).abs());
+        wx.push(hi[i] - lo[i]);
+        wt.push(100.0 * (thi[i] - tlo[i]) / tt[i]);
+        covers_x += usize::from(lo[i] <= xt[i] && xt[i] <= hi[i]);
+        covers_t += usize::from(tlo[i] <= tt[i] && tt[i] <= thi[i]);
+        let goal = (0.005 * l[i]).max(if crb[i].is_finite() { 3.0 * crb[i] } else { 0.0 });
+        within += usize::from(e <= goal);
     }
-    let n_cases = cases.height();
     let pct = |v: &[f64], q: f64| -> f64 {
-        if v.is_empty() {
+        let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        if s.is_empty() {
             return f64::NAN;
         }
-        let mut s = v.to_vec();
         s.sort_by(f64::total_cmp);
-        // linear interpolation between order statistics
         let pos = q * (s.len() - 1) as f64;
         let (i, frac) = (pos.floor() as usize, pos - pos.floor());
         s[i] + frac * (s[(i + 1).min(s.len() - 1)] - s[i])
     };
+    let frac = |k: usize, n: usize| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
+    let rows: Vec<(&str, f64)> = vec![
+        ("cases", cases.height() as f64),
+        ("failed_cases", failed as f64),
+        ("positive_cases", positives as f64),
+        ("located", located as f64),
+        ("negative_controls", negatives as f64),
+        ("false_alarms", false_alarms as f64),
+        ("position_error_median_pct_l", pct(&dx, 0.5)),
+        ("position_error_p95_pct_l", pct(&dx, 0.95)),
+        ("position_error_max_pct_l", pct(&dx, 1.0)),
+        ("within_goal_fraction", frac(within, positives)),
+        ("level_error_median_pct", pct(&dt, 0.5)),
+        ("level_error_p95_pct", pct(&dt, 0.95)),
+        ("position_interval_covers_fraction", frac(covers_x, positives)),
+        ("level_interval_covers_fraction", frac(covers_t, positives)),
+        ("position_interval_width_median_m", pct(&wx, 0.5)),
+        ("level_interval_width_median_pct", pct(&wt, 0.5)),
+        ("localization_s_median", pct(&wall, 0.5)),
+        ("localization_s_p95", pct(&wall, 0.95)),
+        ("localization_s_max", pct(&wall, 1.0)),
+        ("seconds_per_sensitivity_solve_median", pct(&ts, 0.5)),
+        ("seconds_per_plain_solve_median", pct(&tp, 0.5)),
+    ];
     Ok(Some(
         Table::new("localization_error_summary")
             .with(
                 "statistic",
-                ColumnData::Str(
-                    [
-                        "cases",
-                        "located",
-                        "position_interval_covers",
-                        "position_error_median_m",
-                        "position_error_p95_m",
-                        "level_error_median_rel",
-                        "level_error_p95_rel",
-                    ]
-                    .map(String::from)
-                    .to_vec(),
-                ),
+                ColumnData::Str(rows.iter().map(|r| r.0.to_string()).collect()),
             )
-            .with(
-                "value",
-                ColumnData::F64(vec![
-                    n_cases as f64,
-                    dx.len() as f64,
-                    covered as f64,
-                    pct(&dx, 0.5),
-                    pct(&dx, 0.95),
-                    pct(&dt, 0.5),
-                    pct(&dt, 0.95),
-                ]),
-            ),
+            .with("value", ColumnData::F64(rows.iter().map(|r| r.1).collect())),
     ))
 }
 
 fn summary_note(t: &Table) -> String {
-    let v = match t.columns.get(1).map(|c| &c.1) {
-        Some(ColumnData::F64(v)) => v.clone(),
-        _ => vec![],
-    };
-    if v.len() < 7 {
+    let (Some((_, ColumnData::Str(names))), Some((_, ColumnData::F64(values)))) =
+        (t.columns.first(), t.columns.get(1))
+    else {
         return String::new();
-    }
+    };
     format!(
-        "localization over {} cases: {} located, position interval covers the truth in {}; |x_c error| median {:.4} m, 95th percentile {:.4} m; |T_c0 error| median {:.2} %, 95th percentile {:.2} %",
-        v[0], v[1], v[2], v[3], v[4], 100.0 * v[5], 100.0 * v[6]
+        "localization Monte Carlo: {}",
+        names
+            .iter()
+            .zip(values)
+            .map(|(n, v)| format!("{n} = {v:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     )
 }
 

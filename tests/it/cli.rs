@@ -24,7 +24,7 @@ fn list_shows_every_shipped_study_with_what_it_reproduces() {
         }
     }
     assert!(
-        text.contains("Table 3") && text.contains("[sweep: 12 cases]"),
+        text.contains("Table 3") && text.contains("[sweep: 52 cases]"),
         "{text}"
     );
 }

@@ -212,19 +212,18 @@ fn operator() -> LinearOperator {
 fn the_fit_reaches_the_least_squares_solution_and_the_nominal_interval_is_the_analytic_one() {
     let d = data(7);
     let (p_star, cov) = least_squares(&d);
-    let report = estimate(
-        &operator(),
-        None,
-        d,
-        unknowns([1.0, 1.0, 1.0]),
-        &EstimationSettings::default(),
-    );
+    // past the noise floor (the gain test at 1e-12 of one unit of ½χ²): the LS solution itself
+    let exact = EstimationSettings {
+        noise_floor_gain: 1e-12,
+        ..EstimationSettings::default()
+    };
+    let report = estimate(&operator(), None, d.clone(), unknowns([1.0, 1.0, 1.0]), &exact);
     assert!(report.fit.status.is_converged(), "{}", report.fit.status);
     assert!(report.issues.is_empty(), "{:?}", report.issues);
     for q in 0..3 {
         let e = &report.estimates[q];
         assert!(
-            ((e.estimate - p_star[q]) / p_star[q]).abs() < 1e-9,
+            ((e.estimate - p_star[q]) / p_star[q]).abs() < 1e-8, // the LM stops on a relative step of 1e-10
             "p{q}: {} vs least squares {}",
             e.estimate,
             p_star[q]
@@ -247,6 +246,17 @@ fn the_fit_reaches_the_least_squares_solution_and_the_nominal_interval_is_the_an
     // the convex start is optional: this operator has none, the fit starts from the initial
     assert!(report.convex_rounds.is_empty());
     assert!(report.fit.counts.sensitivity_solves > 0);
+    // with the default gain test the fit stops at the noise floor: for a linear model the
+    // predicted Gauss-Newton gain is the excess ½χ², so ½ δᵀ Σ⁻¹ δ < g and each parameter is
+    // within sqrt(2 g) standard deviations of the LS solution
+    let settings = EstimationSettings::default();
+    let floor = estimate(&operator(), None, d, unknowns([1.0, 1.0, 1.0]), &settings);
+    assert!(floor.fit.status.is_converged(), "{}", floor.fit.status);
+    for q in 0..3 {
+        let bound = (2.0 * settings.noise_floor_gain).sqrt() * cov[q][q].sqrt();
+        let off = (floor.estimates[q].estimate - p_star[q]).abs();
+        assert!(off <= bound, "p{q}: {off} from the LS solution, bound {bound}");
+    }
 }
 
 #[test]
@@ -278,13 +288,18 @@ fn the_intervals_cover_the_truth_at_their_level_over_repeated_noise() {
 fn a_failed_forward_solve_is_counted_and_stepped_around() {
     let d = data(3);
     let (p_star, _) = least_squares(&d);
-    // the path from p0 = 0.01 to 2 passes 0.01 e² = 0.074 and 0.074 e² = 0.55: the band fails
+    // the path from p0 = 0.01 to 2 (0.16 -> 1.21 with the default damping) tries the band that
+    // fails; fitted past the noise floor (gain test off) to reach the least-squares solution
     let op = LinearOperator {
-        fails_for_p0: Some((0.4, 0.7)),
+        fails_for_p0: Some((0.9, 1.3)),
         ..operator()
     };
     let problem = OutputErrorProblem::new(op, d, unknowns([0.01, 1.0, 1.0]));
-    let fit = fit_output_error(&problem, &[0.01, 1.0, 1.0], &FitSettings::iterations(60));
+    let settings = FitSettings {
+        noise_floor_gain: 1e-12,
+        ..FitSettings::iterations(60)
+    };
+    let fit = fit_output_error(&problem, &[0.01, 1.0, 1.0], &settings);
     assert!(
         fit.counts.failed_solves >= 1,
         "no failed solve: {:?}",

@@ -241,45 +241,55 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
     );
     let summary =
         read_parquet(&o.folder.join("tables/localization_error_summary.parquet")).unwrap();
-    let v = summary.column("value").unwrap().f64().unwrap().clone();
-    let get = |i: usize| v.get(i).unwrap();
+    let names = summary.column("statistic").unwrap().str().unwrap().clone();
+    let values = summary.column("value").unwrap().f64().unwrap().clone();
+    let stat = |name: &str| -> f64 {
+        let i = (0..names.len())
+            .find(|&i| names.get(i) == Some(name))
+            .unwrap_or_else(|| panic!("no statistic {name}"));
+        values.get(i).unwrap()
+    };
     eprintln!(
-        "quick Monte Carlo: {} cases, {} located, covered {}, |dx| median {} m, p95 {} m",
-        get(0),
-        get(1),
-        get(2),
-        get(3),
-        get(4)
+        "quick Monte Carlo: {} cases, {} located, position error median {} % of l, p95 {} % of l",
+        stat("cases"),
+        stat("located"),
+        stat("position_error_median_pct_l"),
+        stat("position_error_p95_pct_l"),
     );
-    assert_eq!(get(0), 2.0);
-    assert_eq!(get(1), 2.0, "both quick cases must be located");
-    // the summary is the statistics of the collected table (best-ranked contact per case)
-    let est = read_parquet(&o.folder.join("tables/contact_estimate.parquet")).unwrap();
+    assert_eq!(stat("cases"), 2.0);
+    assert_eq!(stat("failed_cases"), failed as f64);
+    assert_eq!(stat("negative_controls"), 0.0, "the quick cases are the first random draws");
+    assert_eq!(stat("positive_cases"), 2.0);
+    // the summary is the statistics of the collected one-row-per-case result table
+    let res = read_parquet(&o.folder.join("tables/localization_result.parquet")).unwrap();
+    assert_eq!(res.height(), 2 - failed);
     let f = |n: &str| {
-        let c = est.column(n).unwrap().f64().unwrap().clone();
+        let c = res.column(n).unwrap().f64().unwrap().clone();
         (0..c.len())
             .map(|i| c.get(i).unwrap())
             .collect::<Vec<f64>>()
     };
-    let (x, xt) = (f("position_m"), f("truth_position_m"));
-    let mut dx: Vec<f64> = x.iter().zip(&xt).map(|(a, b)| (a - b).abs()).collect();
+    let (x, xt, l) = (f("position_m"), f("truth_position_m"), f("shaft_length_m"));
+    let mut dx: Vec<f64> = (0..x.len())
+        .map(|i| 100.0 * (x[i] - xt[i]).abs() / l[i])
+        .collect();
     dx.sort_by(f64::total_cmp);
-    assert!(
-        (get(3) - 0.5 * (dx[0] + dx[1])).abs() < 1e-12,
-        "median of two"
-    );
-    assert!(
-        (get(4) - (dx[0] + 0.95 * (dx[1] - dx[0]))).abs() < 1e-12,
-        "p95 of two"
-    );
-    // what the localization achieves on these draws (not the 1 % target: see the README)
-    assert!(
-        get(4) < 0.05 * 2.43,
-        "95th percentile of the position error {}",
-        get(4)
-    );
-    assert!(est
-        .get_column_names()
-        .iter()
-        .any(|c| c.as_str() == "truth_contact_0_position_m"));
+    if dx.len() == 2 {
+        assert!(
+            (stat("position_error_median_pct_l") - 0.5 * (dx[0] + dx[1])).abs() < 1e-12,
+            "median of two"
+        );
+        assert!(
+            (stat("position_error_p95_pct_l") - (dx[0] + 0.95 * (dx[1] - dx[0]))).abs() < 1e-12,
+            "p95 of two"
+        );
+    }
+    assert_eq!(stat("located") as usize, dx.len(), "every quick case is located");
+    // the goal of issue 14 on these draws: within max(0.5 % of l, 3 sigma_CRB), and the
+    // interval covers the truth
+    assert_eq!(stat("within_goal_fraction"), dx.len() as f64 / 2.0);
+    assert_eq!(stat("position_interval_covers_fraction"), dx.len() as f64 / 2.0);
+    // the Cramer-Rao bound of the truth model is there and positive
+    assert!(f("crb_position_std_m").iter().all(|s| *s > 0.0));
+    assert!(f("localization_s").iter().all(|s| *s > 0.0));
 }

@@ -47,6 +47,22 @@ pub struct Calibration<P> {
     pub held: Vec<P>,
 }
 
+/// The operator's convex start of the problem's unknowns (`rounds` rounds, each linearized at
+/// the previous), or their initial values where it has none or it fails.
+fn convex_start<O: ContactOperator>(problem: &OutputErrorProblem<O>, rounds: usize) -> Vec<f64> {
+    let mut start: Vec<f64> = problem.unknowns.iter().map(|u| u.initial).collect();
+    for _ in 0..rounds {
+        match problem
+            .operator
+            .convex_start(&problem.data, &problem.unknowns, &start)
+        {
+            Some(Ok(c)) => start = c.values,
+            _ => break,
+        }
+    }
+    start
+}
+
 fn fit_at_position<O: ContactOperator>(
     base: &OutputErrorProblem<O>,
     contact_op: &O,
@@ -112,7 +128,7 @@ pub fn localize<O: ContactOperator>(
     if let Some(cal) = &calibration {
         stage("calibration on the contact-free run");
         let problem = root.with_data(cal.data.clone());
-        let start: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
+        let start = convex_start(&problem, settings.convex_rounds);
         let fit = fit_output_error(
             &problem,
             &start,
@@ -188,7 +204,12 @@ pub fn localize<O: ContactOperator>(
     let base = root.with_operator(op.clone()).with_unknowns(nuisance.clone());
     // 1. the contact-free fit
     stage("contact-free fit");
-    let nuisance0: Vec<f64> = nuisance.iter().map(|u| u.initial).collect();
+    // without a calibration the contact-free fit starts from the convex estimate
+    let nuisance0: Vec<f64> = if calibration.is_some() {
+        nuisance.iter().map(|u| u.initial).collect()
+    } else {
+        convex_start(&base, settings.convex_rounds)
+    };
     let (null_fit, nuisance_fit, no_contact_cost) = if nuisance.is_empty() {
         let r = base.residuals(&[]);
         (None, vec![], 0.5 * r.iter().map(|v| v * v).sum::<f64>())

@@ -35,6 +35,10 @@ pub struct LocalizationSettings {
     /// See `start_level_min_n_m`.
     #[serde(default = "default_start_level_max_fraction")]
     pub start_level_max_fraction: f64,
+    /// Rounds of the operator's convex start before the contact-free fits (the calibration,
+    /// or the null fit without one); 0: from the initial values.
+    #[serde(default = "default_convex_rounds")]
+    pub convex_rounds: usize,
     /// Levenberg–Marquardt steps of the calibration on the contact-free run.
     #[serde(default = "default_calibration_iterations")]
     pub calibration_iterations: u64,
@@ -103,6 +107,9 @@ fn default_start_level_min() -> f64 {
 fn default_start_level_max_fraction() -> f64 {
     0.2
 }
+fn default_convex_rounds() -> usize {
+    2
+}
 fn default_calibration_iterations() -> u64 {
     30
 }
@@ -144,6 +151,7 @@ impl Default for LocalizationSettings {
             level_min_n_m: default_level_min(),
             start_level_min_n_m: default_start_level_min(),
             start_level_max_fraction: default_start_level_max_fraction(),
+            convex_rounds: default_convex_rounds(),
             calibration_iterations: default_calibration_iterations(),
             null_iterations: default_null_iterations(),
             held_iterations: default_held_iterations(),
@@ -194,6 +202,9 @@ impl LocalizationSettings {
         }
         if !(self.start_level_max_fraction > 0.0 && self.start_level_max_fraction <= 1.0) {
             return err("start_level_max_fraction", "must lie in (0, 1]");
+        }
+        if self.convex_rounds > 20 {
+            return err("convex_rounds", "must lie in 0..=20");
         }
         if !(2..=200).contains(&self.profile_points) {
             return err("profile_points", "must lie in 2..=200");

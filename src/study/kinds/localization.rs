@@ -7,6 +7,9 @@ use std::collections::BTreeMap;
 use super::inverse_common::{measured_data, operators, read_truth, solve_counters, truth_table};
 use crate::error::Error;
 use crate::forward::ModelParameter;
+use crate::forward::bench::BenchOperator;
+use crate::forward::{Channel, ContactOperator, ForwardOperator};
+use crate::inverse::information::cramer_rao;
 use crate::inverse::localization::{localize, Calibration, LocalizationReport};
 use crate::measurement::Measurement;
 use crate::record::{ColumnData, Table};
@@ -88,6 +91,14 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
         }
         None => None,
     };
+    let truth_operator = match (&spec.truth_model, spec.truth_contact.first()) {
+        (Some(t), Some(c)) => {
+            let mut m = t.build(&study.bench)?;
+            m.add_contact("contact1", c.contact(&study.bench));
+            Some(BenchOperator::new(m, experiment.clone(), t.settings()))
+        }
+        _ => None,
+    };
     let spinner = crate::progress::spinner(&format!("{}: localization", study.name));
     let stage = |s: &str| crate::progress::stage(&spinner, &format!("{}: {s}", study.name));
     let report = localize(
@@ -101,7 +112,121 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
     );
     spinner.finish_and_clear();
     write_report(&report, &data, truth.as_ref(), &mut out);
+    // the information limit of this case: the Cramér–Rao bound of the truth model at the true
+    // contact, paying for the nuisance the localization estimated
+    let crb = match &truth_operator {
+        Some(op) => {
+            let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
+            wrt.extend(report.nuisance.iter().map(|u| u.parameter));
+            let channels: Vec<(Channel, f64)> =
+                data.channels.iter().map(|c| (c.channel, c.sigma)).collect();
+            let level = op.value(op.contact_level(0));
+            if level > 0.0 {
+                match cramer_rao(op, &channels, &wrt) {
+                    Ok(c) => Some((c.std[0], c.std[1] / level)),
+                    Err(e) => {
+                        out.warnings.push(format!("the Cramér–Rao bound of the truth failed: {e}"));
+                        None
+                    }
+                }
+            } else {
+                None
+            }
+        }
+        None => None,
+    };
+    if let Some((sx, st)) = crb {
+        out.notes.push(format!(
+            "information limit at the true contact (truth model): sigma_CRB(x_c) = {sx:.3e} m, sigma_CRB(T_c0) = {:.2} %",
+            100.0 * st
+        ));
+    }
+    out.tables.push(result_table(&report, truth.as_ref(), crb));
     Ok(out)
+}
+
+/// One row: what this localization found, its truth and its information limit (collected over
+/// the cases of a Monte Carlo into the error summary).
+fn result_table<P: ModelParameter>(
+    report: &LocalizationReport<P>,
+    truth: Option<&BTreeMap<String, f64>>,
+    crb: Option<(f64, f64)>,
+) -> Table {
+    let best = report.best();
+    let nan = f64::NAN;
+    let get = |f: &dyn Fn(&crate::inverse::localization::ContactEstimate) -> f64| {
+        ColumnData::F64(vec![best.map_or(nan, f)])
+    };
+    let t = |k: &str| ColumnData::F64(vec![truth.and_then(|t| t.get(k).copied()).unwrap_or(nan)]);
+    let best_fit = best.map(|b| &report.refinements[b.refinement].fit);
+    let s = &report.seconds;
+    Table::new("localization_result")
+        .with("shaft_length_m", ColumnData::F64(vec![report.length_m]))
+        .with(
+            "detected",
+            ColumnData::Bool(vec![report.detection.is_some_and(|d| d.detected)]),
+        )
+        .with(
+            "reported_minima",
+            ColumnData::I64(vec![report.contacts.len() as i64]),
+        )
+        .with(
+            "statistic",
+            ColumnData::F64(vec![report.detection.map_or(nan, |d| d.statistic)]),
+        )
+        .with(
+            "threshold",
+            ColumnData::F64(vec![report.detection.map_or(nan, |d| d.threshold)]),
+        )
+        .with("position_m", get(&|b| b.position_m))
+        .with("position_ci95_low_m", get(&|b| b.position.low))
+        .with("position_ci95_high_m", get(&|b| b.position.high))
+        .with("level_n_m", get(&|b| b.level_n_m))
+        .with("level_ci95_low_n_m", get(&|b| b.level.low))
+        .with("level_ci95_high_n_m", get(&|b| b.level.high))
+        .with(
+            "fit_status",
+            ColumnData::Str(vec![best_fit.map_or("none".to_string(), |f| f.status.to_string())]),
+        )
+        .with(
+            "fit_converged",
+            ColumnData::Bool(vec![best_fit.is_some_and(|f| f.status.is_converged())]),
+        )
+        .with(
+            "localization_s",
+            ColumnData::F64(vec![s.null + s.screening + s.refinement + s.profile + s.uncertainty]),
+        )
+        .with("null_fit_s", ColumnData::F64(vec![s.null]))
+        .with("screening_s", ColumnData::F64(vec![s.screening]))
+        .with("refinement_s", ColumnData::F64(vec![s.refinement]))
+        .with("profile_s", ColumnData::F64(vec![s.profile]))
+        .with("uncertainty_s", ColumnData::F64(vec![s.uncertainty]))
+        .with(
+            "sensitivity_solves",
+            ColumnData::I64(vec![report.counts.sensitivity_solves as i64]),
+        )
+        .with(
+            "plain_solves",
+            ColumnData::I64(vec![report.counts.plain_solves as i64]),
+        )
+        .with(
+            "seconds_per_sensitivity_solve",
+            ColumnData::F64(vec![report.counts.seconds_per_sensitivity_solve()]),
+        )
+        .with(
+            "seconds_per_plain_solve",
+            ColumnData::F64(vec![report.counts.seconds_per_plain_solve()]),
+        )
+        .with("truth_position_m", t("contact1_position_m"))
+        .with("truth_level_n_m", t("contact1_level_n_m"))
+        .with(
+            "crb_position_std_m",
+            ColumnData::F64(vec![crb.map_or(nan, |c| c.0)]),
+        )
+        .with(
+            "crb_level_std_rel",
+            ColumnData::F64(vec![crb.map_or(nan, |c| c.1)]),
+        )
 }
 
 fn write_report<P: ModelParameter>(
