@@ -175,6 +175,210 @@ pub fn line_figure(
     Ok(vec![svg, png])
 }
 
+/// A figure of lines and point sets, optionally on a logarithmic y axis (for errors and bounds
+/// that span decades).
+pub struct Plot<'a> {
+    /// Title.
+    pub title: &'a str,
+    /// x axis label (with the unit).
+    pub x_label: &'a str,
+    /// y axis label (with the unit).
+    pub y_label: &'a str,
+    /// Lines.
+    pub lines: &'a [Curve],
+    /// Point sets (markers, no line).
+    pub points: &'a [Curve],
+    /// Logarithmic y axis (non-positive values are left out).
+    pub log_y: bool,
+    /// Vertical markers: (x, label), drawn dashed in grey.
+    pub vertical: &'a [(f64, String)],
+}
+
+fn draw_plot<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    plot: &Plot,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let all = || plot.lines.iter().chain(plot.points.iter());
+    let keep = |y: f64| y.is_finite() && (!plot.log_y || y > 0.0);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for c in all() {
+        for (x, y) in c.xs.iter().zip(&c.ys) {
+            if x.is_finite() && keep(*y) {
+                x0 = x0.min(*x);
+                x1 = x1.max(*x);
+                y0 = y0.min(*y);
+                y1 = y1.max(*y);
+            }
+        }
+    }
+    let title = plot.title;
+    if !(x0.is_finite() && y0.is_finite()) {
+        return Err(format!("{title}: no finite data to plot"));
+    }
+    let e = |e: &dyn std::fmt::Display| format!("{title}: {e}");
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let xpad = 0.02 * (x1 - x0).abs().max(1e-12);
+    let xr = (x0 - xpad)..(x1 + xpad);
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(80);
+    macro_rules! finish {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(plot.x_label)
+                .y_desc(plot.y_label)
+                .label_style(("sans-serif", 15))
+                .draw()
+                .map_err(|x| e(&x))?;
+            let (ylo, yhi) = (chart.y_range().start, chart.y_range().end);
+            for (x, label) in plot.vertical {
+                let grey = RGBColor(120, 120, 120);
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        vec![(*x, ylo), (*x, yhi)],
+                        6,
+                        4,
+                        ShapeStyle::from(&grey).stroke_width(1),
+                    ))
+                    .map_err(|x| e(&x))?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        label.clone(),
+                        (*x, yhi),
+                        ("sans-serif", 14).into_font().color(&grey),
+                    )))
+                    .map_err(|x| e(&x))?;
+            }
+            for (k, c) in plot.lines.iter().enumerate() {
+                let color = PALETTE[k % PALETTE.len()];
+                chart
+                    .draw_series(LineSeries::new(
+                        c.xs.iter()
+                            .zip(&c.ys)
+                            .filter(|(x, y)| x.is_finite() && keep(**y))
+                            .map(|(x, y)| (*x, *y)),
+                        ShapeStyle::from(&color).stroke_width(2),
+                    ))
+                    .map_err(|x| e(&x))?
+                    .label(c.label.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new(
+                            vec![(x, y), (x + 20, y)],
+                            ShapeStyle::from(&color).stroke_width(2),
+                        )
+                    });
+            }
+            for (k, c) in plot.points.iter().enumerate() {
+                let color = PALETTE[(k + plot.lines.len()) % PALETTE.len()];
+                let filled = k % 2 == 0;
+                chart
+                    .draw_series(
+                        c.xs.iter()
+                            .zip(&c.ys)
+                            .filter(|(x, y)| x.is_finite() && keep(**y))
+                            .map(move |(x, y)| {
+                                let style = if filled {
+                                    ShapeStyle::from(&color).filled()
+                                } else {
+                                    ShapeStyle::from(&color).stroke_width(2)
+                                };
+                                Circle::new((*x, *y), 4, style)
+                            }),
+                    )
+                    .map_err(|x| e(&x))?
+                    .label(c.label.clone())
+                    .legend(move |(x, y)| {
+                        Circle::new((x + 10, y), 4, ShapeStyle::from(&color).filled())
+                    });
+            }
+            chart
+                .configure_series_labels()
+                .label_font(("sans-serif", 14))
+                .border_style(BLACK)
+                .background_style(WHITE.mix(0.85))
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(|x| e(&x))?;
+        }};
+    }
+    if plot.log_y {
+        let (a, b) = (y0 / 1.5, y1 * 3.0);
+        finish!(builder
+            .build_cartesian_2d(xr, (a..b).log_scale())
+            .map_err(|x| e(&x))?);
+    } else {
+        let pad = 0.05 * (y1 - y0).abs().max(1e-12);
+        finish!(builder
+            .build_cartesian_2d(xr, (y0 - pad)..(y1 + pad))
+            .map_err(|x| e(&x))?);
+    }
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// Dashed markers at the drive, J2 and J1.
+fn rotor_markers(j2_m: Option<f64>, length_m: f64) -> Vec<(f64, String)> {
+    let mut v = vec![(0.0, "drive".to_string())];
+    if let Some(x) = j2_m {
+        v.push((x, "J2".into()));
+    }
+    if length_m.is_finite() {
+        v.push((length_m, "J1".into()));
+    }
+    v
+}
+
+/// The newest run of a sweep under `runs_dir/<name>/` that ran every case (a full run or the
+/// merge of all shards), if any.
+fn newest_complete_sweep(runs_dir: &Path, name: &str) -> Option<PathBuf> {
+    let mut folders: Vec<PathBuf> = std::fs::read_dir(runs_dir.join(name))
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("tables/localization_result.parquet").is_file())
+        .filter(|p| {
+            let Ok(text) = std::fs::read_to_string(p.join("manifest.toml")) else {
+                return false;
+            };
+            let Ok(doc) = text.parse::<toml::Table>() else {
+                return false;
+            };
+            let counter = |k: &str| {
+                doc.get("counters")
+                    .and_then(|c| c.get(k))
+                    .and_then(|v| v.as_integer())
+            };
+            counter("cases_total").is_some() && counter("cases_selected") == counter("cases_total")
+        })
+        .collect();
+    folders.sort();
+    folders.pop()
+}
+
+/// Writes `<dir>/<stem>.svg` and `<dir>/<stem>.png` of a [`Plot`].
+pub fn plot_figure(dir: &Path, stem: &str, plot: &Plot) -> Result<Vec<PathBuf>, Error> {
+    register_font();
+    let svg = dir.join(format!("{stem}.svg"));
+    let png = dir.join(format!("{stem}.png"));
+    draw_plot(SVGBackend::new(&svg, (900, 560)).into_drawing_area(), plot).map_err(Error::Run)?;
+    draw_plot(BitMapBackend::new(&png, (900, 560)).into_drawing_area(), plot)
+        .map_err(Error::Run)?;
+    Ok(vec![svg, png])
+}
+
 fn frame(run: &Path, table: &str) -> Result<DataFrame, Error> {
     read_parquet(&run.join("tables").join(format!("{table}.parquet")))
         .map_err(|e| Error::Run(format!("{}: table {table}: {e}", run.display())))
@@ -271,9 +475,14 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     }
     let mut report = PaperReport::default();
     let mut run_of = std::collections::BTreeMap::new();
+    let (mut j2_m, mut shaft_length_m): (Option<f64>, Option<f64>) = (None, None);
     for name in &names {
         let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
         let study = Study::load(&path)?;
+        if name == "localization_monte_carlo" || name == "information_limit" {
+            j2_m = Some(study.bench.rotor2_position_m);
+            shaft_length_m = Some(study.bench.shaft_length_m);
+        }
         // a sweep runs its quick cases here; the full sweep is `drillprobe run <study>`
         let is_sweep = study.sweep().is_some();
         let outcome = match study.sweep() {
@@ -469,6 +678,122 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
                 xs: f64s(&mp, "position_m")?,
                 ys: f64s(&mp, "misfit")?,
             }],
+        )?);
+    }
+    // the localization Monte Carlo (issue 14): from the newest complete run of the sweep under
+    // the runs folder (`drillprobe run studies/localization_monte_carlo.toml`), else from the
+    // quick cases just run
+    if let Some(r) = run_of.get("localization_monte_carlo") {
+        let (folder, complete) = match newest_complete_sweep(&opts.runs_dir, "localization_monte_carlo") {
+            Some(f) => (f, true),
+            None => (r.clone(), false),
+        };
+        let res = frame(&folder, "localization_result")?;
+        let (xt, x, l, crb, tt, det) = (
+            f64s(&res, "truth_position_m")?,
+            f64s(&res, "position_m")?,
+            f64s(&res, "shaft_length_m")?,
+            f64s(&res, "crb_position_std_m")?,
+            f64s(&res, "truth_level_n_m")?,
+            res.column("detected")
+                .and_then(|c| c.bool().cloned())
+                .map_err(|e| Error::Run(format!("localization_result: detected: {e}")))?,
+        );
+        let located: Vec<usize> = (0..xt.len())
+            .filter(|&i| tt[i] > 0.0 && det.get(i) == Some(true))
+            .collect();
+        let mut order = located.clone();
+        order.sort_by(|&a, &b| xt[a].total_cmp(&xt[b]));
+        let pct = |i: usize, v: f64| 100.0 * v / l[i];
+        let length = l.first().copied().unwrap_or(f64::NAN);
+        report.figures.extend(plot_figure(
+            &figures,
+            "localization_monte_carlo",
+            &Plot {
+                title: &format!(
+                    "Localization Monte Carlo: {} located cases{} (160-node truth, 12-node contact chain)",
+                    located.len(),
+                    if complete { "" } else { " (quick run only)" }
+                ),
+                x_label: "true contact position x_c [m]",
+                y_label: "|position error| [% of l]",
+                lines: &[Curve {
+                    label: "0.5 % of l".into(),
+                    xs: vec![0.0, length],
+                    ys: vec![0.5, 0.5],
+                }],
+                points: &[
+                    Curve {
+                        label: "|x_c estimate - x_c|".into(),
+                        xs: order.iter().map(|&i| xt[i]).collect(),
+                        ys: order.iter().map(|&i| pct(i, (x[i] - xt[i]).abs())).collect(),
+                    },
+                    Curve {
+                        label: "3 sigma_CRB (truth model)".into(),
+                        xs: order.iter().map(|&i| xt[i]).collect(),
+                        ys: order.iter().map(|&i| pct(i, 3.0 * crb[i])).collect(),
+                    },
+                ],
+                log_y: true,
+                vertical: &rotor_markers(j2_m, length),
+            },
+        )?);
+    }
+    if let Some(r) = run_of.get("information_limit") {
+        let cr = frame(r, "cramer_rao")?;
+        let (set, level, x, sx) = (
+            strs(&cr, "nuisance")?,
+            f64s(&cr, "level_n_m")?,
+            f64s(&cr, "position_m")?,
+            f64s(&cr, "sigma_position_m")?,
+        );
+        let mut keys: Vec<(String, f64)> = Vec::new();
+        for i in 0..set.len() {
+            if !keys.iter().any(|k| k.0 == set[i] && k.1 == level[i]) {
+                keys.push((set[i].clone(), level[i]));
+            }
+        }
+        let nuisance_label = |s: &str| {
+            if s.contains("rotor1") {
+                "R, T_S0,3, T_S0,2, T_S0,1 free".to_string()
+            } else if s == "none" {
+                "nothing else free".to_string()
+            } else {
+                "R, T_S0,3 free (rotor bearings calibrated)".to_string()
+            }
+        };
+        let mut lines: Vec<Curve> = keys
+            .iter()
+            .map(|(s, lv)| {
+                let mut idx: Vec<usize> =
+                    (0..x.len()).filter(|&i| &set[i] == s && level[i] == *lv).collect();
+                idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+                Curve {
+                    label: format!("3 sigma_CRB, {lv} N m, {}", nuisance_label(s)),
+                    xs: idx.iter().map(|&i| x[i]).collect(),
+                    ys: idx.iter().map(|&i| 3e3 * sx[i]).collect(),
+                }
+            })
+            .collect();
+        let length = x.iter().copied().fold(f64::NEG_INFINITY, f64::max) / 0.97;
+        let length = if let Some(l) = shaft_length_m { l } else { length };
+        lines.push(Curve {
+            label: "0.5 % of l".into(),
+            xs: vec![0.0, length],
+            ys: vec![5.0 * length, 5.0 * length],
+        });
+        report.figures.extend(plot_figure(
+            &figures,
+            "information_limit",
+            &Plot {
+                title: "Information limit of the contact position (4 V clamp test, 160-node truth)",
+                x_label: "contact position x_c [m]",
+                y_label: "3 sigma_CRB(x_c) [mm]",
+                lines: &lines,
+                points: &[],
+                log_y: true,
+                vertical: &rotor_markers(j2_m, length),
+            },
         )?);
     }
     // Tables

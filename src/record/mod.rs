@@ -1,6 +1,7 @@
 //! Sinks: the run folder and its manifest, polars tables, the rerun recording.
 //! The runner owns the folder; physics modules never see it.
 
+pub mod layout;
 pub mod recording;
 pub mod table;
 

@@ -4,6 +4,8 @@ use std::path::Path;
 
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
+use super::layout::{Layout, ViewKind, ViewSpec};
+
 /// The rerun version the recordings are written with (the viewer must match).
 pub const RERUN_VERSION: &str = "0.36.3";
 
@@ -30,16 +32,90 @@ impl Recording {
         Ok(())
     }
 
-    /// A curve y(x) as a static 2-D line strip with a label.
-    pub fn curve(&self, entity: &str, label: &str, xs: &[f64], ys: &[f64]) -> RrResult<()> {
-        let pts: Vec<[f32; 2]> = xs
+    /// A curve y(x): a named scalar series on the sequence timeline `timeline` whose steps are
+    /// x × `steps_per_unit` (the viewer draws it as a plot with axes; points that round to one
+    /// step keep the first).
+    pub fn curve(
+        &self,
+        entity: &str,
+        label: &str,
+        timeline: &str,
+        steps_per_unit: f64,
+        xs: &[f64],
+        ys: &[f64],
+    ) -> RrResult<()> {
+        let mut steps: Vec<i64> = Vec::with_capacity(xs.len());
+        let mut values: Vec<f64> = Vec::with_capacity(xs.len());
+        let mut pairs: Vec<(i64, f64)> = xs
             .iter()
             .zip(ys)
-            .map(|(x, y)| [*x as f32, *y as f32])
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .map(|(x, y)| ((x * steps_per_unit).round() as i64, *y))
             .collect();
-        self.stream.log_static(
-            entity,
-            &rerun::LineStrips2D::new([pts]).with_labels([label]),
+        pairs.sort_by_key(|p| p.0);
+        for (k, v) in pairs {
+            if steps.last() != Some(&k) {
+                steps.push(k);
+                values.push(v);
+            }
+        }
+        self.name_series(entity, label)?;
+        self.series_by_index(entity, timeline, &steps, &values)
+    }
+
+    /// The legend name of a series (static).
+    pub fn name_series(&self, entity: &str, name: &str) -> RrResult<()> {
+        self.stream
+            .log_static(entity, &rerun::SeriesLines::new().with_names([name]))?;
+        Ok(())
+    }
+
+    /// Sends `layout` as the recording's blueprint, active and default on open.
+    pub fn blueprint(&self, layout: &Layout) -> RrResult<()> {
+        use rerun::blueprint::{
+            Blueprint, BlueprintActivation, ContainerLike, Grid, Horizontal, Tabs, TimePanel,
+            Vertical,
+        };
+        fn view(v: &ViewSpec) -> ContainerLike {
+            use rerun::blueprint::{BarChartView, Spatial2DView, TextDocumentView, TimeSeriesView};
+            let c = v.contents.clone();
+            match v.kind {
+                ViewKind::TimeSeries => TimeSeriesView::new(&v.name).with_contents(c).into(),
+                ViewKind::BarChart => BarChartView::new(&v.name).with_contents(c).into(),
+                ViewKind::Text => TextDocumentView::new(&v.name).with_contents(c).into(),
+                ViewKind::Spatial2D => Spatial2DView::new(&v.name).with_contents(c).into(),
+            }
+        }
+        let tabs: Vec<ContainerLike> = layout
+            .tabs
+            .iter()
+            .filter(|t| !t.1.is_empty())
+            .map(|(name, views)| {
+                let cols = (views.len() as f64).sqrt().ceil().max(1.0) as u32;
+                Grid::new(views.iter().map(view))
+                    .with_name(name)
+                    .with_grid_columns(cols)
+                    .into()
+            })
+            .collect();
+        let main: ContainerLike = Tabs::new(tabs).into();
+        let root: ContainerLike = if layout.side.is_empty() {
+            main
+        } else {
+            Horizontal::new([main, Vertical::new(layout.side.iter().map(view)).into()])
+                .with_column_shares([3.0, 1.0])
+                .into()
+        };
+        let mut bp = Blueprint::new(root);
+        if let Some(t) = &layout.timeline {
+            bp = bp.with_time_panel(TimePanel::new().with_timeline(t.as_str()));
+        }
+        bp.send(
+            &self.stream,
+            BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
         )?;
         Ok(())
     }

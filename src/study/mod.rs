@@ -6,6 +6,7 @@
 //! nothing of runs.
 
 pub mod kinds;
+pub mod layout;
 pub mod output;
 pub mod runner;
 pub mod spec;

@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 
+pub use crate::record::layout::{Layout, ViewKind, ViewSpec};
 use crate::record::Table;
 
 /// Something to put into the rerun recording (the physics result, not the file).
@@ -14,12 +15,15 @@ pub enum RecordItem {
         /// The document.
         text: String,
     },
-    /// A labelled curve y(x).
+    /// A labelled curve y(x): a scalar series on a sequence timeline of x in the axis's unit,
+    /// so that the viewer draws it as a plot with axes.
     Curve {
         /// Entity path.
         entity: String,
         /// Label.
         label: String,
+        /// What x is (the timeline it is drawn on).
+        x_axis: XAxis,
         /// x values.
         xs: Vec<f64>,
         /// y values.
@@ -56,6 +60,44 @@ pub enum RecordItem {
     },
 }
 
+/// The x axis of a curve in the recording: a sequence timeline whose integer steps are x in a
+/// stated unit (a viewer timeline is an integer sequence or a time).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct XAxis {
+    /// Timeline name, with the unit of one step (`position_mm`).
+    pub timeline: &'static str,
+    /// Steps per SI unit of x (1000 for mm per m).
+    pub steps_per_unit: f64,
+}
+
+impl XAxis {
+    /// Position along the shaft, 1 step = 1 mm.
+    pub const POSITION_MM: XAxis = XAxis {
+        timeline: "position_mm",
+        steps_per_unit: 1e3,
+    };
+    /// Relative position x* = x/l, 1 step = 0.001.
+    pub const RELATIVE_POSITION_MILLI: XAxis = XAxis {
+        timeline: "relative_position_x1000",
+        steps_per_unit: 1e3,
+    };
+    /// Frequency, 1 step = 1 mHz.
+    pub const FREQUENCY_MHZ: XAxis = XAxis {
+        timeline: "frequency_mhz",
+        steps_per_unit: 1e3,
+    };
+    /// Relative slip speed η = ω/ω0, 1 step = 0.001.
+    pub const ETA_MILLI: XAxis = XAxis {
+        timeline: "eta_x1000",
+        steps_per_unit: 1e3,
+    };
+
+    /// The integer step of x.
+    pub fn step(&self, x: f64) -> i64 {
+        (x * self.steps_per_unit).round() as i64
+    }
+}
+
 /// What a study computed.
 #[derive(Debug, Clone, Default)]
 pub struct StudyOutput {
@@ -73,4 +115,7 @@ pub struct StudyOutput {
     pub failures: Vec<String>,
     /// Findings that are not problems.
     pub notes: Vec<String>,
+    /// The layout the recording opens on; `None`: [`crate::study::layout::default_layout`]
+    /// of the recorded items.
+    pub layout: Option<Layout>,
 }

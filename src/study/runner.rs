@@ -30,20 +30,66 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
     super::kinds::execute(study)
 }
 
-fn write_record(items: &[RecordItem], path: &Path, study: &str) -> Result<(), Error> {
+/// The run summary document: what ran, the findings, the work counters, the study file.
+fn summary_text(study: &Study, output: &StudyOutput) -> String {
+    let mut t = format!(
+        "# {}\n\n{}\n\n`{}` (kind `{}`), commit `{}`\n",
+        study.name,
+        study.description(),
+        study.path.display(),
+        study.kind().name(),
+        git_commit(study.path.parent().unwrap_or(Path::new(".")))
+    );
+    for (title, list) in [
+        ("Failures", &output.failures),
+        ("Warnings", &output.warnings),
+        ("Findings", &output.notes),
+    ] {
+        if !list.is_empty() {
+            t.push_str(&format!("\n## {title}\n\n"));
+            for n in list {
+                t.push_str(&format!("- {n}\n"));
+            }
+        }
+    }
+    if !output.counters.is_empty() {
+        t.push_str("\n## Work\n\n| counter | value |\n|---|---|\n");
+        for (k, v) in &output.counters {
+            t.push_str(&format!("| {k} | {v} |\n"));
+        }
+    }
+    t.push_str(&format!(
+        "\n## Study file\n\n```toml\n{}\n```\n",
+        study.document.text.trim_end()
+    ));
+    t
+}
+
+fn write_record(output: &StudyOutput, path: &Path, study: &Study) -> Result<(), Error> {
     let err = |e: Box<dyn std::error::Error + Send + Sync>| {
         Error::Output(format!("recording {}: {e}", path.display()))
     };
-    let rec = Recording::create(path, study).map_err(err)?;
-    for item in items {
+    let mut items = vec![RecordItem::Markdown {
+        entity: super::layout::SUMMARY_ENTITY.into(),
+        text: summary_text(study, output),
+    }];
+    items.extend(output.record.iter().cloned());
+    let layout = output
+        .layout
+        .clone()
+        .unwrap_or_else(|| super::layout::default_layout(&items));
+    let rec = Recording::create(path, &study.name).map_err(err)?;
+    rec.blueprint(&layout).map_err(err)?;
+    for item in &items {
         match item {
             RecordItem::Markdown { entity, text } => rec.markdown(entity, text),
             RecordItem::Curve {
                 entity,
                 label,
+                x_axis,
                 xs,
                 ys,
-            } => rec.curve(entity, label, xs, ys),
+            } => rec.curve(entity, label, x_axis.timeline, x_axis.steps_per_unit, xs, ys),
             RecordItem::Bars { entity, values } => rec.bars(entity, values),
             RecordItem::SeriesByIndex {
                 entity,
@@ -80,7 +126,7 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
                 .map_err(|e| Error::Output(format!("table {}: {e}", t.name)))?;
             manifest.tables.push(t.name.clone());
         }
-        write_record(&output.record, &folder.recording_path(), &study.name)?;
+        write_record(&output, &folder.recording_path(), study)?;
         manifest.recording = Some("recording.rrd".into());
         Ok(output)
     });

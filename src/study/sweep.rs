@@ -44,6 +44,15 @@ pub struct SweepSection {
     /// (the others take the grid's first value or their draw), e.g. positions next to a rotor.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub extra_cases: Vec<BTreeMap<String, toml::Value>>,
+    /// Run the cases in parallel (default), or one after the other with each case's own
+    /// stages in parallel: for cases that parallelize inside (the localization), nested
+    /// parallelism keeps many cases in flight at once and their wall times mean nothing.
+    #[serde(default = "default_parallel_cases")]
+    pub parallel_cases: bool,
+}
+
+fn default_parallel_cases() -> bool {
+    true
 }
 
 fn default_draws() -> usize {

@@ -66,9 +66,7 @@ pub fn run_sweep(
     let cases_root = folder.path.join("cases");
     let progress = crate::progress::bar(selected.len() as u64, &format!("{} cases", study.name));
     crate::progress::set_in_sweep(true);
-    let results: Vec<(sweep::Case, Result<RunOutcome, String>)> = selected
-        .par_iter()
-        .map(|&i| {
+    let run_case = |&i: &usize| {
             let case = sweep.case(i);
             let result = sweep::case_document(&study.document.text, &case)
                 .map_err(|(k, r)| format!("{k}: {r}"))
@@ -79,8 +77,12 @@ pub fn run_sweep(
                 });
             progress.inc(1);
             (case, result)
-        })
-        .collect();
+        };
+    let results: Vec<(sweep::Case, Result<RunOutcome, String>)> = if sweep.parallel_cases {
+        selected.par_iter().map(run_case).collect()
+    } else {
+        selected.iter().map(run_case).collect()
+    };
     progress.finish_and_clear();
     crate::progress::set_in_sweep(false);
     let collected = collect_case_tables(&folder.path, &results);

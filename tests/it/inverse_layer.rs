@@ -384,3 +384,46 @@ fn a_quadratic_program_is_used_only_if_clarabel_solved_it() {
         "{err}"
     );
 }
+
+#[test]
+fn the_cramer_rao_bound_of_a_linear_model_is_its_analytic_covariance() {
+    use drillprobe::inverse::information::cramer_rao;
+    let d = data(11);
+    let (_, cov) = least_squares(&d);
+    let op = LinearOperator {
+        times: times(),
+        p: TRUTH,
+        fails_for_p0: None,
+    };
+    let all = [Coefficient(0), Coefficient(1), Coefficient(2)];
+    let crb = cramer_rao(&op, &[(Channel::Current, SIGMA)], &all).unwrap();
+    for q in 0..3 {
+        let analytic = cov[q][q].sqrt();
+        assert!(
+            (crb.std[q] / analytic - 1.0).abs() < 1e-9,
+            "p{q}: sigma_CRB {} vs analytic {analytic}",
+            crb.std[q]
+        );
+        for r in 0..3 {
+            let rho = cov[q][r] / (cov[q][q] * cov[r][r]).sqrt();
+            assert!((crb.correlation[q][r] - rho).abs() < 1e-9);
+        }
+    }
+    // a parameter known (held) instead of estimated: the bound of the others cannot grow, and
+    // with a correlated nuisance it shrinks (1/F_qq ≤ (F⁻¹)_qq)
+    let held = cramer_rao(&op, &[(Channel::Current, SIGMA)], &all[..2]).unwrap();
+    assert!(held.std[0] <= crb.std[0] * (1.0 + 1e-12));
+    assert!(held.std[1] <= crb.std[1] * (1.0 + 1e-12));
+    assert!(held.std[0] < crb.std[0] || crb.correlation[0][2].abs() < 1e-12);
+    // twice the noise: twice the bound
+    let noisy = cramer_rao(&op, &[(Channel::Current, 2.0 * SIGMA)], &all).unwrap();
+    assert!((noisy.std[1] / crb.std[1] - 2.0).abs() < 1e-9);
+    // a parameter the data cannot see (a basis function that is zero: all times at t where
+    // sin 3t = 0 and t = 0) has no finite bound
+    let blind = LinearOperator {
+        times: vec![0.0; 10],
+        ..op
+    };
+    let none = cramer_rao(&blind, &[(Channel::Current, SIGMA)], &all).unwrap();
+    assert!(none.std.iter().all(|s| s.is_infinite()), "{:?}", none.std);
+}

@@ -15,6 +15,7 @@ mod lumped_chain;
 mod lumped_damping;
 mod modal_operator;
 mod paper_figures;
+mod recording_layout;
 mod sensitivities;
 mod signal_spectra;
 mod study_files;

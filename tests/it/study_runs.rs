@@ -189,12 +189,20 @@ fn recordings_load_in_the_matching_rerun_tooling() {
         "/frequencies/freq_hz",
         "/frequencies/lambda",
         "/parameters",
+        // the run summary document and the blueprint the recording opens on (a blueprint
+        // store with a viewport, the time panel on the main timeline, one view per quantity)
+        "/summary",
+        "/viewport",
+        "/time_panel",
+        "TimePanelBlueprint:timeline",
+        "ViewBlueprint:class_identifier",
     ] {
         assert!(
             text.contains(entity),
             "entity {entity} not in the recording:\n{text}"
         );
     }
+    assert!(text.contains("Blueprint,"), "no blueprint store:\n{text}");
 }
 
 #[test]

@@ -8,7 +8,7 @@ use crate::error::Error;
 use crate::forward::build::lumped_bench;
 use crate::record::{ColumnData, Table};
 use crate::simulate::{simulate, IntegrationStatus, IntegratorSettings, Trajectory};
-use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::forward_kinds::ClampTestSection;
 use crate::study::spec::ClampTestSpec;
 use crate::study::Study;
@@ -226,6 +226,7 @@ impl ClampTables {
                 out.record.push(RecordItem::Curve {
                     entity: format!("spectra/{signal}/{segment}/{name}"),
                     label: format!("{name} {signal} {segment}"),
+                    x_axis: XAxis::FREQUENCY_MHZ,
                     xs: band.iter().map(|b| b.0).collect(),
                     ys: band.iter().map(|b| b.1).collect(),
                 });

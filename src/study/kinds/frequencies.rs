@@ -3,7 +3,7 @@
 use crate::continuous::{ContinuousModel, RootStatus};
 use crate::error::Error;
 use crate::record::{ColumnData, Table};
-use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::{FrictionLawSpec, NaturalFrequenciesSpec};
 use crate::study::Study;
 
@@ -115,6 +115,7 @@ pub fn natural_frequencies(study: &Study, spec: &NaturalFrequenciesSpec) -> Resu
                 spectrum.lambdas[j],
                 freq_hz[j]
             ),
+            x_axis: XAxis::POSITION_MM,
             xs: xs.clone(),
             ys: ys.clone(),
         });
@@ -186,12 +187,14 @@ pub fn friction_law(study: &Study, spec: &FrictionLawSpec) -> Result<StudyOutput
     out.record.push(RecordItem::Curve {
         entity: "friction/psi2".into(),
         label: "Psi2(eta)".into(),
+        x_axis: XAxis::ETA_MILLI,
         xs: etas.clone(),
         ys: values,
     });
     out.record.push(RecordItem::Curve {
         entity: "friction/dpsi2_deta".into(),
         label: "dPsi2/deta".into(),
+        x_axis: XAxis::ETA_MILLI,
         xs: etas,
         ys: slopes,
     });

@@ -9,7 +9,7 @@ use crate::forward::bench::BenchOperator;
 use crate::forward::{Channel, ContactOperator};
 use crate::inverse::information::cramer_rao;
 use crate::record::{ColumnData, Table};
-use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::InformationLimitSpec;
 use crate::study::Study;
 
@@ -113,6 +113,7 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
             out.record.push(RecordItem::Curve {
                 entity: format!("cramer_rao/{name}/level_{level}"),
                 label: format!("sigma_CRB(x_c) [m], level {level} N m, nuisance {name}"),
+                x_axis: XAxis::POSITION_MM,
                 xs: sel.iter().map(|r| r.x).collect(),
                 ys: sel.iter().map(|r| r.sigma_x).collect(),
             });

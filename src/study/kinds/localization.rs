@@ -13,7 +13,7 @@ use crate::inverse::information::cramer_rao;
 use crate::inverse::localization::{localize, Calibration, LocalizationReport};
 use crate::measurement::Measurement;
 use crate::record::{ColumnData, Table};
-use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::common::unknowns_of;
 use crate::study::spec::ContactLocalizationSpec;
 use crate::study::Study;
@@ -372,6 +372,7 @@ fn write_report<P: ModelParameter>(
         out.record.push(RecordItem::Curve {
             entity: "contact/screening_levels".into(),
             label: "convex screening level per candidate [N m]".into(),
+            x_axis: XAxis::POSITION_MM,
             xs: s.positions_m.clone(),
             ys: s.levels_n_m.clone(),
         });
@@ -381,6 +382,7 @@ fn write_report<P: ModelParameter>(
     out.record.push(RecordItem::Curve {
         entity: "contact/misfit_profile".into(),
         label: "best misfit at fixed x_c".into(),
+        x_axis: XAxis::POSITION_MM,
         xs: px.clone(),
         ys: pm.clone(),
     });
@@ -389,13 +391,31 @@ fn write_report<P: ModelParameter>(
             .with("position_m", ColumnData::F64(px))
             .with("misfit", ColumnData::F64(pm)),
     );
-    if let Some(pred) = &report.best_prediction {
-        for (ci, ch) in data.channels.iter().enumerate() {
+    // per channel: measured, the contact-free fit and the best contact overlaid, the residuals
+    // of both below (units in the channel name)
+    for (ci, ch) in data.channels.iter().enumerate() {
+        let name = ch.channel.name();
+        let mut series = vec![("measured", ch.values.clone())];
+        if let Some(p) = &report.null_prediction {
+            series.push(("predicted_contact_free", p[ci].clone()));
+        }
+        if let Some(p) = &report.best_prediction {
+            series.push(("predicted_best_contact", p[ci].clone()));
+        }
+        for (what, values) in series {
+            if what != "measured" {
+                out.record.push(RecordItem::SeriesByTime {
+                    entity: format!("residuals/{name}/{}", what.trim_start_matches("predicted_")),
+                    timeline: "time".into(),
+                    times_s: data.time_s.clone(),
+                    values: values.iter().zip(&ch.values).map(|(p, m)| p - m).collect(),
+                });
+            }
             out.record.push(RecordItem::SeriesByTime {
-                entity: format!("signals/{}/predicted", ch.channel.name()),
+                entity: format!("signals/{name}/{what}"),
                 timeline: "time".into(),
                 times_s: data.time_s.clone(),
-                values: pred[ci].clone(),
+                values,
             });
         }
     }

@@ -5,7 +5,7 @@ use crate::error::Error;
 use crate::lumped::fit::FrequencyFit;
 use crate::record::{ColumnData, Table};
 use crate::forward::build::fitted_chain;
-use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::{DampingFitSpec, LumpedFrequencyFitSpec};
 use crate::study::Study;
 
@@ -98,6 +98,7 @@ pub fn lumped_frequency_fit(study: &Study, spec: &LumpedFrequencyFitSpec) -> Res
         out.record.push(RecordItem::Curve {
             entity: format!("fit/n{n:02}/layout_log10_gamma"),
             label: format!("N = {n}: log10 gamma at x*"),
+            x_axis: XAxis::RELATIVE_POSITION_MILLI,
             xs: best.chain.x_star.clone(),
             ys: best.chain.gamma.iter().map(|g| g.log10()).collect(),
         });
@@ -115,6 +116,7 @@ pub fn lumped_frequency_fit(study: &Study, spec: &LumpedFrequencyFitSpec) -> Res
                 out.record.push(RecordItem::Curve {
                     entity: format!("fit/n{n:02}/mode_{:02}/lumped", j + 1),
                     label: format!("lumped mode {} (N = {n})", j + 1),
+                    x_axis: XAxis::RELATIVE_POSITION_MILLI,
                     xs: best.chain.x_star.clone(),
                     ys: (0..n).map(|i| sign * eig.modes[(i, j)]).collect(),
                 });
@@ -122,6 +124,7 @@ pub fn lumped_frequency_fit(study: &Study, spec: &LumpedFrequencyFitSpec) -> Res
                 out.record.push(RecordItem::Curve {
                     entity: format!("fit/n{n:02}/mode_{:02}/continuous", j + 1),
                     label: format!("continuous mode {}", j + 1),
+                    x_axis: XAxis::RELATIVE_POSITION_MILLI,
                     ys: xs.iter().map(|&x| modes.value(j, x)).collect(),
                     xs,
                 });

@@ -1,0 +1,110 @@
+//! The default layout of a recording, derived from what a study recorded: one tab per timeline
+//! (the main one first), one view per quantity, and the documents beside them.
+//!
+//! A view holds an entity's siblings when they are variants of one quantity: the entities
+//! `signals/current_a/measured` and `signals/current_a/predicted` share the view
+//! `signals/current_a` (the parent of a path three or more levels deep); `residuals/current_a`
+//! (two levels) is a view of its own. So measured and predicted channels are overlaid, the
+//! models of a clamp test are overlaid per signal, each parameter's iterates are a view.
+
+use crate::study::output::{Layout, RecordItem, ViewKind, ViewSpec};
+
+/// The entity a Markdown summary of the run is recorded at.
+pub const SUMMARY_ENTITY: &str = "summary";
+
+/// The view (name) an entity belongs to.
+pub fn view_of(entity: &str) -> String {
+    let parts: Vec<&str> = entity.split('/').filter(|p| !p.is_empty()).collect();
+    if parts.len() >= 3 {
+        parts[..parts.len() - 1].join("/")
+    } else {
+        parts.join("/")
+    }
+}
+
+/// The timeline an item is drawn on, if any.
+fn timeline_of(item: &RecordItem) -> Option<&str> {
+    match item {
+        RecordItem::SeriesByIndex { timeline, .. } | RecordItem::SeriesByTime { timeline, .. } => {
+            Some(timeline)
+        }
+        RecordItem::Curve { x_axis, .. } => Some(x_axis.timeline),
+        RecordItem::Bars { .. } | RecordItem::Markdown { .. } => None,
+    }
+}
+
+fn entity_of(item: &RecordItem) -> &str {
+    match item {
+        RecordItem::SeriesByIndex { entity, .. }
+        | RecordItem::SeriesByTime { entity, .. }
+        | RecordItem::Curve { entity, .. }
+        | RecordItem::Bars { entity, .. }
+        | RecordItem::Markdown { entity, .. } => entity,
+    }
+}
+
+/// The layout of `items`: the main timeline is `time` if anything is recorded on it, else the
+/// first timeline recorded; the other timelines are tabs named with the hint to select them.
+pub fn default_layout(items: &[RecordItem]) -> Layout {
+    let mut timelines: Vec<String> = Vec::new();
+    for t in items.iter().filter_map(timeline_of) {
+        if !timelines.iter().any(|x| x == t) {
+            timelines.push(t.to_string());
+        }
+    }
+    if let Some(k) = timelines.iter().position(|t| t == "time") {
+        let t = timelines.remove(k);
+        timelines.insert(0, t);
+    }
+    let mut tabs: Vec<(String, Vec<ViewSpec>)> = Vec::new();
+    for (k, timeline) in timelines.iter().enumerate() {
+        let mut views: Vec<ViewSpec> = Vec::new();
+        for item in items.iter().filter(|i| timeline_of(i) == Some(timeline.as_str())) {
+            let name = view_of(entity_of(item));
+            if !views.iter().any(|v| v.name == name) {
+                views.push(ViewSpec {
+                    contents: vec![format!("+ /{name}"), format!("+ /{name}/**")],
+                    name,
+                    kind: ViewKind::TimeSeries,
+                });
+            }
+        }
+        let tab = if k == 0 {
+            timeline.clone()
+        } else {
+            format!("{timeline} (select this timeline)")
+        };
+        tabs.push((tab, views));
+    }
+    let bars: Vec<ViewSpec> = items
+        .iter()
+        .filter(|i| matches!(i, RecordItem::Bars { .. }))
+        .map(|i| ViewSpec {
+            name: entity_of(i).to_string(),
+            kind: ViewKind::BarChart,
+            contents: vec![format!("+ /{}", entity_of(i))],
+        })
+        .collect();
+    if !bars.is_empty() {
+        tabs.push(("bar charts".into(), bars));
+    }
+    let mut side: Vec<ViewSpec> = Vec::new();
+    for item in items {
+        if let RecordItem::Markdown { entity, .. } = item {
+            if !side.iter().any(|v| &v.name == entity) {
+                side.push(ViewSpec {
+                    name: entity.clone(),
+                    kind: ViewKind::Text,
+                    contents: vec![format!("+ /{entity}")],
+                });
+            }
+        }
+    }
+    // the run summary first
+    side.sort_by_key(|v| v.name != SUMMARY_ENTITY);
+    Layout {
+        tabs,
+        side,
+        timeline: timelines.first().cloned(),
+    }
+}
