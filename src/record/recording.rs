@@ -63,6 +63,36 @@ impl Recording {
         self.series_by_index(entity, timeline, &steps, &values)
     }
 
+    /// Labelled 2-D line strips and points (static).
+    pub fn shapes(
+        &self,
+        entity: &str,
+        strips: &[(Vec<[f64; 2]>, String, [u8; 3])],
+        points: &[([f64; 2], String, [u8; 3], f64)],
+    ) -> RrResult<()> {
+        let f = |p: &[f64; 2]| [p[0] as f32, p[1] as f32];
+        if !strips.is_empty() {
+            self.stream.log_static(
+                format!("{entity}/lines"),
+                &rerun::LineStrips2D::new(strips.iter().map(|s| s.0.iter().map(f).collect::<Vec<_>>()))
+                    .with_labels(strips.iter().map(|s| s.1.clone()))
+                    .with_colors(strips.iter().map(|s| rerun::Color::from_rgb(s.2[0], s.2[1], s.2[2])))
+                    .with_show_labels(true),
+            )?;
+        }
+        if !points.is_empty() {
+            self.stream.log_static(
+                format!("{entity}/points"),
+                &rerun::Points2D::new(points.iter().map(|p| f(&p.0)))
+                    .with_labels(points.iter().map(|p| p.1.clone()))
+                    .with_colors(points.iter().map(|p| rerun::Color::from_rgb(p.2[0], p.2[1], p.2[2])))
+                    .with_radii(points.iter().map(|p| p.3 as f32))
+                    .with_show_labels(true),
+            )?;
+        }
+        Ok(())
+    }
+
     /// The legend name of a series (static).
     pub fn name_series(&self, entity: &str, name: &str) -> RrResult<()> {
         self.stream
@@ -91,11 +121,22 @@ impl Recording {
             .iter()
             .filter(|t| !t.1.is_empty())
             .map(|(name, views)| {
-                let cols = (views.len() as f64).sqrt().ceil().max(1.0) as u32;
-                Grid::new(views.iter().map(view))
+                // geometry as a strip across the top, the plots in a grid below
+                let (geometry, plots): (Vec<&ViewSpec>, Vec<&ViewSpec>) =
+                    views.iter().partition(|v| v.kind == ViewKind::Spatial2D);
+                let cols = (plots.len() as f64).sqrt().ceil().max(1.0) as u32;
+                let grid = Grid::new(plots.into_iter().map(view)).with_grid_columns(cols);
+                if geometry.is_empty() {
+                    grid.with_name(name).into()
+                } else {
+                    Vertical::new([
+                        Horizontal::new(geometry.into_iter().map(view)).into(),
+                        grid.into(),
+                    ])
+                    .with_row_shares([1.0, 3.0])
                     .with_name(name)
-                    .with_grid_columns(cols)
                     .into()
+                }
             })
             .collect();
         let main: ContainerLike = Tabs::new(tabs).into();

@@ -29,7 +29,7 @@ fn timeline_of(item: &RecordItem) -> Option<&str> {
             Some(timeline)
         }
         RecordItem::Curve { x_axis, .. } => Some(x_axis.timeline),
-        RecordItem::Bars { .. } | RecordItem::Markdown { .. } => None,
+        RecordItem::Bars { .. } | RecordItem::Markdown { .. } | RecordItem::Shapes2D { .. } => None,
     }
 }
 
@@ -39,6 +39,7 @@ fn entity_of(item: &RecordItem) -> &str {
         | RecordItem::SeriesByTime { entity, .. }
         | RecordItem::Curve { entity, .. }
         | RecordItem::Bars { entity, .. }
+        | RecordItem::Shapes2D { entity, .. }
         | RecordItem::Markdown { entity, .. } => entity,
     }
 }
@@ -76,6 +77,25 @@ pub fn default_layout(items: &[RecordItem]) -> Layout {
         };
         tabs.push((tab, views));
     }
+    // geometry (the shaft schematic) on top of the main tab: it needs no timeline
+    let shapes: Vec<ViewSpec> = items
+        .iter()
+        .filter(|i| matches!(i, RecordItem::Shapes2D { .. }))
+        .map(|i| ViewSpec {
+            name: entity_of(i).to_string(),
+            kind: ViewKind::Spatial2D,
+            contents: vec![format!("+ /{}/**", entity_of(i))],
+        })
+        .collect();
+    match tabs.first_mut() {
+        Some(first) if !shapes.is_empty() => {
+            let mut views = shapes;
+            views.append(&mut first.1);
+            first.1 = views;
+        }
+        None if !shapes.is_empty() => tabs.push(("geometry".into(), shapes)),
+        _ => {}
+    }
     let bars: Vec<ViewSpec> = items
         .iter()
         .filter(|i| matches!(i, RecordItem::Bars { .. }))
@@ -100,8 +120,12 @@ pub fn default_layout(items: &[RecordItem]) -> Layout {
             }
         }
     }
-    // the run summary first
-    side.sort_by_key(|v| v.name != SUMMARY_ENTITY);
+    // the answer first, then the run summary
+    side.sort_by_key(|v| match v.name.as_str() {
+        "result" => 0,
+        SUMMARY_ENTITY => 1,
+        _ => 2,
+    });
     Layout {
         tabs,
         side,

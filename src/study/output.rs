@@ -29,6 +29,15 @@ pub enum RecordItem {
         /// y values.
         ys: Vec<f64>,
     },
+    /// 2-D geometry (a schematic): labelled line strips and points in metres.
+    Shapes2D {
+        /// Entity path.
+        entity: String,
+        /// Line strips: (points [x, y], label, RGB).
+        strips: Vec<(Vec<[f64; 2]>, String, [u8; 3])>,
+        /// Points: ([x, y], label, RGB, radius).
+        points: Vec<([f64; 2], String, [u8; 3], f64)>,
+    },
     /// A bar chart.
     Bars {
         /// Entity path.

@@ -91,6 +91,11 @@ fn write_record(output: &StudyOutput, path: &Path, study: &Study) -> Result<(), 
                 ys,
             } => rec.curve(entity, label, x_axis.timeline, x_axis.steps_per_unit, xs, ys),
             RecordItem::Bars { entity, values } => rec.bars(entity, values),
+            RecordItem::Shapes2D {
+                entity,
+                strips,
+                points,
+            } => rec.shapes(entity, strips, points),
             RecordItem::SeriesByIndex {
                 entity,
                 timeline,

@@ -142,7 +142,114 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
         ));
     }
     out.tables.push(result_table(&report, truth.as_ref(), crb));
+    record_answer(study, &report, truth.as_ref(), crb, &mut out);
     Ok(out)
+}
+
+/// The answer in the recording: the shaft drawn to scale (drive, J2, J1), the screening
+/// candidates coloured by their linearized misfit, the estimate with its 95 % interval, any
+/// second minimum and the truth; and a result document.
+fn record_answer<P: ModelParameter>(
+    study: &Study,
+    report: &LocalizationReport<P>,
+    truth: Option<&BTreeMap<String, f64>>,
+    crb: Option<(f64, f64)>,
+    out: &mut StudyOutput,
+) {
+    let l = study.bench.shaft_length_m;
+    let j2 = study.bench.rotor2_position_m;
+    let grey = [120, 120, 120];
+    let mut strips = vec![(vec![[0.0, 0.0], [l, 0.0]], format!("shaft, l = {l} m"), grey)];
+    let mut points = vec![
+        ([0.0, 0.0], "drive".to_string(), [40, 40, 40], 0.025),
+        ([j2, 0.0], format!("J2 ({j2} m)"), [40, 40, 40], 0.025),
+        ([l, 0.0], "J1".to_string(), [40, 40, 40], 0.025),
+    ];
+    if let Some(sc) = &report.screening {
+        let (lo, hi) = sc
+            .linear_profile
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        for (x, m) in sc.positions_m.iter().zip(&sc.linear_profile) {
+            // green (low misfit) to red (high), on a log scale
+            let u = if hi > lo { ((m / lo).ln() / (hi / lo).ln()).clamp(0.0, 1.0) } else { 0.0 };
+            let c = [(255.0 * u) as u8, (180.0 * (1.0 - u)) as u8, 60];
+            points.push(([*x, -0.08], String::new(), c, 0.015));
+        }
+        strips.push((
+            vec![[-0.02, -0.08], [-0.02, -0.08]],
+            "candidates (green: low misfit)".into(),
+            grey,
+        ));
+    }
+    for e in &report.contacts {
+        let color = if e.rank == 1 { [31, 119, 180] } else { [148, 103, 189] };
+        let y = 0.1 * e.rank as f64;
+        strips.push((
+            vec![[e.position.low, y], [e.position.high, y]],
+            format!(
+                "{} {:.4} m [{:.4}, {:.4}]",
+                if e.rank == 1 { "estimate" } else { "2nd minimum" },
+                e.position_m,
+                e.position.low,
+                e.position.high
+            ),
+            color,
+        ));
+        points.push(([e.position_m, y], String::new(), color, 0.015));
+    }
+    if let Some(xt) = truth.and_then(|t| t.get("contact1_position_m").copied()) {
+        points.push(([xt, -0.16], format!("truth {xt:.4} m"), [214, 39, 40], 0.02));
+    }
+    out.record.push(RecordItem::Shapes2D {
+        entity: "shaft".into(),
+        strips,
+        points,
+    });
+    // the result document
+    let mut t = String::from("# Result\n\n");
+    match &report.detection {
+        Some(d) => t.push_str(&format!(
+            "Detection: likelihood-ratio statistic {:.1} against the threshold {:.2}: **{}**\n\n",
+            d.statistic,
+            d.threshold,
+            if d.detected { "contact detected" } else { "no contact" }
+        )),
+        None => t.push_str("Detection: no refinement gained over the contact-free fit: **no contact**\n\n"),
+    }
+    if !report.contacts.is_empty() {
+        t.push_str("| rank | x_c [m] | 95 % interval [m] | T_c0 [N m] | 95 % interval [N m] | misfit |\n|---|---|---|---|---|---|\n");
+        for e in &report.contacts {
+            t.push_str(&format!(
+                "| {} | {:.4} | [{:.4}, {:.4}] | {:.5} | [{:.5}, {:.5}] | {:.1} |\n",
+                e.rank, e.position_m, e.position.low, e.position.high, e.level_n_m, e.level.low,
+                e.level.high, e.misfit
+            ));
+        }
+        t.push('\n');
+    }
+    if let Some(tr) = truth {
+        let g = |k: &str| tr.get(k).copied().unwrap_or(f64::NAN);
+        t.push_str(&format!(
+            "Truth: x_c = {:.4} m, T_c0 = {:.5} N m\n\n",
+            g("contact1_position_m"),
+            g("contact1_level_n_m")
+        ));
+    }
+    if let Some((sx, st)) = crb {
+        t.push_str(&format!(
+            "Information limit (truth model): sigma_CRB(x_c) = {:.2} mm, sigma_CRB(T_c0) = {:.2} %\n\n",
+            1e3 * sx,
+            100.0 * st
+        ));
+    }
+    for issue in &report.issues {
+        t.push_str(&format!("- {}\n", issue.message()));
+    }
+    out.record.push(RecordItem::Markdown {
+        entity: "result".into(),
+        text: t,
+    });
 }
 
 /// One row: what this localization found, its truth and its information limit (collected over
