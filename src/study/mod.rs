@@ -40,6 +40,8 @@ pub struct Study {
     pub bench_path: PathBuf,
     /// Path of the reference tables, if any.
     pub reference_path: Option<PathBuf>,
+    /// The name of its recording, if not `name` (a sweep case: `<study>/case_<k>`).
+    pub recording_name: Option<String>,
 }
 
 impl Study {
@@ -114,6 +116,7 @@ impl Study {
             bench,
             bench_path,
             reference_path,
+            recording_name: None,
         })
     }
 

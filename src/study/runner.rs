@@ -78,7 +78,8 @@ fn write_record(output: &StudyOutput, path: &Path, study: &Study) -> Result<(), 
         .layout
         .clone()
         .unwrap_or_else(|| super::layout::default_layout(&items));
-    let rec = Recording::create(path, &study.name).map_err(err)?;
+    let name = study.recording_name.as_deref().unwrap_or(&study.name);
+    let rec = Recording::create(path, name).map_err(err)?;
     rec.blueprint(&layout).map_err(err)?;
     for item in &items {
         match item {

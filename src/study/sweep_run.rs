@@ -73,6 +73,7 @@ pub fn run_sweep(
                 .and_then(|text| Study::load_text(&study.path, text).map_err(|e| e.to_string()))
                 .and_then(|mut s| {
                     s.name = format!("case_{i:05}");
+                    s.recording_name = Some(format!("{}/case_{i:05}", study.name));
                     run(&s, &cases_root).map_err(|e| e.to_string())
                 });
             progress.inc(1);
@@ -202,7 +203,145 @@ fn collect_case_tables(
         names.push(summary.name.clone());
         notes.push(summary_note(&summary));
     }
+    write_sweep_recording(folder, &notes)?;
     Ok((names, notes))
+}
+
+/// The sweep's own recording (`<folder>/recording.rrd`): per case on a `case` timeline, its
+/// status (1 = failed) and, for a localization, truth and estimate with the 95 % interval, the
+/// error in % of l with the goal max(0.5 % of l, 3 σ_CRB), interval coverage, detection; and
+/// a document with the summary and the failed or ambiguous cases.
+pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Error> {
+    use crate::record::layout::{Layout, ViewKind, ViewSpec};
+    use crate::record::table::read_parquet;
+    use crate::record::Recording;
+    let dir = folder.join("tables");
+    let err = |e: Box<dyn std::error::Error + Send + Sync>| {
+        Error::Output(format!("sweep recording: {e}"))
+    };
+    let perr = |e: polars::prelude::PolarsError| Error::Output(format!("sweep recording: {e}"));
+    let name = folder
+        .parent()
+        .and_then(|p| p.file_name())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "sweep".into());
+    let cases = read_parquet(&dir.join("cases.parquet")).map_err(perr)?;
+    let ints = cases
+        .column("case")
+        .and_then(|c| c.i64().cloned())
+        .map_err(perr)?;
+    let index: Vec<i64> = (0..ints.len()).map(|i| ints.get(i).unwrap_or(-1)).collect();
+    let strings = |n: &str| -> Result<Vec<String>, Error> {
+        let c = cases.column(n).and_then(|c| c.str().cloned()).map_err(perr)?;
+        Ok((0..c.len()).map(|i| c.get(i).unwrap_or("").to_string()).collect())
+    };
+    let (status, message) = (strings("status")?, strings("message")?);
+    let rec = Recording::create(&folder.join("recording.rrd"), &name).map_err(err)?;
+    let mut doc = format!("# {name}: sweep of {} cases\n\n", index.len());
+    for n in notes {
+        doc.push_str(&format!("- {n}\n"));
+    }
+    let flagged: Vec<usize> = (0..index.len())
+        .filter(|&i| status[i] != "succeeded")
+        .collect();
+    if !flagged.is_empty() {
+        doc.push_str("\n## Cases not succeeded\n\n| case | status | message |\n|---|---|---|\n");
+        for &i in &flagged {
+            doc.push_str(&format!(
+                "| {} | {} | {} |\n",
+                index[i],
+                status[i],
+                message[i].replace('|', "/")
+            ));
+        }
+    }
+    let mut views = vec![ViewSpec {
+        name: "case status (1 = not succeeded)".into(),
+        kind: ViewKind::TimeSeries,
+        contents: vec!["+ /cases/not_succeeded".into()],
+    }];
+    rec.name_series("cases/not_succeeded", "not succeeded").map_err(err)?;
+    rec.series_by_index(
+        "cases/not_succeeded",
+        "case",
+        &index,
+        &status.iter().map(|s| f64::from(u8::from(s != "succeeded"))).collect::<Vec<_>>(),
+    )
+    .map_err(err)?;
+    let result = dir.join("localization_result.parquet");
+    if result.is_file() {
+        let df = read_parquet(&result).map_err(perr)?;
+        let f = |n: &str| -> Result<Vec<f64>, Error> {
+            let c = df.column(n).map_err(perr)?;
+            let c = c.cast(&polars::prelude::DataType::Float64).map_err(perr)?;
+            let c = c.f64().map_err(perr)?;
+            Ok((0..c.len()).map(|i| c.get(i).unwrap_or(f64::NAN)).collect())
+        };
+        let k: Vec<i64> = f("case")?.iter().map(|v| *v as i64).collect();
+        let (x, lo, hi, xt, l, crb, det) = (
+            f("position_m")?,
+            f("position_ci95_low_m")?,
+            f("position_ci95_high_m")?,
+            f("truth_position_m")?,
+            f("shaft_length_m")?,
+            f("crb_position_std_m")?,
+            f("detected")?,
+        );
+        let n = k.len();
+        let series: Vec<(&str, &str, Vec<f64>)> = vec![
+            ("position/truth_m", "truth [m]", xt.clone()),
+            ("position/estimate_m", "estimate [m]", x.clone()),
+            ("position/ci95_low_m", "95 % low [m]", lo.clone()),
+            ("position/ci95_high_m", "95 % high [m]", hi.clone()),
+            (
+                "error/position_pct_l",
+                "|error| [% of l]",
+                (0..n).map(|i| 100.0 * (x[i] - xt[i]).abs() / l[i]).collect(),
+            ),
+            (
+                "error/goal_pct_l",
+                "goal max(0.5 % l, 3 sigma_CRB) [% of l]",
+                (0..n)
+                    .map(|i| 100.0 * (0.005 * l[i]).max(3.0 * crb[i]) / l[i])
+                    .collect(),
+            ),
+            (
+                "coverage/interval_covers",
+                "95 % interval covers the truth (1/0)",
+                (0..n)
+                    .map(|i| f64::from(u8::from(lo[i] <= xt[i] && xt[i] <= hi[i])))
+                    .collect(),
+            ),
+            ("coverage/detected", "contact detected (1/0)", det.clone()),
+        ];
+        for (entity, label, values) in &series {
+            rec.name_series(entity, label).map_err(err)?;
+            rec.series_by_index(entity, "case", &k, values).map_err(err)?;
+        }
+        for (v, q) in [
+            ("truth vs estimate with the 95 % interval [m]", "/position/**"),
+            ("position error and goal [% of l]", "/error/**"),
+            ("coverage and detection", "/coverage/**"),
+        ] {
+            views.push(ViewSpec {
+                name: v.into(),
+                kind: ViewKind::TimeSeries,
+                contents: vec![format!("+ {q}")],
+            });
+        }
+    }
+    rec.markdown("summary", &doc).map_err(err)?;
+    rec.blueprint(&Layout {
+        tabs: vec![("case".into(), views)],
+        side: vec![ViewSpec {
+            name: "summary".into(),
+            kind: ViewKind::Text,
+            contents: vec!["+ /summary".into()],
+        }],
+        timeline: Some("case".into()),
+    })
+    .map_err(err)?;
+    rec.finish().map_err(err)
 }
 
 /// The Parquet tables of a `tables/` folder as (name, path), sorted by name.
@@ -471,6 +610,7 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
         names.push(summary.name.clone());
         notes.push(summary_note(&summary));
     }
+    write_sweep_recording(&folder.path, &notes)?;
     let manifest = Manifest {
         run_id: folder.id.clone(),
         study,

@@ -99,3 +99,20 @@ pub fn tempdir() -> std::io::Result<TempDir> {
     std::fs::create_dir_all(&p)?;
     Ok(TempDir(p))
 }
+
+/// The rerun CLI matching the SDK (0.36.3): `$RERUN_CLI`, `.venv/bin/rerun`, or `rerun` on PATH.
+pub fn rerun_cli() -> Option<PathBuf> {
+    let candidates = [
+        std::env::var_os("RERUN_CLI").map(PathBuf::from),
+        Some(repo().join(".venv/bin/rerun")),
+        Some(PathBuf::from("rerun")),
+    ];
+    for c in candidates.into_iter().flatten() {
+        if let Ok(o) = std::process::Command::new(&c).arg("--version").output() {
+            if o.status.success() && String::from_utf8_lossy(&o.stdout).contains("0.36.3") {
+                return Some(c);
+            }
+        }
+    }
+    None
+}

@@ -8,7 +8,7 @@ use drillprobe::record::table::read_parquet;
 use drillprobe::study::{runner, Study};
 use polars::prelude::*;
 
-use crate::common::repo;
+use crate::common::{repo, rerun_cli};
 
 fn run_shipped(name: &str, out: &Path) -> PathBuf {
     let study = Study::load(&repo().join("studies").join(name)).unwrap();
@@ -17,22 +17,6 @@ fn run_shipped(name: &str, out: &Path) -> PathBuf {
     outcome.folder
 }
 
-/// The rerun CLI matching the SDK (0.36.3): `$RERUN_CLI`, `.venv/bin/rerun`, or `rerun` on PATH.
-fn rerun_cli() -> Option<PathBuf> {
-    let candidates = [
-        std::env::var_os("RERUN_CLI").map(PathBuf::from),
-        Some(repo().join(".venv/bin/rerun")),
-        Some(PathBuf::from("rerun")),
-    ];
-    for c in candidates.into_iter().flatten() {
-        if let Ok(o) = Command::new(&c).arg("--version").output() {
-            if o.status.success() && String::from_utf8_lossy(&o.stdout).contains("0.36.3") {
-                return Some(c);
-            }
-        }
-    }
-    None
-}
 
 fn column_f64(df: &DataFrame, name: &str) -> Vec<Option<f64>> {
     let ca = df.column(name).unwrap().f64().unwrap();

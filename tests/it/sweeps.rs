@@ -8,7 +8,7 @@ use drillprobe::study::sweep_run::{merge_shards, run_sweep, SweepOptions};
 use drillprobe::study::sweep::{case_document, parse_shard, shard_cases, SweepSection};
 use drillprobe::study::Study;
 
-use crate::common::repo;
+use crate::common::{repo, rerun_cli};
 
 fn section(text: &str) -> SweepSection {
     toml::from_str(text).unwrap()
@@ -292,4 +292,34 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
     // the Cramer-Rao bound of the truth model is there and positive
     assert!(f("crb_position_std_m").iter().all(|s| *s > 0.0));
     assert!(f("localization_s").iter().all(|s| *s > 0.0));
+    // the sweep's own recording: per case on the `case` timeline, with its blueprint
+    let rrd = o.folder.join("recording.rrd");
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
+    if let Some(cli) = rerun_cli() {
+        let p = std::process::Command::new(&cli)
+            .args(["rrd", "print"])
+            .arg(&rrd)
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&p.stdout),
+            String::from_utf8_lossy(&p.stderr)
+        );
+        for entity in [
+            "/cases/not_succeeded",
+            "/position/truth_m",
+            "/position/estimate_m",
+            "/error/position_pct_l",
+            "/error/goal_pct_l",
+            "/coverage/interval_covers",
+            "/summary",
+            "/viewport",
+            "TimePanelBlueprint:timeline",
+        ] {
+            assert!(text.contains(entity), "{entity} not in the sweep recording:\n{text}");
+        }
+    } else if std::env::var_os("CI").is_some() {
+        panic!("rerun CLI 0.36.3 not found in CI");
+    }
 }

@@ -253,6 +253,7 @@ pub fn localize<O: ContactOperator>(
         refinements: vec![],
         profile: vec![],
         restarts_m: vec![],
+        widened_at_variance: None,
         detection: None,
         contacts: vec![],
         interval_notes: vec![],
@@ -337,22 +338,20 @@ pub fn localize<O: ContactOperator>(
         )
     };
     // (a) level and nuisance with x_c held at each shortlisted candidate
-    let held: Vec<(usize, f64, FitReport)> = shortlist
-        .par_iter()
-        .map(|&j| {
-            let mut u = unknowns.clone();
-            u[1].initial = start_level(j);
-            let fit = fit_at_position(
-                &base,
-                &contact_op,
-                &u,
-                positions[j],
-                settings,
-                settings.held_iterations,
-            );
-            (j, u[1].initial, fit)
-        })
-        .collect();
+    let held_fit = |j: usize| {
+        let mut u = unknowns.clone();
+        u[1].initial = start_level(j);
+        let fit = fit_at_position(
+            &base,
+            &contact_op,
+            &u,
+            positions[j],
+            settings,
+            settings.held_iterations,
+        );
+        (j, u[1].initial, fit)
+    };
+    let held: Vec<(usize, f64, FitReport)> = shortlist.par_iter().map(|&j| held_fit(j)).collect();
     // (b) everything free from the held fits within `keep_fraction` of the best one's gain
     let best_held = held.iter().map(|h| h.2.cost).fold(f64::INFINITY, f64::min);
     let keep = best_held + settings.keep_fraction * (no_contact_cost - best_held).max(0.0);
@@ -361,6 +360,31 @@ pub fn localize<O: ContactOperator>(
         .filter(|h| h.2.cost <= keep)
         .map(|(j, _, fit)| refine(&base, &contact_op, &unknowns, positions[*j], &fit.estimate, settings))
         .collect();
+    let mut held = held;
+    // lack of fit: the shortlist of the linearized screening can miss a strong contact (its
+    // trajectory is far from the contact-free one); then every other candidate gets a held fit
+    let m_residuals = data.residual_count() as f64;
+    let best_refined = refined.iter().map(|r| r.fit.cost).fold(f64::INFINITY, f64::min);
+    let variance_ratio = 2.0 * best_refined / m_residuals;
+    if variance_ratio > settings.lack_of_fit_ratio {
+        report.widened_at_variance = Some(variance_ratio);
+        let others: Vec<usize> = (0..positions.len())
+            .filter(|j| !shortlist.contains(j))
+            .filter(|&j| screening.linear_profile[j].is_finite())
+            .collect();
+        let more: Vec<(usize, f64, FitReport)> = others.par_iter().map(|&j| held_fit(j)).collect();
+        let best_more = more.iter().map(|h| h.2.cost).fold(f64::INFINITY, f64::min);
+        let keep_more = best_more + settings.keep_fraction * (no_contact_cost - best_more).max(0.0);
+        let mut extra: Vec<Refinement<O::Parameter>> = more
+            .par_iter()
+            .filter(|h| h.2.cost <= keep_more && h.2.cost < best_refined)
+            .map(|(j, _, fit)| {
+                refine(&base, &contact_op, &unknowns, positions[*j], &fit.estimate, settings)
+            })
+            .collect();
+        refined.append(&mut extra);
+        held.extend(more);
+    }
     report.held = held
         .into_iter()
         .map(|(j, level, fit)| HeldFit {

@@ -211,6 +211,9 @@ pub struct LocalizationReport<P> {
     pub profile: Vec<ProfilePoint>,
     /// Positions the profile restarted the refinement from [m].
     pub restarts_m: Vec<f64>,
+    /// The residual variance ratio of the best refinement that widened the held fits to every
+    /// screening candidate (lack of fit), if it did.
+    pub widened_at_variance: Option<f64>,
     /// The detection test (None if there was no refinement).
     pub detection: Option<Detection>,
     /// The reported contacts, best first (empty: no contact detected).

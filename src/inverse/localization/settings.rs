@@ -52,6 +52,12 @@ pub struct LocalizationSettings {
     /// contact-free fit go on to the free refinement.
     #[serde(default = "default_keep_fraction")]
     pub keep_fraction: f64,
+    /// Lack of fit: when the best refinement's residual variance 2·½χ²/m exceeds this ratio
+    /// to the noise (1 at the noise floor), the held fits are widened to every screening
+    /// candidate not yet tried. Measured on the Monte Carlo: correct minima 1.00–1.04, the
+    /// wrong valleys a shortlist from the linearized screening led into 2.2–2.4.
+    #[serde(default = "default_lack_of_fit_ratio")]
+    pub lack_of_fit_ratio: f64,
     /// Steps of each refinement with everything free.
     #[serde(default = "default_free_iterations")]
     pub free_iterations: u64,
@@ -122,6 +128,9 @@ fn default_held_iterations() -> u64 {
 fn default_keep_fraction() -> f64 {
     0.1
 }
+fn default_lack_of_fit_ratio() -> f64 {
+    1.2
+}
 fn default_free_iterations() -> u64 {
     12
 }
@@ -156,6 +165,7 @@ impl Default for LocalizationSettings {
             null_iterations: default_null_iterations(),
             held_iterations: default_held_iterations(),
             keep_fraction: default_keep_fraction(),
+            lack_of_fit_ratio: default_lack_of_fit_ratio(),
             free_iterations: default_free_iterations(),
             profile_points: default_profile_points(),
             profile_iterations: default_profile_iterations(),
@@ -225,6 +235,9 @@ impl LocalizationSettings {
         }
         if !(self.keep_fraction.is_finite() && self.keep_fraction >= 0.0) {
             return err("keep_fraction", "must be finite and >= 0");
+        }
+        if !(self.lack_of_fit_ratio.is_finite() && self.lack_of_fit_ratio > 1.0) {
+            return err("lack_of_fit_ratio", "must be finite and > 1 (1 is the noise floor)");
         }
         if !(self.minima_separation > 0.0 && self.minima_separation < 1.0) {
             return err("minima_separation", "must lie in (0, 1)");

@@ -109,11 +109,22 @@ pub fn iterations_table<P: ModelParameter>(
             values,
         });
     }
+    // the cost falls by decades: log10 so that the viewer's linear axis shows it
     out.record.push(RecordItem::SeriesByIndex {
-        entity: format!("{prefix}/cost"),
+        entity: format!("{prefix}/log10_cost"),
+        timeline: "iteration".into(),
+        index: index.clone(),
+        values: fit.iterations.iter().map(|i| i.cost.max(1e-300).log10()).collect(),
+    });
+    out.record.push(RecordItem::SeriesByIndex {
+        entity: format!("{prefix}/log10_gradient_norm"),
         timeline: "iteration".into(),
         index,
-        values: fit.iterations.iter().map(|i| i.cost).collect(),
+        values: fit
+            .iterations
+            .iter()
+            .map(|i| i.gradient_norm.max(1e-300).log10())
+            .collect(),
     });
     it
 }

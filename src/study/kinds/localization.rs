@@ -392,6 +392,11 @@ fn write_report<P: ModelParameter>(
             if h.refined { "" } else { " (not refined further)" }
         ));
     }
+    if let Some(v) = report.widened_at_variance {
+        out.notes.push(format!(
+            "lack of fit after the shortlist (residual variance {v:.2} times the noise, above localization.lack_of_fit_ratio): held fits at every screening candidate"
+        ));
+    }
     if !report.restarts_m.is_empty() {
         out.notes.push(format!(
             "the misfit profile is below the best refinement at x_c = {:?} m: refined from there too",
@@ -496,7 +501,15 @@ fn write_report<P: ModelParameter>(
     out.tables.push(
         Table::new("misfit_profile")
             .with("position_m", ColumnData::F64(px))
-            .with("misfit", ColumnData::F64(pm)),
+            .with("misfit", ColumnData::F64(pm))
+            .with(
+                "converged",
+                ColumnData::Bool(report.profile.iter().map(|p| p.fit.status.is_converged()).collect()),
+            )
+            .with(
+                "iterations",
+                ColumnData::I64(report.profile.iter().map(|p| p.fit.iteration_count() as i64).collect()),
+            ),
     );
     // per channel: measured, the contact-free fit and the best contact overlaid, the residuals
     // of both below (units in the channel name)

@@ -90,10 +90,10 @@ pub fn lumped_frequency_fit(study: &Study, spec: &LumpedFrequencyFitSpec) -> Res
         }
         // rerun: objective per iteration, layout, lumped vs continuous modes
         out.record.push(RecordItem::SeriesByIndex {
-            entity: format!("fit/n{n:02}/cost"),
+            entity: format!("fit/n{n:02}/log10_cost"),
             timeline: "iteration".into(),
             index: (0..best.history.len() as i64).collect(),
-            values: best.history.clone(),
+            values: best.history.iter().map(|c| c.max(1e-300).log10()).collect(),
         });
         out.record.push(RecordItem::Curve {
             entity: format!("fit/n{n:02}/layout_log10_gamma"),

@@ -4,12 +4,14 @@
 
 use std::path::{Path, PathBuf};
 
-use plotters::prelude::*;
 use polars::prelude::*;
 
 use crate::error::Error;
 use crate::record::table::read_parquet;
 use crate::study::{runner, sweep_run, Study};
+
+mod plot;
+pub use plot::{line_figure, plot_figure, Curve, Plot};
 
 /// What to regenerate and where.
 #[derive(Debug, Clone)]
@@ -36,297 +38,6 @@ pub struct PaperReport {
     pub runs: Vec<(String, PathBuf)>,
     /// Sweep cases that failed (a sweep's statistics keep them; the paper is still drawn).
     pub failed_cases: Vec<String>,
-}
-
-fn register_font() {
-    static DONE: std::sync::OnceLock<()> = std::sync::OnceLock::new();
-    DONE.get_or_init(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-}
-
-/// One curve of a figure.
-pub struct Curve {
-    /// Legend label.
-    pub label: String,
-    /// x values.
-    pub xs: Vec<f64>,
-    /// y values.
-    pub ys: Vec<f64>,
-}
-
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(23, 190, 207),
-];
-
-fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    curves: &[Curve],
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let finite = |v: &f64| v.is_finite();
-    let xs = curves
-        .iter()
-        .flat_map(|c| c.xs.iter().copied())
-        .filter(finite);
-    let ys = curves
-        .iter()
-        .flat_map(|c| c.ys.iter().copied())
-        .filter(finite);
-    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
-        return Err(format!("{title}: no finite data to plot"));
-    }
-    let pad = 0.05 * (y1 - y0).abs().max(1e-12);
-    let e = |e: &dyn std::fmt::Display| format!("{title}: {e}");
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 24))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(80)
-        .build_cartesian_2d(x0..x1.max(x0 + 1e-12), (y0 - pad)..(y1 + pad))
-        .map_err(|x| e(&x))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(|x| e(&x))?;
-    for (k, c) in curves.iter().enumerate() {
-        let color = PALETTE[k % PALETTE.len()];
-        chart
-            .draw_series(LineSeries::new(
-                c.xs.iter()
-                    .zip(&c.ys)
-                    .filter(|(x, y)| x.is_finite() && y.is_finite())
-                    .map(|(x, y)| (*x, *y)),
-                ShapeStyle::from(&color).stroke_width(2),
-            ))
-            .map_err(|x| e(&x))?
-            .label(c.label.clone())
-            .legend(move |(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 20, y)],
-                    ShapeStyle::from(&color).stroke_width(2),
-                )
-            });
-    }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 15))
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.85))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))?;
-    Ok(())
-}
-
-/// Writes `<dir>/<stem>.svg` and `<dir>/<stem>.png`.
-pub fn line_figure(
-    dir: &Path,
-    stem: &str,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    curves: &[Curve],
-) -> Result<Vec<PathBuf>, Error> {
-    register_font();
-    let svg = dir.join(format!("{stem}.svg"));
-    let png = dir.join(format!("{stem}.png"));
-    draw(
-        SVGBackend::new(&svg, (900, 540)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        curves,
-    )
-    .map_err(Error::Run)?;
-    draw(
-        BitMapBackend::new(&png, (900, 540)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        curves,
-    )
-    .map_err(Error::Run)?;
-    Ok(vec![svg, png])
-}
-
-/// A figure of lines and point sets, optionally on a logarithmic y axis (for errors and bounds
-/// that span decades).
-pub struct Plot<'a> {
-    /// Title.
-    pub title: &'a str,
-    /// x axis label (with the unit).
-    pub x_label: &'a str,
-    /// y axis label (with the unit).
-    pub y_label: &'a str,
-    /// Lines.
-    pub lines: &'a [Curve],
-    /// Point sets (markers, no line).
-    pub points: &'a [Curve],
-    /// Logarithmic y axis (non-positive values are left out).
-    pub log_y: bool,
-    /// Vertical markers: (x, label), drawn dashed in grey.
-    pub vertical: &'a [(f64, String)],
-}
-
-fn draw_plot<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    plot: &Plot,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let all = || plot.lines.iter().chain(plot.points.iter());
-    let keep = |y: f64| y.is_finite() && (!plot.log_y || y > 0.0);
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for c in all() {
-        for (x, y) in c.xs.iter().zip(&c.ys) {
-            if x.is_finite() && keep(*y) {
-                x0 = x0.min(*x);
-                x1 = x1.max(*x);
-                y0 = y0.min(*y);
-                y1 = y1.max(*y);
-            }
-        }
-    }
-    let title = plot.title;
-    if !(x0.is_finite() && y0.is_finite()) {
-        return Err(format!("{title}: no finite data to plot"));
-    }
-    let e = |e: &dyn std::fmt::Display| format!("{title}: {e}");
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let xpad = 0.02 * (x1 - x0).abs().max(1e-12);
-    let xr = (x0 - xpad)..(x1 + xpad);
-    let mut builder = ChartBuilder::on(&root);
-    builder
-        .caption(title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(80);
-    macro_rules! finish {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .x_desc(plot.x_label)
-                .y_desc(plot.y_label)
-                .label_style(("sans-serif", 15))
-                .draw()
-                .map_err(|x| e(&x))?;
-            let (ylo, yhi) = (chart.y_range().start, chart.y_range().end);
-            for (x, label) in plot.vertical {
-                let grey = RGBColor(120, 120, 120);
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        vec![(*x, ylo), (*x, yhi)],
-                        6,
-                        4,
-                        ShapeStyle::from(&grey).stroke_width(1),
-                    ))
-                    .map_err(|x| e(&x))?;
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        label.clone(),
-                        (*x, yhi),
-                        ("sans-serif", 14).into_font().color(&grey),
-                    )))
-                    .map_err(|x| e(&x))?;
-            }
-            for (k, c) in plot.lines.iter().enumerate() {
-                let color = PALETTE[k % PALETTE.len()];
-                chart
-                    .draw_series(LineSeries::new(
-                        c.xs.iter()
-                            .zip(&c.ys)
-                            .filter(|(x, y)| x.is_finite() && keep(**y))
-                            .map(|(x, y)| (*x, *y)),
-                        ShapeStyle::from(&color).stroke_width(2),
-                    ))
-                    .map_err(|x| e(&x))?
-                    .label(c.label.clone())
-                    .legend(move |(x, y)| {
-                        PathElement::new(
-                            vec![(x, y), (x + 20, y)],
-                            ShapeStyle::from(&color).stroke_width(2),
-                        )
-                    });
-            }
-            for (k, c) in plot.points.iter().enumerate() {
-                let color = PALETTE[(k + plot.lines.len()) % PALETTE.len()];
-                let filled = k % 2 == 0;
-                chart
-                    .draw_series(
-                        c.xs.iter()
-                            .zip(&c.ys)
-                            .filter(|(x, y)| x.is_finite() && keep(**y))
-                            .map(move |(x, y)| {
-                                let style = if filled {
-                                    ShapeStyle::from(&color).filled()
-                                } else {
-                                    ShapeStyle::from(&color).stroke_width(2)
-                                };
-                                Circle::new((*x, *y), 4, style)
-                            }),
-                    )
-                    .map_err(|x| e(&x))?
-                    .label(c.label.clone())
-                    .legend(move |(x, y)| {
-                        Circle::new((x + 10, y), 4, ShapeStyle::from(&color).filled())
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .label_font(("sans-serif", 14))
-                .border_style(BLACK)
-                .background_style(WHITE.mix(0.85))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(|x| e(&x))?;
-        }};
-    }
-    if plot.log_y {
-        let (a, b) = (y0 / 1.5, y1 * 3.0);
-        finish!(builder
-            .build_cartesian_2d(xr, (a..b).log_scale())
-            .map_err(|x| e(&x))?);
-    } else {
-        let pad = 0.05 * (y1 - y0).abs().max(1e-12);
-        finish!(builder
-            .build_cartesian_2d(xr, (y0 - pad)..(y1 + pad))
-            .map_err(|x| e(&x))?);
-    }
-    root.present().map_err(|x| e(&x))?;
-    Ok(())
 }
 
 /// Dashed markers at the drive, J2 and J1.
@@ -366,17 +77,6 @@ fn newest_complete_sweep(runs_dir: &Path, name: &str) -> Option<PathBuf> {
         .collect();
     folders.sort();
     folders.pop()
-}
-
-/// Writes `<dir>/<stem>.svg` and `<dir>/<stem>.png` of a [`Plot`].
-pub fn plot_figure(dir: &Path, stem: &str, plot: &Plot) -> Result<Vec<PathBuf>, Error> {
-    register_font();
-    let svg = dir.join(format!("{stem}.svg"));
-    let png = dir.join(format!("{stem}.png"));
-    draw_plot(SVGBackend::new(&svg, (900, 560)).into_drawing_area(), plot).map_err(Error::Run)?;
-    draw_plot(BitMapBackend::new(&png, (900, 560)).into_drawing_area(), plot)
-        .map_err(Error::Run)?;
-    Ok(vec![svg, png])
 }
 
 fn frame(run: &Path, table: &str) -> Result<DataFrame, Error> {
@@ -479,7 +179,10 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     for name in &names {
         let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
         let study = Study::load(&path)?;
-        if name == "localization_monte_carlo" || name == "information_limit" {
+        if name == "localization_monte_carlo"
+            || name == "information_limit"
+            || name == "contact_localization"
+        {
             j2_m = Some(study.bench.rotor2_position_m);
             shaft_length_m = Some(study.bench.shaft_length_m);
         }
@@ -593,18 +296,21 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     for m in 2..=5 {
         let (x, t) = (f64s(&ms, "x_m")?, f64s(&ms, "theta")?);
         let keep: Vec<usize> = (0..mode.len()).filter(|&i| mode[i] == m as f64).collect();
+        // each shape scaled to a maximum |θ| of 1 (at the mass normalisation of the table the
+        // shaft modes are tiny beside the rotor-dominated ones and draw as flat lines)
+        let peak = keep.iter().map(|&i| t[i].abs()).fold(0.0, f64::max).max(1e-300);
         curves.push(Curve {
-            label: format!("mode {m}"),
+            label: format!("mode {m} (scaled to max |theta| = 1)"),
             xs: keep.iter().map(|&i| x[i]).collect(),
-            ys: keep.iter().map(|&i| t[i]).collect(),
+            ys: keep.iter().map(|&i| t[i] / peak).collect(),
         });
     }
     report.figures.extend(line_figure(
         &figures,
         "mode_shapes",
-        "Continuous mode shapes (Eq. 22 normalisation)",
+        "Continuous mode shapes 2-5, each scaled to a maximum of 1",
         "x [m]",
-        "theta (dimensionless)",
+        "theta / max |theta|",
         &curves,
     )?);
     // Table 4 as a plot: relative frequency error per mode against N
@@ -666,18 +372,61 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         &curves,
     )?);
     if let Some(r) = run_of.get("contact_localization") {
+        // the profile likelihood of x_c: misfit above the best, against the χ²(1) 95 % line
+        // that bounds the profile interval; the estimate with its reported interval, J2, truth
         let mp = frame(r, "misfit_profile")?;
-        report.figures.extend(line_figure(
+        let est = frame(r, "contact_estimate")?;
+        let (px, pm) = (f64s(&mp, "position_m")?, f64s(&mp, "misfit")?);
+        let (ex, lo, hi, emis) = (
+            f64s(&est, "position_m")?,
+            f64s(&est, "ci95_low_m")?,
+            f64s(&est, "ci95_high_m")?,
+            f64s(&est, "misfit")?,
+        );
+        let truth = est
+            .column("truth_position_m")
+            .ok()
+            .and_then(|c| c.f64().ok().and_then(|c| c.get(0)));
+        let best = emis.first().copied().unwrap_or_else(|| pm.iter().copied().fold(f64::INFINITY, f64::min));
+        let excess: Vec<f64> = pm.iter().map(|m| (m - best).max(0.0) + 0.1).collect();
+        let mut vertical = rotor_markers(j2_m, shaft_length_m.unwrap_or(f64::NAN));
+        if let Some(t) = truth {
+            vertical.push((t, "truth".into()));
+        }
+        let mut points = vec![Curve {
+            label: "profile points (level and nuisance refitted at fixed x_c)".into(),
+            xs: px.clone(),
+            ys: excess.clone(),
+        }];
+        let mut lines = vec![Curve {
+            label: "chi2(1) 95 %: 1/2 x 3.84 above the best".into(),
+            xs: vec![0.0, shaft_length_m.unwrap_or(2.43)],
+            ys: vec![0.5 * 3.84 + 0.1, 0.5 * 3.84 + 0.1],
+        }];
+        if let (Some(x), Some(a), Some(b)) = (ex.first(), lo.first(), hi.first()) {
+            lines.push(Curve {
+                label: format!("estimate {x:.4} m, 95 % interval [{a:.4}, {b:.4}] m"),
+                xs: vec![*a, *b],
+                ys: vec![0.1, 0.1],
+            });
+            points.push(Curve {
+                label: "estimate".into(),
+                xs: vec![*x],
+                ys: vec![0.1],
+            });
+        }
+        report.figures.extend(plot_figure(
             &figures,
             "contact_misfit_profile",
-            "Contact misfit profile (best misfit at fixed x_c)",
-            "x_c [m]",
-            "misfit (1/2 chi2)",
-            &[Curve {
-                label: "profile".into(),
-                xs: f64s(&mp, "position_m")?,
-                ys: f64s(&mp, "misfit")?,
-            }],
+            &Plot {
+                title: "Misfit profile of the contact position (contact_localization.toml)",
+                x_label: "contact position x_c [m]",
+                y_label: "1/2 chi2 above the best fit (+0.1)",
+                lines: &lines,
+                points: &points,
+                log_y: true,
+                vertical: &vertical,
+            },
         )?);
     }
     // the localization Monte Carlo (issue 14): from the newest complete run of the sweep under
