@@ -52,6 +52,23 @@ fn rotor_markers(j2_m: Option<f64>, length_m: f64) -> Vec<(f64, String)> {
     v
 }
 
+/// The newest run under `runs_dir/<name>/` whose manifest says `succeeded`, if any.
+fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBuf> {
+    let mut folders: Vec<PathBuf> = std::fs::read_dir(runs_dir.join(name))
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            std::fs::read_to_string(p.join("manifest.toml"))
+                .ok()
+                .and_then(|t| t.parse::<toml::Table>().ok())
+                .is_some_and(|d| d.get("status").and_then(|v| v.as_str()) == Some("succeeded"))
+        })
+        .collect();
+    folders.sort();
+    folders.pop()
+}
+
 /// The newest run of a sweep under `runs_dir/<name>/` that ran every case (a full run or the
 /// merge of all shards), if any.
 fn newest_complete_sweep(runs_dir: &Path, name: &str) -> Option<PathBuf> {
@@ -185,6 +202,16 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         {
             j2_m = Some(study.bench.rotor2_position_m);
             shaft_length_m = Some(study.bench.shaft_length_m);
+        }
+        // the information limit (one sensitivity solve of the 160-node truth per position and
+        // level, about 10 min on 2 cores) is drawn from its newest succeeded run under the runs
+        // folder if there is one (`drillprobe run studies/information_limit.toml`)
+        if name == "information_limit" {
+            if let Some(f) = newest_succeeded_run(&opts.runs_dir, name) {
+                run_of.insert(name.to_string(), f.clone());
+                report.runs.push((name.to_string(), f));
+                continue;
+            }
         }
         // a sweep runs its quick cases here; the full sweep is `drillprobe run <study>`
         let is_sweep = study.sweep().is_some();

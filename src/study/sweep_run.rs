@@ -181,9 +181,26 @@ fn collect_case_tables(
             let front = case_columns(&vec![case; df.height()])
                 .to_frame()
                 .map_err(err)?;
-            let joined = front.hstack(df.columns()).map_err(err)?;
+            let mut joined = front.hstack(df.columns()).map_err(err)?;
             match frames.get_mut(&name) {
                 Some(acc) => {
+                    // a value written 0 in one case and 0.5 in another: both as Float64
+                    let names: Vec<String> =
+                        joined.get_column_names().iter().map(|c| c.to_string()).collect();
+                    for c in names {
+                        let (Ok(a), Ok(b)) = (acc.column(&c), joined.column(&c)) else {
+                            continue;
+                        };
+                        if a.dtype() != b.dtype()
+                            && a.dtype().is_primitive_numeric()
+                            && b.dtype().is_primitive_numeric()
+                        {
+                            let fa = a.cast(&DataType::Float64).map_err(err)?;
+                            let fb = b.cast(&DataType::Float64).map_err(err)?;
+                            acc.with_column(fa).map_err(err)?;
+                            joined.with_column(fb).map_err(err)?;
+                        }
+                    }
                     acc.vstack_mut(&joined).map_err(err)?;
                 }
                 None => {
@@ -651,4 +668,47 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
         .write(&folder)
         .map_err(|e| Error::Output(format!("manifest: {e}")))?;
     Ok(folder.path)
+}
+
+/// Collects the case folders of a sweep run again (`<folder>/cases/case_<k>/<stamp>/`, the
+/// newest stamp per case) into its `tables/` and recording, e.g. after the collection of a
+/// finished sweep failed. Returns the table names and notes.
+pub fn recollect(study: &Study, folder: &Path) -> Result<(Vec<String>, Vec<String>), Error> {
+    let sweep = study
+        .sweep()
+        .ok_or_else(|| Error::Run("the study has no [sweep]".into()))?;
+    let mut results = Vec::new();
+    for i in 0..sweep.n_cases() {
+        let dir = folder.join("cases").join(format!("case_{i:05}"));
+        let Some(run) = std::fs::read_dir(&dir)
+            .ok()
+            .and_then(|d| d.flatten().map(|e| e.path()).max())
+        else {
+            continue;
+        };
+        let text = std::fs::read_to_string(run.join("manifest.toml")).unwrap_or_default();
+        let doc: toml::Table = text.parse().unwrap_or_default();
+        let status = match doc.get("status").and_then(|v| v.as_str()) {
+            Some("succeeded") => RunStatus::Succeeded,
+            Some("succeeded_with_warnings") => RunStatus::SucceededWithWarnings,
+            _ => RunStatus::Failed,
+        };
+        let failed = status == RunStatus::Failed;
+        let error = doc
+            .get("message")
+            .and_then(|v| v.as_str())
+            .filter(|_| failed)
+            .map(String::from);
+        let exit_code = i32::from(failed);
+        results.push((
+            sweep.case(i),
+            Ok(RunOutcome {
+                folder: run,
+                status,
+                error,
+                exit_code,
+            }),
+        ));
+    }
+    collect_case_tables(folder, &results)
 }
