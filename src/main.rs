@@ -363,6 +363,9 @@ fn paper(out: PathBuf, runs: PathBuf, quick: bool) -> i32 {
             for c in &report.failed_cases {
                 eprintln!("sweep with failed cases (kept in its tables): {c}");
             }
+            for c in &report.skipped {
+                eprintln!("not drawn: {c}");
+            }
             println!(
                 "paper regenerated in {:.1} s",
                 started.elapsed().as_secs_f64()

@@ -38,6 +38,8 @@ pub struct PaperReport {
     pub runs: Vec<(String, PathBuf)>,
     /// Sweep cases that failed (a sweep's statistics keep them; the paper is still drawn).
     pub failed_cases: Vec<String>,
+    /// Studies not run by the paper job, and why.
+    pub skipped: Vec<String>,
 }
 
 /// Dashed markers at the drive, J2 and J1.
@@ -204,14 +206,20 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             shaft_length_m = Some(study.bench.shaft_length_m);
         }
         // the information limit (one sensitivity solve of the 160-node truth per position and
-        // level, about 10 min on 2 cores) is drawn from its newest succeeded run under the runs
-        // folder if there is one (`drillprobe run studies/information_limit.toml`)
+        // level; more than 15 min on 2 cores) is drawn from its newest succeeded run under the
+        // runs folder (`drillprobe run studies/information_limit.toml`), never run here
         if name == "information_limit" {
-            if let Some(f) = newest_succeeded_run(&opts.runs_dir, name) {
-                run_of.insert(name.to_string(), f.clone());
-                report.runs.push((name.to_string(), f));
-                continue;
+            match newest_succeeded_run(&opts.runs_dir, name) {
+                Some(f) => {
+                    run_of.insert(name.to_string(), f.clone());
+                    report.runs.push((name.to_string(), f));
+                }
+                None => report.skipped.push(format!(
+                    "{name}: no succeeded run under {}; its figure needs `drillprobe run studies/{name}.toml` first (more than 15 min on 2 cores)",
+                    opts.runs_dir.display()
+                )),
             }
+            continue;
         }
         // a sweep runs its quick cases here; the full sweep is `drillprobe run <study>`
         let is_sweep = study.sweep().is_some();
