@@ -54,7 +54,7 @@ fn rotor_markers(j2_m: Option<f64>, length_m: f64) -> Vec<(f64, String)> {
     v
 }
 
-/// The newest run under `runs_dir/<name>/` whose manifest says `succeeded`, if any.
+/// The newest run under `runs_dir/<name>/` that succeeded (with or without warnings), if any.
 fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBuf> {
     let mut folders: Vec<PathBuf> = std::fs::read_dir(runs_dir.join(name))
         .ok()?
@@ -64,7 +64,12 @@ fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBuf> {
             std::fs::read_to_string(p.join("manifest.toml"))
                 .ok()
                 .and_then(|t| t.parse::<toml::Table>().ok())
-                .is_some_and(|d| d.get("status").and_then(|v| v.as_str()) == Some("succeeded"))
+                .is_some_and(|d| {
+                    matches!(
+                        d.get("status").and_then(|v| v.as_str()),
+                        Some("succeeded") | Some("succeeded_with_warnings")
+                    )
+                })
         })
         .collect();
     folders.sort();

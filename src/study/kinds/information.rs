@@ -78,8 +78,29 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
         })
         .collect();
     spinner.finish_and_clear();
-    let rows: Vec<Row> = rows.into_iter().collect::<Result<_, _>>()?;
+    // a position whose truth cannot be integrated (a chattering contact: the step limit) is a
+    // row without a bound and a warning; the other rows stand
     let mut out = StudyOutput::default();
+    let rows: Vec<Row> = rows
+        .into_iter()
+        .zip(&cases)
+        .map(|(r, (set, level, x))| {
+            r.unwrap_or_else(|e| {
+                out.warnings.push(format!(
+                    "no bound at x_c = {x:.4} m, level {level} N m: {e}"
+                ));
+                Row {
+                    set: if set.is_empty() { "none".into() } else { set.join("+") },
+                    level: *level,
+                    x: *x,
+                    sigma_x: f64::NAN,
+                    sigma_level_rel: f64::NAN,
+                    worst_correlation: f64::NAN,
+                    worst_with: String::new(),
+                }
+            })
+        })
+        .collect();
     out.counters
         .insert("sensitivity_solves".into(), rows.len() as u64);
     out.notes.push(format!(
