@@ -63,9 +63,9 @@ fn lumped(c: &mut Criterion) {
 
 fn clamp_test(c: &mut Criterion) {
     use drillprobe::coupled::{CoupledBench, ModalDamping};
-    use drillprobe::simulate::{simulate, Clamp, ClampMode, Experiment, IntegratorSettings};
     use drillprobe::forward::build::{lumped_bench, ChainLayout, LumpedDamping};
     use drillprobe::lumped::fit::FrequencyFitSettings;
+    use drillprobe::simulate::{simulate, Clamp, ClampMode, Experiment, IntegratorSettings};
     let experiment =
         Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
@@ -153,9 +153,16 @@ fn estimation_inputs() -> (
         root_tolerance: 1e-14,
     };
     let reference = choice.discrepancy_reference();
-    let op = BenchOperator::new(choice.build(&bench).unwrap(), experiment.clone(), choice.settings());
-    let reference =
-        BenchOperator::new(reference.build(&bench).unwrap(), experiment, reference.settings());
+    let op = BenchOperator::new(
+        choice.build(&bench).unwrap(),
+        experiment.clone(),
+        choice.settings(),
+    );
+    let reference = BenchOperator::new(
+        reference.build(&bench).unwrap(),
+        experiment,
+        reference.settings(),
+    );
     let m = Measurement::read(&root.join("data/measurements/clamp_4v_n40_seed1.csv")).unwrap();
     let data = MeasuredData::new(&m, |c| match c {
         Channel::Current => 0.005,
@@ -182,7 +189,13 @@ fn estimation(c: &mut Criterion) {
     // inverse problem I as the library function: convex start, LM fit, intervals
     let (op, reference, data, unknowns) = estimation_inputs();
     let settings = EstimationSettings::default();
-    let report = estimate(&op, Some(&reference), data.clone(), unknowns.clone(), &settings);
+    let report = estimate(
+        &op,
+        Some(&reference),
+        data.clone(),
+        unknowns.clone(),
+        &settings,
+    );
     eprintln!(
         "estimation: {} in {:.2} s, {:?}",
         report.fit.status, report.wall_seconds, report.counts
@@ -230,10 +243,17 @@ fn localization(c: &mut Criterion) {
         None,
     )
     .unwrap();
-    let op = BenchOperator::new(choice.build(&bench).unwrap(), lumped.experiment.clone(), choice.settings());
+    let op = BenchOperator::new(
+        choice.build(&bench).unwrap(),
+        lumped.experiment.clone(),
+        choice.settings(),
+    );
     let rc = choice.discrepancy_reference();
-    let reference =
-        BenchOperator::new(rc.build(&bench).unwrap(), lumped.experiment.clone(), rc.settings());
+    let reference = BenchOperator::new(
+        rc.build(&bench).unwrap(),
+        lumped.experiment.clone(),
+        rc.settings(),
+    );
     let settings = LocalizationSettings {
         candidates: 16,
         shortlist: 2,
@@ -249,7 +269,9 @@ fn localization(c: &mut Criterion) {
         ("contact_localization_seg2", "contact_seg2_seed12.csv"),
     ] {
         let m = Measurement::read(
-            &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/measurements").join(file),
+            &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("data/measurements")
+                .join(file),
         )
         .unwrap();
         let sigma = |c: Channel| match c {

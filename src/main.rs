@@ -182,11 +182,7 @@ fn check(args: &[PathBuf]) -> i32 {
     match load_all(args) {
         Ok(studies) => {
             for s in &studies {
-                println!(
-                    "ok: {} ({})",
-                    s.path.display(),
-                    s.kind().name()
-                );
+                println!("ok: {} ({})", s.path.display(), s.kind().name());
             }
             0
         }

@@ -303,7 +303,10 @@ impl MeasuredData {
 
     /// σ of a channel, if used.
     pub fn sigma(&self, c: Channel) -> Option<f64> {
-        self.channels.iter().find(|m| m.channel == c).map(|m| m.sigma)
+        self.channels
+            .iter()
+            .find(|m| m.channel == c)
+            .map(|m| m.sigma)
     }
 
     /// Total number of residuals (channels × samples).
@@ -327,7 +330,8 @@ pub fn read_voltage_table(path: &Path) -> Result<(Vec<f64>, Vec<f64>), Measureme
             err(
                 None,
                 Some(name),
-                "required column is missing (the table needs time_s and voltage_v, SI units)".into(),
+                "required column is missing (the table needs time_s and voltage_v, SI units)"
+                    .into(),
             )
         })?;
         numeric(col, name).map_err(|(row, reason)| err(row, Some(name), reason))

@@ -12,8 +12,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use diffsol::{
-    FaerLU, FaerMat, FaerSparseLU, FaerSparseMat, OdeBuilder, OdeSolverMethod,
-    OdeSolverStopReason, SensitivitiesOdeSolverMethod, Vector,
+    FaerLU, FaerMat, FaerSparseLU, FaerSparseMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason,
+    SensitivitiesOdeSolverMethod, Vector,
 };
 
 use crate::coupled::parameters::BenchParameter;
@@ -376,7 +376,10 @@ where
     (out, counters, failure)
         }};
     }
-    if settings.sparse_above_states.is_some_and(|limit| nstates > limit) {
+    if settings
+        .sparse_above_states
+        .is_some_and(|limit| nstates > limit)
+    {
         integrate!(FaerSparseMat<f64>, FaerSparseLU<f64>)
     } else {
         integrate!(FaerMat<f64>, FaerLU<f64>)
@@ -494,7 +497,10 @@ fn integrate_phase_sensitivities(
     Ok((states, sensitivities, counters))
         }};
     }
-    if settings.sparse_above_states.is_some_and(|limit| nstates > limit) {
+    if settings
+        .sparse_above_states
+        .is_some_and(|limit| nstates > limit)
+    {
         integrate!(FaerSparseMat<f64>, FaerSparseLU<f64>)
     } else {
         integrate!(FaerMat<f64>, FaerLU<f64>)

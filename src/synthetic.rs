@@ -18,7 +18,9 @@ use crate::coupled::CoupledBench;
 use crate::error::NumericalError;
 use crate::forward::Channel;
 use crate::measurement::Measurement;
-use crate::simulate::{simulate, Experiment, IntegrationStatus, IntegratorCounters, IntegratorSettings};
+use crate::simulate::{
+    simulate, Experiment, IntegrationStatus, IntegratorCounters, IntegratorSettings,
+};
 
 /// The sensors: noise levels, seed, an optional encoder, the channels written.
 #[derive(Debug, Clone, PartialEq)]
@@ -75,8 +77,7 @@ pub fn generate(
     }
     let model = truth_model;
     let noise = |s: f64| {
-        Normal::new(0.0, s.max(0.0))
-            .map_err(|e| NumericalError::new("sensor noise", e.to_string()))
+        Normal::new(0.0, s.max(0.0)).map_err(|e| NumericalError::new("sensor noise", e.to_string()))
     };
     let (ni, nw) = (
         noise(sensors.current_sigma_a)?,
@@ -86,7 +87,10 @@ pub fn generate(
     let n = model.n_coordinates();
     let ic = model.current_index();
     let current_true: Vec<f64> = traj.states.iter().map(|y| y[ic]).collect();
-    let current: Vec<f64> = current_true.iter().map(|i| i + ni.sample(&mut rng)).collect();
+    let current: Vec<f64> = current_true
+        .iter()
+        .map(|i| i + ni.sample(&mut rng))
+        .collect();
     let speed_true: Vec<f64> = traj
         .states
         .iter()

@@ -22,8 +22,8 @@
 pub mod modal;
 pub mod modes;
 
-pub use modes::{ModeSet, ModeShape};
 use modes::gauss_legendre_12;
+pub use modes::{ModeSet, ModeShape};
 
 use crate::error::ModelError;
 use argmin::core::{CostFunction, Executor, State, TerminationReason, TerminationStatus};

@@ -64,11 +64,23 @@ impl ContactMesh {
 /// The chain of a mesh with contacts at `contacts_m`, and the node of each contact.
 pub fn mesh_chain(mesh: &ContactMesh, contacts_m: &[f64]) -> (Structure, Vec<usize>) {
     let length = *mesh.fixed_m.last().unwrap_or(&0.0);
-    let is_rotor = |x: f64| mesh.rotors.iter().any(|r| (r.0 - x).abs() <= 1e-12 * length.max(1.0));
+    let is_rotor = |x: f64| {
+        mesh.rotors
+            .iter()
+            .any(|r| (r.0 - x).abs() <= 1e-12 * length.max(1.0))
+    };
     let spacing = |i: usize| {
         let f = &mesh.fixed_m;
-        let left = if i > 0 { f[i] - f[i - 1] } else { f64::INFINITY };
-        let right = if i + 1 < f.len() { f[i + 1] - f[i] } else { f64::INFINITY };
+        let left = if i > 0 {
+            f[i] - f[i - 1]
+        } else {
+            f64::INFINITY
+        };
+        let right = if i + 1 < f.len() {
+            f[i + 1] - f[i]
+        } else {
+            f64::INFINITY
+        };
         left.min(right)
     };
     let mut nodes: Vec<f64> = mesh
@@ -90,7 +102,10 @@ pub fn mesh_chain(mesh: &ContactMesh, contacts_m: &[f64]) -> (Structure, Vec<usi
             None => c,
         };
         // a contact on a rotor (or on another contact) shares its node
-        if !nodes.iter().any(|&x| (x - at).abs() <= 1e-12 * length.max(1.0)) {
+        if !nodes
+            .iter()
+            .any(|&x| (x - at).abs() <= 1e-12 * length.max(1.0))
+        {
             nodes.push(at);
         }
     }
@@ -108,7 +123,10 @@ pub fn mesh_chain(mesh: &ContactMesh, contacts_m: &[f64]) -> (Structure, Vec<usi
         stiffness.push(mesh.torsional_rigidity / h);
     }
     for (x, inertia) in mesh.rotors {
-        if let Some(i) = nodes.iter().position(|&p| (p - x).abs() <= 1e-12 * length.max(1.0)) {
+        if let Some(i) = nodes
+            .iter()
+            .position(|&p| (p - x).abs() <= 1e-12 * length.max(1.0))
+        {
             inertias[i] += inertia;
         }
     }

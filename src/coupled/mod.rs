@@ -29,9 +29,9 @@ use crate::bench::Bench;
 use crate::continuous::modal::ConcentratedTorque;
 use crate::continuous::ContinuousModel;
 use crate::error::{ModelError, NumericalError};
-pub use structure::{ModalDamping, Shape, Structure};
 use crate::friction::FrictionTorque;
 use crate::lumped::LumpedChain;
+pub use structure::{ModalDamping, Shape, Structure};
 
 /// A concentrated torque added to the bench (a rubbing contact, an impulse, a disturbance).
 #[derive(Clone)]
@@ -230,7 +230,10 @@ impl CoupledBench {
         let mesh = contact_chain::ContactMesh {
             fixed_m: chain.positions_m(),
             rotors: [
-                (0.0, bench.gear_ratio.powi(2) * bench.drive_rotor_inertia_kg_m2),
+                (
+                    0.0,
+                    bench.gear_ratio.powi(2) * bench.drive_rotor_inertia_kg_m2,
+                ),
                 (bench.rotor2_position_m, bench.rotor2_inertia_kg_m2),
                 (bench.shaft_length_m, bench.rotor1_inertia_kg_m2),
             ],
@@ -352,7 +355,9 @@ impl CoupledBench {
             ));
         }
         let continuous = ContinuousModel::from_bench(bench)?;
-        let lambdas = continuous.first_frequencies(n_modes, root_tolerance)?.lambdas;
+        let lambdas = continuous
+            .first_frequencies(n_modes, root_tolerance)?
+            .lambdas;
         let structure = Structure::modal(
             continuous.modes(&lambdas),
             bench.distributed_damping_n_s,
@@ -712,7 +717,9 @@ impl CoupledBench {
         let jac = linear.jacobian(0.0, &vec![0.0; m], 0.0, c);
         faer::Mat::from_fn(m, m, |i, j| jac[i * m + j])
             .eigenvalues()
-            .map_err(|e| NumericalError::new("linearized coupled bench", format!("eigenvalues: {e:?}")))
+            .map_err(|e| {
+                NumericalError::new("linearized coupled bench", format!("eigenvalues: {e:?}"))
+            })
     }
 
     /// The energies stored and dissipated at state y.

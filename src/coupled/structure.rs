@@ -240,4 +240,3 @@ impl Structure {
         -r.iter().zip(&f).map(|(a, b)| a * b).sum::<f64>()
     }
 }
-

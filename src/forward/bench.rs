@@ -45,7 +45,11 @@ pub struct BenchOperator {
 
 impl BenchOperator {
     /// The operator sampled at the experiment's times.
-    pub fn new(model: CoupledBench, mut experiment: Experiment, settings: IntegratorSettings) -> Self {
+    pub fn new(
+        model: CoupledBench,
+        mut experiment: Experiment,
+        settings: IntegratorSettings,
+    ) -> Self {
         let times_s = experiment.sample_times();
         experiment.output_times_s = Some(times_s.clone());
         Self {
@@ -90,10 +94,7 @@ fn complete(traj: &Trajectory, samples: usize) -> Result<(), ForwardFailure> {
         }),
         IntegrationStatus::Completed if traj.states.len() < samples => Err(ForwardFailure {
             time_s: traj.times_s.last().copied().unwrap_or(0.0),
-            reason: format!(
-                "{} of {samples} samples computed",
-                traj.states.len()
-            ),
+            reason: format!("{} of {samples} samples computed", traj.states.len()),
         }),
         IntegrationStatus::Completed => Ok(()),
     }
@@ -154,10 +155,23 @@ impl ForwardOperator for BenchOperator {
         let mut sensitivities = Vec::with_capacity(channels.len());
         for &c in channels {
             let value = |y: &[f64]| Self::channel_value(&self.model, c, y);
-            signals.push(st.trajectory.states.iter().take(m).map(|y| value(y)).collect());
+            signals.push(
+                st.trajectory
+                    .states
+                    .iter()
+                    .take(m)
+                    .map(|y| value(y))
+                    .collect(),
+            );
             sensitivities.push(
                 (0..wrt.len())
-                    .map(|q| st.sensitivities.iter().take(m).map(|s| value(&s[q])).collect())
+                    .map(|q| {
+                        st.sensitivities
+                            .iter()
+                            .take(m)
+                            .map(|s| value(&s[q]))
+                            .collect()
+                    })
                     .collect(),
             );
         }

@@ -129,14 +129,12 @@ impl OperatorChoice {
                 m.label = format!("contact_chain_n{}", self.n_dof);
                 m
             }
-            OperatorKind::Modal => {
-                CoupledBench::modal_with_root_tolerance(
-                    bench,
-                    self.modal_modes,
-                    self.modal_damping,
-                    self.root_tolerance,
-                )?
-            }
+            OperatorKind::Modal => CoupledBench::modal_with_root_tolerance(
+                bench,
+                self.modal_modes,
+                self.modal_damping,
+                self.root_tolerance,
+            )?,
         })
     }
 
@@ -218,7 +216,11 @@ pub fn fitted_chain(
 ) -> Result<(FrequencyFit, LumpedChain), Error> {
     let fit = FrequencyFit::paper(bench, n, targets, settings.objective)?;
     let chain = fit
-        .solve_multistart(settings.max_iterations, settings.extra_starts, settings.seed)
+        .solve_multistart(
+            settings.max_iterations,
+            settings.extra_starts,
+            settings.seed,
+        )
         .remove(0)
         .chain;
     Ok((fit, chain))

@@ -36,9 +36,9 @@ pub fn equation_error_estimate(
     }
     let mut at_current = operator.clone();
     at_current.model = model.clone();
-    let traj = at_current.trajectory().map_err(|e| {
-        NumericalError::new("equation-error start", e.to_string())
-    })?;
+    let traj = at_current
+        .trajectory()
+        .map_err(|e| NumericalError::new("equation-error start", e.to_string()))?;
     let m = data.len().min(traj.states.len());
     let n = model.n_coordinates();
     let ic = model.current_index();

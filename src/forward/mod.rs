@@ -58,7 +58,11 @@ pub struct ForwardFailure {
 
 impl std::fmt::Display for ForwardFailure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "forward solve stopped at t = {} s: {}", self.time_s, self.reason)
+        write!(
+            f,
+            "forward solve stopped at t = {} s: {}",
+            self.time_s, self.reason
+        )
     }
 }
 

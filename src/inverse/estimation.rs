@@ -381,7 +381,12 @@ pub fn estimate<O: ForwardOperator>(
     let mut shift = vec![f64::NAN; p];
     match problem.residuals_and_jacobian(&theta) {
         Ok((r, jac)) => {
-            let lengths: Vec<usize> = problem.data.channels.iter().map(|c| c.values.len()).collect();
+            let lengths: Vec<usize> = problem
+                .data
+                .channels
+                .iter()
+                .map(|c| c.values.len())
+                .collect();
             match gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut) {
                 Ok(u) => uncertainty = Some(u),
                 Err(e) => issues.push(EstimationIssue::UncertaintyFailed(e.to_string())),
@@ -456,9 +461,11 @@ pub fn estimate<O: ForwardOperator>(
         .enumerate()
         .map(|(q, u)| {
             let e = fit.estimate[q];
-            let (nominal, white, hac) = uncertainty.as_ref().map_or((f64::NAN, f64::NAN, f64::NAN), |unc| {
-                (unc.nominal_std[q], unc.residual_std[q], unc.honest_std[q])
-            });
+            let (nominal, white, hac) = uncertainty
+                .as_ref()
+                .map_or((f64::NAN, f64::NAN, f64::NAN), |unc| {
+                    (unc.nominal_std[q], unc.residual_std[q], unc.honest_std[q])
+                });
             let parts = IntervalParts {
                 nominal: e * nominal,
                 residual_white: e * white,

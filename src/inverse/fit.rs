@@ -183,7 +183,9 @@ struct IterateObserver<O: ForwardOperator> {
     out: Arc<Mutex<Vec<Iterate>>>,
 }
 
-impl<O: ForwardOperator, I: State<Float = f64, Param = Vec<f64>>> Observe<I> for IterateObserver<O> {
+impl<O: ForwardOperator, I: State<Float = f64, Param = Vec<f64>>> Observe<I>
+    for IterateObserver<O>
+{
     fn observe_iter(&mut self, state: &I, _kv: &KV) -> Result<(), ArgminError> {
         if let Some(theta) = state.get_param() {
             let (r, j) = self

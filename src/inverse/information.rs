@@ -59,9 +59,7 @@ pub fn cramer_rao<O: ForwardOperator>(
     let correlation = (0..p)
         .map(|a| {
             (0..p)
-                .map(|b| {
-                    inv[(a, b)] / (inv[(a, a)] * inv[(b, b)]).sqrt().max(1e-300)
-                })
+                .map(|b| inv[(a, b)] / (inv[(a, a)] * inv[(b, b)]).sqrt().max(1e-300))
                 .collect()
         })
         .collect();

@@ -137,9 +137,9 @@ impl SymmetricPseudoInverse {
 /// Minimum-norm least-squares solution of A x ≈ b by truncated SVD: singular values at or
 /// below `cut · σ_max` are dropped.
 pub fn min_norm_solve(a: &Mat<f64>, b: &[f64], cut: f64) -> Result<Vec<f64>, NumericalError> {
-    let svd = a.thin_svd().map_err(|e| {
-        NumericalError::new("singular value decomposition", format!("faer: {e:?}"))
-    })?;
+    let svd = a
+        .thin_svd()
+        .map_err(|e| NumericalError::new("singular value decomposition", format!("faer: {e:?}")))?;
     let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
     let k = s.nrows();
     let smax = (0..k).map(|i| s[i]).fold(0.0, f64::max);

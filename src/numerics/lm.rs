@@ -22,8 +22,8 @@
 //! fit: steps of 1e5 along a node at a symmetric point).
 
 use argmin::core::{
-    Error as ArgminError, IterState, Jacobian, Operator, Problem, Solver, State,
-    TerminationReason, KV,
+    Error as ArgminError, IterState, Jacobian, Operator, Problem, Solver, State, TerminationReason,
+    KV,
 };
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -262,9 +262,10 @@ where
             .ok_or_else(|| ArgminError::msg("solver not initialised"))?;
         let (m, n) = (r.len(), p.len());
         if let Some(tolerance) = self.settings.gain_tolerance {
-            let gain = super::linalg::SymmetricPseudoInverse::new(&super::linalg::gram(&jac), 1e-12)
-                .map(|h| 0.5 * h.quadratic_form(&super::linalg::gradient(&jac, &r)))
-                .unwrap_or(f64::INFINITY);
+            let gain =
+                super::linalg::SymmetricPseudoInverse::new(&super::linalg::gram(&jac), 1e-12)
+                    .map(|h| 0.5 * h.quadratic_form(&super::linalg::gradient(&jac, &r)))
+                    .unwrap_or(f64::INFINITY);
             if gain < tolerance {
                 self.exit = Some(LmExit::GainBelowTolerance {
                     predicted_gain: gain,
@@ -323,9 +324,13 @@ where
                 let predicted = cost - 0.5 * linear;
                 let actual = cost - c_new;
                 if c_new.is_finite() && actual > 0.0 {
-                    let rho = if predicted > 0.0 { actual / predicted } else { 1.0 };
-                    self.damping = (mu * (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3)))
-                        .max(1e-300);
+                    let rho = if predicted > 0.0 {
+                        actual / predicted
+                    } else {
+                        1.0
+                    };
+                    self.damping =
+                        (mu * (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-300);
                     self.nu = 2.0;
                     accepted = Some((trial, r_new, c_new));
                     break;

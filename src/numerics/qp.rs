@@ -159,10 +159,11 @@ pub fn solve_qp(
         status: None,
         reason: format!("clarabel settings: {e:?}"),
     })?;
-    let mut solver = DefaultSolver::new(&pm, q, &a, &b, &cones, settings).map_err(|e| QpFailure {
-        status: None,
-        reason: format!("clarabel setup: {e:?}"),
-    })?;
+    let mut solver =
+        DefaultSolver::new(&pm, q, &a, &b, &cones, settings).map_err(|e| QpFailure {
+            status: None,
+            reason: format!("clarabel setup: {e:?}"),
+        })?;
     solver.solve();
     let status = solver.solution.status;
     match status {

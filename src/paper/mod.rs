@@ -338,7 +338,11 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         let keep: Vec<usize> = (0..mode.len()).filter(|&i| mode[i] == m as f64).collect();
         // each shape scaled to a maximum |θ| of 1 (at the mass normalisation of the table the
         // shaft modes are tiny beside the rotor-dominated ones and draw as flat lines)
-        let peak = keep.iter().map(|&i| t[i].abs()).fold(0.0, f64::max).max(1e-300);
+        let peak = keep
+            .iter()
+            .map(|&i| t[i].abs())
+            .fold(0.0, f64::max)
+            .max(1e-300);
         curves.push(Curve {
             label: format!("mode {m} (scaled to max |theta| = 1)"),
             xs: keep.iter().map(|&i| x[i]).collect(),
@@ -427,7 +431,10 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             .column("truth_position_m")
             .ok()
             .and_then(|c| c.f64().ok().and_then(|c| c.get(0)));
-        let best = emis.first().copied().unwrap_or_else(|| pm.iter().copied().fold(f64::INFINITY, f64::min));
+        let best = emis
+            .first()
+            .copied()
+            .unwrap_or_else(|| pm.iter().copied().fold(f64::INFINITY, f64::min));
         let excess: Vec<f64> = pm.iter().map(|m| (m - best).max(0.0) + 0.1).collect();
         let mut vertical = rotor_markers(j2_m, shaft_length_m.unwrap_or(f64::NAN));
         if let Some(t) = truth {
@@ -473,10 +480,11 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     // the runs folder (`drillprobe run studies/localization_monte_carlo.toml`), else from the
     // quick cases just run
     if let Some(r) = run_of.get("localization_monte_carlo") {
-        let (folder, complete) = match newest_complete_sweep(&opts.runs_dir, "localization_monte_carlo") {
-            Some(f) => (f, true),
-            None => (r.clone(), false),
-        };
+        let (folder, complete) =
+            match newest_complete_sweep(&opts.runs_dir, "localization_monte_carlo") {
+                Some(f) => (f, true),
+                None => (r.clone(), false),
+            };
         let res = frame(&folder, "localization_result")?;
         let (xt, x, l, crb, tt, det) = (
             f64s(&res, "truth_position_m")?,
@@ -554,8 +562,9 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         let mut lines: Vec<Curve> = keys
             .iter()
             .map(|(s, lv)| {
-                let mut idx: Vec<usize> =
-                    (0..x.len()).filter(|&i| &set[i] == s && level[i] == *lv).collect();
+                let mut idx: Vec<usize> = (0..x.len())
+                    .filter(|&i| &set[i] == s && level[i] == *lv)
+                    .collect();
                 idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
                 Curve {
                     label: format!("3 sigma_CRB, {lv} N m, {}", nuisance_label(s)),
@@ -565,7 +574,11 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             })
             .collect();
         let length = x.iter().copied().fold(f64::NEG_INFINITY, f64::max) / 0.97;
-        let length = if let Some(l) = shaft_length_m { l } else { length };
+        let length = if let Some(l) = shaft_length_m {
+            l
+        } else {
+            length
+        };
         lines.push(Curve {
             label: "0.5 % of l".into(),
             xs: vec![0.0, length],

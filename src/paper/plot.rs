@@ -321,7 +321,10 @@ pub fn plot_figure(dir: &Path, stem: &str, plot: &Plot) -> Result<Vec<PathBuf>, 
     let svg = dir.join(format!("{stem}.svg"));
     let png = dir.join(format!("{stem}.png"));
     draw_plot(SVGBackend::new(&svg, (900, 560)).into_drawing_area(), plot).map_err(Error::Run)?;
-    draw_plot(BitMapBackend::new(&png, (900, 560)).into_drawing_area(), plot)
-        .map_err(Error::Run)?;
+    draw_plot(
+        BitMapBackend::new(&png, (900, 560)).into_drawing_area(),
+        plot,
+    )
+    .map_err(Error::Run)?;
     Ok(vec![svg, png])
 }

@@ -36,4 +36,3 @@ pub struct Layout {
     /// The timeline the time panel opens on.
     pub timeline: Option<String>,
 }
-

@@ -74,10 +74,16 @@ impl Recording {
         if !strips.is_empty() {
             self.stream.log_static(
                 format!("{entity}/lines"),
-                &rerun::LineStrips2D::new(strips.iter().map(|s| s.0.iter().map(f).collect::<Vec<_>>()))
-                    .with_labels(strips.iter().map(|s| s.1.clone()))
-                    .with_colors(strips.iter().map(|s| rerun::Color::from_rgb(s.2[0], s.2[1], s.2[2])))
-                    .with_show_labels(true),
+                &rerun::LineStrips2D::new(
+                    strips.iter().map(|s| s.0.iter().map(f).collect::<Vec<_>>()),
+                )
+                .with_labels(strips.iter().map(|s| s.1.clone()))
+                .with_colors(
+                    strips
+                        .iter()
+                        .map(|s| rerun::Color::from_rgb(s.2[0], s.2[1], s.2[2])),
+                )
+                .with_show_labels(true),
             )?;
         }
         if !points.is_empty() {
@@ -85,7 +91,11 @@ impl Recording {
                 format!("{entity}/points"),
                 &rerun::Points2D::new(points.iter().map(|p| f(&p.0)))
                     .with_labels(points.iter().map(|p| p.1.clone()))
-                    .with_colors(points.iter().map(|p| rerun::Color::from_rgb(p.2[0], p.2[1], p.2[2])))
+                    .with_colors(
+                        points
+                            .iter()
+                            .map(|p| rerun::Color::from_rgb(p.2[0], p.2[1], p.2[2])),
+                    )
                     .with_radii(points.iter().map(|p| p.3 as f32))
                     .with_show_labels(true),
             )?;

@@ -60,7 +60,10 @@ pub fn default_layout(items: &[RecordItem]) -> Layout {
     let mut tabs: Vec<(String, Vec<ViewSpec>)> = Vec::new();
     for (k, timeline) in timelines.iter().enumerate() {
         let mut views: Vec<ViewSpec> = Vec::new();
-        for item in items.iter().filter(|i| timeline_of(i) == Some(timeline.as_str())) {
+        for item in items
+            .iter()
+            .filter(|i| timeline_of(i) == Some(timeline.as_str()))
+        {
             let name = view_of(entity_of(item));
             if !views.iter().any(|v| v.name == name) {
                 views.push(ViewSpec {

@@ -90,7 +90,14 @@ fn write_record(output: &StudyOutput, path: &Path, study: &Study) -> Result<(), 
                 x_axis,
                 xs,
                 ys,
-            } => rec.curve(entity, label, x_axis.timeline, x_axis.steps_per_unit, xs, ys),
+            } => rec.curve(
+                entity,
+                label,
+                x_axis.timeline,
+                x_axis.steps_per_unit,
+                xs,
+                ys,
+            ),
             RecordItem::Bars { entity, values } => rec.bars(entity, values),
             RecordItem::Shapes2D {
                 entity,
@@ -200,7 +207,11 @@ pub(crate) fn create_folder(out_root: &Path, name: &str) -> Result<RunFolder, Er
 }
 
 /// Marks the manifest failed with `message` and returns the outcome (exit code 1).
-pub(crate) fn failed_outcome(manifest: &mut Manifest, folder: &RunFolder, message: String) -> RunOutcome {
+pub(crate) fn failed_outcome(
+    manifest: &mut Manifest,
+    folder: &RunFolder,
+    message: String,
+) -> RunOutcome {
     manifest.status = RunStatus::Failed;
     manifest.message = Some(message.clone());
     RunOutcome {
@@ -213,8 +224,10 @@ pub(crate) fn failed_outcome(manifest: &mut Manifest, folder: &RunFolder, messag
 
 /// The manifest of a run that is starting (status `running`).
 pub(crate) fn new_manifest(study: &Study, folder: &RunFolder) -> Result<Manifest, Error> {
-    let resolved_study =
-        study.spec.to_toml().map_err(|e| Error::Output(e.to_string()))?;
+    let resolved_study = study
+        .spec
+        .to_toml()
+        .map_err(|e| Error::Output(e.to_string()))?;
     let bench =
         toml::Value::try_from(&study.bench.record).map_err(|e| Error::Output(e.to_string()))?;
     Ok(Manifest {
@@ -275,4 +288,3 @@ pub fn mark_runs_interrupted() -> Vec<PathBuf> {
     }
     folders
 }
-

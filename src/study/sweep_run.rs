@@ -67,18 +67,18 @@ pub fn run_sweep(
     let progress = crate::progress::bar(selected.len() as u64, &format!("{} cases", study.name));
     crate::progress::set_in_sweep(true);
     let run_case = |&i: &usize| {
-            let case = sweep.case(i);
-            let result = sweep::case_document(&study.document.text, &case)
-                .map_err(|(k, r)| format!("{k}: {r}"))
-                .and_then(|text| Study::load_text(&study.path, text).map_err(|e| e.to_string()))
-                .and_then(|mut s| {
-                    s.name = format!("case_{i:05}");
-                    s.recording_name = Some(format!("{}/case_{i:05}", study.name));
-                    run(&s, &cases_root).map_err(|e| e.to_string())
-                });
-            progress.inc(1);
-            (case, result)
-        };
+        let case = sweep.case(i);
+        let result = sweep::case_document(&study.document.text, &case)
+            .map_err(|(k, r)| format!("{k}: {r}"))
+            .and_then(|text| Study::load_text(&study.path, text).map_err(|e| e.to_string()))
+            .and_then(|mut s| {
+                s.name = format!("case_{i:05}");
+                s.recording_name = Some(format!("{}/case_{i:05}", study.name));
+                run(&s, &cases_root).map_err(|e| e.to_string())
+            });
+        progress.inc(1);
+        (case, result)
+    };
     let results: Vec<(sweep::Case, Result<RunOutcome, String>)> = if sweep.parallel_cases {
         selected.par_iter().map(run_case).collect()
     } else {
@@ -185,8 +185,11 @@ fn collect_case_tables(
             match frames.get_mut(&name) {
                 Some(acc) => {
                     // a value written 0 in one case and 0.5 in another: both as Float64
-                    let names: Vec<String> =
-                        joined.get_column_names().iter().map(|c| c.to_string()).collect();
+                    let names: Vec<String> = joined
+                        .get_column_names()
+                        .iter()
+                        .map(|c| c.to_string())
+                        .collect();
                     for c in names {
                         let (Ok(a), Ok(b)) = (acc.column(&c), joined.column(&c)) else {
                             continue;
@@ -249,8 +252,13 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
         .map_err(perr)?;
     let index: Vec<i64> = (0..ints.len()).map(|i| ints.get(i).unwrap_or(-1)).collect();
     let strings = |n: &str| -> Result<Vec<String>, Error> {
-        let c = cases.column(n).and_then(|c| c.str().cloned()).map_err(perr)?;
-        Ok((0..c.len()).map(|i| c.get(i).unwrap_or("").to_string()).collect())
+        let c = cases
+            .column(n)
+            .and_then(|c| c.str().cloned())
+            .map_err(perr)?;
+        Ok((0..c.len())
+            .map(|i| c.get(i).unwrap_or("").to_string())
+            .collect())
     };
     let (status, message) = (strings("status")?, strings("message")?);
     let rec = Recording::create(&folder.join("recording.rrd"), &name).map_err(err)?;
@@ -277,12 +285,16 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
         kind: ViewKind::TimeSeries,
         contents: vec!["+ /cases/not_succeeded".into()],
     }];
-    rec.name_series("cases/not_succeeded", "not succeeded").map_err(err)?;
+    rec.name_series("cases/not_succeeded", "not succeeded")
+        .map_err(err)?;
     rec.series_by_index(
         "cases/not_succeeded",
         "case",
         &index,
-        &status.iter().map(|s| f64::from(u8::from(s != "succeeded"))).collect::<Vec<_>>(),
+        &status
+            .iter()
+            .map(|s| f64::from(u8::from(s != "succeeded")))
+            .collect::<Vec<_>>(),
     )
     .map_err(err)?;
     let result = dir.join("localization_result.parquet");
@@ -313,7 +325,9 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
             (
                 "error/position_pct_l",
                 "|error| [% of l]",
-                (0..n).map(|i| 100.0 * (x[i] - xt[i]).abs() / l[i]).collect(),
+                (0..n)
+                    .map(|i| 100.0 * (x[i] - xt[i]).abs() / l[i])
+                    .collect(),
             ),
             (
                 "error/goal_pct_l",
@@ -333,10 +347,14 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
         ];
         for (entity, label, values) in &series {
             rec.name_series(entity, label).map_err(err)?;
-            rec.series_by_index(entity, "case", &k, values).map_err(err)?;
+            rec.series_by_index(entity, "case", &k, values)
+                .map_err(err)?;
         }
         for (v, q) in [
-            ("truth vs estimate with the 95 % interval [m]", "/position/**"),
+            (
+                "truth vs estimate with the 95 % interval [m]",
+                "/position/**",
+            ),
             ("position error and goal [% of l]", "/error/**"),
             ("coverage and detection", "/coverage/**"),
         ] {
@@ -407,8 +425,16 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
             .collect())
     };
     let detected = f("detected")?;
-    let (x, lo, hi) = (f("position_m")?, f("position_ci95_low_m")?, f("position_ci95_high_m")?);
-    let (t, tlo, thi) = (f("level_n_m")?, f("level_ci95_low_n_m")?, f("level_ci95_high_n_m")?);
+    let (x, lo, hi) = (
+        f("position_m")?,
+        f("position_ci95_low_m")?,
+        f("position_ci95_high_m")?,
+    );
+    let (t, tlo, thi) = (
+        f("level_n_m")?,
+        f("level_ci95_low_n_m")?,
+        f("level_ci95_high_n_m")?,
+    );
     let (xt, tt) = (f("truth_position_m")?, f("truth_level_n_m")?);
     let (crb, l) = (f("crb_position_std_m")?, f("shaft_length_m")?);
     let (wall, ts, tp) = (
@@ -446,7 +472,11 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
         wt.push(100.0 * (thi[i] - tlo[i]) / tt[i]);
         covers_x += usize::from(lo[i] <= xt[i] && xt[i] <= hi[i]);
         covers_t += usize::from(tlo[i] <= tt[i] && tt[i] <= thi[i]);
-        let goal = (0.005 * l[i]).max(if crb[i].is_finite() { 3.0 * crb[i] } else { 0.0 });
+        let goal = (0.005 * l[i]).max(if crb[i].is_finite() {
+            3.0 * crb[i]
+        } else {
+            0.0
+        });
         within += usize::from(e <= goal);
     }
     let pct = |v: &[f64], q: f64| -> f64 {
@@ -459,7 +489,13 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
         let (i, frac) = (pos.floor() as usize, pos - pos.floor());
         s[i] + frac * (s[(i + 1).min(s.len() - 1)] - s[i])
     };
-    let frac = |k: usize, n: usize| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
+    let frac = |k: usize, n: usize| {
+        if n == 0 {
+            f64::NAN
+        } else {
+            k as f64 / n as f64
+        }
+    };
     let rows: Vec<(&str, f64)> = vec![
         ("cases", cases.height() as f64),
         ("failed_cases", failed as f64),
@@ -473,7 +509,10 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
         ("within_goal_fraction", frac(within, positives)),
         ("level_error_median_pct", pct(&dt, 0.5)),
         ("level_error_p95_pct", pct(&dt, 0.95)),
-        ("position_interval_covers_fraction", frac(covers_x, positives)),
+        (
+            "position_interval_covers_fraction",
+            frac(covers_x, positives),
+        ),
         ("level_interval_covers_fraction", frac(covers_t, positives)),
         ("position_interval_width_median_m", pct(&wx, 0.5)),
         ("level_interval_width_median_pct", pct(&wt, 0.5)),

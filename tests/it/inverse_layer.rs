@@ -217,7 +217,13 @@ fn the_fit_reaches_the_least_squares_solution_and_the_nominal_interval_is_the_an
         noise_floor_gain: 1e-12,
         ..EstimationSettings::default()
     };
-    let report = estimate(&operator(), None, d.clone(), unknowns([1.0, 1.0, 1.0]), &exact);
+    let report = estimate(
+        &operator(),
+        None,
+        d.clone(),
+        unknowns([1.0, 1.0, 1.0]),
+        &exact,
+    );
     assert!(report.fit.status.is_converged(), "{}", report.fit.status);
     assert!(report.issues.is_empty(), "{:?}", report.issues);
     for q in 0..3 {
@@ -255,7 +261,10 @@ fn the_fit_reaches_the_least_squares_solution_and_the_nominal_interval_is_the_an
     for q in 0..3 {
         let bound = (2.0 * settings.noise_floor_gain).sqrt() * cov[q][q].sqrt();
         let off = (floor.estimates[q].estimate - p_star[q]).abs();
-        assert!(off <= bound, "p{q}: {off} from the LS solution, bound {bound}");
+        assert!(
+            off <= bound,
+            "p{q}: {off} from the LS solution, bound {bound}"
+        );
     }
 }
 
@@ -265,7 +274,13 @@ fn the_intervals_cover_the_truth_at_their_level_over_repeated_noise() {
     let n = 200;
     let mut covered = [0usize; 3];
     for seed in 0..n {
-        let report = estimate(&operator(), None, data(1000 + seed), unknowns(TRUTH), &settings);
+        let report = estimate(
+            &operator(),
+            None,
+            data(1000 + seed),
+            unknowns(TRUTH),
+            &settings,
+        );
         assert!(report.fit.status.is_converged());
         for q in 0..3 {
             if report.estimates[q].interval.covers(TRUTH[q]) {
@@ -307,7 +322,10 @@ fn a_failed_forward_solve_is_counted_and_stepped_around() {
     );
     assert!(fit.status.is_converged(), "{}", fit.status);
     assert!(((fit.estimate[0] - p_star[0]) / p_star[0]).abs() < 1e-8);
-    assert_eq!(problem.pipeline_counts().failed_solves, fit.counts.failed_solves);
+    assert_eq!(
+        problem.pipeline_counts().failed_solves,
+        fit.counts.failed_solves
+    );
 }
 
 #[test]
@@ -352,7 +370,9 @@ fn the_pseudo_inverse_is_the_minimum_norm_solution_and_names_the_null_space() {
     // H⁺ g for g in the range: the solution orthogonal to the null space
     let g = [3.0, 3.0, 4.0];
     let x = pinv.apply(&g);
-    let hx: Vec<f64> = (0..3).map(|i| (0..3).map(|j| h[(i, j)] * x[j]).sum()).collect();
+    let hx: Vec<f64> = (0..3)
+        .map(|i| (0..3).map(|j| h[(i, j)] * x[j]).sum())
+        .collect();
     for i in 0..3 {
         assert!((hx[i] - g[i]).abs() < 1e-12, "{hx:?}");
     }
@@ -365,7 +385,13 @@ fn a_quadratic_program_is_used_only_if_clarabel_solved_it() {
     use drillprobe::numerics::qp::{solve_qp, Constraint, QpTolerances};
     let p = faer::Mat::from_fn(1, 1, |_, _| 1.0);
     // min ½(x − 2)² subject to x ≤ 1: x = 1
-    let ok = solve_qp(&p, &[-2.0], &[Constraint::upper(0, 1.0)], QpTolerances::default()).unwrap();
+    let ok = solve_qp(
+        &p,
+        &[-2.0],
+        &[Constraint::upper(0, 1.0)],
+        QpTolerances::default(),
+    )
+    .unwrap();
     assert!((ok.x[0] - 1.0).abs() < 1e-7);
     // x ≤ −1 and x ≥ 1: infeasible, a failure with clarabel's status
     let err = solve_qp(

@@ -121,7 +121,10 @@ fn calibrated_parameters_need_a_calibration_run_and_must_be_unknowns() {
             "calibration",
         ),
         (
-            ("held = [\"rotor1_friction_n_m\"", "held = [\"shaft_damping\""),
+            (
+                "held = [\"rotor1_friction_n_m\"",
+                "held = [\"shaft_damping\"",
+            ),
             "is not one of the [unknowns]",
             "calibration.held",
         ),

@@ -4,8 +4,8 @@
 use drillprobe::continuous::ContinuousModel;
 use drillprobe::coupled::lumped_max_real_part;
 use drillprobe::lumped::damping::{
-    continuous_system, convex_modal_damping_fit, damping_min_eigenvalue,
-    expm, lumped_system, DampingFit, ImpulseExperiment,
+    continuous_system, convex_modal_damping_fit, damping_min_eigenvalue, expm, lumped_system,
+    DampingFit, ImpulseExperiment,
 };
 use drillprobe::lumped::fit::{FrequencyFit, FrequencyObjective};
 use faer::Mat;

@@ -57,7 +57,10 @@ fn variants_of_one_quantity_share_a_view_and_each_timeline_is_a_tab() {
         .contents
         .iter()
         .any(|q| q == "+ /signals/current_a/**"));
-    assert!(layout.tabs[0].1.iter().all(|v| v.kind == ViewKind::TimeSeries));
+    assert!(layout.tabs[0]
+        .1
+        .iter()
+        .all(|v| v.kind == ViewKind::TimeSeries));
     // the documents beside the tabs, the run summary on top
     assert_eq!(layout.side.len(), 2);
     assert_eq!(layout.side[0].name, SUMMARY_ENTITY);

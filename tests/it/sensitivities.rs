@@ -196,10 +196,17 @@ fn the_contact_chain_is_continuous_where_a_contact_switches_to_interpolation_nex
     let drive = |x: f64| {
         let m = contact_chain(&bench, 10, x);
         let traj = simulate(&m, &experiment, tight);
-        traj.states.iter().map(|y| m.speeds(y).0).collect::<Vec<f64>>()
+        traj.states
+            .iter()
+            .map(|y| m.speeds(y).0)
+            .collect::<Vec<f64>>()
     };
     let (a, b) = (drive(switch - 1e-7), drive(switch + 1e-7));
-    let gap = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let gap = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
     assert!(gap < 1e-4, "drive speed jumps by {gap} rad/s at the switch");
 }
 
@@ -290,8 +297,7 @@ fn a_node_at_the_contact_converges_faster_than_a_fine_uniform_chain() {
             .collect()
     };
     let uniform = |n| {
-        CoupledBench::lumped_distributed(&bench, &LumpedChain::uniform(&bench, n).unwrap())
-            .unwrap()
+        CoupledBench::lumped_distributed(&bench, &LumpedChain::uniform(&bench, n).unwrap()).unwrap()
     };
     let reference = signals(&with_contact(uniform(160)));
     let half_chi2 = |s: &[(f64, f64)]| {
@@ -333,7 +339,10 @@ fn a_node_at_the_contact_converges_faster_than_a_fine_uniform_chain() {
     for (a, b) in plain.iter().zip(&u9) {
         assert_eq!(a.len(), b.len());
         for (x, y) in a.iter().zip(b) {
-            assert!((x - y).abs() <= 1e-12 * x.abs().max(y.abs()), "{a:?} vs {b:?}");
+            assert!(
+                (x - y).abs() <= 1e-12 * x.abs().max(y.abs()),
+                "{a:?} vs {b:?}"
+            );
         }
     }
 }

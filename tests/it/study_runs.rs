@@ -17,7 +17,6 @@ fn run_shipped(name: &str, out: &Path) -> PathBuf {
     outcome.folder
 }
 
-
 fn column_f64(df: &DataFrame, name: &str) -> Vec<Option<f64>> {
     let ca = df.column(name).unwrap().f64().unwrap();
     (0..ca.len()).map(|i| ca.get(i)).collect()

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use drillprobe::record::table::read_parquet;
-use drillprobe::study::sweep_run::{merge_shards, run_sweep, SweepOptions};
 use drillprobe::study::sweep::{case_document, parse_shard, shard_cases, SweepSection};
+use drillprobe::study::sweep_run::{merge_shards, run_sweep, SweepOptions};
 use drillprobe::study::Study;
 
 use crate::common::{repo, rerun_cli};
@@ -258,7 +258,11 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
     );
     assert_eq!(stat("cases"), 2.0);
     assert_eq!(stat("failed_cases"), failed as f64);
-    assert_eq!(stat("negative_controls"), 0.0, "the quick cases are the first random draws");
+    assert_eq!(
+        stat("negative_controls"),
+        0.0,
+        "the quick cases are the first random draws"
+    );
     assert_eq!(stat("positive_cases"), 2.0);
     // the summary is the statistics of the collected one-row-per-case result table
     let res = read_parquet(&o.folder.join("tables/localization_result.parquet")).unwrap();
@@ -284,11 +288,18 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
             "p95 of two"
         );
     }
-    assert_eq!(stat("located") as usize, dx.len(), "every quick case is located");
+    assert_eq!(
+        stat("located") as usize,
+        dx.len(),
+        "every quick case is located"
+    );
     // the goal of issue 14 on these draws: within max(0.5 % of l, 3 sigma_CRB), and the
     // interval covers the truth
     assert_eq!(stat("within_goal_fraction"), dx.len() as f64 / 2.0);
-    assert_eq!(stat("position_interval_covers_fraction"), dx.len() as f64 / 2.0);
+    assert_eq!(
+        stat("position_interval_covers_fraction"),
+        dx.len() as f64 / 2.0
+    );
     // the Cramer-Rao bound of the truth model is there and positive
     assert!(f("crb_position_std_m").iter().all(|s| *s > 0.0));
     assert!(f("localization_s").iter().all(|s| *s > 0.0));
@@ -317,7 +328,10 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
             "/viewport",
             "TimePanelBlueprint:timeline",
         ] {
-            assert!(text.contains(entity), "{entity} not in the sweep recording:\n{text}");
+            assert!(
+                text.contains(entity),
+                "{entity} not in the sweep recording:\n{text}"
+            );
         }
     } else if std::env::var_os("CI").is_some() {
         panic!("rerun CLI 0.36.3 not found in CI");

@@ -27,8 +27,8 @@ pub mod settings;
 
 use rayon::prelude::*;
 
-pub use screening::{local_minima, screen, Screening};
 pub use report::*;
+pub use screening::{local_minima, screen, Screening};
 pub use settings::LocalizationSettings;
 
 use super::estimation::{normal_quantile, Interval, IntervalParts};
@@ -139,8 +139,12 @@ pub fn localize<O: ContactOperator>(
             .residuals_and_jacobian(&theta)
             .map_err(|e| e.to_string())
             .and_then(|(r, jac)| {
-                let lengths: Vec<usize> =
-                    problem.data.channels.iter().map(|c| c.values.len()).collect();
+                let lengths: Vec<usize> = problem
+                    .data
+                    .channels
+                    .iter()
+                    .map(|c| c.values.len())
+                    .collect();
                 let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut)
                     .map_err(|e| e.to_string())?;
                 let shift = match reference {
@@ -201,7 +205,9 @@ pub fn localize<O: ContactOperator>(
             .collect();
         calibration_report = Some(CalibrationReport { fit, values });
     }
-    let base = root.with_operator(op.clone()).with_unknowns(nuisance.clone());
+    let base = root
+        .with_operator(op.clone())
+        .with_unknowns(nuisance.clone());
     // 1. the contact-free fit
     stage("contact-free fit");
     // without a calibration the contact-free fit starts from the convex estimate
@@ -223,7 +229,9 @@ pub fn localize<O: ContactOperator>(
             stage: "contact-free fit",
             reason: null_fit
                 .as_ref()
-                .map_or("the forward solve failed".to_string(), |f| f.status.to_string()),
+                .map_or("the forward solve failed".to_string(), |f| {
+                    f.status.to_string()
+                }),
         });
     }
     let null_prediction = base.predict_plain(&nuisance_fit).ok();
@@ -358,13 +366,25 @@ pub fn localize<O: ContactOperator>(
     let mut refined: Vec<Refinement<O::Parameter>> = held
         .par_iter()
         .filter(|h| h.2.cost <= keep)
-        .map(|(j, _, fit)| refine(&base, &contact_op, &unknowns, positions[*j], &fit.estimate, settings))
+        .map(|(j, _, fit)| {
+            refine(
+                &base,
+                &contact_op,
+                &unknowns,
+                positions[*j],
+                &fit.estimate,
+                settings,
+            )
+        })
         .collect();
     let mut held = held;
     // lack of fit: the shortlist of the linearized screening can miss a strong contact (its
     // trajectory is far from the contact-free one); then every other candidate gets a held fit
     let m_residuals = data.residual_count() as f64;
-    let best_refined = refined.iter().map(|r| r.fit.cost).fold(f64::INFINITY, f64::min);
+    let best_refined = refined
+        .iter()
+        .map(|r| r.fit.cost)
+        .fold(f64::INFINITY, f64::min);
     let variance_ratio = 2.0 * best_refined / m_residuals;
     if variance_ratio > settings.lack_of_fit_ratio {
         report.widened_at_variance = Some(variance_ratio);
@@ -379,7 +399,14 @@ pub fn localize<O: ContactOperator>(
             .par_iter()
             .filter(|h| h.2.cost <= keep_more && h.2.cost < best_refined)
             .map(|(j, _, fit)| {
-                refine(&base, &contact_op, &unknowns, positions[*j], &fit.estimate, settings)
+                refine(
+                    &base,
+                    &contact_op,
+                    &unknowns,
+                    positions[*j],
+                    &fit.estimate,
+                    settings,
+                )
             })
             .collect();
         refined.append(&mut extra);
@@ -418,7 +445,14 @@ pub fn localize<O: ContactOperator>(
             .par_iter()
             .map(|&x| ProfilePoint {
                 position_m: x,
-                fit: fit_at_position(&base, &contact_op, &u, x, settings, settings.profile_iterations),
+                fit: fit_at_position(
+                    &base,
+                    &contact_op,
+                    &u,
+                    x,
+                    settings,
+                    settings.profile_iterations,
+                ),
             })
             .collect();
         let pm: Vec<f64> = points.iter().map(|p| p.fit.cost).collect();
@@ -563,7 +597,12 @@ fn contact_interval<O: ContactOperator>(
     let (r, jac) = problem
         .residuals_and_jacobian(&theta)
         .map_err(|e| e.to_string())?;
-    let lengths: Vec<usize> = problem.data.channels.iter().map(|c| c.values.len()).collect();
+    let lengths: Vec<usize> = problem
+        .data
+        .channels
+        .iter()
+        .map(|c| c.values.len())
+        .collect();
     let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut)
         .map_err(|e| e.to_string())?;
     let shift = match reference_without_contact {

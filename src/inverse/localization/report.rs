@@ -142,7 +142,10 @@ pub enum LocalizationIssue {
 impl LocalizationIssue {
     /// Whether the run must be marked failed.
     pub fn is_failure(&self) -> bool {
-        matches!(self, Self::BestNotConverged { .. } | Self::StageFailed { .. })
+        matches!(
+            self,
+            Self::BestNotConverged { .. } | Self::StageFailed { .. }
+        )
     }
 
     /// The sentence for the manifest.
@@ -245,4 +248,3 @@ impl<P: ModelParameter> LocalizationReport<P> {
         self.contacts.first()
     }
 }
-

@@ -188,10 +188,7 @@ impl LocalizationSettings {
             return err("candidates", "must lie in 4..=200");
         }
         if !(self.range[0] > 0.0 && self.range[0] < self.range[1] && self.range[1] < 1.0) {
-            return err(
-                "range",
-                "need 0 < range[0] < range[1] < 1 (fractions of l)",
-            );
+            return err("range", "need 0 < range[0] < range[1] < 1 (fractions of l)");
         }
         if !(1..=10).contains(&self.shortlist) {
             return err("shortlist", "must lie in 1..=10");
@@ -237,7 +234,10 @@ impl LocalizationSettings {
             return err("keep_fraction", "must be finite and >= 0");
         }
         if !(self.lack_of_fit_ratio.is_finite() && self.lack_of_fit_ratio > 1.0) {
-            return err("lack_of_fit_ratio", "must be finite and > 1 (1 is the noise floor)");
+            return err(
+                "lack_of_fit_ratio",
+                "must be finite and > 1 (1 is the noise floor)",
+            );
         }
         if !(self.minima_separation > 0.0 && self.minima_separation < 1.0) {
             return err("minima_separation", "must lie in (0, 1)");

@@ -62,7 +62,8 @@ pub fn clamp_test(study: &Study, spec: &ClampTestSpec) -> Result<StudyOutput, Er
         model.energy_accounting = section.energy_accounting;
         let started = std::time::Instant::now();
         let mut experiment = experiment.clone();
-        if section.initial_state == crate::study::spec::forward_kinds::InitialStateName::FreeRunning {
+        if section.initial_state == crate::study::spec::forward_kinds::InitialStateName::FreeRunning
+        {
             let v0 = experiment.voltage.at(0.0);
             let y0 = model.free_running_state(v0).ok_or_else(|| {
                 Error::Run(format!(

@@ -17,13 +17,24 @@ use crate::study::Study;
 pub fn run(study: &Study, spec: &EstimateSpec) -> Result<StudyOutput, Error> {
     let spinner = crate::progress::spinner(&format!("{}: estimation", study.name));
     let measurement = spec.measurement.read().map_err(Error::Run)?;
-    let truth = spec.measurement.truth.as_deref().map(read_truth).transpose()?;
+    let truth = spec
+        .measurement
+        .truth
+        .as_deref()
+        .map(read_truth)
+        .transpose()?;
     let data = measured_data(&measurement, &spec.noise)?;
     let experiment = spec.experiment.experiment().map_err(Error::Run)?;
     let (operator, reference) = operators(&spec.estimator, &study.bench, &experiment)?;
-    let unknowns = unknowns_of(&spec.unknowns)
-        .map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
-    let report = estimate(&operator, Some(&reference), data.clone(), unknowns, &spec.estimation);
+    let unknowns =
+        unknowns_of(&spec.unknowns).map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
+    let report = estimate(
+        &operator,
+        Some(&reference),
+        data.clone(),
+        unknowns,
+        &spec.estimation,
+    );
     spinner.finish_and_clear();
     let mut out = StudyOutput::default();
     write_report(&report, &data, truth.as_ref(), &mut out);
@@ -52,7 +63,11 @@ fn write_report<P: ModelParameter>(
                 Ok(c) => format!(
                     "{} equations, {}",
                     c.equations,
-                    if c.full_accuracy { "solved" } else { "solved to reduced accuracy" }
+                    if c.full_accuracy {
+                        "solved"
+                    } else {
+                        "solved to reduced accuracy"
+                    }
                 ),
                 Err(e) => format!("failed: {e}"),
             }
@@ -123,7 +138,10 @@ fn estimates_table<P: ModelParameter>(
         .with("ci95_low", col(&|x| x.interval.low))
         .with("ci95_high", col(&|x| x.interval.high))
         .with("std_nominal_noise", col(&|x| x.interval.parts.nominal))
-        .with("std_residual_white", col(&|x| x.interval.parts.residual_white))
+        .with(
+            "std_residual_white",
+            col(&|x| x.interval.parts.residual_white),
+        )
         .with("std_hac", col(&|x| x.interval.parts.sandwich))
         .with(
             "model_discrepancy_shift",

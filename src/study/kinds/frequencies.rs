@@ -8,7 +8,10 @@ use crate::study::spec::{FrictionLawSpec, NaturalFrequenciesSpec};
 use crate::study::Study;
 
 /// Table 3: every natural frequency and mode below λmax.
-pub fn natural_frequencies(study: &Study, spec: &NaturalFrequenciesSpec) -> Result<StudyOutput, Error> {
+pub fn natural_frequencies(
+    study: &Study,
+    spec: &NaturalFrequenciesSpec,
+) -> Result<StudyOutput, Error> {
     let model_section = spec.model.clone();
     let solver = spec.solver.clone();
     let outputs = spec.outputs.clone();
@@ -211,7 +214,8 @@ pub fn friction_law(study: &Study, spec: &FrictionLawSpec) -> Result<StudyOutput
 fn parameters_markdown(study: &Study, model: &ContinuousModel) -> String {
     let mut s = format!(
         "# {}\n\n{}\n\n| parameter | value | source |\n|---|---|---|\n",
-        study.name, study.description()
+        study.name,
+        study.description()
     );
     for (path, q) in study.bench.record.quantities() {
         s.push_str(&format!("| `{path}` | {} | {} |\n", q.value, q.source));
@@ -225,4 +229,3 @@ fn parameters_markdown(study: &Study, model: &ContinuousModel) -> String {
     ));
     s
 }
-

@@ -90,7 +90,11 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
                     "no bound at x_c = {x:.4} m, level {level} N m: {e}"
                 ));
                 Row {
-                    set: if set.is_empty() { "none".into() } else { set.join("+") },
+                    set: if set.is_empty() {
+                        "none".into()
+                    } else {
+                        set.join("+")
+                    },
                     level: *level,
                     x: *x,
                     sigma_x: f64::NAN,
@@ -112,15 +116,17 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
         channels
     ));
     for set in &spec.information.nuisance_sets {
-        let name = if set.is_empty() { "none".to_string() } else { set.join("+") };
+        let name = if set.is_empty() {
+            "none".to_string()
+        } else {
+            set.join("+")
+        };
         for &level in &spec.information.levels_n_m {
             let sel: Vec<&Row> = rows
                 .iter()
                 .filter(|r| r.set == name && r.level == level)
                 .collect();
-            let worst = sel
-                .iter()
-                .max_by(|a, b| a.sigma_x.total_cmp(&b.sigma_x));
+            let worst = sel.iter().max_by(|a, b| a.sigma_x.total_cmp(&b.sigma_x));
             if let Some(w) = worst {
                 out.notes.push(format!(
                     "level {level} N m, nuisance {name}: sigma_CRB(x_c) from {:.2e} to {:.2e} m (worst at x_c = {:.3} m); 3 sigma_CRB exceeds 0.5 % of l at {} of {} positions",
@@ -142,9 +148,18 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
     }
     out.tables.push(
         Table::new("cramer_rao")
-            .with("nuisance", ColumnData::Str(rows.iter().map(|r| r.set.clone()).collect()))
-            .with("level_n_m", ColumnData::F64(rows.iter().map(|r| r.level).collect()))
-            .with("position_m", ColumnData::F64(rows.iter().map(|r| r.x).collect()))
+            .with(
+                "nuisance",
+                ColumnData::Str(rows.iter().map(|r| r.set.clone()).collect()),
+            )
+            .with(
+                "level_n_m",
+                ColumnData::F64(rows.iter().map(|r| r.level).collect()),
+            )
+            .with(
+                "position_m",
+                ColumnData::F64(rows.iter().map(|r| r.x).collect()),
+            )
             .with(
                 "sigma_position_m",
                 ColumnData::F64(rows.iter().map(|r| r.sigma_x).collect()),

@@ -62,7 +62,8 @@ pub fn truth_table(truth: &[TruthValue]) -> Table {
 
 /// The weighted data of a measurement (σ from `[noise]`).
 pub fn measured_data(m: &Measurement, noise: &NoiseSection) -> Result<MeasuredData, Error> {
-    MeasuredData::new(m, |c| noise.sigma(c)).map_err(|e| Error::Run(format!("{}: {e}", m.file.display())))
+    MeasuredData::new(m, |c| noise.sigma(c))
+        .map_err(|e| Error::Run(format!("{}: {e}", m.file.display())))
 }
 
 /// The estimator's operator and its model-discrepancy reference on `bench`.
@@ -114,7 +115,11 @@ pub fn iterations_table<P: ModelParameter>(
         entity: format!("{prefix}/log10_cost"),
         timeline: "iteration".into(),
         index: index.clone(),
-        values: fit.iterations.iter().map(|i| i.cost.max(1e-300).log10()).collect(),
+        values: fit
+            .iterations
+            .iter()
+            .map(|i| i.cost.max(1e-300).log10())
+            .collect(),
     });
     out.record.push(RecordItem::SeriesByIndex {
         entity: format!("{prefix}/log10_gradient_norm"),
@@ -172,10 +177,12 @@ pub fn residuals_table(
 
 /// Solve counters into the output (`<prefix>plain_solves`, …, seconds per solve as µs).
 pub fn solve_counters(counts: &crate::inverse::problem::SolveCounts, out: &mut StudyOutput) {
-    out.counters.insert("plain_solves".into(), counts.plain_solves);
+    out.counters
+        .insert("plain_solves".into(), counts.plain_solves);
     out.counters
         .insert("sensitivity_solves".into(), counts.sensitivity_solves);
-    out.counters.insert("failed_solves".into(), counts.failed_solves);
+    out.counters
+        .insert("failed_solves".into(), counts.failed_solves);
     if counts.plain_solves > 0 {
         out.counters.insert(
             "microseconds_per_plain_solve".into(),

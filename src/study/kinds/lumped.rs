@@ -2,15 +2,18 @@
 
 use crate::continuous::ContinuousModel;
 use crate::error::Error;
+use crate::forward::build::fitted_chain;
 use crate::lumped::fit::FrequencyFit;
 use crate::record::{ColumnData, Table};
-use crate::forward::build::fitted_chain;
 use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::{DampingFitSpec, LumpedFrequencyFitSpec};
 use crate::study::Study;
 
 /// Table 4: fit an N-node chain to the continuous frequencies for every requested N.
-pub fn lumped_frequency_fit(study: &Study, spec: &LumpedFrequencyFitSpec) -> Result<StudyOutput, Error> {
+pub fn lumped_frequency_fit(
+    study: &Study,
+    spec: &LumpedFrequencyFitSpec,
+) -> Result<StudyOutput, Error> {
     let section = spec.fit.clone();
     let bench = &study.bench;
     let reference = study.reference_tables()?;
@@ -227,8 +230,8 @@ impl FitRows {
 pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, Error> {
     use crate::coupled::lumped_max_real_part;
     use crate::lumped::damping::{
-        continuous_system, convex_modal_damping_fit, damping_min_eigenvalue,
-        DamperBounds, DampingFit, ImpulseExperiment,
+        continuous_system, convex_modal_damping_fit, damping_min_eigenvalue, DamperBounds,
+        DampingFit, ImpulseExperiment,
     };
     let fit_section = spec.fit.clone();
     let section = spec.damping.clone();
@@ -301,7 +304,8 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
             target: target.clone(),
         };
         let modes_n = continuous.modes(&targets[..n]);
-        let convex = convex_modal_damping_fit(&chain, &modes_n, bench.distributed_damping_n_s, motor)?;
+        let convex =
+            convex_modal_damping_fit(&chain, &modes_n, bench.distributed_damping_n_s, motor)?;
         let c_convex = convex.dampers_n_m_s.clone();
         let status = format!("{:?}", convex.status);
         let mut candidates: Vec<(String, Vec<f64>, u64, String)> = Vec::new();

@@ -23,7 +23,8 @@ pub fn run(study: &Study, spec: &SyntheticMeasurementSpec) -> Result<StudyOutput
         &spec.noise,
         &mut out,
     )?;
-    out.tables.insert(0, data.measurement.to_table("measurement"));
+    out.tables
+        .insert(0, data.measurement.to_table("measurement"));
     out.tables.insert(1, truth_table(&data.truth));
     Ok(out)
 }
@@ -43,7 +44,12 @@ pub fn synthesize(
     for (k, c) in contacts.iter().enumerate() {
         model.add_contact(format!("contact{}", k + 1), c.contact(bench));
     }
-    let data = generate(&model, &experiment, truth_model.settings(), &noise.sensors())?;
+    let data = generate(
+        &model,
+        &experiment,
+        truth_model.settings(),
+        &noise.sensors(),
+    )?;
     for (k, v) in data.counters.named() {
         out.counters.insert(format!("truth_{k}"), v);
     }

@@ -138,8 +138,10 @@ impl VoltageProgramSpec {
                     .map_err(|e| e.to_string())
             }
             Self::Table { file } => {
-                let (t, v) = crate::measurement::read_voltage_table(file).map_err(|e| e.to_string())?;
-                VoltageProgram::piecewise_linear(t, v).map_err(|e| format!("{}: {e}", file.display()))
+                let (t, v) =
+                    crate::measurement::read_voltage_table(file).map_err(|e| e.to_string())?;
+                VoltageProgram::piecewise_linear(t, v)
+                    .map_err(|e| format!("{}: {e}", file.display()))
             }
         }
     }
@@ -283,7 +285,8 @@ impl ExperimentSection {
                 }
                 *file = resolved;
             }
-            spec.build().map_err(|e| ("voltage_program".to_string(), e))?;
+            spec.build()
+                .map_err(|e| ("voltage_program".to_string(), e))?;
         }
         Ok(())
     }
@@ -373,10 +376,7 @@ impl MeasurementSection {
     pub fn validate(&mut self, study_file: &Path) -> Result<(), KeyError> {
         let file = resolve_relative(study_file, &self.file.to_string_lossy());
         if !file.is_file() {
-            return Err((
-                "file".into(),
-                format!("{} does not exist", file.display()),
-            ));
+            return Err(("file".into(), format!("{} does not exist", file.display())));
         }
         let m = Measurement::read(&file).map_err(|e| ("file".to_string(), e.to_string()))?;
         self.file = file;

@@ -7,7 +7,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::common::{in_section, BenchRef, ClampModeName, ExperimentSection, KeyError, StudyHeader, VoltageProgramSpec};
+use super::common::{
+    in_section, BenchRef, ClampModeName, ExperimentSection, KeyError, StudyHeader,
+    VoltageProgramSpec,
+};
 use crate::continuous::EndCondition;
 use crate::forward::build::{ChainLayout, LumpedDamping};
 use crate::input::resolve_relative;
@@ -124,7 +127,6 @@ impl Default for FrictionCurveSection {
     }
 }
 
-
 /// `[damping]` of a damping-fit study (Eq. 29–30).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -180,7 +182,6 @@ impl Default for DampingSection {
         }
     }
 }
-
 
 /// `[clamp_test]`: constant voltage from rest, J1 locked from `clamp_start_s` (Fig. 3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -256,7 +257,6 @@ pub enum InitialStateName {
     FreeRunning,
 }
 
-
 fn default_brake_gain() -> f64 {
     1000.0
 }
@@ -305,7 +305,6 @@ impl Default for ClampTestSection {
         }
     }
 }
-
 
 impl ClampTestSection {
     /// The protocol keys as an `[experiment]` (one set of checks and one builder for both).

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    in_section, unknowns_of, validate_contacts, BenchRef, ContactSpec, ExperimentSection,
-    KeyError, MeasurementSection, NoiseSection, StudyHeader, UnknownSpec,
+    in_section, unknowns_of, validate_contacts, BenchRef, ContactSpec, ExperimentSection, KeyError,
+    MeasurementSection, NoiseSection, StudyHeader, UnknownSpec,
 };
 use crate::coupled::parameters::BenchParameter;
 use crate::forward::build::OperatorChoice;
@@ -123,9 +123,7 @@ impl EstimateSpec {
             return Err(("unknowns".into(), "name at least one parameter".into()));
         }
         unknowns_of(&self.unknowns).map_err(in_section("unknowns"))?;
-        self.estimation
-            .validate()
-            .map_err(in_section("estimation"))
+        self.estimation.validate().map_err(in_section("estimation"))
     }
 }
 
@@ -437,7 +435,10 @@ impl InformationLimitSpec {
         for set in &i.nuisance_sets {
             for name in set {
                 match BenchParameter::from_name(name) {
-                    Some(BenchParameter::ContactPositionM(_) | BenchParameter::ContactLevelNm(_)) | None => {
+                    Some(
+                        BenchParameter::ContactPositionM(_) | BenchParameter::ContactLevelNm(_),
+                    )
+                    | None => {
                         return Err((
                             "information.nuisance_sets".into(),
                             format!("`{name}` is not a nuisance parameter of the bench"),

@@ -10,11 +10,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-pub use common::{StudyHeader, StudyKind};
 use common::{BenchRef, KeyError};
+pub use common::{StudyHeader, StudyKind};
 pub use forward_kinds::{
-    ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec,
-    NaturalFrequenciesSpec,
+    ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
 };
 pub use inverse_kinds::{
     ContactLocalizationSpec, EstimateSpec, InformationLimitSpec, SyntheticMeasurementSpec,
@@ -121,8 +120,8 @@ impl StudySpec {
     pub fn parse(doc: &TomlDocument) -> Result<Self, InputError> {
         let kind = doc.deserialize::<KindProbe>()?.study.kind;
         for section in ALL_SECTIONS {
-            let own = ["study", "bench", "sweep"].contains(section)
-                || kind.sections().contains(section);
+            let own =
+                ["study", "bench", "sweep"].contains(section) || kind.sections().contains(section);
             if !own && doc.has_key(section) {
                 return Err(doc.error(
                     section,
