@@ -54,8 +54,12 @@ fn rotor_markers(j2_m: Option<f64>, length_m: f64) -> Vec<(f64, String)> {
     v
 }
 
-/// The newest run under `runs_dir/<name>/` that succeeded (with or without warnings), if any.
-fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBuf> {
+/// The newest run folder under `runs_dir/<name>/` whose parsed manifest passes `keep`.
+fn newest_run(
+    runs_dir: &Path,
+    name: &str,
+    keep: impl Fn(&Path, &toml::Table) -> bool,
+) -> Option<PathBuf> {
     let mut folders: Vec<PathBuf> = std::fs::read_dir(runs_dir.join(name))
         .ok()?
         .flatten()
@@ -64,43 +68,36 @@ fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBuf> {
             std::fs::read_to_string(p.join("manifest.toml"))
                 .ok()
                 .and_then(|t| t.parse::<toml::Table>().ok())
-                .is_some_and(|d| {
-                    matches!(
-                        d.get("status").and_then(|v| v.as_str()),
-                        Some("succeeded") | Some("succeeded_with_warnings")
-                    )
-                })
+                .is_some_and(|doc| keep(p, &doc))
         })
         .collect();
     folders.sort();
     folders.pop()
 }
 
+/// The newest run under `runs_dir/<name>/` that succeeded (with or without warnings), if any.
+fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBuf> {
+    newest_run(runs_dir, name, |_, doc| {
+        matches!(
+            doc.get("status").and_then(|v| v.as_str()),
+            Some("succeeded") | Some("succeeded_with_warnings")
+        )
+    })
+}
+
 /// The newest run of a sweep under `runs_dir/<name>/` that ran every case (a full run or the
 /// merge of all shards), if any.
 fn newest_complete_sweep(runs_dir: &Path, name: &str) -> Option<PathBuf> {
-    let mut folders: Vec<PathBuf> = std::fs::read_dir(runs_dir.join(name))
-        .ok()?
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.join("tables/localization_result.parquet").is_file())
-        .filter(|p| {
-            let Ok(text) = std::fs::read_to_string(p.join("manifest.toml")) else {
-                return false;
-            };
-            let Ok(doc) = text.parse::<toml::Table>() else {
-                return false;
-            };
-            let counter = |k: &str| {
-                doc.get("counters")
-                    .and_then(|c| c.get(k))
-                    .and_then(|v| v.as_integer())
-            };
-            counter("cases_total").is_some() && counter("cases_selected") == counter("cases_total")
-        })
-        .collect();
-    folders.sort();
-    folders.pop()
+    newest_run(runs_dir, name, |p, doc| {
+        let counter = |k: &str| {
+            doc.get("counters")
+                .and_then(|c| c.get(k))
+                .and_then(|v| v.as_integer())
+        };
+        p.join("tables/localization_result.parquet").is_file()
+            && counter("cases_total").is_some()
+            && counter("cases_selected") == counter("cases_total")
+    })
 }
 
 fn frame(run: &Path, table: &str) -> Result<DataFrame, Error> {

@@ -38,88 +38,6 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    curves: &[Curve],
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let finite = |v: &f64| v.is_finite();
-    let xs = curves
-        .iter()
-        .flat_map(|c| c.xs.iter().copied())
-        .filter(finite);
-    let ys = curves
-        .iter()
-        .flat_map(|c| c.ys.iter().copied())
-        .filter(finite);
-    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
-        return Err(format!("{title}: no finite data to plot"));
-    }
-    let pad = 0.05 * (y1 - y0).abs().max(1e-12);
-    let e = |e: &dyn std::fmt::Display| format!("{title}: {e}");
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 24))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(80)
-        .build_cartesian_2d(x0..x1.max(x0 + 1e-12), (y0 - pad)..(y1 + pad))
-        .map_err(|x| e(&x))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style(("sans-serif", 15))
-        // centred vertically: with the default top anchor the embedded font's '.' is drawn at
-        // mid-height in the PNG ("0·2")
-        .x_label_style(
-            TextStyle::from(("sans-serif", 15).into_font())
-                .pos(Pos::new(HPos::Center, VPos::Center)),
-        )
-        .draw()
-        .map_err(|x| e(&x))?;
-    for (k, c) in curves.iter().enumerate() {
-        let color = PALETTE[k % PALETTE.len()];
-        chart
-            .draw_series(LineSeries::new(
-                c.xs.iter()
-                    .zip(&c.ys)
-                    .filter(|(x, y)| x.is_finite() && y.is_finite())
-                    .map(|(x, y)| (*x, *y)),
-                ShapeStyle::from(&color).stroke_width(2),
-            ))
-            .map_err(|x| e(&x))?
-            .label(c.label.clone())
-            .legend(move |(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 20, y)],
-                    ShapeStyle::from(&color).stroke_width(2),
-                )
-            });
-    }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 15))
-        .border_style(BLACK)
-        .background_style(WHITE.mix(0.85))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))?;
-    Ok(())
-}
-
 /// Writes `<dir>/<stem>.svg` and `<dir>/<stem>.png`.
 pub fn line_figure(
     dir: &Path,
@@ -129,26 +47,19 @@ pub fn line_figure(
     y_label: &str,
     curves: &[Curve],
 ) -> Result<Vec<PathBuf>, Error> {
-    register_font();
-    let svg = dir.join(format!("{stem}.svg"));
-    let png = dir.join(format!("{stem}.png"));
-    draw(
-        SVGBackend::new(&svg, (900, 540)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        curves,
+    plot_figure(
+        dir,
+        stem,
+        &Plot {
+            title,
+            x_label,
+            y_label,
+            lines: curves,
+            points: &[],
+            log_y: false,
+            vertical: &[],
+        },
     )
-    .map_err(Error::Run)?;
-    draw(
-        BitMapBackend::new(&png, (900, 540)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        curves,
-    )
-    .map_err(Error::Run)?;
-    Ok(vec![svg, png])
 }
 
 /// A figure of lines and point sets, optionally on a logarithmic y axis (for errors and bounds
@@ -201,11 +112,16 @@ where
     }
     let e = |e: &dyn std::fmt::Display| format!("{title}: {e}");
     root.fill(&WHITE).map_err(|x| e(&x))?;
-    let xpad = 0.02 * (x1 - x0).abs().max(1e-12);
-    let xr = (x0 - xpad)..(x1 + xpad);
+    // room for the markers' labels at the ends; none without markers
+    let xpad = if plot.vertical.is_empty() {
+        0.0
+    } else {
+        0.02 * (x1 - x0).abs().max(1e-12)
+    };
+    let xr = (x0 - xpad)..(x1 + xpad).max(x0 - xpad + 1e-12);
     let mut builder = ChartBuilder::on(&root);
     builder
-        .caption(title, ("sans-serif", 22))
+        .caption(title, ("sans-serif", 24))
         .margin(15)
         .x_label_area_size(50)
         .y_label_area_size(80);
@@ -292,7 +208,7 @@ where
             }
             chart
                 .configure_series_labels()
-                .label_font(("sans-serif", 14))
+                .label_font(("sans-serif", 15))
                 .border_style(BLACK)
                 .background_style(WHITE.mix(0.85))
                 .position(SeriesLabelPosition::UpperRight)
@@ -320,9 +236,9 @@ pub fn plot_figure(dir: &Path, stem: &str, plot: &Plot) -> Result<Vec<PathBuf>, 
     register_font();
     let svg = dir.join(format!("{stem}.svg"));
     let png = dir.join(format!("{stem}.png"));
-    draw_plot(SVGBackend::new(&svg, (900, 560)).into_drawing_area(), plot).map_err(Error::Run)?;
+    draw_plot(SVGBackend::new(&svg, (900, 540)).into_drawing_area(), plot).map_err(Error::Run)?;
     draw_plot(
-        BitMapBackend::new(&png, (900, 560)).into_drawing_area(),
+        BitMapBackend::new(&png, (900, 540)).into_drawing_area(),
         plot,
     )
     .map_err(Error::Run)?;

@@ -31,14 +31,14 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
 }
 
 /// The run summary document: what ran, the findings, the work counters, the study file.
-fn summary_text(study: &Study, output: &StudyOutput) -> String {
+fn summary_text(study: &Study, output: &StudyOutput, commit: &str) -> String {
     let mut t = format!(
         "# {}\n\n{}\n\n`{}` (kind `{}`), commit `{}`\n",
         study.name,
         study.description(),
         study.path.display(),
         study.kind().name(),
-        git_commit(study.path.parent().unwrap_or(Path::new(".")))
+        commit
     );
     for (title, list) in [
         ("Failures", &output.failures),
@@ -65,13 +65,19 @@ fn summary_text(study: &Study, output: &StudyOutput) -> String {
     t
 }
 
-fn write_record(output: &StudyOutput, path: &Path, study: &Study) -> Result<(), Error> {
+/// The recording of a run; `commit` is the manifest's (git is asked once per run).
+fn write_record(
+    output: &StudyOutput,
+    path: &Path,
+    study: &Study,
+    commit: &str,
+) -> Result<(), Error> {
     let err = |e: Box<dyn std::error::Error + Send + Sync>| {
         Error::Output(format!("recording {}: {e}", path.display()))
     };
     let mut items = vec![RecordItem::Markdown {
         entity: super::layout::SUMMARY_ENTITY.into(),
-        text: summary_text(study, output),
+        text: summary_text(study, output, commit),
     }];
     items.extend(output.record.iter().cloned());
     let layout = output
@@ -139,7 +145,12 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
                 .map_err(|e| Error::Output(format!("table {}: {e}", t.name)))?;
             manifest.tables.push(t.name.clone());
         }
-        write_record(&output, &folder.recording_path(), study)?;
+        write_record(
+            &output,
+            &folder.recording_path(),
+            study,
+            &manifest.git_commit,
+        )?;
         manifest.recording = Some("recording.rrd".into());
         Ok(output)
     });

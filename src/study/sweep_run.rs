@@ -333,7 +333,7 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
                 "error/goal_pct_l",
                 "goal max(0.5 % l, 3 sigma_CRB) [% of l]",
                 (0..n)
-                    .map(|i| 100.0 * (0.005 * l[i]).max(3.0 * crb[i]) / l[i])
+                    .map(|i| 100.0 * position_goal_m(l[i], crb[i]) / l[i])
                     .collect(),
             ),
             (
@@ -395,6 +395,17 @@ fn parquet_tables(dir: &Path) -> std::io::Result<Vec<(String, PathBuf)>> {
         .collect();
     files.sort();
     Ok(files)
+}
+
+/// The position goal of issue 14 [m]: max(0.5 % of l, 3 σ_CRB), the CRB term dropped where the
+/// bound is unknown or infinite.
+fn position_goal_m(shaft_length_m: f64, crb_std_m: f64) -> f64 {
+    let information = if crb_std_m.is_finite() {
+        3.0 * crb_std_m
+    } else {
+        0.0
+    };
+    (0.005 * shaft_length_m).max(information)
 }
 
 /// The localization error distribution over the cases of a sweep, from the collected
@@ -472,12 +483,7 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
         wt.push(100.0 * (thi[i] - tlo[i]) / tt[i]);
         covers_x += usize::from(lo[i] <= xt[i] && xt[i] <= hi[i]);
         covers_t += usize::from(tlo[i] <= tt[i] && tt[i] <= thi[i]);
-        let goal = (0.005 * l[i]).max(if crb[i].is_finite() {
-            3.0 * crb[i]
-        } else {
-            0.0
-        });
-        within += usize::from(e <= goal);
+        within += usize::from(e <= position_goal_m(l[i], crb[i]));
     }
     let pct = |v: &[f64], q: f64| -> f64 {
         let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();

@@ -116,3 +116,17 @@ pub fn rerun_cli() -> Option<PathBuf> {
     }
     None
 }
+
+/// What `rerun rrd print` says of a recording (stdout and stderr: the chunk list per store).
+pub fn rrd_print(cli: &std::path::Path, rrd: &std::path::Path) -> String {
+    let out = std::process::Command::new(cli)
+        .args(["rrd", "print"])
+        .arg(rrd)
+        .output()
+        .unwrap();
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}

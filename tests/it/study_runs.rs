@@ -8,7 +8,7 @@ use drillprobe::record::table::read_parquet;
 use drillprobe::study::{runner, Study};
 use polars::prelude::*;
 
-use crate::common::{repo, rerun_cli};
+use crate::common::{repo, rerun_cli, rrd_print};
 
 fn run_shipped(name: &str, out: &Path) -> PathBuf {
     let study = Study::load(&repo().join("studies").join(name)).unwrap();
@@ -156,16 +156,7 @@ fn recordings_load_in_the_matching_rerun_tooling() {
         "rrd verify failed: {}",
         String::from_utf8_lossy(&verify.stderr)
     );
-    let stats = Command::new(&cli)
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&stats.stdout),
-        String::from_utf8_lossy(&stats.stderr)
-    );
+    let text = rrd_print(&cli, &rrd);
     for entity in [
         "/modes/mode_01",
         "/modes/mode_10",

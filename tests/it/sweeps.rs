@@ -8,7 +8,7 @@ use drillprobe::study::sweep::{case_document, parse_shard, shard_cases, SweepSec
 use drillprobe::study::sweep_run::{merge_shards, run_sweep, SweepOptions};
 use drillprobe::study::Study;
 
-use crate::common::{repo, rerun_cli};
+use crate::common::{repo, rerun_cli, rrd_print};
 
 fn section(text: &str) -> SweepSection {
     toml::from_str(text).unwrap()
@@ -307,16 +307,7 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
     let rrd = o.folder.join("recording.rrd");
     assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
     if let Some(cli) = rerun_cli() {
-        let p = std::process::Command::new(&cli)
-            .args(["rrd", "print"])
-            .arg(&rrd)
-            .output()
-            .unwrap();
-        let text = format!(
-            "{}{}",
-            String::from_utf8_lossy(&p.stdout),
-            String::from_utf8_lossy(&p.stderr)
-        );
+        let text = rrd_print(&cli, &rrd);
         for entity in [
             "/cases/not_succeeded",
             "/position/truth_m",

@@ -24,6 +24,15 @@ struct Row {
     worst_with: String,
 }
 
+/// The name of a nuisance set in the table: its parameters joined by `+`, or `none`.
+fn set_name(set: &[String]) -> String {
+    if set.is_empty() {
+        "none".into()
+    } else {
+        set.join("+")
+    }
+}
+
 /// Runs `information_limit`.
 pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Error> {
     let experiment = spec.experiment.experiment().map_err(Error::Run)?;
@@ -63,11 +72,7 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
                 .max_by(|a, b| a.0.abs().total_cmp(&b.0.abs()))
                 .unwrap_or((f64::NAN, String::new()));
             Ok(Row {
-                set: if set.is_empty() {
-                    "none".into()
-                } else {
-                    set.join("+")
-                },
+                set: set_name(set),
                 level: *level,
                 x: *x,
                 sigma_x: crb.std[0],
@@ -90,11 +95,7 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
                     "no bound at x_c = {x:.4} m, level {level} N m: {e}"
                 ));
                 Row {
-                    set: if set.is_empty() {
-                        "none".into()
-                    } else {
-                        set.join("+")
-                    },
+                    set: set_name(set),
                     level: *level,
                     x: *x,
                     sigma_x: f64::NAN,
@@ -116,11 +117,7 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
         channels
     ));
     for set in &spec.information.nuisance_sets {
-        let name = if set.is_empty() {
-            "none".to_string()
-        } else {
-            set.join("+")
-        };
+        let name = set_name(set);
         for &level in &spec.information.levels_n_m {
             let sel: Vec<&Row> = rows
                 .iter()
