@@ -73,6 +73,7 @@
 
 pub mod bench;
 pub mod continuous;
+pub mod drillstring;
 pub mod coupled;
 pub mod error;
 pub mod forward;

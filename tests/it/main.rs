@@ -7,6 +7,7 @@ mod continuous_analytic;
 mod continuous_paper;
 mod coupled_bench;
 mod estimation;
+mod field_string;
 mod friction_law;
 mod fuzz_inputs;
 mod inverse_layer;

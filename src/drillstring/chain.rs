@@ -1,0 +1,232 @@
+//! The finite-element chain of a string: linear two-node torsion elements per section with
+//! lumped (diagonal) mass, the top drive and concentrated inertias at nodes.
+//!
+//! **Mesh rule.** For a target of N elements over the measured depth D, section s of length
+//! L_s gets n_s = max(1, round(N L_s / D)) equal elements: every section boundary is a node,
+//! no element spans two sections, and the element length is within a factor of two of D/N
+//! (except a section shorter than D/(2N), which gets one element). A concentrated inertia or a
+//! tight spot sits at the nearest node.
+//!
+//! Element e (length h, GJ, ρJ): stiffness GJ/h between its nodes, ρJh/2 of inertia at each.
+//! The lumped-mass frequencies converge to the exact ones from below, error O(h²)
+//! (tests/it/field_string.rs measures the order).
+
+use faer::{Mat, Side};
+
+use super::exact::TopCondition;
+use super::DrillString;
+use crate::error::{ModelError, NumericalError};
+
+/// Gauss–Legendre nodes and weights on [−1, 1], 4 points (friction capacity integrals).
+const GAUSS4: [(f64, f64); 4] = [
+    (-0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+    (-0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+];
+
+/// The chain: nodes surface → bit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StringChain {
+    /// Node depths [m].
+    pub node_depth_m: Vec<f64>,
+    /// Element stiffness GJ/h [N·m/rad] (node k to k+1).
+    pub element_stiffness_n_m: Vec<f64>,
+    /// Element section index.
+    pub element_section: Vec<usize>,
+    /// Node inertia from the string (ρJh/2 shares) plus concentrated inertias [kg·m²]; the top
+    /// drive is not included.
+    pub node_inertia_kg_m2: Vec<f64>,
+    /// The top drive's inertia (at node 0) [kg·m²].
+    pub top_drive_inertia_kg_m2: f64,
+    /// Distributed viscous damping per node, r × the string's share of the node inertia
+    /// [N·m·s/rad].
+    pub node_damping_n_m_s: Vec<f64>,
+    /// Static wall-friction torque per node, ∫ μ_s N'(x) r_o(x) dx over the node's half
+    /// elements [N·m].
+    pub node_static_friction_n_m: Vec<f64>,
+    /// Tight-spot static levels per node [N·m].
+    pub node_tight_spot_n_m: Vec<f64>,
+    /// Elements per section (the mesh rule's result).
+    pub elements_per_section: Vec<usize>,
+}
+
+/// Frequencies and M-normalised modes of the chain.
+#[derive(Debug, Clone)]
+pub struct ChainEigen {
+    /// ω_j [rad/s], ascending.
+    pub omegas_rad_s: Vec<f64>,
+    /// Modes (columns), Σ M_i φ_i² = 1, over the free nodes.
+    pub modes: Mat<f64>,
+    /// The first free node (1 when the top is clamped).
+    pub first_node: usize,
+}
+
+impl StringChain {
+    /// Meshes a string with about `target_elements` elements (mesh rule in the module docs).
+    pub fn new(string: &DrillString, target_elements: usize) -> Result<Self, ModelError> {
+        string.validate()?;
+        if target_elements == 0 {
+            return Err(ModelError::invalid(
+                "elements",
+                0.0,
+                "a chain needs at least one element",
+            ));
+        }
+        let depth = string.measured_depth_m();
+        let bounds = string.section_boundaries_m();
+        let mut node_depth = vec![0.0];
+        let mut element_section = Vec::new();
+        let mut per_section = Vec::new();
+        for (k, s) in string.sections.iter().enumerate() {
+            let n = ((target_elements as f64 * s.length_m / depth).round() as usize).max(1);
+            per_section.push(n);
+            for e in 1..=n {
+                node_depth.push(if e == n {
+                    bounds[k + 1]
+                } else {
+                    bounds[k] + s.length_m * e as f64 / n as f64
+                });
+                element_section.push(k);
+            }
+        }
+        let n_nodes = node_depth.len();
+        let mut stiffness = Vec::with_capacity(n_nodes - 1);
+        let mut inertia = vec![0.0; n_nodes];
+        let mut friction = vec![0.0; n_nodes];
+        for e in 0..n_nodes - 1 {
+            let s = &string.sections[element_section[e]];
+            let (a, b) = (node_depth[e], node_depth[e + 1]);
+            let h = b - a;
+            stiffness.push(s.torsional_stiffness_n_m2() / h);
+            let half = 0.5 * s.inertia_per_length_kg_m() * h;
+            inertia[e] += half;
+            inertia[e + 1] += half;
+            // friction capacity of each half element, 4-point Gauss on the survey
+            for (node, (lo, hi)) in [(e, (a, 0.5 * (a + b))), (e + 1, (0.5 * (a + b), b))] {
+                let (mid, rad) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+                friction[node] += GAUSS4
+                    .iter()
+                    .map(|(x, w)| w * rad * string.static_friction_per_length_n_m_per_m(mid + rad * x))
+                    .sum::<f64>();
+            }
+        }
+        let damping: Vec<f64> = inertia
+            .iter()
+            .map(|m| string.damping_rate_per_s * m)
+            .collect();
+        let nearest = |md: f64| {
+            node_depth
+                .iter()
+                .enumerate()
+                .min_by(|a, b| (a.1 - md).abs().total_cmp(&(b.1 - md).abs()))
+                .map(|(k, _)| k)
+                .unwrap_or(0)
+        };
+        for c in &string.inertias {
+            inertia[nearest(c.measured_depth_m)] += c.inertia_kg_m2;
+        }
+        let mut tight = vec![0.0; n_nodes];
+        for t in &string.tight_spots {
+            tight[nearest(t.measured_depth_m)] += t.level_n_m;
+        }
+        Ok(Self {
+            node_depth_m: node_depth,
+            element_stiffness_n_m: stiffness,
+            element_section,
+            node_inertia_kg_m2: inertia,
+            top_drive_inertia_kg_m2: string.top_drive.inertia_kg_m2,
+            node_damping_n_m_s: damping,
+            node_static_friction_n_m: friction,
+            node_tight_spot_n_m: tight,
+            elements_per_section: per_section,
+        })
+    }
+
+    /// Number of nodes.
+    pub fn n_nodes(&self) -> usize {
+        self.node_depth_m.len()
+    }
+
+    /// Node inertias with the top drive at node 0 [kg·m²].
+    pub fn mass_with_top_drive(&self) -> Vec<f64> {
+        let mut m = self.node_inertia_kg_m2.clone();
+        m[0] += self.top_drive_inertia_kg_m2;
+        m
+    }
+
+    /// (K θ)_i: the elastic torque on each node (positive restoring) [N·m].
+    pub fn elastic_torque(&self, theta: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for (e, k) in self.element_stiffness_n_m.iter().enumerate() {
+            let t = k * (theta[e] - theta[e + 1]);
+            out[e] += t;
+            out[e + 1] -= t;
+        }
+    }
+
+    /// Eigenpairs of Kφ = ω²Mφ (faer, through M^{-1/2}), top free with the top drive or
+    /// clamped.
+    pub fn eigen(&self, top: TopCondition) -> Result<ChainEigen, NumericalError> {
+        let first = usize::from(top == TopCondition::Clamped);
+        let mass = self.mass_with_top_drive();
+        let n = self.n_nodes() - first;
+        let k = &self.element_stiffness_n_m;
+        let s: Vec<f64> = (0..n).map(|i| 1.0 / mass[i + first].sqrt()).collect();
+        let a = Mat::from_fn(n, n, |i, j| {
+            let (gi, gj) = (i + first, j + first);
+            if i == j {
+                let mut d = 0.0;
+                if gi > 0 {
+                    d += k[gi - 1];
+                }
+                if gi + 1 < self.n_nodes() {
+                    d += k[gi];
+                }
+                d * s[i] * s[i]
+            } else if gi.abs_diff(gj) == 1 {
+                -k[gi.min(gj)] * s[i] * s[j]
+            } else {
+                0.0
+            }
+        });
+        let evd = a.self_adjoint_eigen(Side::Lower).map_err(|e| {
+            NumericalError::new("string chain eigen-decomposition", format!("faer: {e:?}"))
+        })?;
+        let mu: Vec<f64> = evd.S().column_vector().iter().copied().collect();
+        let u = evd.U();
+        Ok(ChainEigen {
+            omegas_rad_s: mu.iter().map(|m| m.max(0.0).sqrt()).collect(),
+            modes: Mat::from_fn(n, n, |i, j| u[(i, j)] * s[i]),
+            first_node: first,
+        })
+    }
+
+    /// dω_j/dG_s for each section [rad/s/Pa]: dω²/dG_s = Σ_{e∈s} (k_e/G_s)(φ_{e+1} − φ_e)²
+    /// with φ M-normalised (Rayleigh; the mass does not depend on G).
+    pub fn frequency_shear_sensitivities(
+        &self,
+        eigen: &ChainEigen,
+        j: usize,
+        shear_modulus_pa: &[f64],
+    ) -> Vec<f64> {
+        let w = eigen.omegas_rad_s[j];
+        let mut d = vec![0.0; shear_modulus_pa.len()];
+        if w == 0.0 {
+            return d;
+        }
+        let f = eigen.first_node;
+        let phi = |node: usize| {
+            if node < f {
+                0.0
+            } else {
+                eigen.modes[(node - f, j)]
+            }
+        };
+        for (e, k) in self.element_stiffness_n_m.iter().enumerate() {
+            let s = self.element_section[e];
+            d[s] += k / shear_modulus_pa[s] * (phi(e + 1) - phi(e)).powi(2) / (2.0 * w);
+        }
+        d
+    }
+}

@@ -1,0 +1,463 @@
+//! The closed loop of a string: the finite-element chain, the top drive with its PI speed
+//! controller, wall friction on every node and tight spots.
+//!
+//! States y = [θ_0 … θ_{n−1}, ω_0 … ω_{n−1}, z] (node angles, node speeds, the controller's
+//! integral z = ∫e dt), optionally followed by three work integrals (drive work, friction
+//! dissipation, damping dissipation) for the energy ledger.
+//! ```text
+//! M_i ω̇_i = −(Kθ)_i − c_i ω_i − F_i f(ω_i) − T_i f(ω_i) + δ_{i0} τ
+//! τ = sat_{±τmax}(k_p e + k_i z),  e = Ω_set(t) − ω_0,  ż = e (0 while saturated outward)
+//! ```
+//! with M_0 including the top drive, F_i the node's static wall friction (μ_s N' r_o
+//! integrated), T_i a tight spot's static level and f the Coulomb–Stribeck shape
+//! ([`super::wall_friction`]). Surface signals: τ (the drive torque) and ω_0.
+
+use faer::complex::Complex;
+
+use super::chain::StringChain;
+use super::wall_friction::{CoulombStribeck, SpeedFrictionLaw};
+use super::TopDrive;
+use crate::error::{ModelError, NumericalError};
+use crate::simulate::{integrate_ode, IntegrationStatus, IntegratorCounters, IntegratorSettings};
+
+/// A set-point program: piecewise linear through (t, Ω) points, constant outside; a repeated
+/// time is a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetpointProgram {
+    /// (time [s], speed [rad/s]), times non-decreasing.
+    pub points: Vec<(f64, f64)>,
+}
+
+impl SetpointProgram {
+    /// A ramp from 0 at t = 0 to `speed_rad_s` at `ramp_s`, then constant.
+    pub fn ramp(speed_rad_s: f64, ramp_s: f64) -> Self {
+        Self {
+            points: vec![(0.0, 0.0), (ramp_s, speed_rad_s)],
+        }
+    }
+
+    /// Constant speed.
+    pub fn constant(speed_rad_s: f64) -> Self {
+        Self {
+            points: vec![(0.0, speed_rad_s)],
+        }
+    }
+
+    /// Rejects an empty program, non-finite values or decreasing times.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        if self.points.is_empty() {
+            return Err(ModelError::invalid("setpoint.points", 0.0, "needs at least one point"));
+        }
+        for w in self.points.windows(2) {
+            if w[1].0 < w[0].0 {
+                return Err(ModelError::invalid(
+                    "setpoint.time_s",
+                    w[1].0,
+                    "times must not decrease",
+                ));
+            }
+        }
+        for (t, v) in &self.points {
+            if !(t.is_finite() && v.is_finite()) {
+                return Err(ModelError::invalid("setpoint", *v, "values must be finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Ω_set(t) [rad/s] (right-continuous at steps).
+    pub fn at(&self, t: f64) -> f64 {
+        let p = &self.points;
+        if t < p[0].0 {
+            return p[0].1;
+        }
+        let mut k = p.len() - 1;
+        while k > 0 && p[k].0 > t {
+            k -= 1;
+        }
+        if k + 1 < p.len() && p[k + 1].0 > p[k].0 {
+            let w = (t - p[k].0) / (p[k + 1].0 - p[k].0);
+            p[k].1 + w * (p[k + 1].1 - p[k].1)
+        } else {
+            p[k].1
+        }
+    }
+
+    /// Times where the program has a kink or step (phase boundaries of the integration).
+    pub fn breakpoints(&self) -> Vec<f64> {
+        self.points.iter().map(|p| p.0).collect()
+    }
+}
+
+/// The closed-loop string.
+#[derive(Debug, Clone)]
+pub struct StringDynamics {
+    /// The chain.
+    pub chain: StringChain,
+    /// The drive.
+    pub drive: TopDrive,
+    /// The friction shape (wall and tight spots).
+    pub law: CoulombStribeck,
+    /// The set point.
+    pub setpoint: SetpointProgram,
+    /// Append the three work integrals to the state.
+    pub track_work: bool,
+    mass: Vec<f64>,
+}
+
+/// Energies at one state [J].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StringEnergy {
+    /// ½ Σ M ω² (top drive included).
+    pub kinetic_j: f64,
+    /// ½ Σ k (Δθ)².
+    pub elastic_j: f64,
+    /// ∫ τ ω_0 dt (when tracked).
+    pub drive_work_j: f64,
+    /// ∫ Σ friction·ω dt (when tracked).
+    pub friction_dissipated_j: f64,
+    /// ∫ Σ c ω² dt (when tracked).
+    pub damping_dissipated_j: f64,
+}
+
+impl StringEnergy {
+    /// Stored + dissipated − supplied: constant along an exact trajectory.
+    pub fn balance_j(&self) -> f64 {
+        self.kinetic_j + self.elastic_j + self.friction_dissipated_j + self.damping_dissipated_j
+            - self.drive_work_j
+    }
+}
+
+/// A sampled run.
+#[derive(Debug, Clone)]
+pub struct StringTrajectory {
+    /// Sample times [s].
+    pub times_s: Vec<f64>,
+    /// Ω_set [rad/s].
+    pub setpoint_rad_s: Vec<f64>,
+    /// Surface (drive) torque τ [N·m].
+    pub surface_torque_n_m: Vec<f64>,
+    /// Surface speed ω_0 [rad/s].
+    pub surface_speed_rad_s: Vec<f64>,
+    /// Bit speed ω_{n−1} [rad/s].
+    pub bit_speed_rad_s: Vec<f64>,
+    /// Full states at each sample.
+    pub states: Vec<Vec<f64>>,
+    /// Counters.
+    pub counters: IntegratorCounters,
+    /// Completed or failed.
+    pub status: IntegrationStatus,
+}
+
+impl StringDynamics {
+    /// Builds the loop; rejects an invalid set point or law.
+    pub fn new(
+        chain: StringChain,
+        drive: TopDrive,
+        law: CoulombStribeck,
+        setpoint: SetpointProgram,
+    ) -> Result<Self, ModelError> {
+        setpoint.validate()?;
+        law.validate()?;
+        let mass = chain.mass_with_top_drive();
+        Ok(Self {
+            chain,
+            drive,
+            law,
+            setpoint,
+            track_work: false,
+            mass,
+        })
+    }
+
+    /// Number of nodes.
+    pub fn n_nodes(&self) -> usize {
+        self.chain.n_nodes()
+    }
+
+    /// Number of states.
+    pub fn n_states(&self) -> usize {
+        2 * self.n_nodes() + 1 + if self.track_work { 3 } else { 0 }
+    }
+
+    /// (τ, whether the integral runs, ∂τ/∂ω_0, ∂τ/∂z).
+    fn controller(&self, t: f64, y: &[f64]) -> (f64, bool, f64, f64) {
+        let n = self.n_nodes();
+        let e = self.setpoint.at(t) - y[n];
+        let raw = self.drive.proportional_gain_n_m_s_per_rad * e
+            + self.drive.integral_gain_n_m_per_rad * y[2 * n];
+        let lim = self.drive.torque_limit_n_m;
+        if raw.abs() <= lim {
+            (
+                raw,
+                true,
+                -self.drive.proportional_gain_n_m_s_per_rad,
+                self.drive.integral_gain_n_m_per_rad,
+            )
+        } else {
+            let tau = lim.copysign(raw);
+            (tau, e * raw < 0.0, 0.0, 0.0)
+        }
+    }
+
+    /// The drive torque at a state [N·m].
+    pub fn surface_torque_n_m(&self, t: f64, y: &[f64]) -> f64 {
+        self.controller(t, y).0
+    }
+
+    /// Friction torque on node i at speed ω and its slope.
+    fn node_friction(&self, i: usize, w: f64) -> (f64, f64) {
+        let level = self.chain.node_static_friction_n_m[i] + self.chain.node_tight_spot_n_m[i];
+        if level == 0.0 {
+            return (0.0, 0.0);
+        }
+        let (f, df) = self.law.shape_and_slope(w);
+        (level * f, level * df)
+    }
+
+    /// dy/dt.
+    pub fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        let n = self.n_nodes();
+        let (theta, omega) = (&y[..n], &y[n..2 * n]);
+        let (tau, integrating, _, _) = self.controller(t, y);
+        let mut elastic = vec![0.0; n];
+        self.chain.elastic_torque(theta, &mut elastic);
+        dy[..n].copy_from_slice(omega);
+        let (mut p_fric, mut p_damp) = (0.0, 0.0);
+        for i in 0..n {
+            let (f, _) = self.node_friction(i, omega[i]);
+            let c = self.chain.node_damping_n_m_s[i] * omega[i];
+            let mut torque = -elastic[i] - c - f;
+            if i == 0 {
+                torque += tau;
+            }
+            dy[n + i] = torque / self.mass[i];
+            p_fric += f * omega[i];
+            p_damp += c * omega[i];
+        }
+        dy[2 * n] = if integrating {
+            self.setpoint.at(t) - omega[0]
+        } else {
+            0.0
+        };
+        if self.track_work {
+            dy[2 * n + 1] = tau * omega[0];
+            dy[2 * n + 2] = p_fric;
+            dy[2 * n + 3] = p_damp;
+        }
+    }
+
+    /// J(t, y)·v.
+    pub fn jacobian_times(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        let n = self.n_nodes();
+        let omega = &y[n..2 * n];
+        let (tau, integrating, dtau_dw0, dtau_dz) = self.controller(t, y);
+        let mut elastic = vec![0.0; n];
+        self.chain.elastic_torque(&v[..n], &mut elastic);
+        out[..n].copy_from_slice(&v[n..2 * n]);
+        let dtau = dtau_dw0 * v[n] + dtau_dz * v[2 * n];
+        let (mut dp_fric, mut dp_damp) = (0.0, 0.0);
+        for i in 0..n {
+            let (f, df) = self.node_friction(i, omega[i]);
+            let c = self.chain.node_damping_n_m_s[i];
+            let mut d = -elastic[i] - (c + df) * v[n + i];
+            if i == 0 {
+                d += dtau;
+            }
+            out[n + i] = d / self.mass[i];
+            dp_fric += (df * omega[i] + f) * v[n + i];
+            dp_damp += 2.0 * c * omega[i] * v[n + i];
+        }
+        out[2 * n] = if integrating { -v[n] } else { 0.0 };
+        if self.track_work {
+            out[2 * n + 1] = dtau * omega[0] + tau * v[n];
+            out[2 * n + 2] = dp_fric;
+            out[2 * n + 3] = dp_damp;
+            let m = self.n_states();
+            let _ = m;
+        }
+    }
+
+    /// The dense Jacobian (row-major), from n_states products J·e_k.
+    pub fn jacobian(&self, t: f64, y: &[f64]) -> Vec<f64> {
+        let m = self.n_states();
+        let mut jac = vec![0.0; m * m];
+        let mut e = vec![0.0; m];
+        let mut col = vec![0.0; m];
+        for k in 0..m {
+            e[k] = 1.0;
+            self.jacobian_times(t, y, &e, &mut col);
+            for r in 0..m {
+                jac[r * m + k] = col[r];
+            }
+            e[k] = 0.0;
+        }
+        jac
+    }
+
+    /// Energies at a state (the work integrals are 0 unless tracked).
+    pub fn energy(&self, y: &[f64]) -> StringEnergy {
+        let n = self.n_nodes();
+        let kinetic_j = 0.5
+            * (0..n)
+                .map(|i| self.mass[i] * y[n + i] * y[n + i])
+                .sum::<f64>();
+        let elastic_j = 0.5
+            * self
+                .chain
+                .element_stiffness_n_m
+                .iter()
+                .enumerate()
+                .map(|(e, k)| k * (y[e + 1] - y[e]).powi(2))
+                .sum::<f64>();
+        let (w, f, d) = if self.track_work {
+            (y[2 * n + 1], y[2 * n + 2], y[2 * n + 3])
+        } else {
+            (0.0, 0.0, 0.0)
+        };
+        StringEnergy {
+            kinetic_j,
+            elastic_j,
+            drive_work_j: w,
+            friction_dissipated_j: f,
+            damping_dissipated_j: d,
+        }
+    }
+
+    /// The steady rotation at a constant set point Ω: every node at Ω, the twist that carries
+    /// the friction below each node, z with k_i z = the total friction + damping torque.
+    pub fn steady_rotation(&self, speed_rad_s: f64) -> Vec<f64> {
+        let n = self.n_nodes();
+        let mut y = vec![0.0; self.n_states()];
+        let load: Vec<f64> = (0..n)
+            .map(|i| self.node_friction(i, speed_rad_s).0 + self.chain.node_damping_n_m_s[i] * speed_rad_s)
+            .collect();
+        // element e carries the load of every node below it
+        let mut below = 0.0;
+        let mut twist = vec![0.0; n - 1];
+        for e in (0..n - 1).rev() {
+            below += load[e + 1];
+            twist[e] = below / self.chain.element_stiffness_n_m[e];
+        }
+        for e in 0..n - 1 {
+            y[e + 1] = y[e] - twist[e];
+        }
+        for i in 0..n {
+            y[n + i] = speed_rad_s;
+        }
+        let total: f64 = load.iter().sum();
+        y[2 * n] = if self.drive.integral_gain_n_m_per_rad > 0.0 {
+            total / self.drive.integral_gain_n_m_per_rad
+        } else {
+            0.0
+        };
+        y
+    }
+
+    /// Eigenvalues [1/s] of the loop linearized about the steady rotation at Ω (friction
+    /// slopes included: a falling law gives negative damping). The translation of all angles
+    /// is a zero eigenvalue and is dropped.
+    pub fn linearized_eigenvalues(
+        &self,
+        speed_rad_s: f64,
+    ) -> Result<Vec<Complex<f64>>, NumericalError> {
+        let mut linear = self.clone();
+        linear.track_work = false;
+        linear.setpoint = SetpointProgram::constant(speed_rad_s);
+        let y = linear.steady_rotation(speed_rad_s);
+        let m = linear.n_states();
+        let jac = linear.jacobian(0.0, &y);
+        let ev = faer::Mat::from_fn(m, m, |i, j| jac[i * m + j])
+            .eigenvalues()
+            .map_err(|e| NumericalError::new("linearized string", format!("eigenvalues: {e:?}")))?;
+        let scale = ev.iter().map(|z| z.norm()).fold(0.0f64, f64::max);
+        let mut out: Vec<Complex<f64>> = ev
+            .into_iter()
+            .filter(|z| z.norm() > 1e-9 * scale.max(1.0))
+            .collect();
+        out.sort_by(|a, b| a.im.abs().total_cmp(&b.im.abs()).then(a.re.total_cmp(&b.re)));
+        Ok(out)
+    }
+
+    /// Integrates from `y0` (rest if None) to `t_end_s`, sampled every `sample_s`, in phases
+    /// between the set-point program's breakpoints.
+    pub fn simulate(
+        &self,
+        y0: Option<Vec<f64>>,
+        t_end_s: f64,
+        sample_s: f64,
+        settings: IntegratorSettings,
+    ) -> StringTrajectory {
+        let m = self.n_states();
+        let n = self.n_nodes();
+        let mut y = y0.unwrap_or_else(|| vec![0.0; m]);
+        let steps = (t_end_s / sample_s).round() as usize;
+        let times: Vec<f64> = (0..=steps).map(|k| k as f64 * sample_s).collect();
+        let mut bounds: Vec<f64> = self
+            .setpoint
+            .breakpoints()
+            .into_iter()
+            .filter(|&b| b > 0.0 && b < t_end_s)
+            .collect();
+        bounds.push(t_end_s);
+        bounds.dedup();
+        let mut states = vec![y.clone()];
+        let mut counters = IntegratorCounters::default();
+        let mut status = IntegrationStatus::Completed;
+        let mut t0 = 0.0;
+        let mut k = 1;
+        for &t1 in &bounds {
+            let mut t_eval: Vec<f64> = times[k..]
+                .iter()
+                .copied()
+                .take_while(|&t| t < t1 - 1e-12)
+                .collect();
+            let n_inside = t_eval.len();
+            t_eval.push(t1);
+            let (a, b) = (self.clone(), self.clone());
+            let (out, c, failure) = integrate_ode(
+                t0,
+                &y,
+                &t_eval,
+                move |t, x, d| a.rhs(t, x, d),
+                move |t, x, v, o| b.jacobian_times(t, x, v, o),
+                settings,
+            );
+            counters.add(&c);
+            if let Some((tf, reason)) = failure {
+                states.extend(out.into_iter().take(n_inside));
+                status = IntegrationStatus::Failed {
+                    time_s: tf,
+                    reason,
+                };
+                break;
+            }
+            y = out[out.len() - 1].clone();
+            let hit = (times[k.min(times.len() - 1)..].first().copied())
+                .is_some_and(|t| (t - t1).abs() <= 1e-12);
+            states.extend(out.into_iter().take(n_inside + usize::from(hit)));
+            k += n_inside + usize::from(hit);
+            t0 = t1;
+        }
+        let times_s: Vec<f64> = times[..states.len()].to_vec();
+        StringTrajectory {
+            setpoint_rad_s: times_s.iter().map(|&t| self.setpoint.at(t)).collect(),
+            surface_torque_n_m: times_s
+                .iter()
+                .zip(&states)
+                .map(|(&t, s)| self.surface_torque_n_m(t, s))
+                .collect(),
+            surface_speed_rad_s: states.iter().map(|s| s[n]).collect(),
+            bit_speed_rad_s: states.iter().map(|s| s[2 * n - 1]).collect(),
+            times_s,
+            states,
+            counters,
+            status,
+        }
+    }
+}
+
+/// (frequency [Hz], damping ratio) of an eigenvalue with Im > 0.
+pub fn frequency_and_damping(z: Complex<f64>) -> (f64, f64) {
+    (z.im.abs() / (2.0 * std::f64::consts::PI), -z.re / z.norm())
+}

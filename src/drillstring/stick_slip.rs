@@ -1,0 +1,70 @@
+//! Stick-slip metrics of a string run over an analysis window (after the start-up).
+
+use super::dynamics::StringTrajectory;
+
+/// What a run shows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StickSlipMetrics {
+    /// Window start [s].
+    pub window_start_s: f64,
+    /// Bit speed minimum [rad/s].
+    pub bit_speed_min_rad_s: f64,
+    /// Bit speed maximum [rad/s].
+    pub bit_speed_max_rad_s: f64,
+    /// Surface torque mean [N·m].
+    pub surface_torque_mean_n_m: f64,
+    /// Surface torque peak-to-peak [N·m].
+    pub surface_torque_peak_to_peak_n_m: f64,
+    /// Fraction of the window with |ω_bit| below the stick speed.
+    pub stick_fraction: f64,
+    /// Period of the bit-speed oscillation from the mean spacing of its upward crossings of
+    /// the window mean [s] (NaN if fewer than two crossings).
+    pub period_s: f64,
+    /// Whether stick-slip develops: the bit sticks (|ω_bit| below the stick speed) in the
+    /// window.
+    pub stick_slip: bool,
+}
+
+/// Metrics over `[window_start_s, end]`; `stick_speed_rad_s` is the speed below which the bit
+/// counts as stuck.
+pub fn metrics(
+    run: &StringTrajectory,
+    window_start_s: f64,
+    stick_speed_rad_s: f64,
+) -> Option<StickSlipMetrics> {
+    let idx: Vec<usize> = (0..run.times_s.len())
+        .filter(|&k| run.times_s[k] >= window_start_s)
+        .collect();
+    if idx.len() < 3 {
+        return None;
+    }
+    let bit: Vec<f64> = idx.iter().map(|&k| run.bit_speed_rad_s[k]).collect();
+    let tq: Vec<f64> = idx.iter().map(|&k| run.surface_torque_n_m[k]).collect();
+    let t: Vec<f64> = idx.iter().map(|&k| run.times_s[k]).collect();
+    let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let max = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mean_bit = bit.iter().sum::<f64>() / bit.len() as f64;
+    let stuck = bit.iter().filter(|w| w.abs() < stick_speed_rad_s).count();
+    let mut crossings = Vec::new();
+    for k in 1..bit.len() {
+        if bit[k - 1] < mean_bit && bit[k] >= mean_bit {
+            let w = (mean_bit - bit[k - 1]) / (bit[k] - bit[k - 1]);
+            crossings.push(t[k - 1] + w * (t[k] - t[k - 1]));
+        }
+    }
+    let period_s = if crossings.len() >= 2 {
+        (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64
+    } else {
+        f64::NAN
+    };
+    Some(StickSlipMetrics {
+        window_start_s,
+        bit_speed_min_rad_s: min(&bit),
+        bit_speed_max_rad_s: max(&bit),
+        surface_torque_mean_n_m: tq.iter().sum::<f64>() / tq.len() as f64,
+        surface_torque_peak_to_peak_n_m: max(&tq) - min(&tq),
+        stick_fraction: stuck as f64 / bit.len() as f64,
+        period_s,
+        stick_slip: stuck > 0,
+    })
+}
