@@ -73,8 +73,8 @@
 
 pub mod bench;
 pub mod continuous;
-pub mod drillstring;
 pub mod coupled;
+pub mod drillstring;
 pub mod error;
 pub mod forward;
 pub mod friction;

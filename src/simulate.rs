@@ -158,6 +158,21 @@ pub struct IntegratorSettings {
     /// Above this many states the linear solves use a sparse LU (faer, the Jacobian's sparsity
     /// detected from J·v): a long chain's Jacobian is nearly tridiagonal. None: always dense.
     pub sparse_above_states: Option<usize>,
+    /// The method: diffsol's BDF (stiff; the default) or its explicit Tsitouras 4(5) (non-stiff,
+    /// no linear solves; [`integrate_ode`] only, not the sensitivity runs).
+    pub method: OdeMethod,
+}
+
+/// Which diffsol integrator [`integrate_ode`] uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OdeMethod {
+    /// Variable-order BDF with Newton iterations (stiff problems).
+    #[default]
+    Bdf,
+    /// Explicit Tsitouras 4(5) with error control (non-stiff problems; each step is six
+    /// right-hand sides and no factorization).
+    Tsit45,
 }
 
 impl Default for IntegratorSettings {
@@ -168,6 +183,7 @@ impl Default for IntegratorSettings {
             max_steps: 2_000_000,
             sensitivity_error_control: false,
             sparse_above_states: Some(120),
+            method: OdeMethod::Bdf,
         }
     }
 }
@@ -330,9 +346,11 @@ where
         }
     };
     problem.ode_options.max_number_timesteps = settings.max_steps;
-    let mut solver = match problem.bdf::<$LS>() {
+    macro_rules! run {
+        ($solver:expr) => {{
+    let mut solver = match $solver {
         Ok(s) => s,
-        Err(e) => return fail(t0, format!("BDF setup: {e}"), vec![], counters),
+        Err(e) => return fail(t0, format!("integrator setup: {e}"), vec![], counters),
     };
     let t_end = *t_eval.last().expect("t_eval is not empty");
     let mut out = Vec::with_capacity(t_eval.len());
@@ -374,6 +392,12 @@ where
     counters.jacobian_vector_products = jv_count.load(Ordering::Relaxed);
     counters.jacobian_evaluations = counters.jacobian_vector_products / nstates.max(1);
     (out, counters, failure)
+        }};
+    }
+    match settings.method {
+        OdeMethod::Bdf => run!(problem.bdf::<$LS>()),
+        OdeMethod::Tsit45 => run!(problem.tsit45()),
+    }
         }};
     }
     if settings

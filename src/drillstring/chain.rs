@@ -107,7 +107,9 @@ impl StringChain {
                 let (mid, rad) = (0.5 * (lo + hi), 0.5 * (hi - lo));
                 friction[node] += GAUSS4
                     .iter()
-                    .map(|(x, w)| w * rad * string.static_friction_per_length_n_m_per_m(mid + rad * x))
+                    .map(|(x, w)| {
+                        w * rad * string.static_friction_per_length_n_m_per_m(mid + rad * x)
+                    })
                     .sum::<f64>();
             }
         }

@@ -46,7 +46,11 @@ impl SetpointProgram {
     /// Rejects an empty program, non-finite values or decreasing times.
     pub fn validate(&self) -> Result<(), ModelError> {
         if self.points.is_empty() {
-            return Err(ModelError::invalid("setpoint.points", 0.0, "needs at least one point"));
+            return Err(ModelError::invalid(
+                "setpoint.points",
+                0.0,
+                "needs at least one point",
+            ));
         }
         for w in self.points.windows(2) {
             if w[1].0 < w[0].0 {
@@ -330,7 +334,10 @@ impl StringDynamics {
         let n = self.n_nodes();
         let mut y = vec![0.0; self.n_states()];
         let load: Vec<f64> = (0..n)
-            .map(|i| self.node_friction(i, speed_rad_s).0 + self.chain.node_damping_n_m_s[i] * speed_rad_s)
+            .map(|i| {
+                self.node_friction(i, speed_rad_s).0
+                    + self.chain.node_damping_n_m_s[i] * speed_rad_s
+            })
             .collect();
         // element e carries the load of every node below it
         let mut below = 0.0;
@@ -375,7 +382,11 @@ impl StringDynamics {
             .into_iter()
             .filter(|z| z.norm() > 1e-9 * scale.max(1.0))
             .collect();
-        out.sort_by(|a, b| a.im.abs().total_cmp(&b.im.abs()).then(a.re.total_cmp(&b.re)));
+        out.sort_by(|a, b| {
+            a.im.abs()
+                .total_cmp(&b.im.abs())
+                .then(a.re.total_cmp(&b.re))
+        });
         Ok(out)
     }
 
@@ -426,10 +437,7 @@ impl StringDynamics {
             counters.add(&c);
             if let Some((tf, reason)) = failure {
                 states.extend(out.into_iter().take(n_inside));
-                status = IntegrationStatus::Failed {
-                    time_s: tf,
-                    reason,
-                };
+                status = IntegrationStatus::Failed { time_s: tf, reason };
                 break;
             }
             y = out[out.len() - 1].clone();

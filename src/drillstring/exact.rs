@@ -89,7 +89,10 @@ impl StringSpectrum {
     }
     /// The elastic frequencies [Hz] (the rigid mode dropped).
     pub fn elastic_frequencies_hz(&self) -> Vec<f64> {
-        self.frequencies_hz().into_iter().filter(|&f| f > 0.0).collect()
+        self.frequencies_hz()
+            .into_iter()
+            .filter(|&f| f > 0.0)
+            .collect()
     }
 }
 
@@ -253,10 +256,14 @@ impl ExactString {
                 .iter()
                 .filter(|s| s.1 <= k)
                 .fold((0.0, first), |a, s| if s.0 > a.0 { *s } else { a });
-            let (mut hi, mut c_hi) = samples
-                .iter()
-                .filter(|s| s.1 > k)
-                .fold((omega_max_rad_s, total), |a, s| if s.0 < a.0 { *s } else { a });
+            let (mut hi, mut c_hi) =
+                samples
+                    .iter()
+                    .filter(|s| s.1 > k)
+                    .fold(
+                        (omega_max_rad_s, total),
+                        |a, s| if s.0 < a.0 { *s } else { a },
+                    );
             while !(c_lo == k && c_hi == k + 1) && hi - lo > rel_tol * hi {
                 let mid = 0.5 * (lo + hi);
                 let c = self.count_below(mid);
@@ -365,7 +372,9 @@ impl ExactString {
         for (a, i) in th.iter().zip(&self.node_inertia_kg_m2) {
             m += i * a * a;
         }
-        let big = th.iter().fold(0.0f64, |b, &v| if v.abs() > b.abs() { v } else { b });
+        let big = th
+            .iter()
+            .fold(0.0f64, |b, &v| if v.abs() > b.abs() { v } else { b });
         let scale = big.signum() / m.sqrt();
         StringMode {
             omega_rad_s: omega,

@@ -54,8 +54,7 @@ impl Section {
     }
     /// A = π(OD² − ID²)/4 [m²].
     pub fn area_m2(&self) -> f64 {
-        std::f64::consts::PI * (self.outer_diameter_m.powi(2) - self.inner_diameter_m.powi(2))
-            / 4.0
+        std::f64::consts::PI * (self.outer_diameter_m.powi(2) - self.inner_diameter_m.powi(2)) / 4.0
     }
     /// GJ [N·m²/rad].
     pub fn torsional_stiffness_n_m2(&self) -> f64 {
@@ -275,7 +274,11 @@ impl DrillString {
     /// Checks every value; the error names the parameter and the reason.
     pub fn validate(&self) -> Result<(), ModelError> {
         if self.sections.is_empty() {
-            return Err(ModelError::invalid("sections", 0.0, "a string needs at least one section"));
+            return Err(ModelError::invalid(
+                "sections",
+                0.0,
+                "a string needs at least one section",
+            ));
         }
         for s in &self.sections {
             s.validate()?;

@@ -222,7 +222,12 @@ impl StringRecord {
             inertias: vec![],
             survey: Survey {
                 measured_depth_m: sv.measured_depth_m.values.clone(),
-                inclination_rad: sv.inclination_deg.values.iter().map(|d| d.to_radians()).collect(),
+                inclination_rad: sv
+                    .inclination_deg
+                    .values
+                    .iter()
+                    .map(|d| d.to_radians())
+                    .collect(),
             },
             top_drive: TopDrive {
                 inertia_kg_m2: td.inertia_kg_m2.value,
@@ -256,7 +261,9 @@ impl StringRecord {
                         "the study asks for the uniform-collar convention; the string file has no [uniform_collar]",
                     ));
                 };
-                string.with_uniform_collar(c.length_m.value).map_err(located)
+                string
+                    .with_uniform_collar(c.length_m.value)
+                    .map_err(located)
             }
         }
     }

@@ -17,8 +17,9 @@ pub struct StickSlipMetrics {
     pub surface_torque_peak_to_peak_n_m: f64,
     /// Fraction of the window with |ω_bit| below the stick speed.
     pub stick_fraction: f64,
-    /// Period of the bit-speed oscillation from the mean spacing of its upward crossings of
-    /// the window mean [s] (NaN if fewer than two crossings).
+    /// Period of the bit-speed oscillation: 1/f of the highest peak of its amplitude spectrum
+    /// over the window (Hann, mean removed, zero-padded ×4, rustfft; the peak refined by a
+    /// parabola through the log-amplitudes of its three bins) [s]; NaN without a peak.
     pub period_s: f64,
     /// Whether stick-slip develops: the bit sticks (|ω_bit| below the stick speed) in the
     /// window.
@@ -43,20 +44,23 @@ pub fn metrics(
     let t: Vec<f64> = idx.iter().map(|&k| run.times_s[k]).collect();
     let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
     let max = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let mean_bit = bit.iter().sum::<f64>() / bit.len() as f64;
     let stuck = bit.iter().filter(|w| w.abs() < stick_speed_rad_s).count();
-    let mut crossings = Vec::new();
-    for k in 1..bit.len() {
-        if bit[k - 1] < mean_bit && bit[k] >= mean_bit {
-            let w = (mean_bit - bit[k - 1]) / (bit[k] - bit[k - 1]);
-            crossings.push(t[k - 1] + w * (t[k] - t[k - 1]));
-        }
-    }
-    let period_s = if crossings.len() >= 2 {
-        (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64
-    } else {
-        f64::NAN
-    };
+    let step = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+    let (freqs, amps) =
+        crate::signal::amplitude_spectrum(&bit, step, &crate::signal::SpectrumSettings::default());
+    // the highest local maximum, refined by a parabola through log-amplitudes of its bins
+    let top = (1..amps.len().saturating_sub(1))
+        .filter(|&k| amps[k] > amps[k - 1] && amps[k] >= amps[k + 1])
+        .max_by(|&a, &b| amps[a].total_cmp(&amps[b]));
+    let period_s = top
+        .map(|k| {
+            let (a, b, c) = (amps[k - 1].ln(), amps[k].ln(), amps[k + 1].ln());
+            let shift = 0.5 * (a - c) / (a - 2.0 * b + c);
+            let df = freqs[1] - freqs[0];
+            1.0 / (freqs[k] + shift.clamp(-0.5, 0.5) * df)
+        })
+        .filter(|p| p.is_finite() && *p > 0.0)
+        .unwrap_or(f64::NAN);
     Some(StickSlipMetrics {
         window_start_s,
         bit_speed_min_rad_s: min(&bit),

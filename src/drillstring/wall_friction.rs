@@ -68,7 +68,10 @@ impl CoulombStribeck {
             ));
         }
         for (k, v) in [
-            ("wall_friction.threshold_speed_rad_s", self.threshold_speed_rad_s),
+            (
+                "wall_friction.threshold_speed_rad_s",
+                self.threshold_speed_rad_s,
+            ),
             (
                 "wall_friction.regularization_speed_rad_s",
                 self.regularization_speed_rad_s,
@@ -123,10 +126,7 @@ impl SpeedFrictionLaw for Psi2Law {
     fn shape_and_slope(&self, w: f64) -> (f64, f64) {
         let f = self.0;
         let eta = w / f.speed_scale_rad_s;
-        (
-            f.shape.value(eta),
-            f.shape.slope(eta) / f.speed_scale_rad_s,
-        )
+        (f.shape.value(eta), f.shape.slope(eta) / f.speed_scale_rad_s)
     }
     fn name(&self) -> &'static str {
         "psi2"

@@ -204,8 +204,8 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             || name == "information_limit"
             || name == "contact_localization"
         {
-            j2_m = Some(study.bench.rotor2_position_m);
-            shaft_length_m = Some(study.bench.shaft_length_m);
+            j2_m = Some(study.bench()?.rotor2_position_m);
+            shaft_length_m = Some(study.bench()?.shaft_length_m);
         }
         // the information limit (one sensitivity solve of the 160-node truth per position and
         // level; more than 15 min on 2 cores) is drawn from its newest succeeded run under the

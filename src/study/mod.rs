@@ -18,12 +18,31 @@ use std::path::{Path, PathBuf};
 pub use spec::{StudyHeader, StudyKind, StudySpec};
 
 use crate::bench::{Bench, BenchSelection};
-use crate::error::InputError;
+use crate::drillstring::record::StringRecord;
+use crate::drillstring::DrillString;
+use crate::error::{Error, InputError};
 use crate::input::{resolve_relative, TomlDocument};
 use crate::study::sweep::SweepSection;
 
+/// What a study is about: the lab bench or a field string, loaded and validated.
+#[derive(Debug, Clone)]
+pub enum Subject {
+    /// The bench (`[bench]`), resolved with variant and overrides.
+    Bench(Bench),
+    /// A field string (`[string]`): the file's record, its document (for error positions) and
+    /// the string built with the study's BHA convention and measured depth.
+    String {
+        /// The string file as read.
+        record: Box<StringRecord>,
+        /// Its parsed document.
+        document: Box<TomlDocument>,
+        /// The string.
+        string: Box<DrillString>,
+    },
+}
+
 /// A validated study: the file, the typed spec with every default and file path resolved, and
-/// the loaded bench.
+/// the loaded bench or string.
 #[derive(Debug, Clone)]
 pub struct Study {
     /// Where it came from.
@@ -34,10 +53,10 @@ pub struct Study {
     pub name: String,
     /// The typed, resolved spec.
     pub spec: StudySpec,
-    /// The bench, resolved with variant and overrides.
-    pub bench: Bench,
-    /// Path of the bench file.
-    pub bench_path: PathBuf,
+    /// The bench or the string.
+    pub subject: Subject,
+    /// Path of the bench or string file.
+    pub subject_path: PathBuf,
     /// Path of the reference tables, if any.
     pub reference_path: Option<PathBuf>,
     /// The name of its recording, if not `name` (a sweep case: `<study>/case_<k>`).
@@ -81,31 +100,84 @@ impl Study {
             sweep::case_document(&document.text, &sw.case(0))
                 .map_err(|(key, reason)| document.error(&key, reason))?;
         }
-        let bench_ref = spec.bench_ref().clone();
-        let bench_path = resolve_relative(&path, &bench_ref.file);
-        if !bench_path.is_file() {
-            return Err(document.error(
-                "bench.file",
-                format!("bench file {} does not exist", bench_path.display()),
-            ));
-        }
-        if same_file(&bench_path, &path) {
-            return Err(document.error("bench.file", "the study references itself as its bench"));
-        }
-        for (key, value) in &bench_ref.overrides {
-            if !value.is_finite() {
-                return Err(
-                    document.error(&format!("bench.overrides.{key}"), "value is not finite")
-                );
-            }
-        }
-        let selection = BenchSelection {
-            variant: bench_ref.variant.clone(),
-            overrides: bench_ref.overrides.clone(),
-        };
-        let bench = Bench::load(&bench_path, &selection, Some((&document, "bench")))?;
+        let (subject, subject_path, length_m) =
+            match spec.string_ref().cloned() {
+                Some(string_ref) => {
+                    let path_s = resolve_relative(&path, &string_ref.file);
+                    if !path_s.is_file() {
+                        return Err(document.error(
+                            "string.file",
+                            format!("string file {} does not exist", path_s.display()),
+                        ));
+                    }
+                    if same_file(&path_s, &path) {
+                        return Err(document
+                            .error("string.file", "the study references itself as its string"));
+                    }
+                    let (record, string_doc) = StringRecord::load(&path_s)?;
+                    if let Some(md) = string_ref.measured_depth_m {
+                        if !(md.is_finite() && md > 0.0) {
+                            return Err(document.error(
+                                "string.measured_depth_m",
+                                format!("{md}: must be finite and > 0"),
+                            ));
+                        }
+                    }
+                    let string = record
+                        .build(&string_doc, string_ref.bha, string_ref.measured_depth_m)
+                        .map_err(|e| {
+                            if string_ref.measured_depth_m.is_some()
+                                && e.key.as_deref() == Some("measured_depth_m")
+                            {
+                                document.error("string.measured_depth_m", e.reason)
+                            } else {
+                                e
+                            }
+                        })?;
+                    let md = string.measured_depth_m();
+                    (
+                        Subject::String {
+                            record: Box::new(record),
+                            document: Box::new(string_doc),
+                            string: Box::new(string),
+                        },
+                        path_s,
+                        md,
+                    )
+                }
+                None => {
+                    let bench_ref = spec
+                        .bench_ref()
+                        .cloned()
+                        .ok_or_else(|| document.error("bench", "missing section [bench]"))?;
+                    let bench_path = resolve_relative(&path, &bench_ref.file);
+                    if !bench_path.is_file() {
+                        return Err(document.error(
+                            "bench.file",
+                            format!("bench file {} does not exist", bench_path.display()),
+                        ));
+                    }
+                    if same_file(&bench_path, &path) {
+                        return Err(document
+                            .error("bench.file", "the study references itself as its bench"));
+                    }
+                    for (key, value) in &bench_ref.overrides {
+                        if !value.is_finite() {
+                            return Err(document
+                                .error(&format!("bench.overrides.{key}"), "value is not finite"));
+                        }
+                    }
+                    let selection = BenchSelection {
+                        variant: bench_ref.variant.clone(),
+                        overrides: bench_ref.overrides.clone(),
+                    };
+                    let bench = Bench::load(&bench_path, &selection, Some((&document, "bench")))?;
+                    let l = bench.shaft_length_m;
+                    (Subject::Bench(bench), bench_path, l)
+                }
+            };
         let reference_path = spec
-            .validate(&path, bench.shaft_length_m)
+            .validate(&path, length_m)
             .map_err(|(key, reason)| document.error(&key, reason))?;
         spec.header_mut().name = Some(name.clone());
         Ok(Self {
@@ -113,11 +185,41 @@ impl Study {
             document,
             name,
             spec,
-            bench,
-            bench_path,
+            subject,
+            subject_path,
             reference_path,
             recording_name: None,
         })
+    }
+
+    /// The bench (an error for a field study).
+    pub fn bench(&self) -> Result<&Bench, Error> {
+        match &self.subject {
+            Subject::Bench(b) => Ok(b),
+            Subject::String { .. } => Err(Error::Run(format!(
+                "study {} is about a field string, not the bench",
+                self.name
+            ))),
+        }
+    }
+
+    /// The field string (an error for a bench study).
+    pub fn drill_string(&self) -> Result<&DrillString, Error> {
+        match &self.subject {
+            Subject::String { string, .. } => Ok(string),
+            Subject::Bench(_) => Err(Error::Run(format!(
+                "study {} is about the bench, not a field string",
+                self.name
+            ))),
+        }
+    }
+
+    /// The subject's record as TOML, for the manifest.
+    pub fn subject_record(&self) -> Result<toml::Value, toml::ser::Error> {
+        match &self.subject {
+            Subject::Bench(b) => toml::Value::try_from(&b.record),
+            Subject::String { record, .. } => toml::Value::try_from(record.as_ref()),
+        }
     }
 
     /// The paper's printed tables, if the study names a reference file.

@@ -96,6 +96,11 @@ impl XAxis {
         steps_per_unit: 1e3,
     };
     /// Relative slip speed η = ω/ω0, 1 step = 0.001.
+    /// Measured depth along a field string, one step per metre.
+    pub const DEPTH_M: XAxis = XAxis {
+        timeline: "depth_m",
+        steps_per_unit: 1.0,
+    };
     pub const ETA_MILLI: XAxis = XAxis {
         timeline: "eta_x1000",
         steps_per_unit: 1e3,

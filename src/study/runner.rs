@@ -239,8 +239,9 @@ pub(crate) fn new_manifest(study: &Study, folder: &RunFolder) -> Result<Manifest
         .spec
         .to_toml()
         .map_err(|e| Error::Output(e.to_string()))?;
-    let bench =
-        toml::Value::try_from(&study.bench.record).map_err(|e| Error::Output(e.to_string()))?;
+    let bench = study
+        .subject_record()
+        .map_err(|e| Error::Output(e.to_string()))?;
     Ok(Manifest {
         run_id: folder.id.clone(),
         study: study.name.clone(),

@@ -56,14 +56,22 @@ fn two_section_clamped_string_matches_the_closed_form() {
     let a = (j1 / j2).sqrt().atan();
     let mut expected = Vec::new();
     for n in 0..10 {
-        for z in [a + n as f64 * std::f64::consts::PI, (n + 1) as f64 * std::f64::consts::PI - a] {
+        for z in [
+            a + n as f64 * std::f64::consts::PI,
+            (n + 1) as f64 * std::f64::consts::PI - a,
+        ] {
             if z * c / l < omega_max {
                 expected.push(z * c / l);
             }
         }
     }
     expected.sort_by(f64::total_cmp);
-    assert_eq!(spectrum.omegas_rad_s.len(), expected.len(), "{:?}", spectrum.omegas_rad_s);
+    assert_eq!(
+        spectrum.omegas_rad_s.len(),
+        expected.len(),
+        "{:?}",
+        spectrum.omegas_rad_s
+    );
     for (w, e) in spectrum.omegas_rad_s.iter().zip(&expected) {
         assert!((w - e).abs() <= 1e-10 * e, "{w} vs {e}");
     }
@@ -94,11 +102,14 @@ fn well_b_uniform_collar_matches_the_published_frequencies() {
     for (f, e) in clamped.iter().zip([0.193, 0.690]) {
         assert!((f - e).abs() <= 5e-3 * e, "clamped {f} vs {e}");
     }
-    let sections = ExactString::new(&well_b(BhaConvention::Sections), TopCondition::FreeWithTopDrive)
-        .unwrap()
-        .first_frequencies(4, 1e-12)
-        .unwrap()
-        .elastic_frequencies_hz();
+    let sections = ExactString::new(
+        &well_b(BhaConvention::Sections),
+        TopCondition::FreeWithTopDrive,
+    )
+    .unwrap()
+    .first_frequencies(4, 1e-12)
+    .unwrap()
+    .elastic_frequencies_hz();
     println!("four sections: free {sections:?}");
     // the four sections shift them by a few per cent, not more
     for (a, b) in sections.iter().zip(&free) {
@@ -171,24 +182,47 @@ fn frequency_sensitivities_match_finite_differences() {
                 let mut t = s.clone();
                 t.sections[sec].shear_modulus_pa += dg;
                 if chain_model {
-                    StringChain::new(&t, 120).unwrap().eigen(TopCondition::FreeWithTopDrive).unwrap().omegas_rad_s[j]
+                    StringChain::new(&t, 120)
+                        .unwrap()
+                        .eigen(TopCondition::FreeWithTopDrive)
+                        .unwrap()
+                        .omegas_rad_s[j]
                 } else {
-                    ExactString::new(&t, TopCondition::FreeWithTopDrive).unwrap().first_frequencies(3, 1e-14).unwrap().omegas_rad_s[j]
+                    ExactString::new(&t, TopCondition::FreeWithTopDrive)
+                        .unwrap()
+                        .first_frequencies(3, 1e-14)
+                        .unwrap()
+                        .omegas_rad_s[j]
                 }
             };
             let fd_exact = (freq(h, false) - freq(-h, false)) / (2.0 * h);
             let fd_chain = (freq(h, true) - freq(-h, true)) / (2.0 * h);
-            assert!((d_exact[sec] - fd_exact).abs() <= 1e-5 * fd_exact.abs(), "exact mode {j} sec {sec}: {} vs {fd_exact}", d_exact[sec]);
-            assert!((d_chain[sec] - fd_chain).abs() <= 1e-5 * fd_chain.abs(), "chain mode {j} sec {sec}: {} vs {fd_chain}", d_chain[sec]);
+            assert!(
+                (d_exact[sec] - fd_exact).abs() <= 1e-5 * fd_exact.abs(),
+                "exact mode {j} sec {sec}: {} vs {fd_exact}",
+                d_exact[sec]
+            );
+            assert!(
+                (d_chain[sec] - fd_chain).abs() <= 1e-5 * fd_chain.abs(),
+                "chain mode {j} sec {sec}: {} vs {fd_chain}",
+                d_chain[sec]
+            );
         }
         let h = 1.0;
         let freq_top = |di: f64| {
             let mut t = s.clone();
             t.top_drive.inertia_kg_m2 += di;
-            ExactString::new(&t, TopCondition::FreeWithTopDrive).unwrap().first_frequencies(3, 1e-14).unwrap().omegas_rad_s[j]
+            ExactString::new(&t, TopCondition::FreeWithTopDrive)
+                .unwrap()
+                .first_frequencies(3, 1e-14)
+                .unwrap()
+                .omegas_rad_s[j]
         };
         let fd = (freq_top(h) - freq_top(-h)) / (2.0 * h);
-        assert!((d_top - fd).abs() <= 1e-5 * fd.abs(), "top drive, mode {j}: {d_top} vs {fd}");
+        assert!(
+            (d_top - fd).abs() <= 1e-5 * fd.abs(),
+            "top drive, mode {j}: {d_top} vs {fd}"
+        );
     }
 }
 
@@ -209,7 +243,10 @@ fn coulomb_stribeck_law_has_its_levels_and_slope() {
         assert!((f + fm).abs() < 1e-15);
         let h = 1e-6;
         let fd = (law.shape_and_slope(w + h).0 - law.shape_and_slope(w - h).0) / (2.0 * h);
-        assert!((df - fd).abs() < 1e-6 * (1.0 + fd.abs()), "{w}: {df} vs {fd}");
+        assert!(
+            (df - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+            "{w}: {df} vs {fd}"
+        );
     }
     assert!((law.shape_and_slope(0.25).0 - 1.0).abs() < 0.02);
     assert!((law.shape_and_slope(8.0).0 - 0.65).abs() < 1e-9);
@@ -235,7 +272,11 @@ fn loop_of(s: &DrillString, elements: usize, setpoint: SetpointProgram) -> Strin
 #[test]
 fn closed_loop_energy_balance_holds() {
     let s = well_b(BhaConvention::Sections);
-    let mut dynamics = loop_of(&s, 40, SetpointProgram::ramp(s.top_drive.setpoint_rad_s, 10.0));
+    let mut dynamics = loop_of(
+        &s,
+        40,
+        SetpointProgram::ramp(s.top_drive.setpoint_rad_s, 10.0),
+    );
     dynamics.track_work = true;
     let settings = IntegratorSettings {
         rtol: 1e-9,
@@ -243,13 +284,20 @@ fn closed_loop_energy_balance_holds() {
         ..Default::default()
     };
     let run = dynamics.simulate(None, 30.0, 0.5, settings);
-    assert_eq!(run.status, drillprobe::simulate::IntegrationStatus::Completed);
+    assert_eq!(
+        run.status,
+        drillprobe::simulate::IntegrationStatus::Completed
+    );
     let last = dynamics.energy(run.states.last().unwrap());
     let scale = last.drive_work_j;
     assert!(scale > 1e5, "the drive did work: {scale} J");
     for y in &run.states {
         let e = dynamics.energy(y);
-        assert!(e.balance_j().abs() <= 1e-6 * scale, "balance {} of {scale} J", e.balance_j());
+        assert!(
+            e.balance_j().abs() <= 1e-6 * scale,
+            "balance {} of {scale} J",
+            e.balance_j()
+        );
     }
     assert!(last.friction_dissipated_j > 0.0 && last.damping_dissipated_j > 0.0);
 }
@@ -265,7 +313,11 @@ fn closed_loop_jacobian_matches_finite_differences() {
     let n = dynamics.n_nodes();
     let mut y: Vec<f64> = (0..m).map(|k| 0.01 * k as f64).collect();
     for i in 0..n {
-        y[n + i] = if i % 3 == 0 { 0.02 } else { 1.0 + 0.3 * i as f64 };
+        y[n + i] = if i % 3 == 0 {
+            0.02
+        } else {
+            1.0 + 0.3 * i as f64
+        };
     }
     y[2 * n] = 0.3;
     let jac = dynamics.jacobian(1.0, &y);
@@ -281,7 +333,10 @@ fn closed_loop_jacobian_matches_finite_differences() {
         for r in 0..m {
             let fd = (f_plus[r] - f_minus[r]) / (2.0 * h);
             let a = jac[r * m + k];
-            assert!((a - fd).abs() <= 1e-5 * (1.0 + fd.abs()), "J[{r},{k}] = {a} vs {fd}");
+            assert!(
+                (a - fd).abs() <= 1e-5 * (1.0 + fd.abs()),
+                "J[{r},{k}] = {a} vs {fd}"
+            );
         }
     }
 }
@@ -296,7 +351,10 @@ fn closed_loop_modes_go_from_free_to_clamped_with_the_gains() {
     s.wall_friction.static_coefficient = 0.0;
     s.damping_rate_per_s = 0.0;
     let chain = StringChain::new(&s, 60).unwrap();
-    let free = chain.eigen(TopCondition::FreeWithTopDrive).unwrap().omegas_rad_s;
+    let free = chain
+        .eigen(TopCondition::FreeWithTopDrive)
+        .unwrap()
+        .omegas_rad_s;
     let clamped = chain.eigen(TopCondition::Clamped).unwrap().omegas_rad_s;
     let oscillating = |kp: f64, ki: f64| {
         let mut t = s.clone();
@@ -310,18 +368,77 @@ fn closed_loop_modes_go_from_free_to_clamped_with_the_gains() {
     };
     let (off, re_off) = oscillating(0.0, 0.0);
     for j in 0..5 {
-        assert!((off[j] - free[j + 1]).abs() <= 1e-8 * free[j + 1], "{} vs {}", off[j], free[j + 1]);
+        assert!(
+            (off[j] - free[j + 1]).abs() <= 1e-8 * free[j + 1],
+            "{} vs {}",
+            off[j],
+            free[j + 1]
+        );
     }
     let top = off.iter().copied().fold(0.0, f64::max);
-    assert!(re_off.abs() < 1e-7 * top, "undamped loop: max Re = {re_off}, max Im = {top}");
+    assert!(
+        re_off.abs() < 1e-7 * top,
+        "undamped loop: max Re = {re_off}, max Im = {top}"
+    );
     let kp = s.top_drive.proportional_gain_n_m_s_per_rad;
     let ki = s.top_drive.integral_gain_n_m_per_rad;
     let (stiff, _) = oscillating(1e3 * kp, 1e3 * ki);
     for j in 0..4 {
-        assert!((stiff[j] - clamped[j]).abs() <= 2e-3 * clamped[j], "{} vs {}", stiff[j], clamped[j]);
+        assert!(
+            (stiff[j] - clamped[j]).abs() <= 2e-3 * clamped[j],
+            "{} vs {}",
+            stiff[j],
+            clamped[j]
+        );
     }
     let (nominal, re) = oscillating(kp, ki);
     let top = nominal.iter().copied().fold(0.0, f64::max);
-    assert!(re < 1e-7 * top, "Well B's loop without friction does not grow: max Re = {re}");
-    assert!((nominal[0] - clamped[0]).abs() <= 0.02 * clamped[0], "{} vs {}", nominal[0], clamped[0]);
+    assert!(
+        re < 1e-7 * top,
+        "Well B's loop without friction does not grow: max Re = {re}"
+    );
+    assert!(
+        (nominal[0] - clamped[0]).abs() <= 0.02 * clamped[0],
+        "{} vs {}",
+        nominal[0],
+        clamped[0]
+    );
+}
+
+#[test]
+#[ignore]
+fn probe_stick_slip() {
+    let s = well_b(BhaConvention::Sections);
+    for (n, rtol, sp, method) in [
+        (80, 1e-5, Some(120), drillprobe::simulate::OdeMethod::Bdf),
+        (80, 1e-5, Some(120), drillprobe::simulate::OdeMethod::Tsit45),
+        (80, 1e-7, Some(120), drillprobe::simulate::OdeMethod::Tsit45),
+        (
+            160,
+            1e-7,
+            Some(120),
+            drillprobe::simulate::OdeMethod::Tsit45,
+        ),
+    ] {
+        let d = loop_of(
+            &s,
+            n,
+            SetpointProgram::ramp(s.top_drive.setpoint_rad_s, 10.0),
+        );
+        let settings = IntegratorSettings {
+            rtol,
+            atol: 1e-6,
+            sparse_above_states: sp,
+            method,
+            ..Default::default()
+        };
+        let t = std::time::Instant::now();
+        let run = d.simulate(None, 120.0, 0.01, settings);
+        let el = t.elapsed().as_secs_f64();
+        let m = drillprobe::drillstring::stick_slip::metrics(&run, 60.0, 0.1).unwrap();
+        println!(
+            "n {n} rtol {rtol}: {el:.3} s, {:?}, steps {} {:?}\n{m:?}",
+            run.status, run.counters.steps, run.counters
+        );
+    }
 }

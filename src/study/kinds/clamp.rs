@@ -19,14 +19,14 @@ pub fn clamp_test(study: &Study, spec: &ClampTestSpec) -> Result<StudyOutput, Er
     let section = spec.clamp_test.clone();
     let experiment = section.protocol().experiment().map_err(Error::Run)?;
     let resistances = if section.resistance_ohm.is_empty() {
-        vec![study.bench.armature_resistance_ohm]
+        vec![study.bench()?.armature_resistance_ohm]
     } else {
         section.resistance_ohm.clone()
     };
     let mut out = StudyOutput::default();
     let mut cases = Vec::new();
     for &r in &resistances {
-        let mut bench = study.bench.clone();
+        let mut bench = study.bench()?.clone();
         bench.armature_resistance_ohm = r;
         let suffix = if section.resistance_ohm.is_empty() {
             String::new()

@@ -25,7 +25,7 @@ pub fn run(study: &Study, spec: &EstimateSpec) -> Result<StudyOutput, Error> {
         .transpose()?;
     let data = measured_data(&measurement, &spec.noise)?;
     let experiment = spec.experiment.experiment().map_err(Error::Run)?;
-    let (operator, reference) = operators(&spec.estimator, &study.bench, &experiment)?;
+    let (operator, reference) = operators(&spec.estimator, study.bench()?, &experiment)?;
     let unknowns =
         unknowns_of(&spec.unknowns).map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
     let report = estimate(

@@ -15,7 +15,7 @@ pub fn natural_frequencies(
     let model_section = spec.model.clone();
     let solver = spec.solver.clone();
     let outputs = spec.outputs.clone();
-    let mut model = ContinuousModel::from_bench(&study.bench)?;
+    let mut model = ContinuousModel::from_bench(study.bench()?)?;
     if model_section.left_end != model.left || model_section.right_end != model.right {
         model = ContinuousModel::new(
             model.shaft,
@@ -144,7 +144,7 @@ pub fn natural_frequencies(
     });
     out.record.push(RecordItem::Markdown {
         entity: "parameters".into(),
-        text: parameters_markdown(study, &model),
+        text: parameters_markdown(study, study.bench()?, &model),
     });
     Ok(out)
 }
@@ -152,7 +152,7 @@ pub fn natural_frequencies(
 /// Fig. 2: Ψ2 and its slope on a grid of η.
 pub fn friction_law(study: &Study, spec: &FrictionLawSpec) -> Result<StudyOutput, Error> {
     let curve = spec.friction_curve.clone();
-    let psi = study.bench.psi2();
+    let psi = study.bench()?.psi2();
     let etas: Vec<f64> = (0..curve.points)
         .map(|i| {
             curve.eta_min + (curve.eta_max - curve.eta_min) * i as f64 / (curve.points - 1) as f64
@@ -205,19 +205,23 @@ pub fn friction_law(study: &Study, spec: &FrictionLawSpec) -> Result<StudyOutput
         entity: "parameters".into(),
         text: format!(
             "# Psi2 friction law (Eq. 4-7)\n\n| symbol | value |\n|---|---|\n| alpha_s | {} |\n| lambda_s | {} |\n| eta1 (Eq. 6, {} Newton steps) | {:.12} |\n| B (Eq. 7) | {:.12} |\n| omega0 [rad/s] | {:.6e} |\n",
-            psi.alpha_s, psi.lambda_s, psi.newton_iterations, psi.eta1, psi.b, study.bench.friction_speed_scale_rad_s
+            psi.alpha_s, psi.lambda_s, psi.newton_iterations, psi.eta1, psi.b, study.bench()?.friction_speed_scale_rad_s
         ),
     });
     Ok(out)
 }
 
-fn parameters_markdown(study: &Study, model: &ContinuousModel) -> String {
+fn parameters_markdown(
+    study: &Study,
+    bench: &crate::bench::Bench,
+    model: &ContinuousModel,
+) -> String {
     let mut s = format!(
         "# {}\n\n{}\n\n| parameter | value | source |\n|---|---|---|\n",
         study.name,
         study.description()
     );
-    for (path, q) in study.bench.record.quantities() {
+    for (path, q) in bench.record.quantities() {
         s.push_str(&format!("| `{path}` | {} | {} |\n", q.value, q.source));
     }
     s.push_str(&format!(

@@ -37,11 +37,11 @@ fn set_name(set: &[String]) -> String {
 pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Error> {
     let experiment = spec.experiment.experiment().map_err(Error::Run)?;
     let truth = BenchOperator::new(
-        spec.truth_model.build(&study.bench)?,
+        spec.truth_model.build(study.bench()?)?,
         experiment,
         spec.truth_model.settings(),
     );
-    let l = study.bench.shaft_length_m;
+    let l = study.bench()?.shaft_length_m;
     let positions = spec.information.positions_m(l);
     let channels: Vec<(Channel, f64)> = spec
         .noise

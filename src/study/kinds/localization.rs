@@ -28,7 +28,7 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
         ),
         (None, Some(truth_model)) => {
             let data = super::synthetic::synthesize(
-                &study.bench,
+                study.bench()?,
                 &spec.experiment,
                 truth_model,
                 &spec.truth_contact,
@@ -52,7 +52,7 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
     };
     let data = measured_data(&measurement, &spec.noise)?;
     let experiment = spec.experiment.experiment().map_err(Error::Run)?;
-    let (operator, reference) = operators(&spec.estimator, &study.bench, &experiment)?;
+    let (operator, reference) = operators(&spec.estimator, study.bench()?, &experiment)?;
     let nuisance =
         unknowns_of(&spec.unknowns).map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
     let calibration = match &spec.calibration {
@@ -68,7 +68,7 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
                     noise.seed = c.noise_seed.unwrap_or(spec.noise.seed.wrapping_add(1));
                     let mut scratch = StudyOutput::default();
                     let data = super::synthetic::synthesize(
-                        &study.bench,
+                        study.bench()?,
                         &spec.experiment,
                         truth_model,
                         &[],
@@ -98,8 +98,8 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
     };
     let truth_operator = match (&spec.truth_model, spec.truth_contact.first()) {
         (Some(t), Some(c)) => {
-            let mut m = t.build(&study.bench)?;
-            m.add_contact("contact1", c.contact(&study.bench));
+            let mut m = t.build(study.bench()?)?;
+            m.add_contact("contact1", c.contact(study.bench()?));
             Some(BenchOperator::new(m, experiment.clone(), t.settings()))
         }
         _ => None,
@@ -148,7 +148,7 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
         ));
     }
     out.tables.push(result_table(&report, truth.as_ref(), crb));
-    record_answer(study, &report, truth.as_ref(), crb, &mut out);
+    record_answer(study, &report, truth.as_ref(), crb, &mut out)?;
     Ok(out)
 }
 
@@ -161,9 +161,9 @@ fn record_answer<P: ModelParameter>(
     truth: Option<&BTreeMap<String, f64>>,
     crb: Option<(f64, f64)>,
     out: &mut StudyOutput,
-) {
-    let l = study.bench.shaft_length_m;
-    let j2 = study.bench.rotor2_position_m;
+) -> Result<(), Error> {
+    let l = study.bench()?.shaft_length_m;
+    let j2 = study.bench()?.rotor2_position_m;
     let grey = [120, 120, 120];
     let mut strips = vec![(
         vec![[0.0, 0.0], [l, 0.0]],
@@ -284,6 +284,7 @@ fn record_answer<P: ModelParameter>(
         entity: "result".into(),
         text: t,
     });
+    Ok(())
 }
 
 /// One row: what this localization found, its truth and its information limit (collected over

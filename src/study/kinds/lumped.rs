@@ -15,7 +15,7 @@ pub fn lumped_frequency_fit(
     spec: &LumpedFrequencyFitSpec,
 ) -> Result<StudyOutput, Error> {
     let section = spec.fit.clone();
-    let bench = &study.bench;
+    let bench = study.bench()?;
     let reference = study.reference_tables()?;
     let n_max = section.n_dof.iter().copied().max().unwrap_or(3);
     let continuous = ContinuousModel::from_bench(bench)?;
@@ -235,7 +235,7 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
     };
     let fit_section = spec.fit.clone();
     let section = spec.damping.clone();
-    let bench = &study.bench;
+    let bench = study.bench()?;
     let reference = study.reference_tables()?;
     let continuous = ContinuousModel::from_bench(bench)?;
     let n_max = section.n_dof.iter().copied().max().unwrap_or(3);

@@ -4,6 +4,7 @@
 
 pub mod clamp;
 pub mod estimate;
+pub mod field;
 pub mod frequencies;
 pub mod information;
 pub mod inverse_common;
@@ -27,5 +28,8 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::Estimate(s) => estimate::run(study, s),
         StudySpec::ContactLocalization(s) => localization::run(study, s),
         StudySpec::InformationLimit(s) => information::run(study, s),
+        StudySpec::StringFrequencies(s) => field::string_frequencies(study, s),
+        StudySpec::StringDepthSweep(s) => field::string_depth_sweep(study, s),
+        StudySpec::StickSlip(s) => field::stick_slip(study, s),
     }
 }

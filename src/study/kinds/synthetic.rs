@@ -16,7 +16,7 @@ use crate::synthetic::{generate, SyntheticData};
 pub fn run(study: &Study, spec: &SyntheticMeasurementSpec) -> Result<StudyOutput, Error> {
     let mut out = StudyOutput::default();
     let data = synthesize(
-        &study.bench,
+        study.bench()?,
         &spec.experiment,
         &spec.truth_model,
         &spec.truth_contact,

@@ -42,9 +42,23 @@ pub enum StudyKind {
     ContactLocalization,
     /// The Cramér–Rao bound of the contact position along the shaft.
     InformationLimit,
+    /// Exact, FE-chain and closed-loop frequencies of a field string (issue 16).
+    StringFrequencies,
+    /// The first frequencies of a field string against its measured depth.
+    StringDepthSweep,
+    /// A field string's start-up with a set-point ramp: stick-slip and its metrics.
+    StickSlip,
 }
 
 impl StudyKind {
+    /// Whether the kind reads a field string (`[string]`) rather than the bench (`[bench]`).
+    pub fn is_field(self) -> bool {
+        matches!(
+            self,
+            Self::StringFrequencies | Self::StringDepthSweep | Self::StickSlip
+        )
+    }
+
     /// snake_case name.
     pub fn name(self) -> &'static str {
         match self {
@@ -57,6 +71,9 @@ impl StudyKind {
             Self::Estimate => "estimate",
             Self::ContactLocalization => "contact_localization",
             Self::InformationLimit => "information_limit",
+            Self::StringFrequencies => "string_frequencies",
+            Self::StringDepthSweep => "string_depth_sweep",
+            Self::StickSlip => "stick_slip",
         }
     }
 }

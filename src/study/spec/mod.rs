@@ -3,6 +3,7 @@
 //! every error names the file, the key and the line.
 
 pub mod common;
+pub mod field_kinds;
 pub mod forward_kinds;
 pub mod inverse_kinds;
 
@@ -12,6 +13,7 @@ use serde::Deserialize;
 
 use common::{BenchRef, KeyError};
 pub use common::{StudyHeader, StudyKind};
+pub use field_kinds::{StickSlipSpec, StringDepthSweepSpec, StringFrequenciesSpec, StringRef};
 pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
 };
@@ -44,6 +46,12 @@ pub enum StudySpec {
     ContactLocalization(ContactLocalizationSpec),
     /// `information_limit`.
     InformationLimit(InformationLimitSpec),
+    /// `string_frequencies`.
+    StringFrequencies(StringFrequenciesSpec),
+    /// `string_depth_sweep`.
+    StringDepthSweep(StringDepthSweepSpec),
+    /// `stick_slip`.
+    StickSlip(StickSlipSpec),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -59,6 +67,9 @@ macro_rules! each_kind {
             StudySpec::Estimate($s) => $body,
             StudySpec::ContactLocalization($s) => $body,
             StudySpec::InformationLimit($s) => $body,
+            StudySpec::StringFrequencies($s) => $body,
+            StudySpec::StringDepthSweep($s) => $body,
+            StudySpec::StickSlip($s) => $body,
         }
     };
 }
@@ -86,6 +97,10 @@ const ALL_SECTIONS: &[&str] = &[
     "calibration",
     "localization",
     "information",
+    "string",
+    "frequencies",
+    "depths",
+    "simulation",
 ];
 
 #[derive(Deserialize)]
@@ -111,6 +126,9 @@ impl StudyKind {
             Self::Estimate => EstimateSpec::SECTIONS,
             Self::ContactLocalization => ContactLocalizationSpec::SECTIONS,
             Self::InformationLimit => InformationLimitSpec::SECTIONS,
+            Self::StringFrequencies => StringFrequenciesSpec::SECTIONS,
+            Self::StringDepthSweep => StringDepthSweepSpec::SECTIONS,
+            Self::StickSlip => StickSlipSpec::SECTIONS,
         }
     }
 }
@@ -120,8 +138,9 @@ impl StudySpec {
     pub fn parse(doc: &TomlDocument) -> Result<Self, InputError> {
         let kind = doc.deserialize::<KindProbe>()?.study.kind;
         for section in ALL_SECTIONS {
+            let subject = if kind.is_field() { "string" } else { "bench" };
             let own =
-                ["study", "bench", "sweep"].contains(section) || kind.sections().contains(section);
+                ["study", "sweep", subject].contains(section) || kind.sections().contains(section);
             if !own && doc.has_key(section) {
                 return Err(doc.error(
                     section,
@@ -132,7 +151,14 @@ impl StudySpec {
                 ));
             }
         }
-        if !doc.has_key("bench") {
+        if kind.is_field() {
+            if !doc.has_key("string") {
+                return Err(doc.error(
+                    "string",
+                    "missing section [string] with `file = \"...\"` (a string file, e.g. data/strings/well_b.toml)",
+                ));
+            }
+        } else if !doc.has_key("bench") {
             return Err(doc.error("bench", "missing section [bench] with `file = \"...\"`"));
         }
         Ok(match kind {
@@ -145,6 +171,9 @@ impl StudySpec {
             StudyKind::Estimate => Self::Estimate(doc.deserialize()?),
             StudyKind::ContactLocalization => Self::ContactLocalization(doc.deserialize()?),
             StudyKind::InformationLimit => Self::InformationLimit(doc.deserialize()?),
+            StudyKind::StringFrequencies => Self::StringFrequencies(doc.deserialize()?),
+            StudyKind::StringDepthSweep => Self::StringDepthSweep(doc.deserialize()?),
+            StudyKind::StickSlip => Self::StickSlip(doc.deserialize()?),
         })
     }
 
@@ -163,9 +192,32 @@ impl StudySpec {
         each_kind!(self, s => &mut s.study)
     }
 
-    /// `[bench]`.
-    pub fn bench_ref(&self) -> &BenchRef {
-        each_kind!(self, s => &s.bench)
+    /// `[bench]` (None for the field kinds).
+    pub fn bench_ref(&self) -> Option<&BenchRef> {
+        Some(match self {
+            Self::NaturalFrequencies(s) => &s.bench,
+            Self::FrictionLaw(s) => &s.bench,
+            Self::LumpedFrequencyFit(s) => &s.bench,
+            Self::DampingFit(s) => &s.bench,
+            Self::ClampTest(s) => &s.bench,
+            Self::SyntheticMeasurement(s) => &s.bench,
+            Self::Estimate(s) => &s.bench,
+            Self::ContactLocalization(s) => &s.bench,
+            Self::InformationLimit(s) => &s.bench,
+            Self::StringFrequencies(_) | Self::StringDepthSweep(_) | Self::StickSlip(_) => {
+                return None
+            }
+        })
+    }
+
+    /// `[string]` (None for the bench kinds).
+    pub fn string_ref(&self) -> Option<&StringRef> {
+        match self {
+            Self::StringFrequencies(s) => Some(&s.string),
+            Self::StringDepthSweep(s) => Some(&s.string),
+            Self::StickSlip(s) => Some(&s.string),
+            _ => None,
+        }
     }
 
     /// `[sweep]`, if any.
@@ -178,8 +230,9 @@ impl StudySpec {
         each_kind!(self, s => toml::Value::try_from(s))
     }
 
-    /// Checks every value against the loaded bench, resolves relative files in place; returns
-    /// the path of the reference tables, if the kind names one.
+    /// Checks every value against the loaded bench (or string: `shaft_length_m` is then its
+    /// measured depth), resolves relative files in place; returns the path of the reference
+    /// tables, if the kind names one.
     pub fn validate(
         &mut self,
         study_file: &Path,
@@ -195,6 +248,9 @@ impl StudySpec {
             Self::Estimate(s) => s.validate(study_file).map(|_| None),
             Self::ContactLocalization(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::InformationLimit(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+            Self::StringFrequencies(s) => s.validate().map(|_| None),
+            Self::StringDepthSweep(s) => s.validate().map(|_| None),
+            Self::StickSlip(s) => s.validate().map(|_| None),
         }
     }
 }
