@@ -188,6 +188,12 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             }
         }
     }
+    // the field-scale studies (issue 16): a few seconds together
+    for f in crate::study::collect_study_files(&[opts.repo_root.join("studies").join("field")])? {
+        if let Some(stem) = f.file_stem() {
+            names.push(format!("field/{}", stem.to_string_lossy()));
+        }
+    }
     studies.clear();
     let figures = opts.out_dir.join("figures");
     let tables = opts.out_dir.join("tables");
@@ -671,10 +677,135 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             b(&stable)
         ));
     }
+    field_figures(&run_of, &figures, &mut report)?;
     for (name, text) in [("table3.md", t3), ("table4.md", t4), ("table5.md", t5)] {
         let p = tables.join(name);
         std::fs::write(&p, text).map_err(|e| Error::Run(format!("{}: {e}", p.display())))?;
         report.tables.push(p);
     }
     Ok(report)
+}
+
+/// The field-scale figures (issue 16): stick-slip time series, frequency against depth, the
+/// FE chain's convergence; each from its study's run when the study was run.
+fn field_figures(
+    run_of: &std::collections::BTreeMap<String, PathBuf>,
+    figures: &Path,
+    report: &mut PaperReport,
+) -> Result<(), Error> {
+    if let Some(r) = run_of.get("field/well_b_stick_slip") {
+        let df = frame(r, "stick_slip_series")?;
+        let t = f64s(&df, "time_s")?;
+        let every = (t.len() / 3000).max(1);
+        let pick = |v: Vec<f64>| v.into_iter().step_by(every).collect::<Vec<f64>>();
+        let ts = pick(t.clone());
+        let speeds: Vec<Curve> = [
+            ("surface_speed_rad_s", "surface (top drive) speed"),
+            ("bit_speed_rad_s", "bit speed"),
+            ("setpoint_rad_s", "set point"),
+        ]
+        .iter()
+        .map(|(c, label)| {
+            Ok(Curve {
+                label: label.to_string(),
+                xs: ts.clone(),
+                ys: pick(f64s(&df, c)?),
+            })
+        })
+        .collect::<Result<_, Error>>()?;
+        report.figures.extend(line_figure(
+            figures,
+            "field_stick_slip_speeds",
+            "Well B start-up to 40 rpm: surface and bit speed (80 elements, Tsit45)",
+            "time [s]",
+            "speed [rad/s]",
+            &speeds,
+        )?);
+        let torque = Curve {
+            label: "surface (drive) torque".into(),
+            xs: ts.clone(),
+            ys: pick(f64s(&df, "surface_torque_n_m")?)
+                .iter()
+                .map(|v| v / 1e3)
+                .collect(),
+        };
+        report.figures.extend(line_figure(
+            figures,
+            "field_stick_slip_torque",
+            "Well B start-up to 40 rpm: surface torque",
+            "time [s]",
+            "torque [kN m]",
+            &[torque],
+        )?);
+    }
+    if let Some(r) = run_of.get("field/well_b_depth_sweep") {
+        let df = frame(r, "frequency_vs_depth")?;
+        let (md, case, mode, f) = (
+            f64s(&df, "measured_depth_m")?,
+            strs(&df, "case")?,
+            f64s(&df, "mode")?,
+            f64s(&df, "frequency_hz")?,
+        );
+        let mut curves = Vec::new();
+        for (c, label) in [
+            ("free_top_drive", "free top (top-drive inertia)"),
+            ("clamped", "clamped top"),
+            ("closed_loop", "closed loop (PI top drive)"),
+        ] {
+            for m in [1.0, 2.0] {
+                let keep: Vec<usize> = (0..md.len())
+                    .filter(|&i| case[i] == c && mode[i] == m)
+                    .collect();
+                if !keep.is_empty() {
+                    curves.push(Curve {
+                        label: format!("mode {m}, {label}"),
+                        xs: keep.iter().map(|&i| md[i]).collect(),
+                        ys: keep.iter().map(|&i| f[i]).collect(),
+                    });
+                }
+            }
+        }
+        report.figures.extend(line_figure(
+            figures,
+            "field_frequency_vs_depth",
+            "Well B: torsional frequencies against measured depth (BHA sections fixed)",
+            "measured depth [m]",
+            "frequency [Hz]",
+            &curves,
+        )?);
+    }
+    if let Some(r) = run_of.get("field/well_b_frequencies") {
+        let df = frame(r, "chain_convergence")?;
+        let (n, top, mode, err) = (
+            f64s(&df, "elements")?,
+            strs(&df, "top_condition")?,
+            f64s(&df, "mode")?,
+            f64s(&df, "relative_error")?,
+        );
+        let mut curves = Vec::new();
+        for m in 1..=4 {
+            let keep: Vec<usize> = (0..n.len())
+                .filter(|&i| top[i] == "free_top_drive" && mode[i] == m as f64)
+                .collect();
+            curves.push(Curve {
+                label: format!("mode {m}"),
+                xs: keep.iter().map(|&i| n[i]).collect(),
+                ys: keep.iter().map(|&i| err[i].abs()).collect(),
+            });
+        }
+        report.figures.extend(plot_figure(
+            figures,
+            "field_chain_convergence",
+            &Plot {
+                title: "Well B: FE chain against the exact frequencies (free top), second order",
+                x_label: "elements",
+                y_label: "|relative frequency error|",
+                lines: &curves,
+                points: &[],
+                log_y: true,
+                vertical: &[],
+            },
+        )?);
+    }
+    Ok(())
 }

@@ -38,6 +38,21 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
+/// A tick label: integers without a decimal part ("1000", not "1000.0"), others with the
+/// fewest decimals (up to four) that show them.
+fn tick_label(v: f64) -> String {
+    if (v - v.round()).abs() <= 1e-9 * v.abs().max(1.0) {
+        return format!("{:.0}", v.round());
+    }
+    for d in 1..=4 {
+        let s = format!("{v:.d$}");
+        if (s.parse::<f64>().unwrap_or(v) - v).abs() <= 1e-9 * v.abs().max(1.0) {
+            return s;
+        }
+    }
+    format!("{v:.4}")
+}
+
 /// Writes `<dir>/<stem>.svg` and `<dir>/<stem>.png`.
 pub fn line_figure(
     dir: &Path,
@@ -133,16 +148,13 @@ where
                 .x_desc(plot.x_label)
                 .y_desc(plot.y_label)
                 .label_style(("sans-serif", 15))
+                // centred vertically: with the default top anchor the embedded font's '.' is
+                // drawn at mid-height in the PNG ("0·2")
                 .x_label_style(
                     TextStyle::from(("sans-serif", 15).into_font())
                         .pos(Pos::new(HPos::Center, VPos::Center)),
                 )
-        // centred vertically: with the default top anchor the embedded font's '.' is drawn at
-        // mid-height in the PNG ("0·2")
-        .x_label_style(
-            TextStyle::from(("sans-serif", 15).into_font())
-                .pos(Pos::new(HPos::Center, VPos::Center)),
-        )
+                .x_label_formatter(&|x| tick_label(*x))
                 .draw()
                 .map_err(|x| e(&x))?;
             let (ylo, yhi) = (chart.y_range().start, chart.y_range().end);

@@ -405,40 +405,157 @@ fn closed_loop_modes_go_from_free_to_clamped_with_the_gains() {
     );
 }
 
+fn run_field(name: &str, out: &std::path::Path) -> std::path::PathBuf {
+    let study = drillprobe::study::Study::load(&repo().join("studies/field").join(name)).unwrap();
+    let outcome = drillprobe::study::runner::run(&study, out).unwrap();
+    assert_eq!(outcome.exit_code, 0, "{name}: {:?}", outcome.error);
+    outcome.folder
+}
+
+fn table(folder: &std::path::Path, name: &str) -> polars::prelude::DataFrame {
+    drillprobe::record::table::read_parquet(&folder.join("tables").join(format!("{name}.parquet")))
+        .unwrap()
+}
+
+fn f64_column(df: &polars::prelude::DataFrame, name: &str) -> Vec<f64> {
+    let c = df
+        .column(name)
+        .unwrap()
+        .cast(&polars::prelude::DataType::Float64)
+        .unwrap();
+    let c = c.f64().unwrap();
+    (0..c.len()).map(|i| c.get(i).unwrap_or(f64::NAN)).collect()
+}
+
+fn str_column(df: &polars::prelude::DataFrame, name: &str) -> Vec<String> {
+    let c = df.column(name).unwrap().str().unwrap();
+    (0..c.len())
+        .map(|i| c.get(i).unwrap_or("").to_string())
+        .collect()
+}
+
+/// The shipped Well B stick-slip study: stick-slip develops from the start-up, its period is
+/// longer than the first natural period (the stick phase), and doubling the elements (160 →
+/// 320) changes the metrics by less than the stated amounts: bit speed maximum 8 %, surface
+/// torque mean 2 %, peak-to-peak 5 %, stick fraction 0.03, period 2 %; the other integrators
+/// on the main mesh (Tsit45 at 1e-11, BDF at 1e-9) agree to the same amounts. The 80-element
+/// run (the speed goal) is only asserted to complete and stick-slip: with the 10 s ramp it ends
+/// on another cycle (period 7.3 s; see the note of issue 16).
 #[test]
-#[ignore]
-fn probe_stick_slip() {
-    let s = well_b(BhaConvention::Sections);
-    for (n, rtol, sp, method) in [
-        (80, 1e-5, Some(120), drillprobe::simulate::OdeMethod::Bdf),
-        (80, 1e-5, Some(120), drillprobe::simulate::OdeMethod::Tsit45),
-        (80, 1e-7, Some(120), drillprobe::simulate::OdeMethod::Tsit45),
-        (
-            160,
-            1e-7,
-            Some(120),
-            drillprobe::simulate::OdeMethod::Tsit45,
-        ),
-    ] {
-        let d = loop_of(
-            &s,
-            n,
-            SetpointProgram::ramp(s.top_drive.setpoint_rad_s, 10.0),
+fn well_b_stick_slip_study_develops_stick_slip_and_is_mesh_converged() {
+    let out = crate::common::tempdir().unwrap();
+    let folder = run_field("well_b_stick_slip.toml", out.path());
+    let df = table(&folder, "stick_slip_metrics");
+    let runs = str_column(&df, "run");
+    assert_eq!(
+        runs,
+        ["main", "convergence", "compare_1", "compare_2", "compare_3"]
+    );
+    let stick = df.column("stick_slip").unwrap().bool().unwrap();
+    assert!((0..stick.len()).all(|i| stick.get(i) == Some(true)));
+    let (bmax, tmean, tp2p, frac, period, natural) = (
+        f64_column(&df, "bit_speed_max_rad_s"),
+        f64_column(&df, "surface_torque_mean_n_m"),
+        f64_column(&df, "surface_torque_peak_to_peak_n_m"),
+        f64_column(&df, "stick_fraction"),
+        f64_column(&df, "period_s"),
+        f64_column(&df, "first_period_clamped_s"),
+    );
+    assert!(
+        period[0] > natural[0] && period[0] < 1.5 * natural[0],
+        "{} vs {}",
+        period[0],
+        natural[0]
+    );
+    assert!(
+        bmax[0] > 2.0 * 40.0 * std::f64::consts::PI / 30.0,
+        "the bit overshoots the set point"
+    );
+    for k in [1, 3, 4] {
+        let rel = |v: &[f64]| (v[k] - v[0]).abs() / v[0].abs();
+        assert!(rel(&bmax) < 0.08, "{}: bit max {:?}", runs[k], bmax);
+        assert!(rel(&tmean) < 0.02, "{}: torque mean {:?}", runs[k], tmean);
+        assert!(rel(&tp2p) < 0.05, "{}: torque p2p {:?}", runs[k], tp2p);
+        assert!(
+            (frac[k] - frac[0]).abs() < 0.03,
+            "{}: stick fraction {:?}",
+            runs[k],
+            frac
         );
-        let settings = IntegratorSettings {
-            rtol,
-            atol: 1e-6,
-            sparse_above_states: sp,
-            method,
-            ..Default::default()
-        };
-        let t = std::time::Instant::now();
-        let run = d.simulate(None, 120.0, 0.01, settings);
-        let el = t.elapsed().as_secs_f64();
-        let m = drillprobe::drillstring::stick_slip::metrics(&run, 60.0, 0.1).unwrap();
-        println!(
-            "n {n} rtol {rtol}: {el:.3} s, {:?}, steps {} {:?}\n{m:?}",
-            run.status, run.counters.steps, run.counters
+        assert!(rel(&period) < 0.02, "{}: period {:?}", runs[k], period);
+    }
+    // the measurement file has the field columns, the noise is there
+    let m = table(&folder, "surface_measurement");
+    let names: Vec<String> = m.get_column_names().iter().map(|c| c.to_string()).collect();
+    assert_eq!(
+        names,
+        [
+            "time_s",
+            "setpoint_rad_s",
+            "surface_torque_n_m",
+            "surface_speed_rad_s"
+        ]
+    );
+    let series = table(&folder, "stick_slip_series");
+    let (clean, noisy) = (
+        f64_column(&series, "surface_torque_n_m"),
+        f64_column(&m, "surface_torque_n_m"),
+    );
+    let n = clean.len();
+    let rms = (clean
+        .iter()
+        .zip(&noisy)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / n as f64)
+        .sqrt();
+    assert!(
+        (rms / (0.01 * tmean[0]) - 1.0).abs() < 0.05,
+        "torque noise rms {rms}"
+    );
+}
+
+/// The shipped frequency study: both conventions in one table, the chain's observed order
+/// near 2, the closed loop damped at 40 rpm with and without the friction slope.
+#[test]
+fn well_b_frequency_and_depth_studies_write_their_tables() {
+    let out = crate::common::tempdir().unwrap();
+    let folder = run_field("well_b_frequencies.toml", out.path());
+    let exact = table(&folder, "exact_frequencies");
+    let conv = str_column(&exact, "bha_convention");
+    assert!(conv.iter().any(|c| c == "sections") && conv.iter().any(|c| c == "uniform_collar"));
+    let conv_table = table(&folder, "chain_convergence");
+    let order = f64_column(&conv_table, "observed_order");
+    let elements = f64_column(&conv_table, "elements");
+    for (o, n) in order.iter().zip(&elements) {
+        if *n >= 80.0 {
+            assert!((1.8..2.4).contains(o), "observed order {o} at {n} elements");
+        }
+    }
+    let cl = table(&folder, "closed_loop_modes");
+    assert!(f64_column(&cl, "damping_ratio").iter().all(|z| *z > 0.0));
+    let folder = run_field("well_b_depth_sweep.toml", out.path());
+    let d = table(&folder, "frequency_vs_depth");
+    let (md, case, mode, f) = (
+        f64_column(&d, "measured_depth_m"),
+        str_column(&d, "case"),
+        d.column("mode")
+            .unwrap()
+            .i64()
+            .unwrap()
+            .into_no_null_iter()
+            .collect::<Vec<_>>(),
+        f64_column(&d, "frequency_hz"),
+    );
+    for c in ["free_top_drive", "clamped", "closed_loop"] {
+        let first: Vec<(f64, f64)> = (0..md.len())
+            .filter(|&i| case[i] == c && mode[i] == 1)
+            .map(|i| (md[i], f[i]))
+            .collect();
+        assert_eq!(first.len(), 31, "{c}: 1000..4000 m every 100 m");
+        assert!(
+            first.windows(2).all(|w| w[1].1 < w[0].1),
+            "{c}: the first frequency falls with depth"
         );
     }
 }

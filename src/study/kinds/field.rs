@@ -447,7 +447,7 @@ pub fn stick_slip(study: &Study, spec: &StickSlipSpec) -> Result<StudyOutput, Er
             run_stick_slip(
                 string,
                 spec,
-                sim.elements,
+                c.elements.unwrap_or(sim.elements),
                 c.method,
                 c.rtol,
                 &format!("compare_{}", k + 1),
@@ -554,6 +554,19 @@ pub fn stick_slip(study: &Study, spec: &StickSlipSpec) -> Result<StudyOutput, Er
             b.stick_fraction - a.stick_fraction,
             100.0 * rel(a.period_s, b.period_s),
         ));
+    }
+    // a run that lands on another stick-slip cycle (the coarse chain has more than one)
+    if let Some(p0) = runs[0].metrics.map(|x| x.period_s) {
+        for r in &runs[1..] {
+            if let Some(p) = r.metrics.map(|x| x.period_s) {
+                if (p - p0).abs() > 0.05 * p0 {
+                    out.notes.push(format!(
+                        "{} run ({} elements, {:?} rtol {:e}) ends on another stick-slip cycle: period {p:.2} s against {p0:.2} s",
+                        r.label, r.elements, r.method, r.rtol
+                    ));
+                }
+            }
+        }
     }
     // surface signals: the measurement file format of the field inverse problems, with noise
     // σ_τ = 1 % of the window's mean torque, σ_ω = 0.05 rad/s (issue 16), seed 16

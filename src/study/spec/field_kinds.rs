@@ -251,7 +251,7 @@ pub struct StickSlipSection {
     pub compare: Vec<IntegratorChoice>,
 }
 
-/// One integrator of the comparison.
+/// One run of the comparison: an integrator and, optionally, another element count.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IntegratorChoice {
@@ -259,6 +259,9 @@ pub struct IntegratorChoice {
     pub method: OdeMethod,
     /// Relative tolerance.
     pub rtol: f64,
+    /// Elements (default: the main run's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub elements: Option<usize>,
 }
 
 fn default_stick_elements() -> usize {
@@ -359,6 +362,11 @@ impl StickSlipSpec {
         {
             if !(t > 0.0 && t < 1e-2) {
                 return Err((k.into(), format!("{t}: must lie in (0, 1e-2)")));
+            }
+        }
+        for c in &s.compare {
+            if let Some(n) = c.elements {
+                check_elements(n, "simulation.compare")?;
             }
         }
         if !(s.atol > 0.0 && s.atol.is_finite()) {
