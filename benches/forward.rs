@@ -305,8 +305,51 @@ fn localization(c: &mut Criterion) {
     group.finish();
 }
 
+/// Well B (issue 16): the exact frequencies, and 120 s of the stick-slip start-up with 80 and
+/// 160 elements, Tsitouras 4(5) against BDF at the shipped tolerances (rtol 1e-9, atol 1e-8).
+fn field_string(c: &mut Criterion) {
+    use drillprobe::drillstring::chain::StringChain;
+    use drillprobe::drillstring::dynamics::{SetpointProgram, StringDynamics};
+    use drillprobe::drillstring::exact::{ExactString, TopCondition};
+    use drillprobe::drillstring::record::{BhaConvention, StringRecord};
+    use drillprobe::simulate::{IntegratorSettings, OdeMethod};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/strings/well_b.toml");
+    let (record, doc) = StringRecord::load(&path).unwrap();
+    let well = record.build(&doc, BhaConvention::Sections, None).unwrap();
+    let exact = ExactString::new(&well, TopCondition::FreeWithTopDrive).unwrap();
+    c.bench_function("field/well_b_exact_first_4_frequencies", |b| {
+        b.iter(|| black_box(exact.first_frequencies(5, 1e-12).unwrap()))
+    });
+    let mut group = c.benchmark_group("field/well_b_stick_slip_120s");
+    group.sample_size(10);
+    for (elements, method, name) in [
+        (80, OdeMethod::Tsit45, "80_elements_tsit45"),
+        (80, OdeMethod::Bdf, "80_elements_bdf"),
+        (160, OdeMethod::Tsit45, "160_elements_tsit45"),
+    ] {
+        let dynamics = StringDynamics::new(
+            StringChain::new(&well, elements).unwrap(),
+            well.top_drive,
+            well.wall_friction,
+            SetpointProgram::ramp(well.top_drive.setpoint_rad_s, 10.0),
+        )
+        .unwrap();
+        let settings = IntegratorSettings {
+            rtol: 1e-9,
+            atol: 1e-8,
+            method,
+            ..Default::default()
+        };
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(dynamics.simulate(None, 120.0, 0.01, settings)))
+        });
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
+    field_string,
     continuous,
     lumped,
     clamp_test,
