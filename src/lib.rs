@@ -14,6 +14,9 @@
 //! - [`continuous`]: the wave-equation model (Eq. 13–25): complete, pole-free root finding,
 //!   M-orthonormal modes ([`continuous::modes`]), modal matrices, eigenvalue sensitivities, and
 //!   the concentrated torques that act on the modal model ([`continuous::modal`]).
+//! - [`drillstring`]: field-scale strings (issue 16): sections and survey from
+//!   `data/strings/*.toml`, exact frequencies by transfer matrices (Wittrick–Williams count),
+//!   the FE chain, the PI top drive, wall friction and stick-slip.
 //! - [`lumped`]: the N-DOF chain (Eq. 8–12), the frequency fit (Table 4) and damping fits
 //!   (Table 5).
 //! - [`coupled`]: the electromechanical bench (Eq. 1–3, SI) on either structure
@@ -70,6 +73,17 @@
 //! | i_A, v_A | armature current and voltage | `current_a`, `voltage_v`, `VoltageProgram` |
 //! | t_r, K_clamp | clamp start, clamp law (ERRATA 10) | `Clamp::start_s`, `ClampMode` |
 //! | α*, β*, σ*, C*, K* | dimensionless coefficients (Eq. 8–12, ERRATA 6) | `DimensionlessLumpedBench::{alpha_1, beta_1, sigma, segment_damping, segment_stiffness}` |
+//!
+//! Field strings (issue 16, Aarsnes & Shor 2018):
+//!
+//! | symbol | meaning | code |
+//! |---|---|---|
+//! | MD, L_s, OD, ID | measured depth, section length and diameters | `DrillString::measured_depth_m`, `Section::{length_m, outer_diameter_m, inner_diameter_m}` |
+//! | J = π(OD⁴ − ID⁴)/32, GJ, ρJ | polar moment, stiffness, inertia per metre | `Section::{polar_moment_m4, torsional_stiffness_n_m2, inertia_per_length_kg_m}` |
+//! | I_TD, k_p, k_i, τ_max, Ω_set | top drive and its PI controller | `TopDrive::{inertia_kg_m2, proportional_gain_n_m_s_per_rad, integral_gain_n_m_per_rad, torque_limit_n_m, setpoint_rad_s}` |
+//! | μ_s, μ_d/μ_s, ω_th | wall friction (static, ratio, threshold) | `CoulombStribeck::{static_coefficient, dynamic_ratio, threshold_speed_rad_s}` |
+//! | N' | wall normal force per metre | `DrillString::normal_force_per_length_n_m` |
+//! | τ, ω_0, ω_bit | surface torque, surface speed, bit speed | `StringTrajectory::{surface_torque_n_m, surface_speed_rad_s, bit_speed_rad_s}` |
 
 pub mod bench;
 pub mod continuous;

@@ -108,10 +108,13 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
 /// few): exit code 2 naming the file, the key and the reason.
 #[test]
 fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
-    let freq = std::fs::read_to_string(repo().join("studies/field/well_b_frequencies.toml")).unwrap();
+    let freq =
+        std::fs::read_to_string(repo().join("studies/field/well_b_frequencies.toml")).unwrap();
     let well = std::fs::read_to_string(repo().join("data/strings/well_b.toml")).unwrap();
     let with_string = |tag: &str, text: String| {
-        let p = repo().join("data/strings").join(format!(".test_bad_{tag}.toml"));
+        let p = repo()
+            .join("data/strings")
+            .join(format!(".test_bad_{tag}.toml"));
         std::fs::write(&p, text).unwrap();
         (
             freq.replace("well_b.toml", &format!(".test_bad_{tag}.toml")),
@@ -119,20 +122,105 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
         )
     };
     let cases: Vec<(&str, (String, Option<PathBuf>), Vec<&str>)> = vec![
-        ("field_unknown_key", (freq.replace("[frequencies]", "[frequencies]\nfoo = 1"), None), vec!["frequencies.foo"]),
-        ("field_with_bench", (format!("{freq}\n[bench]\nfile = \"../../data/bench/paper_bench.toml\"\n"), None), vec!["bench", "not used by kind `string_frequencies`"]),
-        ("field_missing_string", (freq.replace("[string]", "[strung]"), None), vec!["string"]),
-        ("field_missing_file", (freq.replace("well_b.toml", "no_such_well.toml"), None), vec!["string.file", "does not exist"]),
-        ("field_zero_modes", (freq.replace("modes = 4", "modes = 0"), None), vec!["frequencies.modes"]),
-        ("field_shallow", (freq.replace("bha = \"sections\"", "bha = \"sections\"\nmeasured_depth_m = 100.0"), None), vec!["string.measured_depth_m", "BHA"]),
-        ("string_id_above_od", with_string("string_id_above_od", well.replace("inner_diameter_m = { value = 0.123024", "inner_diameter_m = { value = 0.2")), vec!["pipe.inner_diameter_m", "no area"]),
-        ("string_mud_denser", with_string("string_mud_denser", well.replace("density_kg_m3 = { value = 1200.0", "density_kg_m3 = { value = 9000.0")), vec!["mud.density_kg_m3", "float"]),
-        ("string_ratio_above_one", with_string("string_ratio_above_one", well.replace("dynamic_ratio = { value = 0.65", "dynamic_ratio = { value = 1.3")), vec!["wall_friction.dynamic_ratio", "(0, 1]"]),
-        ("string_survey_short", with_string("string_survey_short", well.replace("values = [0.0, 0.0, 60.0]", "values = [0.0, 60.0]")), vec!["survey.inclination_deg"]),
-        ("string_unknown_key", with_string("string_unknown_key", well.replace("[mud]", "[mud]\nviscosity_pa_s = { value = 0.03, source = \"x\" }")), vec!["viscosity_pa_s"]),
+        (
+            "field_unknown_key",
+            (
+                freq.replace("[frequencies]", "[frequencies]\nfoo = 1"),
+                None,
+            ),
+            vec!["frequencies.foo"],
+        ),
+        (
+            "field_with_bench",
+            (
+                format!("{freq}\n[bench]\nfile = \"../../data/bench/paper_bench.toml\"\n"),
+                None,
+            ),
+            vec!["bench", "not used by kind `string_frequencies`"],
+        ),
+        (
+            "field_missing_string",
+            (freq.replace("[string]", "[strung]"), None),
+            vec!["string"],
+        ),
+        (
+            "field_missing_file",
+            (freq.replace("well_b.toml", "no_such_well.toml"), None),
+            vec!["string.file", "does not exist"],
+        ),
+        (
+            "field_zero_modes",
+            (freq.replace("modes = 4", "modes = 0"), None),
+            vec!["frequencies.modes"],
+        ),
+        (
+            "field_shallow",
+            (
+                freq.replace(
+                    "bha = \"sections\"",
+                    "bha = \"sections\"\nmeasured_depth_m = 100.0",
+                ),
+                None,
+            ),
+            vec!["string.measured_depth_m", "BHA"],
+        ),
+        (
+            "string_id_above_od",
+            with_string(
+                "string_id_above_od",
+                well.replace(
+                    "inner_diameter_m = { value = 0.123024",
+                    "inner_diameter_m = { value = 0.2",
+                ),
+            ),
+            vec!["pipe.inner_diameter_m", "no area"],
+        ),
+        (
+            "string_mud_denser",
+            with_string(
+                "string_mud_denser",
+                well.replace(
+                    "density_kg_m3 = { value = 1200.0",
+                    "density_kg_m3 = { value = 9000.0",
+                ),
+            ),
+            vec!["mud.density_kg_m3", "float"],
+        ),
+        (
+            "string_ratio_above_one",
+            with_string(
+                "string_ratio_above_one",
+                well.replace(
+                    "dynamic_ratio = { value = 0.65",
+                    "dynamic_ratio = { value = 1.3",
+                ),
+            ),
+            vec!["wall_friction.dynamic_ratio", "(0, 1]"],
+        ),
+        (
+            "string_survey_short",
+            with_string(
+                "string_survey_short",
+                well.replace("values = [0.0, 0.0, 60.0]", "values = [0.0, 60.0]"),
+            ),
+            vec!["survey.inclination_deg"],
+        ),
+        (
+            "string_unknown_key",
+            with_string(
+                "string_unknown_key",
+                well.replace(
+                    "[mud]",
+                    "[mud]\nviscosity_pa_s = { value = 0.03, source = \"x\" }",
+                ),
+            ),
+            vec!["viscosity_pa_s"],
+        ),
     ];
     for (tag, (text, string_file), needles) in cases {
-        let p = repo().join("studies/field").join(format!(".test_bad_{tag}.toml"));
+        let p = repo()
+            .join("studies/field")
+            .join(format!(".test_bad_{tag}.toml"));
         std::fs::write(&p, &text).unwrap();
         let mut n = needles.clone();
         n.push(".test_bad_");

@@ -412,6 +412,29 @@ fn run_field(name: &str, out: &std::path::Path) -> std::path::PathBuf {
     outcome.folder
 }
 
+/// The entities a field recording promises (checked with the rerun CLI where it is installed,
+/// as the bench recordings are).
+fn assert_recording_has(folder: &std::path::Path, entities: &[&str]) {
+    let Some(cli) = crate::common::rerun_cli() else {
+        if std::env::var_os("CI").is_some() {
+            panic!("rerun CLI 0.36.3 not found in CI");
+        }
+        eprintln!("SKIPPED field recording check: no rerun 0.36.3 CLI");
+        return;
+    };
+    let text = crate::common::rrd_print(&cli, &folder.join("recording.rrd"));
+    for e in entities
+        .iter()
+        .chain(&["/summary", "/viewport", "/string/schematic", "Blueprint,"])
+    {
+        assert!(
+            text.contains(e),
+            "{e} not in the recording of {}",
+            folder.display()
+        );
+    }
+}
+
 fn table(folder: &std::path::Path, name: &str) -> polars::prelude::DataFrame {
     drillprobe::record::table::read_parquet(&folder.join("tables").join(format!("{name}.parquet")))
         .unwrap()
@@ -484,6 +507,15 @@ fn well_b_stick_slip_study_develops_stick_slip_and_is_mesh_converged() {
         );
         assert!(rel(&period) < 0.02, "{}: period {:?}", runs[k], period);
     }
+    assert_recording_has(
+        &folder,
+        &[
+            "/signals/speed_rad_s/bit",
+            "/signals/speed_rad_s/surface",
+            "/signals/surface_torque_n_m/measured",
+            "/signals/surface_torque_n_m/simulated",
+        ],
+    );
     // the measurement file has the field columns, the noise is there
     let m = table(&folder, "surface_measurement");
     let names: Vec<String> = m.get_column_names().iter().map(|c| c.to_string()).collect();
@@ -532,6 +564,13 @@ fn well_b_frequency_and_depth_studies_write_their_tables() {
             assert!((1.8..2.4).contains(o), "observed order {o} at {n} elements");
         }
     }
+    assert_recording_has(
+        &folder,
+        &[
+            "/mode_shapes/free_top_drive/mode_1",
+            "/mode_shapes/clamped/mode_4",
+        ],
+    );
     let cl = table(&folder, "closed_loop_modes");
     assert!(f64_column(&cl, "damping_ratio").iter().all(|z| *z > 0.0));
     let folder = run_field("well_b_depth_sweep.toml", out.path());
