@@ -23,17 +23,27 @@ pub enum Channel {
     /// Drive speed ω_d [rad/s] (the gearbox output).
     #[serde(rename = "drive_speed_rad_s")]
     DriveSpeed,
+    /// Surface (top-drive) torque τ of a field string [N·m].
+    #[serde(rename = "surface_torque_n_m")]
+    SurfaceTorque,
+    /// Surface (top-drive) speed ω_0 of a field string [rad/s].
+    #[serde(rename = "surface_speed_rad_s")]
+    SurfaceSpeed,
 }
 
 impl Channel {
-    /// Every channel, in table order.
+    /// The bench's channels, in table order.
     pub const ALL: [Channel; 2] = [Channel::Current, Channel::DriveSpeed];
+    /// A field string's surface channels, in table order.
+    pub const FIELD: [Channel; 2] = [Channel::SurfaceTorque, Channel::SurfaceSpeed];
 
     /// Column name (SI unit in the name).
     pub fn name(&self) -> &'static str {
         match self {
             Self::Current => "current_a",
             Self::DriveSpeed => "drive_speed_rad_s",
+            Self::SurfaceTorque => "surface_torque_n_m",
+            Self::SurfaceSpeed => "surface_speed_rad_s",
         }
     }
 
@@ -41,13 +51,17 @@ impl Channel {
     pub fn unit(&self) -> &'static str {
         match self {
             Self::Current => "A",
-            Self::DriveSpeed => "rad/s",
+            Self::DriveSpeed | Self::SurfaceSpeed => "rad/s",
+            Self::SurfaceTorque => "N·m",
         }
     }
 
     /// Parses a column name.
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|c| c.name() == name)
+        Self::ALL
+            .into_iter()
+            .chain(Self::FIELD)
+            .find(|c| c.name() == name)
     }
 }
 
@@ -203,6 +217,8 @@ impl Measurement {
         match c {
             Channel::Current => self.current_a.as_deref(),
             Channel::DriveSpeed => self.drive_speed_rad_s.as_deref(),
+            // a bench measurement has no surface channels (field data: `MeasuredData` directly)
+            Channel::SurfaceTorque | Channel::SurfaceSpeed => None,
         }
     }
 

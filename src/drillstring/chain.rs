@@ -4,8 +4,10 @@
 //! **Mesh rule.** For a target of N elements over the measured depth D, section s of length
 //! L_s gets n_s = max(1, round(N L_s / D)) equal elements: every section boundary is a node,
 //! no element spans two sections, and the element length is within a factor of two of D/N
-//! (except a section shorter than D/(2N), which gets one element). A concentrated inertia or a
-//! tight spot sits at the nearest node.
+//! (except a section shorter than D/(2N), which gets one element). A concentrated inertia sits
+//! at the nearest node; a tight spot at depth d inside element [x_e, x_e+1] is shared linearly,
+//! (1 − w) on node e and w on node e+1 with w = (d − x_e)/h (so its depth is a smooth
+//! parameter inside an element).
 //!
 //! Element e (length h, GJ, ρJ): stiffness GJ/h between its nodes, ρJh/2 of inertia at each.
 //! The lumped-mass frequencies converge to the exact ones from below, error O(h²)
@@ -47,6 +49,9 @@ pub struct StringChain {
     pub node_static_friction_n_m: Vec<f64>,
     /// Tight-spot static levels per node [N·m].
     pub node_tight_spot_n_m: Vec<f64>,
+    /// ∫ N'(x) r_o(x) dx over the node's half elements [N·m]: the static wall friction per unit
+    /// friction coefficient (`node_static_friction_n_m` = μ_s × this).
+    pub node_normal_moment_n_m: Vec<f64>,
     /// Elements per section (the mesh rule's result).
     pub elements_per_section: Vec<usize>,
 }
@@ -102,13 +107,17 @@ impl StringChain {
             let half = 0.5 * s.inertia_per_length_kg_m() * h;
             inertia[e] += half;
             inertia[e + 1] += half;
-            // friction capacity of each half element, 4-point Gauss on the survey
+            // normal moment ∫N' r_o of each half element, 4-point Gauss on the survey
             for (node, (lo, hi)) in [(e, (a, 0.5 * (a + b))), (e + 1, (0.5 * (a + b), b))] {
                 let (mid, rad) = (0.5 * (lo + hi), 0.5 * (hi - lo));
                 friction[node] += GAUSS4
                     .iter()
                     .map(|(x, w)| {
-                        w * rad * string.static_friction_per_length_n_m_per_m(mid + rad * x)
+                        let md = mid + rad * x;
+                        w * rad
+                            * string.normal_force_per_length_n_m(md)
+                            * 0.5
+                            * string.section_at(md).outer_diameter_m
                     })
                     .sum::<f64>();
             }
@@ -130,8 +139,13 @@ impl StringChain {
         }
         let mut tight = vec![0.0; n_nodes];
         for t in &string.tight_spots {
-            tight[nearest(t.measured_depth_m)] += t.level_n_m;
+            let (e, w) = element_share(&node_depth, t.measured_depth_m);
+            tight[e] += (1.0 - w) * t.level_n_m;
+            tight[e + 1] += w * t.level_n_m;
         }
+        let normal_moment = friction.clone();
+        let mu = string.wall_friction.static_coefficient;
+        friction.iter_mut().for_each(|f| *f *= mu);
         Ok(Self {
             node_depth_m: node_depth,
             element_stiffness_n_m: stiffness,
@@ -141,8 +155,14 @@ impl StringChain {
             node_damping_n_m_s: damping,
             node_static_friction_n_m: friction,
             node_tight_spot_n_m: tight,
+            node_normal_moment_n_m: normal_moment,
             elements_per_section: per_section,
         })
+    }
+
+    /// The element holding depth `md_m` and the share w of its lower node (see module docs).
+    pub fn tight_spot_share(&self, md_m: f64) -> (usize, f64) {
+        element_share(&self.node_depth_m, md_m)
     }
 
     /// Number of nodes.
@@ -231,4 +251,16 @@ impl StringChain {
         }
         d
     }
+}
+
+/// (element e, w) with node_depth[e] ≤ d ≤ node_depth[e+1] and w = (d − x_e)/h ∈ [0, 1].
+fn element_share(node_depth: &[f64], md_m: f64) -> (usize, f64) {
+    let last = node_depth.len() - 2;
+    let e = node_depth
+        .windows(2)
+        .position(|w| md_m <= w[1])
+        .unwrap_or(last)
+        .min(last);
+    let h = node_depth[e + 1] - node_depth[e];
+    (e, ((md_m - node_depth[e]) / h).clamp(0.0, 1.0))
 }

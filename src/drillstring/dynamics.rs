@@ -16,7 +16,7 @@ use faer::complex::Complex;
 
 use super::chain::StringChain;
 use super::wall_friction::{CoulombStribeck, SpeedFrictionLaw};
-use super::TopDrive;
+use super::{TightSpot, TopDrive};
 use crate::error::{ModelError, NumericalError};
 use crate::simulate::{integrate_ode, IntegrationStatus, IntegratorCounters, IntegratorSettings};
 
@@ -106,7 +106,49 @@ pub struct StringDynamics {
     pub setpoint: SetpointProgram,
     /// Append the three work integrals to the state.
     pub track_work: bool,
+    /// The tight spots the chain carries (for their parameter derivatives).
+    pub tight_spots: Vec<TightSpot>,
     mass: Vec<f64>,
+}
+
+/// The parameters a string's forward sensitivities are taken with respect to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StringParameter {
+    /// μ_s, the static wall-friction coefficient (the dynamic one is r μ_s).
+    WallFrictionCoefficient,
+    /// r = μ_d/μ_s (wall and tight spot).
+    DynamicRatio,
+    /// Measured depth of the (first) tight spot [m].
+    TightSpotDepth,
+    /// Static level of the (first) tight spot [N·m].
+    TightSpotLevel,
+}
+
+impl crate::forward::ModelParameter for StringParameter {
+    fn name(&self) -> &'static str {
+        match self {
+            Self::WallFrictionCoefficient => "wall_friction_coefficient",
+            Self::DynamicRatio => "dynamic_ratio",
+            Self::TightSpotDepth => "tight_spot_depth_m",
+            Self::TightSpotLevel => "tight_spot_level_n_m",
+        }
+    }
+    fn symbol(&self) -> &'static str {
+        match self {
+            Self::WallFrictionCoefficient => "μ_s",
+            Self::DynamicRatio => "μ_d/μ_s",
+            Self::TightSpotDepth => "d_t",
+            Self::TightSpotLevel => "T_t",
+        }
+    }
+    fn unit(&self) -> &'static str {
+        match self {
+            Self::WallFrictionCoefficient | Self::DynamicRatio => "1",
+            Self::TightSpotDepth => "m",
+            Self::TightSpotLevel => "N·m",
+        }
+    }
 }
 
 /// Energies at one state [J].
@@ -170,6 +212,7 @@ impl StringDynamics {
             law,
             setpoint,
             track_work: false,
+            tight_spots: Vec::new(),
             mass,
         })
     }
@@ -462,6 +505,148 @@ impl StringDynamics {
             counters,
             status,
         }
+    }
+}
+
+impl StringDynamics {
+    /// ∂f/∂p at (t, y): the explicit dependence of the right-hand side on a parameter
+    /// (the chain's wall friction is μ_s × its normal moment; a tight spot at depth d is shared
+    /// (1 − w, w) between the nodes of its element, w = (d − x_e)/h).
+    pub fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        let n = self.n_nodes();
+        let omega = &y[n..2 * n];
+        match p {
+            StringParameter::WallFrictionCoefficient => {
+                for i in 0..n {
+                    let f = self.law.shape_and_slope(omega[i]).0;
+                    out[n + i] = -self.chain.node_normal_moment_n_m[i] * f / self.mass[i];
+                }
+            }
+            StringParameter::DynamicRatio => {
+                for i in 0..n {
+                    let level =
+                        self.chain.node_static_friction_n_m[i] + self.chain.node_tight_spot_n_m[i];
+                    if level == 0.0 {
+                        continue;
+                    }
+                    let w = omega[i];
+                    let t = (w / self.law.regularization_speed_rad_s).tanh();
+                    let q = w / self.law.threshold_speed_rad_s;
+                    // ∂/∂r of tanh(u)[r + (1 − r)e^{−q²}]
+                    out[n + i] = -level * t * (1.0 - (-q * q).exp()) / self.mass[i];
+                }
+            }
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {
+                let Some(spot) = self.tight_spots.first() else {
+                    return;
+                };
+                let (e, w) = self.chain.tight_spot_share(spot.measured_depth_m);
+                let h = self.chain.node_depth_m[e + 1] - self.chain.node_depth_m[e];
+                let (fe, fe1) = (
+                    self.law.shape_and_slope(omega[e]).0,
+                    self.law.shape_and_slope(omega[e + 1]).0,
+                );
+                let (de, de1) = if p == StringParameter::TightSpotLevel {
+                    (1.0 - w, w)
+                } else {
+                    (-spot.level_n_m / h, spot.level_n_m / h)
+                };
+                out[n + e] = -de * fe / self.mass[e];
+                out[n + e + 1] = -de1 * fe1 / self.mass[e + 1];
+            }
+        }
+    }
+
+    /// ∂τ/∂y·s: the surface torque's sensitivity from a state sensitivity s.
+    pub fn surface_torque_sensitivity(&self, t: f64, y: &[f64], s: &[f64]) -> f64 {
+        let n = self.n_nodes();
+        let (_, _, dw, dz) = self.controller(t, y);
+        dw * s[n] + dz * s[2 * n]
+    }
+
+    /// Integrates the state and its forward sensitivities to `params` together (the augmented
+    /// system s_q' = J s_q + ∂f/∂p_q, s_q(0) = 0: the start from rest does not depend on p) and
+    /// samples both at `times_s` (> 0, increasing). Meant for Tsit45 (explicit: the augmented
+    /// Jacobian is not needed); with BDF the Newton matrix is the block-diagonal approximation.
+    #[allow(clippy::type_complexity)]
+    pub fn simulate_with_sensitivities(
+        &self,
+        params: &[StringParameter],
+        times_s: &[f64],
+        settings: IntegratorSettings,
+    ) -> Result<(Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>, IntegratorCounters), (f64, String)> {
+        let m = self.n_states();
+        let np = params.len();
+        let mut y = vec![0.0; m * (1 + np)];
+        let mut bounds: Vec<f64> = self
+            .setpoint
+            .breakpoints()
+            .into_iter()
+            .filter(|&b| b > 0.0 && b < times_s[times_s.len() - 1])
+            .collect();
+        bounds.push(times_s[times_s.len() - 1]);
+        bounds.dedup();
+        let mut counters = IntegratorCounters::default();
+        let mut states = Vec::with_capacity(times_s.len());
+        let mut sens = Vec::with_capacity(times_s.len());
+        let (mut t0, mut k) = (0.0, 0);
+        for &t1 in &bounds {
+            let mut t_eval: Vec<f64> = times_s[k..]
+                .iter()
+                .copied()
+                .take_while(|&t| t < t1 - 1e-12)
+                .collect();
+            let inside = t_eval.len();
+            t_eval.push(t1);
+            let (a, b) = (self.clone(), self.clone());
+            let params_a = params.to_vec();
+            let rhs = move |t: f64, x: &[f64], d: &mut [f64]| {
+                let (state, rest) = x.split_at(m);
+                let (d_state, d_rest) = d.split_at_mut(m);
+                a.rhs(t, state, d_state);
+                let mut col = vec![0.0; m];
+                for (q, p) in params_a.iter().enumerate() {
+                    let s = &rest[q * m..(q + 1) * m];
+                    let out = &mut d_rest[q * m..(q + 1) * m];
+                    a.jacobian_times(t, state, s, out);
+                    a.parameter_derivative(*p, state, &mut col);
+                    for (o, c) in out.iter_mut().zip(&col) {
+                        *o += c;
+                    }
+                }
+            };
+            let jv = move |t: f64, x: &[f64], v: &[f64], out: &mut [f64]| {
+                for q in 0..=np {
+                    b.jacobian_times(
+                        t,
+                        &x[..m],
+                        &v[q * m..(q + 1) * m],
+                        &mut out[q * m..(q + 1) * m],
+                    );
+                }
+            };
+            let (out, c, failure) = integrate_ode(t0, &y, &t_eval, rhs, jv, settings);
+            counters.add(&c);
+            if let Some(f) = failure {
+                return Err(f);
+            }
+            y = out[out.len() - 1].clone();
+            let hit = times_s
+                .get(k + inside)
+                .is_some_and(|&t| (t - t1).abs() <= 1e-12);
+            for row in out.into_iter().take(inside + usize::from(hit)) {
+                states.push(row[..m].to_vec());
+                sens.push(
+                    (0..np)
+                        .map(|q| row[m * (1 + q)..m * (2 + q)].to_vec())
+                        .collect(),
+                );
+            }
+            k += inside + usize::from(hit);
+            t0 = t1;
+        }
+        Ok((states, sens, counters))
     }
 }
 

@@ -67,6 +67,8 @@ impl BenchOperator {
         match c {
             Channel::Current => y[model.current_index()],
             Channel::DriveSpeed => model.drive.dot(&y[n..2 * n]),
+            // not a bench channel (`channels()` does not offer it)
+            Channel::SurfaceTorque | Channel::SurfaceSpeed => f64::NAN,
         }
     }
 

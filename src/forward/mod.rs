@@ -14,6 +14,7 @@
 pub mod bench;
 pub mod build;
 pub mod equation_error;
+pub mod string;
 
 use std::fmt::Debug;
 

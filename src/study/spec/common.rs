@@ -339,6 +339,8 @@ impl NoiseSection {
         match c {
             Channel::Current => self.current_sigma_a,
             Channel::DriveSpeed => self.drive_speed_sigma_rad_s,
+            // not a bench channel: no σ (MeasuredData::new rejects it)
+            Channel::SurfaceTorque | Channel::SurfaceSpeed => f64::NAN,
         }
     }
 

@@ -1,0 +1,225 @@
+//! A field string as a forward operator: the closed loop (FE chain, PI top drive, wall friction,
+//! tight spots) under a set-point program predicts the surface torque and speed, with forward
+//! sensitivities to the wall-friction coefficient, the dynamic ratio and a tight spot's depth
+//! and level ([`StringParameter`]).
+
+use crate::drillstring::chain::StringChain;
+use crate::drillstring::dynamics::{SetpointProgram, StringDynamics, StringParameter};
+use crate::drillstring::{DrillString, TightSpot};
+use crate::forward::{
+    Channel, ContactOperator, ForwardFailure, ForwardOperator, Prediction, SensitivePrediction,
+};
+use crate::simulate::IntegratorSettings;
+
+/// String + experiment + discretization + integrator.
+#[derive(Debug, Clone)]
+pub struct StringOperator {
+    /// The string (its parameters are what the estimators set).
+    pub string: DrillString,
+    /// Elements of the chain.
+    pub elements: usize,
+    /// The set point.
+    pub setpoint: SetpointProgram,
+    /// Integrator.
+    pub settings: IntegratorSettings,
+    times_s: Vec<f64>,
+}
+
+impl StringOperator {
+    /// An operator sampling at `times_s`.
+    pub fn new(
+        string: DrillString,
+        elements: usize,
+        setpoint: SetpointProgram,
+        settings: IntegratorSettings,
+        times_s: Vec<f64>,
+    ) -> Self {
+        Self {
+            string,
+            elements,
+            setpoint,
+            settings,
+            times_s,
+        }
+    }
+
+    /// The closed loop at the current parameters.
+    pub fn dynamics(&self) -> Result<StringDynamics, ForwardFailure> {
+        let fail = |e: crate::error::ModelError| ForwardFailure {
+            time_s: 0.0,
+            reason: e.to_string(),
+        };
+        let chain = StringChain::new(&self.string, self.elements).map_err(fail)?;
+        let mut d = StringDynamics::new(
+            chain,
+            self.string.top_drive,
+            self.string.wall_friction,
+            self.setpoint.clone(),
+        )
+        .map_err(fail)?;
+        d.tight_spots = self.string.tight_spots.clone();
+        Ok(d)
+    }
+
+    fn run(
+        &self,
+        channels: &[Channel],
+        wrt: &[StringParameter],
+    ) -> Result<SensitivePrediction, ForwardFailure> {
+        let d = self.dynamics()?;
+        let n = d.n_nodes();
+        // the samples after t = 0 (the state at 0 is rest, its sensitivity zero)
+        let first = usize::from(self.times_s.first().is_some_and(|&t| t <= 0.0));
+        let (states, sens, _) = d
+            .simulate_with_sensitivities(wrt, &self.times_s[first..], self.settings)
+            .map_err(|(time_s, reason)| ForwardFailure { time_s, reason })?;
+        let rest = vec![0.0; d.n_states()];
+        let zero_sens = vec![vec![0.0; d.n_states()]; wrt.len()];
+        let all_states: Vec<&Vec<f64>> = std::iter::repeat_n(&rest, first)
+            .chain(states.iter())
+            .collect();
+        let all_sens: Vec<&Vec<Vec<f64>>> = std::iter::repeat_n(&zero_sens, first)
+            .chain(sens.iter())
+            .collect();
+        let mut signals = Vec::new();
+        let mut sensitivities = Vec::new();
+        for c in channels {
+            let (sig, s): (Vec<f64>, Vec<Vec<f64>>) = match c {
+                Channel::SurfaceSpeed => (
+                    all_states.iter().map(|y| y[n]).collect(),
+                    (0..wrt.len())
+                        .map(|q| all_sens.iter().map(|s| s[q][n]).collect())
+                        .collect(),
+                ),
+                Channel::SurfaceTorque => (
+                    all_states
+                        .iter()
+                        .zip(&self.times_s)
+                        .map(|(y, &t)| d.surface_torque_n_m(t, y))
+                        .collect(),
+                    (0..wrt.len())
+                        .map(|q| {
+                            all_states
+                                .iter()
+                                .zip(&all_sens)
+                                .zip(&self.times_s)
+                                .map(|((y, s), &t)| d.surface_torque_sensitivity(t, y, &s[q]))
+                                .collect()
+                        })
+                        .collect(),
+                ),
+                other => {
+                    return Err(ForwardFailure {
+                        time_s: 0.0,
+                        reason: format!("a string has no channel {}", other.name()),
+                    })
+                }
+            };
+            signals.push(sig);
+            sensitivities.push(s);
+        }
+        Ok(SensitivePrediction {
+            signals,
+            sensitivities,
+        })
+    }
+}
+
+impl ForwardOperator for StringOperator {
+    type Parameter = StringParameter;
+
+    fn label(&self) -> String {
+        format!("string_chain_{}", self.elements)
+    }
+
+    fn sample_times_s(&self) -> &[f64] {
+        &self.times_s
+    }
+
+    fn set_sample_times_s(&mut self, times_s: Vec<f64>) {
+        self.times_s = times_s;
+    }
+
+    fn channels(&self) -> Vec<Channel> {
+        Channel::FIELD.to_vec()
+    }
+
+    fn value(&self, p: StringParameter) -> f64 {
+        match p {
+            StringParameter::WallFrictionCoefficient => {
+                self.string.wall_friction.static_coefficient
+            }
+            StringParameter::DynamicRatio => self.string.wall_friction.dynamic_ratio,
+            StringParameter::TightSpotDepth => self
+                .string
+                .tight_spots
+                .first()
+                .map_or(f64::NAN, |t| t.measured_depth_m),
+            StringParameter::TightSpotLevel => {
+                self.string.tight_spots.first().map_or(0.0, |t| t.level_n_m)
+            }
+        }
+    }
+
+    fn set_value(&mut self, p: StringParameter, value: f64) {
+        match p {
+            StringParameter::WallFrictionCoefficient => {
+                self.string.wall_friction.static_coefficient = value
+            }
+            StringParameter::DynamicRatio => self.string.wall_friction.dynamic_ratio = value,
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {
+                if self.string.tight_spots.is_empty() {
+                    self.string.tight_spots.push(TightSpot {
+                        measured_depth_m: 0.5 * self.string.measured_depth_m(),
+                        level_n_m: 0.0,
+                    });
+                }
+                let t = &mut self.string.tight_spots[0];
+                if p == StringParameter::TightSpotDepth {
+                    t.measured_depth_m = value;
+                } else {
+                    t.level_n_m = value;
+                }
+            }
+        }
+    }
+
+    fn predict(&self, channels: &[Channel]) -> Result<Prediction, ForwardFailure> {
+        self.run(channels, &[])
+            .map(|p| Prediction { signals: p.signals })
+    }
+
+    fn predict_with_sensitivities(
+        &self,
+        channels: &[Channel],
+        wrt: &[StringParameter],
+    ) -> Result<SensitivePrediction, ForwardFailure> {
+        self.run(channels, wrt)
+    }
+}
+
+impl ContactOperator for StringOperator {
+    fn length_m(&self) -> f64 {
+        self.string.measured_depth_m()
+    }
+    fn kinks_m(&self) -> Vec<f64> {
+        let b = self.string.section_boundaries_m();
+        b[1..b.len() - 1].to_vec()
+    }
+    fn contact_count(&self) -> usize {
+        self.string.tight_spots.len().min(1)
+    }
+    fn add_contact(&mut self, position_m: f64, level_n_m: f64) {
+        // one tight spot is carried (its depth and level are the parameters)
+        self.string.tight_spots = vec![TightSpot {
+            measured_depth_m: position_m,
+            level_n_m,
+        }];
+    }
+    fn contact_position(&self, _k: usize) -> StringParameter {
+        StringParameter::TightSpotDepth
+    }
+    fn contact_level(&self, _k: usize) -> StringParameter {
+        StringParameter::TightSpotLevel
+    }
+}
