@@ -566,8 +566,8 @@ impl StringDynamics {
     }
 
     /// Integrates the state and its forward sensitivities to `params` together (the augmented
-    /// system s_q' = J s_q + ∂f/∂p_q, s_q(0) = 0: the start from rest does not depend on p) and
-    /// samples both at `times_s` (> 0, increasing). Meant for Tsit45 (explicit: the augmented
+    /// system s_q' = J s_q + ∂f/∂p_q) from `start` = (y0, ∂y0/∂p) or from rest (s(0) = 0: rest
+    /// does not depend on p) and samples both at `times_s` (> 0, increasing). Meant for Tsit45 (explicit: the augmented
     /// Jacobian is not needed); with BDF the Newton matrix is the block-diagonal approximation.
     #[allow(clippy::type_complexity)]
     pub fn simulate_with_sensitivities(
@@ -575,10 +575,17 @@ impl StringDynamics {
         params: &[StringParameter],
         times_s: &[f64],
         settings: IntegratorSettings,
+        start: Option<(&[f64], &[Vec<f64>])>,
     ) -> Result<(Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>, IntegratorCounters), (f64, String)> {
         let m = self.n_states();
         let np = params.len();
         let mut y = vec![0.0; m * (1 + np)];
+        if let Some((y0, s0)) = start {
+            y[..m].copy_from_slice(y0);
+            for (q, s) in s0.iter().enumerate().take(np) {
+                y[m * (1 + q)..m * (2 + q)].copy_from_slice(s);
+            }
+        }
         let mut bounds: Vec<f64> = self
             .setpoint
             .breakpoints()

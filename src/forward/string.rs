@@ -11,9 +11,24 @@ use crate::forward::{
 };
 use crate::simulate::IntegratorSettings;
 
+/// Where a run starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartState {
+    /// At rest (the static friction must break loose).
+    #[default]
+    Rest,
+    /// In steady rotation at the program's first set point
+    /// ([`StringDynamics::steady_rotation`]); its sensitivities ∂y0/∂p by central differences
+    /// of that algebraic state.
+    SteadyRotation,
+}
+
 /// String + experiment + discretization + integrator.
 #[derive(Debug, Clone)]
 pub struct StringOperator {
+    /// Where each run starts.
+    pub start: StartState,
     /// The string (its parameters are what the estimators set).
     pub string: DrillString,
     /// Elements of the chain.
@@ -35,6 +50,7 @@ impl StringOperator {
         times_s: Vec<f64>,
     ) -> Self {
         Self {
+            start: StartState::Rest,
             string,
             elements,
             setpoint,
@@ -68,13 +84,45 @@ impl StringOperator {
     ) -> Result<SensitivePrediction, ForwardFailure> {
         let d = self.dynamics()?;
         let n = d.n_nodes();
-        // the samples after t = 0 (the state at 0 is rest, its sensitivity zero)
+        let (y0, s0) = match self.start {
+            StartState::Rest => (
+                vec![0.0; d.n_states()],
+                vec![vec![0.0; d.n_states()]; wrt.len()],
+            ),
+            StartState::SteadyRotation => {
+                let w0 = self.setpoint.at(0.0);
+                let mut s0 = Vec::with_capacity(wrt.len());
+                for p in wrt {
+                    let v = self.value(*p);
+                    let h = 1e-6 * v.abs().max(1e-3);
+                    let at = |x: f64| -> Result<Vec<f64>, ForwardFailure> {
+                        let mut o = self.clone();
+                        o.set_value(*p, x);
+                        Ok(o.dynamics()?.steady_rotation(w0))
+                    };
+                    let (up, dn) = (at(v + h)?, at(v - h)?);
+                    s0.push(
+                        up.iter()
+                            .zip(&dn)
+                            .map(|(a, b)| (a - b) / (2.0 * h))
+                            .collect(),
+                    );
+                }
+                (d.steady_rotation(w0), s0)
+            }
+        };
+        // the samples after t = 0 (the state at 0 is the start)
         let first = usize::from(self.times_s.first().is_some_and(|&t| t <= 0.0));
         let (states, sens, _) = d
-            .simulate_with_sensitivities(wrt, &self.times_s[first..], self.settings)
+            .simulate_with_sensitivities(
+                wrt,
+                &self.times_s[first..],
+                self.settings,
+                Some((&y0, &s0)),
+            )
             .map_err(|(time_s, reason)| ForwardFailure { time_s, reason })?;
-        let rest = vec![0.0; d.n_states()];
-        let zero_sens = vec![vec![0.0; d.n_states()]; wrt.len()];
+        let rest = y0.clone();
+        let zero_sens = s0.clone();
         let all_states: Vec<&Vec<f64>> = std::iter::repeat_n(&rest, first)
             .chain(states.iter())
             .collect();

@@ -663,3 +663,60 @@ fn string_operator_sensitivities_match_finite_differences() {
         }
     }
 }
+
+#[test]
+#[ignore]
+fn probe_cost_smoothness() {
+    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::forward::string::StringOperator;
+    use drillprobe::forward::{Channel, ForwardOperator};
+    let s = well_b(BhaConvention::Sections);
+    let times: Vec<f64> = (0..=1000).map(|k| 0.05 * k as f64).collect();
+    let rpm = |r: f64| r * std::f64::consts::PI / 30.0;
+    let prog = SetpointProgram {
+        points: vec![
+            (0.0, 0.0),
+            (10.0, rpm(100.0)),
+            (30.0, rpm(100.0)),
+            (32.0, rpm(60.0)),
+        ],
+    };
+    let settings = |rtol| IntegratorSettings {
+        rtol,
+        atol: 1e-8,
+        method: drillprobe::simulate::OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let truth = StringOperator::new(s.clone(), 240, prog.clone(), settings(1e-9), times.clone());
+    let data = truth.predict(&[Channel::SurfaceTorque]).unwrap().signals[0].clone();
+    for rtol in [1e-8, 1e-10] {
+        let op = StringOperator::new(s.clone(), 80, prog.clone(), settings(rtol), times.clone());
+        let sp = op
+            .predict_with_sensitivities(&[Channel::SurfaceTorque], &[P::WallFrictionCoefficient])
+            .unwrap();
+        let sigma = 121.0;
+        let grad: f64 = sp.signals[0]
+            .iter()
+            .zip(&data)
+            .zip(&sp.sensitivities[0][0])
+            .map(|((y, d), s)| (y - d) / sigma * s / sigma)
+            .sum();
+        let cost = |mu: f64| {
+            let mut o = op.clone();
+            o.set_value(P::WallFrictionCoefficient, mu);
+            let y = o.predict(&[Channel::SurfaceTorque]).unwrap().signals[0].clone();
+            0.5 * y
+                .iter()
+                .zip(&data)
+                .map(|(a, b)| ((a - b) / sigma).powi(2))
+                .sum::<f64>()
+        };
+        let c0 = cost(0.3);
+        print!("rtol {rtol}: grad {grad:.4e}, cost(0.3) {c0:.3}; ");
+        for h in [1e-2, 1e-3, 1e-4, 1e-5] {
+            let fd = (cost(0.3 + h) - cost(0.3 - h)) / (2.0 * h);
+            print!("fd h={h}: {fd:.4e}; ");
+        }
+        println!();
+    }
+}

@@ -41,7 +41,7 @@ pub fn run(study: &Study, spec: &EstimateSpec) -> Result<StudyOutput, Error> {
     Ok(out)
 }
 
-fn write_report<P: ModelParameter>(
+pub(crate) fn write_report<P: ModelParameter>(
     report: &EstimationReport<P>,
     data: &crate::measurement::MeasuredData,
     truth: Option<&std::collections::BTreeMap<String, f64>>,

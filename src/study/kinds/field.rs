@@ -641,3 +641,185 @@ pub fn stick_slip(study: &Study, spec: &StickSlipSpec) -> Result<StudyOutput, Er
         .insert("rhs_evaluations".into(), runs[0].rhs as u64);
     Ok(out)
 }
+
+/// `field_estimate`: synthetic surface torque and speed from a finer truth chain plus noise,
+/// then [`crate::inverse::estimate`] on the [`StringOperator`] (the same estimator as the
+/// bench's: LM on the output error, intervals with their parts).
+pub fn field_estimate(
+    study: &Study,
+    spec: &crate::study::spec::FieldEstimateSpec,
+) -> Result<StudyOutput, Error> {
+    use crate::drillstring::dynamics::StringParameter;
+    use crate::drillstring::TightSpot;
+    use crate::forward::string::StringOperator;
+    use crate::forward::{Channel, ForwardOperator, ModelParameter, Unknown};
+    use crate::measurement::{MeasuredChannel, MeasuredData};
+    let base = study.drill_string()?;
+    let mut truth_string = base.clone();
+    if let Some(mu) = spec.truth.wall_friction_coefficient {
+        truth_string.wall_friction.static_coefficient = mu;
+    }
+    if let Some(r) = spec.truth.dynamic_ratio {
+        truth_string.wall_friction.dynamic_ratio = r;
+    }
+    if let Some([d, level]) = spec.truth.tight_spot {
+        truth_string.tight_spots = vec![TightSpot {
+            measured_depth_m: d,
+            level_n_m: level,
+        }];
+    }
+    truth_string.validate()?;
+    let times = spec.protocol.times_s();
+    let program = spec.protocol.program();
+    let settings = |rtol: f64, atol: f64| IntegratorSettings {
+        rtol,
+        atol,
+        method: OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let channels = Channel::FIELD.to_vec();
+    let truth_op = StringOperator::new(
+        truth_string.clone(),
+        spec.truth.elements,
+        program.clone(),
+        settings(spec.truth.rtol, 1e-9),
+        times.clone(),
+    );
+    let mut truth_op = truth_op;
+    truth_op.start = spec.protocol.start;
+    let started = Instant::now();
+    let clean = truth_op
+        .predict(&channels)
+        .map_err(|e| Error::Run(format!("truth model: {e}")))?
+        .signals;
+    let truth_seconds = started.elapsed().as_secs_f64();
+    let mean_torque = clean[0].iter().map(|v| v.abs()).sum::<f64>() / clean[0].len() as f64;
+    let sigmas = [
+        spec.noise.torque_sigma_fraction * mean_torque,
+        spec.noise.speed_sigma_rad_s,
+    ];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(spec.noise.seed);
+    let mut measured = Vec::new();
+    for (c, (sig, sigma)) in channels.iter().zip(clean.iter().zip(sigmas)) {
+        let normal = Normal::new(0.0, sigma)
+            .map_err(|e| NumericalError::new("surface noise", e.to_string()))?;
+        measured.push(MeasuredChannel {
+            channel: *c,
+            values: sig.iter().map(|v| v + normal.sample(&mut rng)).collect(),
+            sigma,
+        });
+    }
+    let data = MeasuredData {
+        file: std::path::PathBuf::from(format!(
+            "synthetic: {}-element truth, seed {}",
+            spec.truth.elements, spec.noise.seed
+        )),
+        time_s: times.clone(),
+        // the input column of the data: the set point (the bench's is the voltage)
+        voltage_v: times.iter().map(|&t| program.at(t)).collect(),
+        channels: measured,
+    };
+    // the estimator: the string file's values except the unknowns' starts
+    let mut estimator_string = base.clone();
+    let tight_unknown = spec.unknowns.iter().any(|u| {
+        matches!(
+            u.parameter,
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel
+        )
+    });
+    if tight_unknown {
+        estimator_string.tight_spots = vec![TightSpot {
+            measured_depth_m: 0.5 * base.measured_depth_m(),
+            level_n_m: 0.0,
+        }];
+    }
+    let mut op = StringOperator::new(
+        estimator_string,
+        spec.estimator.elements,
+        program.clone(),
+        settings(spec.estimator.rtol, spec.estimator.atol),
+        times.clone(),
+    );
+    op.start = spec.protocol.start;
+    for u in &spec.unknowns {
+        op.set_value(u.parameter, u.initial);
+    }
+    let mut reference = op.clone();
+    reference.elements = 2 * spec.estimator.elements;
+    let unknowns: Vec<Unknown<StringParameter>> = spec
+        .unknowns
+        .iter()
+        .map(|u| Unknown {
+            parameter: u.parameter,
+            initial: u.initial,
+            lower: u.lower,
+            upper: u.upper,
+        })
+        .collect();
+    let mut truth = std::collections::BTreeMap::new();
+    for p in [
+        StringParameter::WallFrictionCoefficient,
+        StringParameter::DynamicRatio,
+        StringParameter::TightSpotDepth,
+        StringParameter::TightSpotLevel,
+    ] {
+        let v = truth_op.value(p);
+        if v.is_finite()
+            && !(p == StringParameter::TightSpotLevel && truth_string.tight_spots.is_empty())
+        {
+            truth.insert(p.name().to_string(), v);
+        }
+    }
+    let spinner = crate::progress::spinner(&format!("{}: field estimation", study.name));
+    let report = crate::inverse::estimation::estimate(
+        &op,
+        Some(&reference),
+        data.clone(),
+        unknowns,
+        &spec.estimation,
+    );
+    spinner.finish_and_clear();
+    let mut out = StudyOutput::default();
+    super::estimate::write_report(&report, &data, Some(&truth), &mut out);
+    out.notes.insert(
+        0,
+        format!(
+            "data: {}-element truth ({truth_seconds:.2} s), noise sigma {:.1} N m (torque, {:.1} % of its mean {:.0} N m) and {} rad/s (speed), seed {}; estimator {} elements, discrepancy reference {} elements",
+            spec.truth.elements,
+            sigmas[0],
+            100.0 * spec.noise.torque_sigma_fraction,
+            mean_torque,
+            sigmas[1],
+            spec.noise.seed,
+            spec.estimator.elements,
+            2 * spec.estimator.elements
+        ),
+    );
+    for e in &report.estimates {
+        if let Some(t) = truth.get(e.parameter.name()) {
+            out.notes.push(format!(
+                "{} = {:.5} (95 % [{:.5}, {:.5}]), truth {t:.5}: error {:+.3} %, {}",
+                e.parameter.name(),
+                e.estimate,
+                e.interval.low,
+                e.interval.high,
+                100.0 * (e.estimate - t) / t,
+                if e.interval.low <= *t && *t <= e.interval.high {
+                    "covered"
+                } else {
+                    "NOT covered"
+                }
+            ));
+        }
+    }
+    for (c, sig) in channels.iter().zip(&clean) {
+        out.record.push(RecordItem::SeriesByTime {
+            entity: format!("signals/{}/truth_noise_free", c.name()),
+            timeline: "time".into(),
+            times_s: times.clone(),
+            values: sig.clone(),
+        });
+    }
+    out.record.push(string_schematic(&truth_string));
+    Ok(out)
+}

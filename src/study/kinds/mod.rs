@@ -31,5 +31,6 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::StringFrequencies(s) => field::string_frequencies(study, s),
         StudySpec::StringDepthSweep(s) => field::string_depth_sweep(study, s),
         StudySpec::StickSlip(s) => field::stick_slip(study, s),
+        StudySpec::FieldEstimate(s) => field::field_estimate(study, s),
     }
 }

@@ -48,6 +48,8 @@ pub enum StudyKind {
     StringDepthSweep,
     /// A field string's start-up with a set-point ramp: stick-slip and its metrics.
     StickSlip,
+    /// Wall friction and tight-spot parameters of a field string from surface signals.
+    FieldEstimate,
 }
 
 impl StudyKind {
@@ -55,7 +57,10 @@ impl StudyKind {
     pub fn is_field(self) -> bool {
         matches!(
             self,
-            Self::StringFrequencies | Self::StringDepthSweep | Self::StickSlip
+            Self::StringFrequencies
+                | Self::StringDepthSweep
+                | Self::StickSlip
+                | Self::FieldEstimate
         )
     }
 
@@ -74,6 +79,7 @@ impl StudyKind {
             Self::StringFrequencies => "string_frequencies",
             Self::StringDepthSweep => "string_depth_sweep",
             Self::StickSlip => "stick_slip",
+            Self::FieldEstimate => "field_estimate",
         }
     }
 }

@@ -380,3 +380,232 @@ impl StickSlipSpec {
 pub fn string_path(study_file: &Path, r: &StringRef) -> std::path::PathBuf {
     crate::input::resolve_relative(study_file, &r.file)
 }
+
+/// `[truth]` of a field inverse study: the finer model the synthetic data come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldTruthSection {
+    /// Elements of the truth chain (finer than the estimator's: no inverse crime).
+    pub elements: usize,
+    /// μ_s of the truth (default: the string file's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_friction_coefficient: Option<f64>,
+    /// μ_d/μ_s of the truth (default: the string file's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dynamic_ratio: Option<f64>,
+    /// A tight spot of the truth: [depth_m, level_n_m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tight_spot: Option<[f64; 2]>,
+    /// Relative tolerance of the truth run.
+    #[serde(default = "default_truth_rtol")]
+    pub rtol: f64,
+}
+
+fn default_truth_rtol() -> f64 {
+    1e-9
+}
+
+/// `[protocol]`: the set-point program and the record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldProtocolSection {
+    /// Set point `[[time_s, rpm], …]`, piecewise linear (a repeated time is a step).
+    pub setpoint_rpm: Vec<[f64; 2]>,
+    /// Record length [s].
+    pub t_end_s: f64,
+    /// Sample step [s].
+    pub sample_s: f64,
+    /// `rest` or `steady_rotation` (at the first set point).
+    #[serde(default)]
+    pub start: crate::forward::string::StartState,
+}
+
+impl FieldProtocolSection {
+    /// The set point in rad/s.
+    pub fn program(&self) -> crate::drillstring::dynamics::SetpointProgram {
+        crate::drillstring::dynamics::SetpointProgram {
+            points: self
+                .setpoint_rpm
+                .iter()
+                .map(|p| (p[0], p[1] * std::f64::consts::PI / 30.0))
+                .collect(),
+        }
+    }
+    /// Sample times 0, Δ, …, t_end.
+    pub fn times_s(&self) -> Vec<f64> {
+        let n = (self.t_end_s / self.sample_s).round() as usize;
+        (0..=n).map(|k| k as f64 * self.sample_s).collect()
+    }
+}
+
+/// `[noise]` of a field study: the sensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldNoiseSection {
+    /// σ of the surface torque as a fraction of its mean over the record.
+    #[serde(default = "default_torque_fraction")]
+    pub torque_sigma_fraction: f64,
+    /// σ of the surface speed [rad/s].
+    #[serde(default = "default_speed_sigma")]
+    pub speed_sigma_rad_s: f64,
+    /// Seed.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_torque_fraction() -> f64 {
+    0.01
+}
+fn default_speed_sigma() -> f64 {
+    0.05
+}
+fn default_seed() -> u64 {
+    1
+}
+
+impl Default for FieldNoiseSection {
+    fn default() -> Self {
+        Self {
+            torque_sigma_fraction: default_torque_fraction(),
+            speed_sigma_rad_s: default_speed_sigma(),
+            seed: default_seed(),
+        }
+    }
+}
+
+/// `[estimator]` of a field study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldEstimatorSection {
+    /// Elements of the estimator's chain.
+    pub elements: usize,
+    /// Relative tolerance (Tsitouras 4(5)).
+    #[serde(default = "default_estimator_rtol")]
+    pub rtol: f64,
+    /// Absolute tolerance.
+    #[serde(default = "default_atol_field")]
+    pub atol: f64,
+}
+
+fn default_estimator_rtol() -> f64 {
+    1e-8
+}
+fn default_atol_field() -> f64 {
+    1e-8
+}
+
+/// One `[[unknowns]]` of a field estimation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldUnknown {
+    /// `wall_friction_coefficient`, `dynamic_ratio`, `tight_spot_depth_m`, `tight_spot_level_n_m`.
+    pub parameter: crate::drillstring::dynamics::StringParameter,
+    /// Start.
+    pub initial: f64,
+    /// Lower bound (> 0).
+    pub lower: f64,
+    /// Upper bound.
+    pub upper: f64,
+}
+
+/// `field_estimate`: wall friction (and tight-spot) parameters from surface torque and speed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldEstimateSpec {
+    /// `[study]`.
+    pub study: StudyHeader,
+    /// `[string]`.
+    pub string: StringRef,
+    /// `[truth]`.
+    pub truth: FieldTruthSection,
+    /// `[protocol]`.
+    pub protocol: FieldProtocolSection,
+    /// `[noise]`.
+    #[serde(default)]
+    pub noise: FieldNoiseSection,
+    /// `[estimator]`.
+    pub estimator: FieldEstimatorSection,
+    /// `[[unknowns]]`.
+    pub unknowns: Vec<FieldUnknown>,
+    /// `[estimation]`.
+    #[serde(default)]
+    pub estimation: crate::inverse::estimation::EstimationSettings,
+    /// `[sweep]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<SweepSection>,
+}
+
+impl FieldEstimateSpec {
+    /// The sections besides `[study]`, `[string]`, `[sweep]`.
+    pub const SECTIONS: &'static [&'static str] = &[
+        "truth",
+        "protocol",
+        "noise",
+        "estimator",
+        "unknowns",
+        "estimation",
+    ];
+
+    /// Checks the values against the string's measured depth.
+    pub fn validate(&mut self, measured_depth_m: f64) -> Result<(), KeyError> {
+        check_elements(self.truth.elements, "truth.elements")?;
+        check_elements(self.estimator.elements, "estimator.elements")?;
+        if self.truth.elements <= self.estimator.elements {
+            return Err((
+                "truth.elements".into(),
+                format!(
+                    "{} must exceed estimator.elements = {}: the data must come from a finer model (no inverse crime)",
+                    self.truth.elements, self.estimator.elements
+                ),
+            ));
+        }
+        if let Some([d, level]) = self.truth.tight_spot {
+            if !(d > 0.0 && d < measured_depth_m) {
+                return Err((
+                    "truth.tight_spot".into(),
+                    format!("depth {d} m outside (0, {measured_depth_m}) m"),
+                ));
+            }
+            if !(level.is_finite() && level >= 0.0) {
+                return Err((
+                    "truth.tight_spot".into(),
+                    format!("level {level} N m must be >= 0"),
+                ));
+            }
+        }
+        let p = &self.protocol;
+        if p.setpoint_rpm.is_empty() || p.setpoint_rpm.windows(2).any(|w| w[1][0] < w[0][0]) {
+            return Err((
+                "protocol.setpoint_rpm".into(),
+                "needs [time_s, rpm] points with non-decreasing times".into(),
+            ));
+        }
+        if !(p.t_end_s > 0.0 && p.sample_s > 0.0 && p.t_end_s / p.sample_s <= 1e5) {
+            return Err((
+                "protocol.sample_s".into(),
+                "t_end_s and sample_s must be > 0, at most 1e5 samples".into(),
+            ));
+        }
+        if !(self.noise.torque_sigma_fraction > 0.0 && self.noise.speed_sigma_rad_s > 0.0) {
+            return Err((
+                "noise".into(),
+                "both noise levels must be > 0 (they weight the misfit)".into(),
+            ));
+        }
+        if self.unknowns.is_empty() {
+            return Err(("unknowns".into(), "at least one unknown".into()));
+        }
+        for u in &self.unknowns {
+            if !(u.lower > 0.0 && u.lower <= u.initial && u.initial <= u.upper) {
+                return Err((
+                    "unknowns".into(),
+                    format!("{:?}: need 0 < lower <= initial <= upper", u.parameter),
+                ));
+            }
+        }
+        for t in [self.truth.rtol, self.estimator.rtol] {
+            check_tolerance(t, "estimator.rtol")?;
+        }
+        Ok(())
+    }
+}

@@ -13,7 +13,9 @@ use serde::Deserialize;
 
 use common::{BenchRef, KeyError};
 pub use common::{StudyHeader, StudyKind};
-pub use field_kinds::{StickSlipSpec, StringDepthSweepSpec, StringFrequenciesSpec, StringRef};
+pub use field_kinds::{
+    FieldEstimateSpec, StickSlipSpec, StringDepthSweepSpec, StringFrequenciesSpec, StringRef,
+};
 pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
 };
@@ -52,6 +54,8 @@ pub enum StudySpec {
     StringDepthSweep(StringDepthSweepSpec),
     /// `stick_slip`.
     StickSlip(StickSlipSpec),
+    /// `field_estimate`.
+    FieldEstimate(FieldEstimateSpec),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -70,6 +74,7 @@ macro_rules! each_kind {
             StudySpec::StringFrequencies($s) => $body,
             StudySpec::StringDepthSweep($s) => $body,
             StudySpec::StickSlip($s) => $body,
+            StudySpec::FieldEstimate($s) => $body,
         }
     };
 }
@@ -101,6 +106,7 @@ const ALL_SECTIONS: &[&str] = &[
     "frequencies",
     "depths",
     "simulation",
+    "protocol",
 ];
 
 #[derive(Deserialize)]
@@ -129,6 +135,7 @@ impl StudyKind {
             Self::StringFrequencies => StringFrequenciesSpec::SECTIONS,
             Self::StringDepthSweep => StringDepthSweepSpec::SECTIONS,
             Self::StickSlip => StickSlipSpec::SECTIONS,
+            Self::FieldEstimate => FieldEstimateSpec::SECTIONS,
         }
     }
 }
@@ -174,6 +181,7 @@ impl StudySpec {
             StudyKind::StringFrequencies => Self::StringFrequencies(doc.deserialize()?),
             StudyKind::StringDepthSweep => Self::StringDepthSweep(doc.deserialize()?),
             StudyKind::StickSlip => Self::StickSlip(doc.deserialize()?),
+            StudyKind::FieldEstimate => Self::FieldEstimate(doc.deserialize()?),
         })
     }
 
@@ -204,9 +212,10 @@ impl StudySpec {
             Self::Estimate(s) => &s.bench,
             Self::ContactLocalization(s) => &s.bench,
             Self::InformationLimit(s) => &s.bench,
-            Self::StringFrequencies(_) | Self::StringDepthSweep(_) | Self::StickSlip(_) => {
-                return None
-            }
+            Self::StringFrequencies(_)
+            | Self::StringDepthSweep(_)
+            | Self::StickSlip(_)
+            | Self::FieldEstimate(_) => return None,
         })
     }
 
@@ -216,6 +225,7 @@ impl StudySpec {
             Self::StringFrequencies(s) => Some(&s.string),
             Self::StringDepthSweep(s) => Some(&s.string),
             Self::StickSlip(s) => Some(&s.string),
+            Self::FieldEstimate(s) => Some(&s.string),
             _ => None,
         }
     }
@@ -251,6 +261,7 @@ impl StudySpec {
             Self::StringFrequencies(s) => s.validate().map(|_| None),
             Self::StringDepthSweep(s) => s.validate().map(|_| None),
             Self::StickSlip(s) => s.validate().map(|_| None),
+            Self::FieldEstimate(s) => s.validate(shaft_length_m).map(|_| None),
         }
     }
 }
