@@ -774,6 +774,49 @@ fn field_figures(
             &curves,
         )?);
     }
+    if let Some(r) = run_of.get("field/well_b_tight_spot_information") {
+        let df = frame(r, "depth_information")?;
+        let (proto, depth, nuis, sd) = (
+            strs(&df, "protocol")?,
+            f64s(&df, "tight_spot_depth_m")?,
+            strs(&df, "nuisance")?,
+            f64s(&df, "sigma_crb_depth_m")?,
+        );
+        let mut names: Vec<String> = proto.clone();
+        names.dedup();
+        let mut curves = Vec::new();
+        for name in &names {
+            for (n, label) in [
+                ("friction_held", "mu_s known"),
+                ("friction_free", "mu_s free"),
+            ] {
+                let keep: Vec<usize> = (0..depth.len())
+                    .filter(|&i| &proto[i] == name && nuis[i] == n && sd[i].is_finite())
+                    .collect();
+                if !keep.is_empty() {
+                    curves.push(Curve {
+                        label: format!("{name}, {label}"),
+                        xs: keep.iter().map(|&i| depth[i]).collect(),
+                        ys: keep.iter().map(|&i| sd[i]).collect(),
+                    });
+                }
+            }
+        }
+        report.figures.extend(plot_figure(
+            figures,
+            "field_tight_spot_crb",
+            &Plot {
+                title:
+                    "Well B: Cramer-Rao bound of a 2 kN m tight spot's depth from surface signals",
+                x_label: "tight-spot depth [m]",
+                y_label: "sigma_CRB(depth) [m]",
+                lines: &curves,
+                points: &[],
+                log_y: true,
+                vertical: &[],
+            },
+        )?);
+    }
     if let Some(r) = run_of.get("field/well_b_frequencies") {
         let df = frame(r, "chain_convergence")?;
         let (n, top, mode, err) = (

@@ -664,59 +664,91 @@ fn string_operator_sensitivities_match_finite_differences() {
     }
 }
 
+/// The shipped friction estimation: μ_s from surface torque and speed in steady rotation with
+/// speed steps (ratio held), data from a 240-element truth with noise, an 80-element estimator:
+/// within 0.5 % of the truth, the 95 % interval covers it, residuals at the noise level.
 #[test]
-#[ignore]
-fn probe_cost_smoothness() {
-    use drillprobe::drillstring::dynamics::StringParameter as P;
-    use drillprobe::forward::string::StringOperator;
-    use drillprobe::forward::{Channel, ForwardOperator};
-    let s = well_b(BhaConvention::Sections);
-    let times: Vec<f64> = (0..=1000).map(|k| 0.05 * k as f64).collect();
-    let rpm = |r: f64| r * std::f64::consts::PI / 30.0;
-    let prog = SetpointProgram {
-        points: vec![
-            (0.0, 0.0),
-            (10.0, rpm(100.0)),
-            (30.0, rpm(100.0)),
-            (32.0, rpm(60.0)),
-        ],
-    };
-    let settings = |rtol| IntegratorSettings {
-        rtol,
-        atol: 1e-8,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
-        ..Default::default()
-    };
-    let truth = StringOperator::new(s.clone(), 240, prog.clone(), settings(1e-9), times.clone());
-    let data = truth.predict(&[Channel::SurfaceTorque]).unwrap().signals[0].clone();
-    for rtol in [1e-8, 1e-10] {
-        let op = StringOperator::new(s.clone(), 80, prog.clone(), settings(rtol), times.clone());
-        let sp = op
-            .predict_with_sensitivities(&[Channel::SurfaceTorque], &[P::WallFrictionCoefficient])
-            .unwrap();
-        let sigma = 121.0;
-        let grad: f64 = sp.signals[0]
-            .iter()
-            .zip(&data)
-            .zip(&sp.sensitivities[0][0])
-            .map(|((y, d), s)| (y - d) / sigma * s / sigma)
-            .sum();
-        let cost = |mu: f64| {
-            let mut o = op.clone();
-            o.set_value(P::WallFrictionCoefficient, mu);
-            let y = o.predict(&[Channel::SurfaceTorque]).unwrap().signals[0].clone();
-            0.5 * y
-                .iter()
-                .zip(&data)
-                .map(|(a, b)| ((a - b) / sigma).powi(2))
-                .sum::<f64>()
-        };
-        let c0 = cost(0.3);
-        print!("rtol {rtol}: grad {grad:.4e}, cost(0.3) {c0:.3}; ");
-        for h in [1e-2, 1e-3, 1e-4, 1e-5] {
-            let fd = (cost(0.3 + h) - cost(0.3 - h)) / (2.0 * h);
-            print!("fd h={h}: {fd:.4e}; ");
+fn well_b_friction_estimate_recovers_the_wall_friction() {
+    let out = crate::common::tempdir().unwrap();
+    let folder = run_field("well_b_friction_estimate.toml", out.path());
+    let e = table(&folder, "estimates");
+    let (est, lo, hi, truth) = (
+        f64_column(&e, "estimate"),
+        f64_column(&e, "ci95_low"),
+        f64_column(&e, "ci95_high"),
+        f64_column(&e, "truth"),
+    );
+    assert_eq!(str_column(&e, "parameter"), ["wall_friction_coefficient"]);
+    assert!(
+        (est[0] - truth[0]).abs() < 5e-3 * truth[0],
+        "{} vs {}",
+        est[0],
+        truth[0]
+    );
+    assert!(
+        lo[0] <= truth[0] && truth[0] <= hi[0],
+        "[{}, {}] vs {}",
+        lo[0],
+        hi[0],
+        truth[0]
+    );
+    assert!(
+        hi[0] - lo[0] < 0.01 * truth[0],
+        "interval [{}, {}]",
+        lo[0],
+        hi[0]
+    );
+}
+
+/// The information limit of a tight spot's depth, on a coarse truth and two depths: in steady
+/// rotation (every element sliding, a speed-independent friction) the surface signals do not
+/// see the depth (σ_CRB above the string's length); a start-up from rest does (σ_CRB below
+/// 1 % of the depth). With μ_s free the bound never shrinks.
+#[test]
+fn tight_spot_depth_is_seen_only_where_the_friction_changes() {
+    let text =
+        std::fs::read_to_string(repo().join("studies/field/well_b_tight_spot_information.toml"))
+            .unwrap()
+            .replace("elements = 160", "elements = 40")
+            .replace(
+                "depths_m = [300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0, 2400.0]",
+                "depths_m = [900.0, 1800.0]",
+            );
+    let path = repo().join("studies/field/well_b_tight_spot_information.toml");
+    let study = drillprobe::study::Study::load_text(&path, text).unwrap();
+    let out = crate::common::tempdir().unwrap();
+    let outcome = drillprobe::study::runner::run(&study, out.path()).unwrap();
+    assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
+    let t = table(&outcome.folder, "depth_information");
+    let (proto, depth, nuis, sd) = (
+        str_column(&t, "protocol"),
+        f64_column(&t, "tight_spot_depth_m"),
+        str_column(&t, "nuisance"),
+        f64_column(&t, "sigma_crb_depth_m"),
+    );
+    for k in 0..proto.len() {
+        if proto[k] == "steady_steps" {
+            assert!(
+                sd[k] > 2500.0,
+                "steady rotation sees the depth at {} m: {}",
+                depth[k],
+                sd[k]
+            );
+        } else {
+            assert!(
+                sd[k] < 0.01 * depth[k],
+                "start-up at {} m ({}): {}",
+                depth[k],
+                nuis[k],
+                sd[k]
+            );
         }
-        println!();
+        if nuis[k] == "friction_free" {
+            assert!(
+                sd[k] >= sd[k - 1] * (1.0 - 1e-9),
+                "a free nuisance shrinks the bound at {} m",
+                depth[k]
+            );
+        }
     }
 }

@@ -823,3 +823,117 @@ pub fn field_estimate(
     out.record.push(string_schematic(&truth_string));
     Ok(out)
 }
+
+/// `field_information`: σ_CRB of a tight spot's depth (and level) along the string, per
+/// protocol, from the Fisher information of the truth chain's surface torque and speed
+/// ([`crate::inverse::information::cramer_rao`]); the wall-friction coefficient held, and free.
+pub fn field_information(
+    study: &Study,
+    spec: &crate::study::spec::FieldInformationSpec,
+) -> Result<StudyOutput, Error> {
+    use crate::drillstring::dynamics::StringParameter as P;
+    use crate::drillstring::TightSpot;
+    use crate::forward::string::StringOperator;
+    use crate::forward::{Channel, ForwardOperator};
+    let base = study.drill_string()?;
+    let info = &spec.information;
+    let mut out = StudyOutput::default();
+    let (mut proto_c, mut depth_c, mut nuis_c, mut sd_c, mut sl_c, mut corr_c, mut cond_c) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    let mut worst: Vec<String> = Vec::new();
+    for named in &spec.protocols {
+        let p = &named.protocol;
+        let settings = IntegratorSettings {
+            rtol: spec.truth.rtol,
+            atol: 1e-9,
+            method: OdeMethod::Tsit45,
+            ..Default::default()
+        };
+        let mut curve = (Vec::new(), Vec::new());
+        for &d in &info.depths_m {
+            let mut s = base.clone();
+            s.tight_spots = vec![TightSpot {
+                measured_depth_m: d,
+                level_n_m: info.level_n_m,
+            }];
+            let mut op =
+                StringOperator::new(s, spec.truth.elements, p.program(), settings, p.times_s());
+            op.start = p.start;
+            let torque = op
+                .predict(&[Channel::SurfaceTorque])
+                .map_err(|e| Error::Run(format!("{} at {d} m: {e}", named.name)))?
+                .signals
+                .remove(0);
+            let mean = torque.iter().map(|v| v.abs()).sum::<f64>() / torque.len() as f64;
+            let channels = [
+                (
+                    Channel::SurfaceTorque,
+                    spec.noise.torque_sigma_fraction * mean,
+                ),
+                (Channel::SurfaceSpeed, spec.noise.speed_sigma_rad_s),
+            ];
+            let mut sets = vec![("friction_held", vec![P::TightSpotDepth, P::TightSpotLevel])];
+            if info.with_friction_free {
+                sets.push((
+                    "friction_free",
+                    vec![
+                        P::TightSpotDepth,
+                        P::TightSpotLevel,
+                        P::WallFrictionCoefficient,
+                    ],
+                ));
+            }
+            for (name, wrt) in sets {
+                let crb = crate::inverse::information::cramer_rao(&op, &channels, &wrt)?;
+                proto_c.push(named.name.clone());
+                depth_c.push(d);
+                nuis_c.push(name.to_string());
+                sd_c.push(crb.std[0]);
+                sl_c.push(crb.std[1]);
+                corr_c.push(crb.correlation[0][1]);
+                cond_c.push(crb.condition_number);
+                if name == "friction_held" {
+                    curve.0.push(d);
+                    curve.1.push(crb.std[0]);
+                }
+            }
+        }
+        let finite: Vec<f64> = curve.1.iter().copied().filter(|v| v.is_finite()).collect();
+        worst.push(format!(
+            "{}: sigma_CRB(depth) {} m over {:.0}-{:.0} m (level {} N m, friction held)",
+            named.name,
+            if finite.is_empty() {
+                "infinite".to_string()
+            } else {
+                format!(
+                    "{:.3e} .. {:.3e}",
+                    finite.iter().copied().fold(f64::INFINITY, f64::min),
+                    finite.iter().copied().fold(0.0, f64::max)
+                )
+            },
+            info.depths_m[0],
+            info.depths_m[info.depths_m.len() - 1],
+            info.level_n_m
+        ));
+        out.record.push(RecordItem::Curve {
+            entity: format!("sigma_crb_depth_m/{}", named.name),
+            label: format!("sigma_CRB(depth) [m], {}", named.name),
+            x_axis: XAxis::DEPTH_M,
+            xs: curve.0,
+            ys: curve.1,
+        });
+    }
+    out.notes.extend(worst);
+    out.tables.push(
+        Table::new("depth_information")
+            .with("protocol", ColumnData::Str(proto_c))
+            .with("tight_spot_depth_m", ColumnData::F64(depth_c))
+            .with("nuisance", ColumnData::Str(nuis_c))
+            .with("sigma_crb_depth_m", ColumnData::F64(sd_c))
+            .with("sigma_crb_level_n_m", ColumnData::F64(sl_c))
+            .with("correlation_depth_level", ColumnData::F64(corr_c))
+            .with("condition_number", ColumnData::F64(cond_c)),
+    );
+    out.record.push(string_schematic(base));
+    Ok(out)
+}

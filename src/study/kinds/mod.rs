@@ -32,5 +32,6 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::StringDepthSweep(s) => field::string_depth_sweep(study, s),
         StudySpec::StickSlip(s) => field::stick_slip(study, s),
         StudySpec::FieldEstimate(s) => field::field_estimate(study, s),
+        StudySpec::FieldInformation(s) => field::field_information(study, s),
     }
 }

@@ -50,6 +50,8 @@ pub enum StudyKind {
     StickSlip,
     /// Wall friction and tight-spot parameters of a field string from surface signals.
     FieldEstimate,
+    /// The Cramér–Rao bound of a tight spot's depth along a field string, per protocol.
+    FieldInformation,
 }
 
 impl StudyKind {
@@ -61,6 +63,7 @@ impl StudyKind {
                 | Self::StringDepthSweep
                 | Self::StickSlip
                 | Self::FieldEstimate
+                | Self::FieldInformation
         )
     }
 
@@ -80,6 +83,7 @@ impl StudyKind {
             Self::StringDepthSweep => "string_depth_sweep",
             Self::StickSlip => "stick_slip",
             Self::FieldEstimate => "field_estimate",
+            Self::FieldInformation => "field_information",
         }
     }
 }

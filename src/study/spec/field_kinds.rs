@@ -609,3 +609,96 @@ impl FieldEstimateSpec {
         Ok(())
     }
 }
+
+/// One named protocol of a field information study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NamedProtocol {
+    /// Name in tables and figures.
+    pub name: String,
+    /// The protocol.
+    #[serde(flatten)]
+    pub protocol: FieldProtocolSection,
+}
+
+/// `[information]` of a field information study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldInformationSection {
+    /// Tight-spot depths [m].
+    pub depths_m: Vec<f64>,
+    /// Tight-spot static level [N·m].
+    pub level_n_m: f64,
+    /// Also bound with the wall-friction coefficient free (a nuisance the data must pay for).
+    #[serde(default = "yes")]
+    pub with_friction_free: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// `field_information`: the Cramér–Rao bound of a tight spot's depth along the string, per
+/// protocol.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldInformationSpec {
+    /// `[study]`.
+    pub study: StudyHeader,
+    /// `[string]`.
+    pub string: StringRef,
+    /// `[truth]`: the model the bound is evaluated on.
+    pub truth: FieldTruthSection,
+    /// `[[protocols]]`.
+    pub protocols: Vec<NamedProtocol>,
+    /// `[noise]`.
+    #[serde(default)]
+    pub noise: FieldNoiseSection,
+    /// `[information]`.
+    pub information: FieldInformationSection,
+    /// `[sweep]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<SweepSection>,
+}
+
+impl FieldInformationSpec {
+    /// The sections besides `[study]`, `[string]`, `[sweep]`.
+    pub const SECTIONS: &'static [&'static str] = &["truth", "protocols", "noise", "information"];
+
+    /// Checks the values against the string's measured depth.
+    pub fn validate(&mut self, measured_depth_m: f64) -> Result<(), KeyError> {
+        check_elements(self.truth.elements, "truth.elements")?;
+        if self.protocols.is_empty() {
+            return Err(("protocols".into(), "at least one protocol".into()));
+        }
+        for p in &self.protocols {
+            let q = &p.protocol;
+            if q.setpoint_rpm.is_empty()
+                || !(q.t_end_s > 0.0 && q.sample_s > 0.0 && q.t_end_s / q.sample_s <= 1e5)
+            {
+                return Err((
+                    "protocols".into(),
+                    format!(
+                        "{}: needs set-point points, t_end_s and sample_s > 0",
+                        p.name
+                    ),
+                ));
+            }
+        }
+        let i = &self.information;
+        if i.depths_m.is_empty()
+            || i.depths_m
+                .iter()
+                .any(|&d| !(d > 0.0 && d < measured_depth_m))
+        {
+            return Err((
+                "information.depths_m".into(),
+                format!("depths must lie in (0, {measured_depth_m}) m"),
+            ));
+        }
+        if !(i.level_n_m > 0.0 && i.level_n_m.is_finite()) {
+            return Err(("information.level_n_m".into(), "must be > 0".into()));
+        }
+        Ok(())
+    }
+}

@@ -14,7 +14,8 @@ use serde::Deserialize;
 use common::{BenchRef, KeyError};
 pub use common::{StudyHeader, StudyKind};
 pub use field_kinds::{
-    FieldEstimateSpec, StickSlipSpec, StringDepthSweepSpec, StringFrequenciesSpec, StringRef,
+    FieldEstimateSpec, FieldInformationSpec, StickSlipSpec, StringDepthSweepSpec,
+    StringFrequenciesSpec, StringRef,
 };
 pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
@@ -56,6 +57,8 @@ pub enum StudySpec {
     StickSlip(StickSlipSpec),
     /// `field_estimate`.
     FieldEstimate(FieldEstimateSpec),
+    /// `field_information`.
+    FieldInformation(FieldInformationSpec),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -75,6 +78,7 @@ macro_rules! each_kind {
             StudySpec::StringDepthSweep($s) => $body,
             StudySpec::StickSlip($s) => $body,
             StudySpec::FieldEstimate($s) => $body,
+            StudySpec::FieldInformation($s) => $body,
         }
     };
 }
@@ -107,6 +111,7 @@ const ALL_SECTIONS: &[&str] = &[
     "depths",
     "simulation",
     "protocol",
+    "protocols",
 ];
 
 #[derive(Deserialize)]
@@ -136,6 +141,7 @@ impl StudyKind {
             Self::StringDepthSweep => StringDepthSweepSpec::SECTIONS,
             Self::StickSlip => StickSlipSpec::SECTIONS,
             Self::FieldEstimate => FieldEstimateSpec::SECTIONS,
+            Self::FieldInformation => FieldInformationSpec::SECTIONS,
         }
     }
 }
@@ -182,6 +188,7 @@ impl StudySpec {
             StudyKind::StringDepthSweep => Self::StringDepthSweep(doc.deserialize()?),
             StudyKind::StickSlip => Self::StickSlip(doc.deserialize()?),
             StudyKind::FieldEstimate => Self::FieldEstimate(doc.deserialize()?),
+            StudyKind::FieldInformation => Self::FieldInformation(doc.deserialize()?),
         })
     }
 
@@ -215,7 +222,8 @@ impl StudySpec {
             Self::StringFrequencies(_)
             | Self::StringDepthSweep(_)
             | Self::StickSlip(_)
-            | Self::FieldEstimate(_) => return None,
+            | Self::FieldEstimate(_)
+            | Self::FieldInformation(_) => return None,
         })
     }
 
@@ -226,6 +234,7 @@ impl StudySpec {
             Self::StringDepthSweep(s) => Some(&s.string),
             Self::StickSlip(s) => Some(&s.string),
             Self::FieldEstimate(s) => Some(&s.string),
+            Self::FieldInformation(s) => Some(&s.string),
             _ => None,
         }
     }
@@ -262,6 +271,7 @@ impl StudySpec {
             Self::StringDepthSweep(s) => s.validate().map(|_| None),
             Self::StickSlip(s) => s.validate().map(|_| None),
             Self::FieldEstimate(s) => s.validate(shaft_length_m).map(|_| None),
+            Self::FieldInformation(s) => s.validate(shaft_length_m).map(|_| None),
         }
     }
 }
