@@ -57,6 +57,18 @@ pub struct BhaRecord {
     pub density_kg_m3: Quantity,
 }
 
+/// One `[[inertia]]`: a concentrated inertia on the string (a sub, a stabilizer).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InertiaRecord {
+    /// Name.
+    pub label: String,
+    /// Measured depth [m].
+    pub measured_depth_m: Quantity,
+    /// Inertia [kg·m²].
+    pub inertia_kg_m2: Quantity,
+}
+
 /// `[uniform_collar]`: the published code's BHA convention.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -138,6 +150,9 @@ pub struct StringRecord {
     /// BHA sections, top first.
     #[serde(default)]
     pub bha: Vec<BhaRecord>,
+    /// Concentrated inertias along the string.
+    #[serde(default)]
+    pub inertia: Vec<InertiaRecord>,
     /// The uniform-collar convention, if the source has one.
     #[serde(default)]
     pub uniform_collar: Option<UniformCollarRecord>,
@@ -219,7 +234,15 @@ impl StringRecord {
         let string = DrillString {
             name: self.name.clone(),
             sections,
-            inertias: vec![],
+            inertias: self
+                .inertia
+                .iter()
+                .map(|c| super::ConcentratedInertia {
+                    label: c.label.clone(),
+                    measured_depth_m: c.measured_depth_m.value,
+                    inertia_kg_m2: c.inertia_kg_m2.value,
+                })
+                .collect(),
             survey: Survey {
                 measured_depth_m: sv.measured_depth_m.values.clone(),
                 inclination_rad: sv
@@ -278,6 +301,9 @@ fn key_of(parameter: &str, record: &StringRecord) -> String {
         }
         if record.bha.iter().any(|b| b.label == label) {
             return "bha".into();
+        }
+        if record.inertia.iter().any(|b| b.label == label) {
+            return "inertia".into();
         }
     }
     parameter.to_string()

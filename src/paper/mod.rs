@@ -188,10 +188,14 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             }
         }
     }
-    // the field-scale studies (issue 16): a few seconds together
-    for f in crate::study::collect_study_files(&[opts.repo_root.join("studies").join("field")])? {
-        if let Some(stem) = f.file_stem() {
-            names.push(format!("field/{}", stem.to_string_lossy()));
+    // the field-scale studies (issue 16; about 2.5 min together, most of it the depth
+    // information of the start-up), in the full run only
+    if !opts.quick {
+        for f in crate::study::collect_study_files(&[opts.repo_root.join("studies").join("field")])?
+        {
+            if let Some(stem) = f.file_stem() {
+                names.push(format!("field/{}", stem.to_string_lossy()));
+            }
         }
     }
     studies.clear();
@@ -716,7 +720,7 @@ fn field_figures(
         report.figures.extend(line_figure(
             figures,
             "field_stick_slip_speeds",
-            "Well B start-up to 40 rpm: surface and bit speed (80 elements, Tsit45)",
+            "Well B start-up to 40 rpm: surface and bit speed (160 elements, Tsit45)",
             "time [s]",
             "speed [rad/s]",
             &speeds,

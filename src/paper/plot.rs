@@ -39,8 +39,16 @@ const PALETTE: [RGBColor; 6] = [
 ];
 
 /// A tick label: integers without a decimal part ("1000", not "1000.0"), others with the
-/// fewest decimals (up to four) that show them.
+/// fewest decimals (up to four) that show them; beyond 1e5 or below 1e-3 in scientific
+/// notation ("1e7").
 fn tick_label(v: f64) -> String {
+    if v != 0.0 && (v.abs() >= 1e5 || v.abs() < 1e-3) {
+        // decades of a log axis and very large or small values: 1e7, 2.5e-4
+        let s = format!("{v:.3e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = m.trim_end_matches('0').trim_end_matches('.');
+        return format!("{m}e{e}");
+    }
     if (v - v.round()).abs() <= 1e-9 * v.abs().max(1.0) {
         return format!("{:.0}", v.round());
     }
@@ -155,6 +163,7 @@ where
                         .pos(Pos::new(HPos::Center, VPos::Center)),
                 )
                 .x_label_formatter(&|x| tick_label(*x))
+                .y_label_formatter(&|y| tick_label(*y))
                 .draw()
                 .map_err(|x| e(&x))?;
             let (ylo, yhi) = (chart.y_range().start, chart.y_range().end);

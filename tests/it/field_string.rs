@@ -752,3 +752,60 @@ fn tight_spot_depth_is_seen_only_where_the_friction_changes() {
         }
     }
 }
+
+/// A string file's `[[inertia]]` (a sub) enters the exact model at its depth: a heavy sub
+/// lowers every frequency (Rayleigh), and its depth is validated.
+#[test]
+fn a_concentrated_inertia_from_the_string_file_lowers_the_frequencies() {
+    let text = std::fs::read_to_string(repo().join("data/strings/well_b.toml")).unwrap()
+        + "\n[[inertia]]\nlabel = \"sub\"\nmeasured_depth_m = { value = 1500.0, source = \"test\" }\ninertia_kg_m2 = { value = 50.0, source = \"test\" }\n";
+    let path = repo().join("data/strings/well_b.toml");
+    let doc = drillprobe::input::TomlDocument::from_text(&path, text.clone()).unwrap();
+    let record: StringRecord = doc.deserialize().unwrap();
+    let with_sub = record.build(&doc, BhaConvention::Sections, None).unwrap();
+    assert_eq!(with_sub.inertias.len(), 1);
+    let plain = well_b(BhaConvention::Sections);
+    let f = |s: &DrillString| {
+        ExactString::new(s, TopCondition::FreeWithTopDrive)
+            .unwrap()
+            .first_frequencies(4, 1e-12)
+            .unwrap()
+            .omegas_rad_s
+    };
+    let (a, b) = (f(&with_sub), f(&plain));
+    for j in 1..4 {
+        assert!(a[j] < b[j], "mode {j}: {} vs {}", a[j], b[j]);
+    }
+    let bad = text.replace(
+        "value = 1500.0, source = \"test\"",
+        "value = 3000.0, source = \"test\"",
+    );
+    let doc = drillprobe::input::TomlDocument::from_text(&path, bad).unwrap();
+    let record: StringRecord = doc.deserialize().unwrap();
+    let err = record
+        .build(&doc, BhaConvention::Sections, None)
+        .unwrap_err();
+    assert!(err.to_string().contains("outside the string"), "{err}");
+}
+
+/// Ψ2 and the Coulomb–Stribeck law behind one interface: a `LawTorque` with Ψ2 is the bench's
+/// bearing friction (same torque and slope), so either law can act on the bench as a site torque.
+#[test]
+fn psi2_through_the_law_interface_is_the_bench_friction() {
+    use drillprobe::continuous::modal::ConcentratedTorque;
+    use drillprobe::drillstring::wall_friction::{LawTorque, Psi2Law};
+    let bench = paper_bench(None);
+    let bearing = bench.bearing_friction(0.05);
+    let torque = LawTorque {
+        position_m: 1.0,
+        level_n_m: 0.05,
+        law: std::sync::Arc::new(Psi2Law(bearing)),
+    };
+    for w in [-3e-3, -1e-4, 0.0, 2e-4, 5e-4, 1e-2] {
+        assert!((torque.torque(0.0, 0.0, w) + bearing.torque(w)).abs() < 1e-15);
+        let (_, slope) = torque.partials(0.0, 0.0, w);
+        assert!(
+            (slope + bearing.torque_slope(w)).abs() < 1e-12 * (1.0 + bearing.torque_slope(w).abs())
+        );
+    }
+}
