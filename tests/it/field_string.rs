@@ -809,3 +809,29 @@ fn psi2_through_the_law_interface_is_the_bench_friction() {
         );
     }
 }
+
+/// The shipped tight-spot localization through the bench's pipeline (about a minute: 24
+/// screening candidates are needed; with 12 the refinement stops in the neighbouring valley at
+/// 1259 m): the spot is detected, its depth within 1 % of the measured depth and inside its
+/// 95 % interval, its level within 10 %.
+#[test]
+fn tight_spot_is_located_from_surface_signals() {
+    let path = repo().join("studies/field/well_b_tight_spot_localization.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let study = drillprobe::study::Study::load_text(&path, text).unwrap();
+    let out = crate::common::tempdir().unwrap();
+    let outcome = drillprobe::study::runner::run(&study, out.path()).unwrap();
+    assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
+    let r = table(&outcome.folder, "localization_result");
+    let detected = r.column("detected").unwrap().bool().unwrap().get(0);
+    assert_eq!(detected, Some(true));
+    let (x, lo, hi, level) = (
+        f64_column(&r, "position_m")[0],
+        f64_column(&r, "position_ci95_low_m")[0],
+        f64_column(&r, "position_ci95_high_m")[0],
+        f64_column(&r, "level_n_m")[0],
+    );
+    assert!((x - 1200.0).abs() < 25.0, "depth {x} m");
+    assert!(lo <= 1200.0 && 1200.0 <= hi, "interval [{lo}, {hi}] m");
+    assert!((level - 2000.0).abs() < 200.0, "level {level} N m");
+}

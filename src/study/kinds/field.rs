@@ -937,3 +937,191 @@ pub fn field_information(
     out.record.push(string_schematic(base));
     Ok(out)
 }
+
+/// Synthetic surface data of a string: the truth operator's torque and speed plus noise
+/// (σ_τ = fraction × mean |τ|, σ_ω), as the estimators' weighted data.
+fn synthetic_surface_data(
+    truth: &crate::forward::string::StringOperator,
+    noise: &crate::study::spec::field_kinds::FieldNoiseSection,
+    seed: u64,
+    label: &str,
+) -> Result<(crate::measurement::MeasuredData, f64), Error> {
+    use crate::forward::{Channel, ForwardOperator};
+    use crate::measurement::{MeasuredChannel, MeasuredData};
+    let channels = Channel::FIELD.to_vec();
+    let clean = truth
+        .predict(&channels)
+        .map_err(|e| Error::Run(format!("truth model ({label}): {e}")))?
+        .signals;
+    let mean = clean[0].iter().map(|v| v.abs()).sum::<f64>() / clean[0].len() as f64;
+    let sigmas = [noise.torque_sigma_fraction * mean, noise.speed_sigma_rad_s];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut measured = Vec::new();
+    for (c, (sig, sigma)) in channels.iter().zip(clean.iter().zip(sigmas)) {
+        let normal = Normal::new(0.0, sigma)
+            .map_err(|e| NumericalError::new("surface noise", e.to_string()))?;
+        measured.push(MeasuredChannel {
+            channel: *c,
+            values: sig.iter().map(|v| v + normal.sample(&mut rng)).collect(),
+            sigma,
+        });
+    }
+    let times = truth.sample_times_s().to_vec();
+    Ok((
+        MeasuredData {
+            file: std::path::PathBuf::from(format!("synthetic ({label}), seed {seed}")),
+            voltage_v: times.iter().map(|&t| truth.setpoint.at(t)).collect(),
+            time_s: times,
+            channels: measured,
+        },
+        mean,
+    ))
+}
+
+/// `field_localize`: the tight spot's depth and level through [`crate::inverse::localize`] on
+/// the [`StringOperator`], data from a finer truth chain with noise; the nuisance optionally
+/// calibrated on a tight-spot-free run.
+pub fn field_localize(
+    study: &Study,
+    spec: &crate::study::spec::FieldLocalizeSpec,
+) -> Result<StudyOutput, Error> {
+    use crate::drillstring::TightSpot;
+    use crate::forward::string::StringOperator;
+    use crate::forward::{Channel, ContactOperator, ForwardOperator, Unknown};
+    use crate::inverse::localization::{localize, Calibration};
+    let base = study.drill_string()?;
+    let [depth, level] = spec.truth.tight_spot.expect("validated");
+    let mut truth_string = base.clone();
+    if let Some(mu) = spec.truth.wall_friction_coefficient {
+        truth_string.wall_friction.static_coefficient = mu;
+    }
+    if let Some(r) = spec.truth.dynamic_ratio {
+        truth_string.wall_friction.dynamic_ratio = r;
+    }
+    let settings = |rtol: f64, atol: f64| IntegratorSettings {
+        rtol,
+        atol,
+        method: OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let times = spec.protocol.times_s();
+    let program = spec.protocol.program();
+    let mut truth_free = StringOperator::new(
+        truth_string.clone(),
+        spec.truth.elements,
+        program.clone(),
+        settings(spec.truth.rtol, 1e-9),
+        times.clone(),
+    );
+    truth_free.start = spec.protocol.start;
+    let mut truth_op = truth_free.clone();
+    if level > 0.0 {
+        truth_op.string.tight_spots = vec![TightSpot {
+            measured_depth_m: depth,
+            level_n_m: level,
+        }];
+    }
+    let started = Instant::now();
+    let (data, mean) = synthetic_surface_data(
+        &truth_op,
+        &spec.noise,
+        spec.noise.seed,
+        "with the tight spot",
+    )?;
+    let mut out = StudyOutput::default();
+    out.notes.push(format!(
+        "data: {}-element truth with a tight spot at {depth} m, {level} N m ({:.2} s); torque noise {:.1} N m (1 % of {:.0} N m), speed noise {} rad/s",
+        spec.truth.elements,
+        started.elapsed().as_secs_f64(),
+        spec.noise.torque_sigma_fraction * mean,
+        mean,
+        spec.noise.speed_sigma_rad_s
+    ));
+    let mut op = StringOperator::new(
+        base.clone(),
+        spec.estimator.elements,
+        program.clone(),
+        settings(spec.estimator.rtol, spec.estimator.atol),
+        times.clone(),
+    );
+    op.start = spec.protocol.start;
+    op.string.tight_spots.clear();
+    for u in &spec.unknowns {
+        op.set_value(u.parameter, u.initial);
+    }
+    let mut reference = op.clone();
+    reference.elements = 2 * spec.estimator.elements;
+    let nuisance: Vec<Unknown<_>> = spec
+        .unknowns
+        .iter()
+        .map(|u| Unknown {
+            parameter: u.parameter,
+            initial: u.initial,
+            lower: u.lower,
+            upper: u.upper,
+        })
+        .collect();
+    let calibration = if spec.calibrate {
+        let (cal, _) = synthetic_surface_data(
+            &truth_free,
+            &spec.noise,
+            spec.noise.seed + 1,
+            "without the tight spot",
+        )?;
+        Some(Calibration {
+            data: cal,
+            held: nuisance.iter().map(|u| u.parameter).collect(),
+        })
+    } else {
+        None
+    };
+    let spinner = crate::progress::spinner(&format!("{}: tight-spot localization", study.name));
+    let stage = |s: &str| crate::progress::stage(&spinner, &format!("{}: {s}", study.name));
+    let report = localize(
+        &op,
+        Some(&reference),
+        data.clone(),
+        nuisance,
+        calibration,
+        &spec.localization,
+        &stage,
+    );
+    spinner.finish_and_clear();
+    let mut truth = std::collections::BTreeMap::new();
+    truth.insert("contact1_position_m".to_string(), depth);
+    truth.insert("contact1_level_n_m".to_string(), level);
+    if let Some(mu) = spec.truth.wall_friction_coefficient {
+        truth.insert("wall_friction_coefficient".to_string(), mu);
+    }
+    super::localization::write_report(&report, &data, Some(&truth), &mut out);
+    // the information limit at the true tight spot (truth model), nuisance paid for
+    let crb = if level > 0.0 {
+        let mut wrt = vec![truth_op.contact_position(0), truth_op.contact_level(0)];
+        wrt.extend(report.nuisance.iter().map(|u| u.parameter));
+        let channels: Vec<(Channel, f64)> =
+            data.channels.iter().map(|c| (c.channel, c.sigma)).collect();
+        match crate::inverse::information::cramer_rao(&truth_op, &channels, &wrt) {
+            Ok(c) => Some((c.std[0], c.std[1] / level)),
+            Err(e) => {
+                out.warnings
+                    .push(format!("the Cramér–Rao bound of the truth failed: {e}"));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    if let Some((sx, st)) = crb {
+        out.notes.push(format!(
+            "information limit at the true tight spot (truth model): sigma_CRB(depth) = {sx:.3} m, sigma_CRB(level) = {:.2} %",
+            100.0 * st
+        ));
+    }
+    out.tables.push(super::localization::result_table(
+        &report,
+        Some(&truth),
+        crb,
+    ));
+    out.record.push(string_schematic(&truth_op.string));
+    Ok(out)
+}

@@ -289,7 +289,7 @@ fn record_answer<P: ModelParameter>(
 
 /// One row: what this localization found, its truth and its information limit (collected over
 /// the cases of a Monte Carlo into the error summary).
-fn result_table<P: ModelParameter>(
+pub(crate) fn result_table<P: ModelParameter>(
     report: &LocalizationReport<P>,
     truth: Option<&BTreeMap<String, f64>>,
     crb: Option<(f64, f64)>,
@@ -375,7 +375,7 @@ fn result_table<P: ModelParameter>(
         )
 }
 
-fn write_report<P: ModelParameter>(
+pub(crate) fn write_report<P: ModelParameter>(
     report: &LocalizationReport<P>,
     data: &crate::measurement::MeasuredData,
     truth: Option<&BTreeMap<String, f64>>,

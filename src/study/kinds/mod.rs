@@ -33,5 +33,6 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::StickSlip(s) => field::stick_slip(study, s),
         StudySpec::FieldEstimate(s) => field::field_estimate(study, s),
         StudySpec::FieldInformation(s) => field::field_information(study, s),
+        StudySpec::FieldLocalize(s) => field::field_localize(study, s),
     }
 }

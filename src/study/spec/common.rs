@@ -52,6 +52,8 @@ pub enum StudyKind {
     FieldEstimate,
     /// The Cramér–Rao bound of a tight spot's depth along a field string, per protocol.
     FieldInformation,
+    /// Where along a field string a tight spot sits, from surface signals.
+    FieldLocalize,
 }
 
 impl StudyKind {
@@ -64,6 +66,7 @@ impl StudyKind {
                 | Self::StickSlip
                 | Self::FieldEstimate
                 | Self::FieldInformation
+                | Self::FieldLocalize
         )
     }
 
@@ -84,6 +87,7 @@ impl StudyKind {
             Self::StickSlip => "stick_slip",
             Self::FieldEstimate => "field_estimate",
             Self::FieldInformation => "field_information",
+            Self::FieldLocalize => "field_localize",
         }
     }
 }

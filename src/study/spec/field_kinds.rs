@@ -702,3 +702,80 @@ impl FieldInformationSpec {
         Ok(())
     }
 }
+
+/// `field_localize`: a tight spot's depth and level from surface torque and speed, with the
+/// localization pipeline of the bench ([`crate::inverse::localize`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldLocalizeSpec {
+    /// `[study]`.
+    pub study: StudyHeader,
+    /// `[string]`.
+    pub string: StringRef,
+    /// `[truth]` (its `tight_spot` is the answer).
+    pub truth: FieldTruthSection,
+    /// `[protocol]`.
+    pub protocol: FieldProtocolSection,
+    /// `[noise]`.
+    #[serde(default)]
+    pub noise: FieldNoiseSection,
+    /// `[estimator]`.
+    pub estimator: FieldEstimatorSection,
+    /// `[[unknowns]]`: the nuisance (e.g. the wall-friction coefficient).
+    #[serde(default)]
+    pub unknowns: Vec<FieldUnknown>,
+    /// Calibrate the nuisance on a tight-spot-free run of the same protocol (noise seed + 1)
+    /// and hold it in the localization.
+    #[serde(default)]
+    pub calibrate: bool,
+    /// `[localization]`.
+    #[serde(default)]
+    pub localization: crate::inverse::localization::LocalizationSettings,
+    /// `[sweep]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<SweepSection>,
+}
+
+impl FieldLocalizeSpec {
+    /// The sections besides `[study]`, `[string]`, `[sweep]`.
+    pub const SECTIONS: &'static [&'static str] = &[
+        "truth",
+        "protocol",
+        "noise",
+        "estimator",
+        "unknowns",
+        "calibrate",
+        "localization",
+    ];
+
+    /// Checks the values.
+    pub fn validate(&mut self, measured_depth_m: f64) -> Result<(), KeyError> {
+        if self.truth.tight_spot.is_none() {
+            return Err(("truth.tight_spot".into(), "a localization needs the truth's tight spot [depth_m, level_n_m] (a level of 0 is a negative control)".into()));
+        }
+        let mut as_estimate = FieldEstimateSpec {
+            study: self.study.clone(),
+            string: self.string.clone(),
+            truth: self.truth.clone(),
+            protocol: self.protocol.clone(),
+            noise: self.noise.clone(),
+            estimator: self.estimator.clone(),
+            unknowns: if self.unknowns.is_empty() {
+                vec![FieldUnknown {
+                    parameter: crate::drillstring::dynamics::StringParameter::TightSpotLevel,
+                    initial: 1.0,
+                    lower: 0.5,
+                    upper: 2.0,
+                }]
+            } else {
+                self.unknowns.clone()
+            },
+            estimation: Default::default(),
+            sweep: None,
+        };
+        as_estimate.validate(measured_depth_m)?;
+        self.localization
+            .validate()
+            .map_err(|(k, r)| (format!("localization.{k}"), r))
+    }
+}

@@ -14,8 +14,8 @@ use serde::Deserialize;
 use common::{BenchRef, KeyError};
 pub use common::{StudyHeader, StudyKind};
 pub use field_kinds::{
-    FieldEstimateSpec, FieldInformationSpec, StickSlipSpec, StringDepthSweepSpec,
-    StringFrequenciesSpec, StringRef,
+    FieldEstimateSpec, FieldInformationSpec, FieldLocalizeSpec, StickSlipSpec,
+    StringDepthSweepSpec, StringFrequenciesSpec, StringRef,
 };
 pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
@@ -59,6 +59,8 @@ pub enum StudySpec {
     FieldEstimate(FieldEstimateSpec),
     /// `field_information`.
     FieldInformation(FieldInformationSpec),
+    /// `field_localize`.
+    FieldLocalize(FieldLocalizeSpec),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -79,6 +81,7 @@ macro_rules! each_kind {
             StudySpec::StickSlip($s) => $body,
             StudySpec::FieldEstimate($s) => $body,
             StudySpec::FieldInformation($s) => $body,
+            StudySpec::FieldLocalize($s) => $body,
         }
     };
 }
@@ -112,6 +115,7 @@ const ALL_SECTIONS: &[&str] = &[
     "simulation",
     "protocol",
     "protocols",
+    "calibrate",
 ];
 
 #[derive(Deserialize)]
@@ -142,6 +146,7 @@ impl StudyKind {
             Self::StickSlip => StickSlipSpec::SECTIONS,
             Self::FieldEstimate => FieldEstimateSpec::SECTIONS,
             Self::FieldInformation => FieldInformationSpec::SECTIONS,
+            Self::FieldLocalize => FieldLocalizeSpec::SECTIONS,
         }
     }
 }
@@ -189,6 +194,7 @@ impl StudySpec {
             StudyKind::StickSlip => Self::StickSlip(doc.deserialize()?),
             StudyKind::FieldEstimate => Self::FieldEstimate(doc.deserialize()?),
             StudyKind::FieldInformation => Self::FieldInformation(doc.deserialize()?),
+            StudyKind::FieldLocalize => Self::FieldLocalize(doc.deserialize()?),
         })
     }
 
@@ -223,7 +229,8 @@ impl StudySpec {
             | Self::StringDepthSweep(_)
             | Self::StickSlip(_)
             | Self::FieldEstimate(_)
-            | Self::FieldInformation(_) => return None,
+            | Self::FieldInformation(_)
+            | Self::FieldLocalize(_) => return None,
         })
     }
 
@@ -235,6 +242,7 @@ impl StudySpec {
             Self::StickSlip(s) => Some(&s.string),
             Self::FieldEstimate(s) => Some(&s.string),
             Self::FieldInformation(s) => Some(&s.string),
+            Self::FieldLocalize(s) => Some(&s.string),
             _ => None,
         }
     }
@@ -272,6 +280,7 @@ impl StudySpec {
             Self::StickSlip(s) => s.validate().map(|_| None),
             Self::FieldEstimate(s) => s.validate(shaft_length_m).map(|_| None),
             Self::FieldInformation(s) => s.validate(shaft_length_m).map(|_| None),
+            Self::FieldLocalize(s) => s.validate(shaft_length_m).map(|_| None),
         }
     }
 }
