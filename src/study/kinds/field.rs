@@ -662,10 +662,10 @@ pub fn field_estimate(
     if let Some(r) = spec.truth.dynamic_ratio {
         truth_string.wall_friction.dynamic_ratio = r;
     }
-    if let Some([d, level]) = spec.truth.tight_spot {
+    if let Some(t) = spec.truth.tight_spot {
         truth_string.tight_spots = vec![TightSpot {
-            measured_depth_m: d,
-            level_n_m: level,
+            measured_depth_m: t.depth_m,
+            level_n_m: t.level_n_m,
         }];
     }
     truth_string.validate()?;
@@ -990,7 +990,8 @@ pub fn field_localize(
     use crate::forward::{Channel, ContactOperator, ForwardOperator, Unknown};
     use crate::inverse::localization::{localize, Calibration};
     let base = study.drill_string()?;
-    let [depth, level] = spec.truth.tight_spot.expect("validated");
+    let spot = spec.truth.tight_spot.expect("validated");
+    let (depth, level) = (spot.depth_m, spot.level_n_m);
     let mut truth_string = base.clone();
     if let Some(mu) = spec.truth.wall_friction_coefficient {
         truth_string.wall_friction.static_coefficient = mu;

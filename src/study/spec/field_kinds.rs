@@ -393,12 +393,22 @@ pub struct FieldTruthSection {
     /// μ_d/μ_s of the truth (default: the string file's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dynamic_ratio: Option<f64>,
-    /// A tight spot of the truth: [depth_m, level_n_m].
+    /// A tight spot of the truth.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tight_spot: Option<[f64; 2]>,
+    pub tight_spot: Option<TightSpotSpec>,
     /// Relative tolerance of the truth run.
     #[serde(default = "default_truth_rtol")]
     pub rtol: f64,
+}
+
+/// A tight spot in a study file: `{ depth_m = …, level_n_m = … }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TightSpotSpec {
+    /// Measured depth [m].
+    pub depth_m: f64,
+    /// Static level [N·m] (0: a negative control).
+    pub level_n_m: f64,
 }
 
 fn default_truth_rtol() -> f64 {
@@ -559,7 +569,11 @@ impl FieldEstimateSpec {
                 ),
             ));
         }
-        if let Some([d, level]) = self.truth.tight_spot {
+        if let Some(TightSpotSpec {
+            depth_m: d,
+            level_n_m: level,
+        }) = self.truth.tight_spot
+        {
             if !(d > 0.0 && d < measured_depth_m) {
                 return Err((
                     "truth.tight_spot".into(),
@@ -751,7 +765,7 @@ impl FieldLocalizeSpec {
     /// Checks the values.
     pub fn validate(&mut self, measured_depth_m: f64) -> Result<(), KeyError> {
         if self.truth.tight_spot.is_none() {
-            return Err(("truth.tight_spot".into(), "a localization needs the truth's tight spot [depth_m, level_n_m] (a level of 0 is a negative control)".into()));
+            return Err(("truth.tight_spot".into(), "a localization needs the truth's tight spot { depth_m, level_n_m } (a level of 0 is a negative control)".into()));
         }
         let mut as_estimate = FieldEstimateSpec {
             study: self.study.clone(),
