@@ -681,7 +681,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             b(&stable)
         ));
     }
-    field_figures(&run_of, &figures, &mut report)?;
+    field_figures(&run_of, &opts.runs_dir, &figures, &mut report)?;
     for (name, text) in [("table3.md", t3), ("table4.md", t4), ("table5.md", t5)] {
         let p = tables.join(name);
         std::fs::write(&p, text).map_err(|e| Error::Run(format!("{}: {e}", p.display())))?;
@@ -694,9 +694,68 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
 /// FE chain's convergence; each from its study's run when the study was run.
 fn field_figures(
     run_of: &std::collections::BTreeMap<String, PathBuf>,
+    runs_dir: &Path,
     figures: &Path,
     report: &mut PaperReport,
 ) -> Result<(), Error> {
+    // the tight-spot Monte Carlo: the newest complete sweep under the runs folder, else the
+    // quick case just run
+    if let Some(r) = run_of.get("field/well_b_tight_spot_monte_carlo") {
+        let (folder, complete) =
+            match newest_complete_sweep(runs_dir, "well_b_tight_spot_monte_carlo") {
+                Some(f) => (f, true),
+                None => (r.clone(), false),
+            };
+        let res = frame(&folder, "localization_result")?;
+        let (dt, d, md, crb, tt) = (
+            f64s(&res, "truth_position_m")?,
+            f64s(&res, "position_m")?,
+            f64s(&res, "shaft_length_m")?,
+            f64s(&res, "crb_position_std_m")?,
+            f64s(&res, "truth_level_n_m")?,
+        );
+        let det = res
+            .column("detected")
+            .and_then(|c| c.bool().cloned())
+            .map_err(|e| Error::Run(format!("localization_result: detected: {e}")))?;
+        let mut order: Vec<usize> = (0..dt.len())
+            .filter(|&i| tt[i] > 0.0 && det.get(i) == Some(true) && d[i].is_finite())
+            .collect();
+        order.sort_by(|&a, &b| dt[a].total_cmp(&dt[b]));
+        let length = md.first().copied().unwrap_or(f64::NAN);
+        report.figures.extend(plot_figure(
+            figures,
+            "field_tight_spot_monte_carlo",
+            &Plot {
+                title: &format!(
+                    "Well B tight-spot Monte Carlo: {} located cases{}",
+                    order.len(),
+                    if complete { "" } else { " (quick run only)" }
+                ),
+                x_label: "true tight-spot depth [m]",
+                y_label: "|depth error| [m]",
+                lines: &[Curve {
+                    label: "1 % of the measured depth".into(),
+                    xs: vec![0.0, length],
+                    ys: vec![0.01 * length, 0.01 * length],
+                }],
+                points: &[
+                    Curve {
+                        label: "|depth estimate - depth|".into(),
+                        xs: order.iter().map(|&i| dt[i]).collect(),
+                        ys: order.iter().map(|&i| (d[i] - dt[i]).abs()).collect(),
+                    },
+                    Curve {
+                        label: "3 sigma_CRB (truth model)".into(),
+                        xs: order.iter().map(|&i| dt[i]).collect(),
+                        ys: order.iter().map(|&i| 3.0 * crb[i]).collect(),
+                    },
+                ],
+                log_y: true,
+                vertical: &[],
+            },
+        )?);
+    }
     if let Some(r) = run_of.get("field/well_b_stick_slip") {
         let df = frame(r, "stick_slip_series")?;
         let t = f64s(&df, "time_s")?;
