@@ -402,3 +402,99 @@ fn numeric(col: &Column, name: &str) -> Result<Vec<f64>, (Option<usize>, String)
     }
     Ok(out)
 }
+
+/// Surface signals of a field string (`time_s, setpoint_rad_s, surface_torque_n_m,
+/// surface_speed_rad_s`; one of the two channels may be missing), CSV or Parquet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldMeasurement {
+    /// Where it came from.
+    pub file: PathBuf,
+    /// t [s], strictly increasing, from 0 or later.
+    pub time_s: Vec<f64>,
+    /// The speed set point the drive followed [rad/s].
+    pub setpoint_rad_s: Vec<f64>,
+    /// Surface (drive) torque [N·m], if measured.
+    pub surface_torque_n_m: Option<Vec<f64>>,
+    /// Surface speed [rad/s], if measured.
+    pub surface_speed_rad_s: Option<Vec<f64>>,
+}
+
+impl FieldMeasurement {
+    /// Reads and validates a field measurement; errors name the file, the row and the column.
+    pub fn read(path: &Path) -> Result<Self, MeasurementError> {
+        let err = |row: Option<usize>, column: Option<&str>, reason: String| MeasurementError {
+            file: path.to_path_buf(),
+            row,
+            column: column.map(str::to_string),
+            reason,
+        };
+        let frame = read_frame(path).map_err(|reason| err(None, None, reason))?;
+        if frame.height() == 0 {
+            return Err(err(None, None, "the file has a header but no rows".into()));
+        }
+        let column = |name: &str| -> Result<Option<Vec<f64>>, MeasurementError> {
+            let Ok(col) = frame.column(name) else {
+                return Ok(None);
+            };
+            numeric(col, name)
+                .map(Some)
+                .map_err(|(row, reason)| err(row, Some(name), reason))
+        };
+        let required = |name: &str| {
+            column(name)?.ok_or_else(|| err(None, Some(name), "required column is missing".into()))
+        };
+        let time_s = required("time_s")?;
+        let setpoint_rad_s = required("setpoint_rad_s")?;
+        let surface_torque_n_m = column("surface_torque_n_m")?;
+        let surface_speed_rad_s = column("surface_speed_rad_s")?;
+        if surface_torque_n_m.is_none() && surface_speed_rad_s.is_none() {
+            return Err(err(
+                None,
+                None,
+                "neither `surface_torque_n_m` nor `surface_speed_rad_s` is present".into(),
+            ));
+        }
+        if time_s[0] < 0.0 {
+            return Err(err(Some(1), Some("time_s"), "time starts before 0".into()));
+        }
+        for k in 1..time_s.len() {
+            if time_s[k] <= time_s[k - 1] {
+                return Err(err(
+                    Some(k + 1),
+                    Some("time_s"),
+                    format!(
+                        "time must increase strictly ({} after {})",
+                        time_s[k],
+                        time_s[k - 1]
+                    ),
+                ));
+            }
+        }
+        Ok(Self {
+            file: path.to_path_buf(),
+            time_s,
+            setpoint_rad_s,
+            surface_torque_n_m,
+            surface_speed_rad_s,
+        })
+    }
+
+    /// The set point as a program: the samples with the points that lie on the line through
+    /// their neighbours (within 1e-9 rad/s) dropped, so ramps and holds are one phase each.
+    pub fn setpoint_program(&self) -> crate::drillstring::dynamics::SetpointProgram {
+        let (t, w) = (&self.time_s, &self.setpoint_rad_s);
+        let mut points = vec![(t[0], w[0])];
+        for k in 1..t.len() {
+            let last = k + 1 == t.len();
+            if !last {
+                let (a, b) = (points[points.len() - 1], (t[k + 1], w[k + 1]));
+                let on_line = a.1 + (b.1 - a.1) * (t[k] - a.0) / (b.0 - a.0);
+                if (on_line - w[k]).abs() <= 1e-9 {
+                    continue;
+                }
+            }
+            points.push((t[k], w[k]));
+        }
+        crate::drillstring::dynamics::SetpointProgram { points }
+    }
+}

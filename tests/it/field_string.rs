@@ -835,3 +835,100 @@ fn tight_spot_is_located_from_surface_signals() {
     assert!(lo <= 1200.0 && 1200.0 <= hi, "interval [{lo}, {hi}] m");
     assert!((level - 2000.0).abs() < 200.0, "level {level} N m");
 }
+
+/// A field measurement file (`time_s, setpoint_rad_s, surface_torque_n_m,
+/// surface_speed_rad_s`) instead of in-run synthetic data: written here from a 240-element
+/// truth plus seeded noise, read back by the friction study, μ_s recovered within 0.5 %; a file
+/// without its set point is rejected naming the column.
+#[test]
+fn friction_is_estimated_from_a_field_measurement_file() {
+    use drillprobe::forward::string::{StartState, StringOperator};
+    use drillprobe::forward::{Channel, ForwardOperator};
+    let s = well_b(BhaConvention::Sections);
+    let rpm = |r: f64| r * std::f64::consts::PI / 30.0;
+    let program = SetpointProgram {
+        points: vec![
+            (0.0, rpm(100.0)),
+            (5.0, rpm(100.0)),
+            (6.0, rpm(70.0)),
+            (20.0, rpm(70.0)),
+            (21.0, rpm(120.0)),
+        ],
+    };
+    let times: Vec<f64> = (0..=700).map(|k| 0.05 * k as f64).collect();
+    let settings = IntegratorSettings {
+        rtol: 1e-9,
+        atol: 1e-9,
+        method: drillprobe::simulate::OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let mut truth = StringOperator::new(s, 240, program.clone(), settings, times.clone());
+    truth.start = StartState::SteadyRotation;
+    let y = truth.predict(&Channel::FIELD).unwrap().signals;
+    let mean = y[0].iter().sum::<f64>() / y[0].len() as f64;
+    let mut state = 12345u64;
+    let mut gauss = || {
+        // Box–Muller on a small LCG: the test's own noise, independent of the library's
+        let mut u = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    };
+    let mut csv = String::from("time_s,setpoint_rad_s,surface_torque_n_m,surface_speed_rad_s\n");
+    for k in 0..times.len() {
+        csv.push_str(&format!(
+            "{},{},{},{}\n",
+            times[k],
+            program.at(times[k]),
+            y[0][k] + 0.01 * mean * gauss(),
+            y[1][k] + 0.05 * gauss()
+        ));
+    }
+    let data_path = repo().join("data/measurements/.test_field_measurement.csv");
+    std::fs::write(&data_path, &csv).unwrap();
+    let study_path = repo().join("studies/field/well_b_friction_estimate.toml");
+    let text = std::fs::read_to_string(&study_path).unwrap();
+    let cut = |t: &str, from: &str, to: &str| {
+        let a = t.find(from).unwrap();
+        let b = t[a..].find(to).unwrap() + a;
+        format!("{}{}", &t[..a], &t[b..])
+    };
+    let text = cut(&text, "[truth]", "[noise]").replace(
+        "[noise]",
+        "[measurement]\nfile = \"../../data/measurements/.test_field_measurement.csv\"\n\n[noise]",
+    );
+    let study = drillprobe::study::Study::load_text(&study_path, text.clone()).unwrap();
+    let out = crate::common::tempdir().unwrap();
+    let outcome = drillprobe::study::runner::run(&study, out.path()).unwrap();
+    assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
+    let e = table(&outcome.folder, "estimates");
+    let est = f64_column(&e, "estimate")[0];
+    assert!((est - 0.3).abs() < 1.5e-3, "mu_s {est}");
+    // a file without the set point
+    let bad: String = csv
+        .lines()
+        .map(|l| {
+            l.splitn(3, ',')
+                .enumerate()
+                .filter(|(i, _)| *i != 1)
+                .map(|(_, v)| v)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&data_path, bad).unwrap();
+    let study = drillprobe::study::Study::load_text(&study_path, text).unwrap();
+    let err = drillprobe::study::runner::execute(&study)
+        .unwrap_err()
+        .to_string();
+    std::fs::remove_file(&data_path).unwrap();
+    assert!(
+        err.contains("setpoint_rad_s") && err.contains("missing"),
+        "{err}"
+    );
+}

@@ -653,72 +653,137 @@ pub fn field_estimate(
     use crate::drillstring::TightSpot;
     use crate::forward::string::StringOperator;
     use crate::forward::{Channel, ForwardOperator, ModelParameter, Unknown};
-    use crate::measurement::{MeasuredChannel, MeasuredData};
+    use crate::measurement::{FieldMeasurement, MeasuredChannel, MeasuredData};
     let base = study.drill_string()?;
-    let mut truth_string = base.clone();
-    if let Some(mu) = spec.truth.wall_friction_coefficient {
-        truth_string.wall_friction.static_coefficient = mu;
-    }
-    if let Some(r) = spec.truth.dynamic_ratio {
-        truth_string.wall_friction.dynamic_ratio = r;
-    }
-    if let Some(t) = spec.truth.tight_spot {
-        truth_string.tight_spots = vec![TightSpot {
-            measured_depth_m: t.depth_m,
-            level_n_m: t.level_n_m,
-        }];
-    }
-    truth_string.validate()?;
-    let times = spec.protocol.times_s();
-    let program = spec.protocol.program();
     let settings = |rtol: f64, atol: f64| IntegratorSettings {
         rtol,
         atol,
         method: OdeMethod::Tsit45,
         ..Default::default()
     };
-    let channels = Channel::FIELD.to_vec();
-    let truth_op = StringOperator::new(
-        truth_string.clone(),
-        spec.truth.elements,
-        program.clone(),
-        settings(spec.truth.rtol, 1e-9),
-        times.clone(),
-    );
-    let mut truth_op = truth_op;
-    truth_op.start = spec.protocol.start;
-    let started = Instant::now();
-    let clean = truth_op
-        .predict(&channels)
-        .map_err(|e| Error::Run(format!("truth model: {e}")))?
-        .signals;
-    let truth_seconds = started.elapsed().as_secs_f64();
-    let mean_torque = clean[0].iter().map(|v| v.abs()).sum::<f64>() / clean[0].len() as f64;
-    let sigmas = [
-        spec.noise.torque_sigma_fraction * mean_torque,
-        spec.noise.speed_sigma_rad_s,
-    ];
-    let mut rng = rand::rngs::StdRng::seed_from_u64(spec.noise.seed);
-    let mut measured = Vec::new();
-    for (c, (sig, sigma)) in channels.iter().zip(clean.iter().zip(sigmas)) {
-        let normal = Normal::new(0.0, sigma)
-            .map_err(|e| NumericalError::new("surface noise", e.to_string()))?;
-        measured.push(MeasuredChannel {
-            channel: *c,
-            values: sig.iter().map(|v| v + normal.sample(&mut rng)).collect(),
-            sigma,
-        });
-    }
-    let data = MeasuredData {
-        file: std::path::PathBuf::from(format!(
-            "synthetic: {}-element truth, seed {}",
-            spec.truth.elements, spec.noise.seed
-        )),
-        time_s: times.clone(),
-        // the input column of the data: the set point (the bench's is the voltage)
-        voltage_v: times.iter().map(|&t| program.at(t)).collect(),
-        channels: measured,
+    let mut out = StudyOutput::default();
+    let mut truth = std::collections::BTreeMap::new();
+    let mut clean: Option<Vec<Vec<f64>>> = None;
+    let mut schematic = base.clone();
+    // the data: synthetic from a finer truth chain plus noise, or a measurement file
+    let (data, program, times, start) = match (&spec.truth, &spec.measurement) {
+        (Some(t), _) => {
+            let protocol = spec.protocol.as_ref().expect("validated");
+            let mut truth_string = base.clone();
+            if let Some(mu) = t.wall_friction_coefficient {
+                truth_string.wall_friction.static_coefficient = mu;
+            }
+            if let Some(r) = t.dynamic_ratio {
+                truth_string.wall_friction.dynamic_ratio = r;
+            }
+            if let Some(spot) = t.tight_spot {
+                truth_string.tight_spots = vec![TightSpot {
+                    measured_depth_m: spot.depth_m,
+                    level_n_m: spot.level_n_m,
+                }];
+            }
+            truth_string.validate()?;
+            let times = protocol.times_s();
+            let program = protocol.program();
+            let mut truth_op = StringOperator::new(
+                truth_string.clone(),
+                t.elements,
+                program.clone(),
+                settings(t.rtol, 1e-9),
+                times.clone(),
+            );
+            truth_op.start = protocol.start;
+            let started = Instant::now();
+            let signals = truth_op
+                .predict(&Channel::FIELD)
+                .map_err(|e| Error::Run(format!("truth model: {e}")))?
+                .signals;
+            let (data, mean) =
+                synthetic_surface_data(&truth_op, &spec.noise, spec.noise.seed, "field estimate")?;
+            out.notes.push(format!(
+                "data: {}-element truth ({:.2} s), noise sigma {:.1} N m (torque, {:.1} % of its mean {:.0} N m) and {} rad/s (speed), seed {}; estimator {} elements, discrepancy reference {} elements",
+                t.elements,
+                started.elapsed().as_secs_f64(),
+                spec.noise.torque_sigma_fraction * mean,
+                100.0 * spec.noise.torque_sigma_fraction,
+                mean,
+                spec.noise.speed_sigma_rad_s,
+                spec.noise.seed,
+                spec.estimator.elements,
+                2 * spec.estimator.elements
+            ));
+            for p in [
+                StringParameter::WallFrictionCoefficient,
+                StringParameter::DynamicRatio,
+                StringParameter::TightSpotDepth,
+                StringParameter::TightSpotLevel,
+            ] {
+                let v = truth_op.value(p);
+                if v.is_finite()
+                    && !(matches!(
+                        p,
+                        StringParameter::TightSpotDepth | StringParameter::TightSpotLevel
+                    ) && truth_string.tight_spots.is_empty())
+                {
+                    truth.insert(p.name().to_string(), v);
+                }
+            }
+            clean = Some(signals);
+            schematic = truth_string;
+            (data, program, times, protocol.start)
+        }
+        (None, Some(m)) => {
+            let fm = FieldMeasurement::read(&m.file).map_err(|e| {
+                Error::Input(crate::error::InputError {
+                    file: e.file.clone(),
+                    key: e.column.clone(),
+                    line: e.row.map(|r| r + 1),
+                    reason: e.reason.clone(),
+                })
+            })?;
+            let mut channels = Vec::new();
+            if let Some(tq) = &fm.surface_torque_n_m {
+                let mean = tq.iter().map(|v| v.abs()).sum::<f64>() / tq.len() as f64;
+                channels.push(MeasuredChannel {
+                    channel: Channel::SurfaceTorque,
+                    values: tq.clone(),
+                    sigma: spec.noise.torque_sigma_fraction * mean,
+                });
+            }
+            if let Some(w) = &fm.surface_speed_rad_s {
+                channels.push(MeasuredChannel {
+                    channel: Channel::SurfaceSpeed,
+                    values: w.clone(),
+                    sigma: spec.noise.speed_sigma_rad_s,
+                });
+            }
+            let program = fm.setpoint_program();
+            out.notes.push(format!(
+                "data: {} ({} samples, set point as {} program points); misfit weights from [noise]",
+                fm.file.display(),
+                fm.time_s.len(),
+                program.points.len()
+            ));
+            let start = if program.at(0.0).abs() > 1e-9 {
+                crate::forward::string::StartState::SteadyRotation
+            } else {
+                crate::forward::string::StartState::Rest
+            };
+            (
+                MeasuredData {
+                    file: fm.file.clone(),
+                    time_s: fm.time_s.clone(),
+                    voltage_v: fm.setpoint_rad_s.clone(),
+                    channels,
+                },
+                program,
+                fm.time_s.clone(),
+                start,
+            )
+        }
+        (None, None) => return Err(Error::Run("no data (validated)".into())),
     };
+    let channels: Vec<Channel> = data.channels.iter().map(|c| c.channel).collect();
     // the estimator: the string file's values except the unknowns' starts
     let mut estimator_string = base.clone();
     let tight_unknown = spec.unknowns.iter().any(|u| {
@@ -740,7 +805,7 @@ pub fn field_estimate(
         settings(spec.estimator.rtol, spec.estimator.atol),
         times.clone(),
     );
-    op.start = spec.protocol.start;
+    op.start = start;
     for u in &spec.unknowns {
         op.set_value(u.parameter, u.initial);
     }
@@ -756,20 +821,6 @@ pub fn field_estimate(
             upper: u.upper,
         })
         .collect();
-    let mut truth = std::collections::BTreeMap::new();
-    for p in [
-        StringParameter::WallFrictionCoefficient,
-        StringParameter::DynamicRatio,
-        StringParameter::TightSpotDepth,
-        StringParameter::TightSpotLevel,
-    ] {
-        let v = truth_op.value(p);
-        if v.is_finite()
-            && !(p == StringParameter::TightSpotLevel && truth_string.tight_spots.is_empty())
-        {
-            truth.insert(p.name().to_string(), v);
-        }
-    }
     let spinner = crate::progress::spinner(&format!("{}: field estimation", study.name));
     let report = crate::inverse::estimation::estimate(
         &op,
@@ -779,22 +830,7 @@ pub fn field_estimate(
         &spec.estimation,
     );
     spinner.finish_and_clear();
-    let mut out = StudyOutput::default();
     super::estimate::write_report(&report, &data, Some(&truth), &mut out);
-    out.notes.insert(
-        0,
-        format!(
-            "data: {}-element truth ({truth_seconds:.2} s), noise sigma {:.1} N m (torque, {:.1} % of its mean {:.0} N m) and {} rad/s (speed), seed {}; estimator {} elements, discrepancy reference {} elements",
-            spec.truth.elements,
-            sigmas[0],
-            100.0 * spec.noise.torque_sigma_fraction,
-            mean_torque,
-            sigmas[1],
-            spec.noise.seed,
-            spec.estimator.elements,
-            2 * spec.estimator.elements
-        ),
-    );
     for e in &report.estimates {
         if let Some(t) = truth.get(e.parameter.name()) {
             out.notes.push(format!(
@@ -812,15 +848,18 @@ pub fn field_estimate(
             ));
         }
     }
-    for (c, sig) in channels.iter().zip(&clean) {
-        out.record.push(RecordItem::SeriesByTime {
-            entity: format!("signals/{}/truth_noise_free", c.name()),
-            timeline: "time".into(),
-            times_s: times.clone(),
-            values: sig.clone(),
-        });
+    if let Some(clean) = &clean {
+        for (c, sig) in Channel::FIELD.iter().zip(clean) {
+            out.record.push(RecordItem::SeriesByTime {
+                entity: format!("signals/{}/truth_noise_free", c.name()),
+                timeline: "time".into(),
+                times_s: times.clone(),
+                values: sig.clone(),
+            });
+        }
     }
-    out.record.push(string_schematic(&truth_string));
+    let _ = &channels;
+    out.record.push(string_schematic(&schematic));
     Ok(out)
 }
 

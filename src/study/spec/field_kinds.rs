@@ -518,6 +518,15 @@ pub struct FieldUnknown {
     pub upper: f64,
 }
 
+/// `[measurement]` of a field study: a file of surface signals (`time_s, setpoint_rad_s,
+/// surface_torque_n_m, surface_speed_rad_s`), relative to the study file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldMeasurementRef {
+    /// The file (CSV or Parquet).
+    pub file: std::path::PathBuf,
+}
+
 /// `field_estimate`: wall friction (and tight-spot) parameters from surface torque and speed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -526,10 +535,15 @@ pub struct FieldEstimateSpec {
     pub study: StudyHeader,
     /// `[string]`.
     pub string: StringRef,
-    /// `[truth]`.
-    pub truth: FieldTruthSection,
-    /// `[protocol]`.
-    pub protocol: FieldProtocolSection,
+    /// `[truth]`: synthetic data from this finer model (or `[measurement]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<FieldTruthSection>,
+    /// `[measurement]`: measured data (or `[truth]`); the set point and times come from it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<FieldMeasurementRef>,
+    /// `[protocol]` (with `[truth]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<FieldProtocolSection>,
     /// `[noise]`.
     #[serde(default)]
     pub noise: FieldNoiseSection,
@@ -549,6 +563,7 @@ impl FieldEstimateSpec {
     /// The sections besides `[study]`, `[string]`, `[sweep]`.
     pub const SECTIONS: &'static [&'static str] = &[
         "truth",
+        "measurement",
         "protocol",
         "noise",
         "estimator",
@@ -556,23 +571,59 @@ impl FieldEstimateSpec {
         "estimation",
     ];
 
-    /// Checks the values against the string's measured depth.
-    pub fn validate(&mut self, measured_depth_m: f64) -> Result<(), KeyError> {
-        check_elements(self.truth.elements, "truth.elements")?;
+    /// Checks the values against the string's measured depth; resolves the measurement file
+    /// against the study file.
+    pub fn validate(&mut self, study_file: &Path, measured_depth_m: f64) -> Result<(), KeyError> {
         check_elements(self.estimator.elements, "estimator.elements")?;
-        if self.truth.elements <= self.estimator.elements {
+        match (&self.truth, &mut self.measurement, &self.protocol) {
+            (Some(_), None, Some(_)) => {}
+            (None, Some(m), None) => {
+                m.file = crate::input::resolve_relative(study_file, &m.file.to_string_lossy());
+                if !m.file.is_file() {
+                    return Err((
+                        "measurement.file".into(),
+                        format!("{} does not exist", m.file.display()),
+                    ));
+                }
+                return self.validate_common();
+            }
+            (None, Some(_), Some(_)) => {
+                return Err((
+                    "protocol".into(),
+                    "with [measurement] the set point and the times come from the file; remove [protocol]".into(),
+                ))
+            }
+            (Some(_), Some(_), _) => {
+                return Err((
+                    "measurement".into(),
+                    "give either [truth] (synthetic data) or [measurement], not both".into(),
+                ))
+            }
+            (Some(_), None, None) => {
+                return Err(("protocol".into(), "[truth] needs a [protocol]".into()))
+            }
+            (None, None, _) => {
+                return Err((
+                    "truth".into(),
+                    "no data: give [truth] + [protocol] (synthetic) or [measurement]".into(),
+                ))
+            }
+        }
+        let truth = self.truth.as_ref().expect("matched");
+        check_elements(truth.elements, "truth.elements")?;
+        if truth.elements <= self.estimator.elements {
             return Err((
                 "truth.elements".into(),
                 format!(
                     "{} must exceed estimator.elements = {}: the data must come from a finer model (no inverse crime)",
-                    self.truth.elements, self.estimator.elements
+                    truth.elements, self.estimator.elements
                 ),
             ));
         }
         if let Some(TightSpotSpec {
             depth_m: d,
             level_n_m: level,
-        }) = self.truth.tight_spot
+        }) = truth.tight_spot
         {
             if !(d > 0.0 && d < measured_depth_m) {
                 return Err((
@@ -587,7 +638,8 @@ impl FieldEstimateSpec {
                 ));
             }
         }
-        let p = &self.protocol;
+        check_tolerance(truth.rtol, "truth.rtol")?;
+        let p = self.protocol.as_ref().expect("matched");
         if p.setpoint_rpm.is_empty() || p.setpoint_rpm.windows(2).any(|w| w[1][0] < w[0][0]) {
             return Err((
                 "protocol.setpoint_rpm".into(),
@@ -600,6 +652,10 @@ impl FieldEstimateSpec {
                 "t_end_s and sample_s must be > 0, at most 1e5 samples".into(),
             ));
         }
+        self.validate_common()
+    }
+
+    fn validate_common(&self) -> Result<(), KeyError> {
         if !(self.noise.torque_sigma_fraction > 0.0 && self.noise.speed_sigma_rad_s > 0.0) {
             return Err((
                 "noise".into(),
@@ -617,9 +673,7 @@ impl FieldEstimateSpec {
                 ));
             }
         }
-        for t in [self.truth.rtol, self.estimator.rtol] {
-            check_tolerance(t, "estimator.rtol")?;
-        }
+        check_tolerance(self.estimator.rtol, "estimator.rtol")?;
         Ok(())
     }
 }
@@ -770,8 +824,9 @@ impl FieldLocalizeSpec {
         let mut as_estimate = FieldEstimateSpec {
             study: self.study.clone(),
             string: self.string.clone(),
-            truth: self.truth.clone(),
-            protocol: self.protocol.clone(),
+            truth: Some(self.truth.clone()),
+            measurement: None,
+            protocol: Some(self.protocol.clone()),
             noise: self.noise.clone(),
             estimator: self.estimator.clone(),
             unknowns: if self.unknowns.is_empty() {
@@ -787,7 +842,7 @@ impl FieldLocalizeSpec {
             estimation: Default::default(),
             sweep: None,
         };
-        as_estimate.validate(measured_depth_m)?;
+        as_estimate.validate(Path::new("."), measured_depth_m)?;
         self.localization
             .validate()
             .map_err(|(k, r)| (format!("localization.{k}"), r))

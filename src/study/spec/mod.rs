@@ -278,7 +278,7 @@ impl StudySpec {
             Self::StringFrequencies(s) => s.validate().map(|_| None),
             Self::StringDepthSweep(s) => s.validate().map(|_| None),
             Self::StickSlip(s) => s.validate().map(|_| None),
-            Self::FieldEstimate(s) => s.validate(shaft_length_m).map(|_| None),
+            Self::FieldEstimate(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::FieldInformation(s) => s.validate(shaft_length_m).map(|_| None),
             Self::FieldLocalize(s) => s.validate(shaft_length_m).map(|_| None),
         }
