@@ -320,8 +320,6 @@ impl StringDynamics {
             out[2 * n + 1] = dtau * omega[0] + tau * v[n];
             out[2 * n + 2] = dp_fric;
             out[2 * n + 3] = dp_damp;
-            let m = self.n_states();
-            let _ = m;
         }
     }
 

@@ -111,6 +111,16 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
     let freq =
         std::fs::read_to_string(repo().join("studies/field/well_b_frequencies.toml")).unwrap();
     let well = std::fs::read_to_string(repo().join("data/strings/well_b.toml")).unwrap();
+    let est = std::fs::read_to_string(repo().join("studies/field/well_b_friction_estimate.toml"))
+        .unwrap();
+    let est_from_file = |file: &str| {
+        let (a, b) = (est.find("[truth]").unwrap(), est.find("[noise]").unwrap());
+        format!(
+            "{}[measurement]\nfile = \"{file}\"\n\n{}",
+            &est[..a],
+            &est[b..]
+        )
+    };
     let with_string = |tag: &str, text: String| {
         let p = repo()
             .join("data/strings")

@@ -783,7 +783,6 @@ pub fn field_estimate(
         }
         (None, None) => return Err(Error::Run("no data (validated)".into())),
     };
-    let channels: Vec<Channel> = data.channels.iter().map(|c| c.channel).collect();
     // the estimator: the string file's values except the unknowns' starts
     let mut estimator_string = base.clone();
     let tight_unknown = spec.unknowns.iter().any(|u| {
@@ -858,7 +857,6 @@ pub fn field_estimate(
             });
         }
     }
-    let _ = &channels;
     out.record.push(string_schematic(&schematic));
     Ok(out)
 }
