@@ -307,22 +307,7 @@ impl ContinuousModel {
         } else {
             n
         };
-        let mut negatives = 0usize;
-        let mut pivot = 0.0f64;
-        for i in first..last {
-            let mut d = diag[i];
-            if i > first {
-                d -= off[i - 1] * off[i - 1] / pivot;
-            }
-            if d == 0.0 {
-                d = -f64::EPSILON * diag[i].abs().max(1.0);
-            }
-            if d < 0.0 {
-                negatives += 1;
-            }
-            pivot = d;
-        }
-        j0 + negatives
+        j0 + crate::numerics::linalg::tridiagonal_negative_pivots(&diag, &off, first..last)
     }
 
     /// Pole-free boundary residual: the transfer state (φ, φ'/λ²) started from the left

@@ -677,19 +677,9 @@ impl CoupledBench {
 
     /// The dense Jacobian ∂(dy/dt)/∂y, row-major, built column by column from J·e_k.
     pub fn jacobian(&self, t: f64, y: &[f64], voltage_v: f64, c: RotorConstraint) -> Vec<f64> {
-        let m = self.n_states();
-        let mut jac = vec![0.0; m * m];
-        let mut e = vec![0.0; m];
-        let mut col = vec![0.0; m];
-        for k in 0..m {
-            e[k] = 1.0;
-            self.jacobian_times_with_voltage(t, y, voltage_v, c, &e, &mut col);
-            e[k] = 0.0;
-            for r in 0..m {
-                jac[r * m + k] = col[r];
-            }
-        }
-        jac
+        crate::numerics::linalg::dense_from_products(self.n_states(), |v, out| {
+            self.jacobian_times_with_voltage(t, y, voltage_v, c, v, out)
+        })
     }
 
     /// Eigenvalues [1/s] of the bench linearized about rest with the bearing friction and the

@@ -325,19 +325,9 @@ impl StringDynamics {
 
     /// The dense Jacobian (row-major), from n_states products J·e_k.
     pub fn jacobian(&self, t: f64, y: &[f64]) -> Vec<f64> {
-        let m = self.n_states();
-        let mut jac = vec![0.0; m * m];
-        let mut e = vec![0.0; m];
-        let mut col = vec![0.0; m];
-        for k in 0..m {
-            e[k] = 1.0;
-            self.jacobian_times(t, y, &e, &mut col);
-            for r in 0..m {
-                jac[r * m + k] = col[r];
-            }
-            e[k] = 0.0;
-        }
-        jac
+        crate::numerics::linalg::dense_from_products(self.n_states(), |v, out| {
+            self.jacobian_times(t, y, v, out)
+        })
     }
 
     /// Energies at a state (the work integrals are 0 unless tracked).

@@ -181,22 +181,7 @@ impl ExactString {
             *d -= omega * omega * i;
         }
         let first = usize::from(self.top == TopCondition::Clamped);
-        let mut negatives = 0usize;
-        let mut pivot = 0.0f64;
-        for i in first..n {
-            let mut d = diag[i];
-            if i > first {
-                d -= off[i - 1] * off[i - 1] / pivot;
-            }
-            if d == 0.0 {
-                d = -f64::EPSILON * diag[i].abs().max(1.0);
-            }
-            if d < 0.0 {
-                negatives += 1;
-            }
-            pivot = d;
-        }
-        j0 + negatives
+        j0 + crate::numerics::linalg::tridiagonal_negative_pivots(&diag, &off, first..n)
     }
 
     /// Propagates (θ, T̃ = T/ω²) from the top; calls `visit(node, θ, T̃ below the node)`.

@@ -160,3 +160,49 @@ pub fn min_norm_solve(a: &Mat<f64>, b: &[f64], cut: f64) -> Result<Vec<f64>, Num
     }
     Ok(x)
 }
+
+/// Negative pivots of the LDLᵀ factorization of the symmetric tridiagonal matrix with
+/// diagonal `diag` and off-diagonal `off` (`off[i]` couples i and i+1), restricted to the rows
+/// and columns `rows` (a clamped end drops its node): by Sylvester's law of inertia, the number
+/// of negative eigenvalues — the Wittrick–Williams sign count. A zero pivot counts as negative
+/// (the count of eigenvalues strictly below the shift).
+pub fn tridiagonal_negative_pivots(
+    diag: &[f64],
+    off: &[f64],
+    rows: std::ops::Range<usize>,
+) -> usize {
+    let first = rows.start;
+    let mut negatives = 0usize;
+    let mut pivot = 0.0f64;
+    for i in rows {
+        let mut d = diag[i];
+        if i > first {
+            d -= off[i - 1] * off[i - 1] / pivot;
+        }
+        if d == 0.0 {
+            d = -f64::EPSILON * diag[i].abs().max(1.0);
+        }
+        if d < 0.0 {
+            negatives += 1;
+        }
+        pivot = d;
+    }
+    negatives
+}
+
+/// The dense m × m matrix (row-major) of a linear map given by its products `apply(v, out)`
+/// (out = A v), built column by column from A e_k.
+pub fn dense_from_products(m: usize, mut apply: impl FnMut(&[f64], &mut [f64])) -> Vec<f64> {
+    let mut a = vec![0.0; m * m];
+    let mut e = vec![0.0; m];
+    let mut col = vec![0.0; m];
+    for k in 0..m {
+        e[k] = 1.0;
+        apply(&e, &mut col);
+        e[k] = 0.0;
+        for r in 0..m {
+            a[r * m + k] = col[r];
+        }
+    }
+    a
+}

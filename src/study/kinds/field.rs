@@ -24,6 +24,38 @@ const TOPS: [(TopCondition, &str); 2] = [
     (TopCondition::Clamped, "clamped"),
 ];
 
+/// The field runs' integrator: Tsitouras 4(5) at (rtol, atol).
+fn tsit45(rtol: f64, atol: f64) -> IntegratorSettings {
+    IntegratorSettings {
+        rtol,
+        atol,
+        method: OdeMethod::Tsit45,
+        ..Default::default()
+    }
+}
+
+/// The string with a study's `[truth]` values (μ_s, ratio, tight spot) over the file's.
+fn truth_string(
+    base: &DrillString,
+    t: &crate::study::spec::field_kinds::FieldTruthSection,
+) -> Result<DrillString, Error> {
+    let mut s = base.clone();
+    if let Some(mu) = t.wall_friction_coefficient {
+        s.wall_friction.static_coefficient = mu;
+    }
+    if let Some(r) = t.dynamic_ratio {
+        s.wall_friction.dynamic_ratio = r;
+    }
+    if let Some(spot) = t.tight_spot {
+        s.tight_spots = vec![crate::drillstring::TightSpot {
+            measured_depth_m: spot.depth_m,
+            level_n_m: spot.level_n_m,
+        }];
+    }
+    s.validate()?;
+    Ok(s)
+}
+
 /// The first `modes` elastic frequencies [Hz] of a string.
 fn exact_elastic_hz(
     string: &DrillString,
@@ -655,12 +687,6 @@ pub fn field_estimate(
     use crate::forward::{Channel, ForwardOperator, ModelParameter, Unknown};
     use crate::measurement::{FieldMeasurement, MeasuredChannel, MeasuredData};
     let base = study.drill_string()?;
-    let settings = |rtol: f64, atol: f64| IntegratorSettings {
-        rtol,
-        atol,
-        method: OdeMethod::Tsit45,
-        ..Default::default()
-    };
     let mut out = StudyOutput::default();
     let mut truth = std::collections::BTreeMap::new();
     let mut clean: Option<Vec<Vec<f64>>> = None;
@@ -669,36 +695,19 @@ pub fn field_estimate(
     let (data, program, times, start) = match (&spec.truth, &spec.measurement) {
         (Some(t), _) => {
             let protocol = spec.protocol.as_ref().expect("validated");
-            let mut truth_string = base.clone();
-            if let Some(mu) = t.wall_friction_coefficient {
-                truth_string.wall_friction.static_coefficient = mu;
-            }
-            if let Some(r) = t.dynamic_ratio {
-                truth_string.wall_friction.dynamic_ratio = r;
-            }
-            if let Some(spot) = t.tight_spot {
-                truth_string.tight_spots = vec![TightSpot {
-                    measured_depth_m: spot.depth_m,
-                    level_n_m: spot.level_n_m,
-                }];
-            }
-            truth_string.validate()?;
+            let truth_string = truth_string(base, t)?;
             let times = protocol.times_s();
             let program = protocol.program();
             let mut truth_op = StringOperator::new(
                 truth_string.clone(),
                 t.elements,
                 program.clone(),
-                settings(t.rtol, 1e-9),
+                tsit45(t.rtol, 1e-9),
                 times.clone(),
             );
             truth_op.start = protocol.start;
             let started = Instant::now();
-            let signals = truth_op
-                .predict(&Channel::FIELD)
-                .map_err(|e| Error::Run(format!("truth model: {e}")))?
-                .signals;
-            let (data, mean) =
+            let (data, mean, signals) =
                 synthetic_surface_data(&truth_op, &spec.noise, spec.noise.seed, "field estimate")?;
             out.notes.push(format!(
                 "data: {}-element truth ({:.2} s), noise sigma {:.1} N m (torque, {:.1} % of its mean {:.0} N m) and {} rad/s (speed), seed {}; estimator {} elements, discrepancy reference {} elements",
@@ -801,7 +810,7 @@ pub fn field_estimate(
         estimator_string,
         spec.estimator.elements,
         program.clone(),
-        settings(spec.estimator.rtol, spec.estimator.atol),
+        tsit45(spec.estimator.rtol, spec.estimator.atol),
         times.clone(),
     );
     op.start = start;
@@ -810,16 +819,8 @@ pub fn field_estimate(
     }
     let mut reference = op.clone();
     reference.elements = 2 * spec.estimator.elements;
-    let unknowns: Vec<Unknown<StringParameter>> = spec
-        .unknowns
-        .iter()
-        .map(|u| Unknown {
-            parameter: u.parameter,
-            initial: u.initial,
-            lower: u.lower,
-            upper: u.upper,
-        })
-        .collect();
+    let unknowns: Vec<Unknown<StringParameter>> =
+        spec.unknowns.iter().map(|u| u.unknown()).collect();
     let spinner = crate::progress::spinner(&format!("{}: field estimation", study.name));
     let report = crate::inverse::estimation::estimate(
         &op,
@@ -880,12 +881,7 @@ pub fn field_information(
     let mut worst: Vec<String> = Vec::new();
     for named in &spec.protocols {
         let p = &named.protocol;
-        let settings = IntegratorSettings {
-            rtol: spec.truth.rtol,
-            atol: 1e-9,
-            method: OdeMethod::Tsit45,
-            ..Default::default()
-        };
+        let settings = tsit45(spec.truth.rtol, 1e-9);
         let mut curve = (Vec::new(), Vec::new());
         for &d in &info.depths_m {
             let mut s = base.clone();
@@ -976,13 +972,14 @@ pub fn field_information(
 }
 
 /// Synthetic surface data of a string: the truth operator's torque and speed plus noise
-/// (σ_τ = fraction × mean |τ|, σ_ω), as the estimators' weighted data.
+/// (σ_τ = fraction × mean |τ|, σ_ω), as the estimators' weighted data; with the mean torque
+/// and the noise-free signals (`Channel::FIELD` order).
 fn synthetic_surface_data(
     truth: &crate::forward::string::StringOperator,
     noise: &crate::study::spec::field_kinds::FieldNoiseSection,
     seed: u64,
     label: &str,
-) -> Result<(crate::measurement::MeasuredData, f64), Error> {
+) -> Result<(crate::measurement::MeasuredData, f64, Vec<Vec<f64>>), Error> {
     use crate::forward::{Channel, ForwardOperator};
     use crate::measurement::{MeasuredChannel, MeasuredData};
     let channels = Channel::FIELD.to_vec();
@@ -1012,6 +1009,7 @@ fn synthetic_surface_data(
             channels: measured,
         },
         mean,
+        clean,
     ))
 }
 
@@ -1022,45 +1020,31 @@ pub fn field_localize(
     study: &Study,
     spec: &crate::study::spec::FieldLocalizeSpec,
 ) -> Result<StudyOutput, Error> {
-    use crate::drillstring::TightSpot;
     use crate::forward::string::StringOperator;
     use crate::forward::{Channel, ContactOperator, ForwardOperator, Unknown};
     use crate::inverse::localization::{localize, Calibration};
     let base = study.drill_string()?;
     let spot = spec.truth.tight_spot.expect("validated");
     let (depth, level) = (spot.depth_m, spot.level_n_m);
-    let mut truth_string = base.clone();
-    if let Some(mu) = spec.truth.wall_friction_coefficient {
-        truth_string.wall_friction.static_coefficient = mu;
-    }
-    if let Some(r) = spec.truth.dynamic_ratio {
-        truth_string.wall_friction.dynamic_ratio = r;
-    }
-    let settings = |rtol: f64, atol: f64| IntegratorSettings {
-        rtol,
-        atol,
-        method: OdeMethod::Tsit45,
-        ..Default::default()
-    };
+    // the truth without its tight spot (the calibration run) and with it (a level of 0: none)
+    let mut truth_free_string = truth_string(base, &spec.truth)?;
+    let spot_of_truth = std::mem::take(&mut truth_free_string.tight_spots);
     let times = spec.protocol.times_s();
     let program = spec.protocol.program();
     let mut truth_free = StringOperator::new(
-        truth_string.clone(),
+        truth_free_string,
         spec.truth.elements,
         program.clone(),
-        settings(spec.truth.rtol, 1e-9),
+        tsit45(spec.truth.rtol, 1e-9),
         times.clone(),
     );
     truth_free.start = spec.protocol.start;
     let mut truth_op = truth_free.clone();
     if level > 0.0 {
-        truth_op.string.tight_spots = vec![TightSpot {
-            measured_depth_m: depth,
-            level_n_m: level,
-        }];
+        truth_op.string.tight_spots = spot_of_truth;
     }
     let started = Instant::now();
-    let (data, mean) = synthetic_surface_data(
+    let (data, mean, _) = synthetic_surface_data(
         &truth_op,
         &spec.noise,
         spec.noise.seed,
@@ -1079,7 +1063,7 @@ pub fn field_localize(
         base.clone(),
         spec.estimator.elements,
         program.clone(),
-        settings(spec.estimator.rtol, spec.estimator.atol),
+        tsit45(spec.estimator.rtol, spec.estimator.atol),
         times.clone(),
     );
     op.start = spec.protocol.start;
@@ -1089,18 +1073,9 @@ pub fn field_localize(
     }
     let mut reference = op.clone();
     reference.elements = 2 * spec.estimator.elements;
-    let nuisance: Vec<Unknown<_>> = spec
-        .unknowns
-        .iter()
-        .map(|u| Unknown {
-            parameter: u.parameter,
-            initial: u.initial,
-            lower: u.lower,
-            upper: u.upper,
-        })
-        .collect();
+    let nuisance: Vec<Unknown<_>> = spec.unknowns.iter().map(|u| u.unknown()).collect();
     let calibration = if spec.calibrate {
-        let (cal, _) = synthetic_surface_data(
+        let (cal, _, _) = synthetic_surface_data(
             &truth_free,
             &spec.noise,
             spec.noise.seed + 1,

@@ -527,6 +527,20 @@ pub struct FieldMeasurementRef {
     pub file: std::path::PathBuf,
 }
 
+impl FieldUnknown {
+    /// The estimators' unknown.
+    pub fn unknown(
+        &self,
+    ) -> crate::forward::Unknown<crate::drillstring::dynamics::StringParameter> {
+        crate::forward::Unknown {
+            parameter: self.parameter,
+            initial: self.initial,
+            lower: self.lower,
+            upper: self.upper,
+        }
+    }
+}
+
 /// `field_estimate`: wall friction (and tight-spot) parameters from surface torque and speed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
