@@ -157,26 +157,7 @@ impl Measurement {
                     .into(),
             ));
         }
-        for k in 1..time_s.len() {
-            if time_s[k] <= time_s[k - 1] {
-                return Err(err(
-                    Some(k + 1),
-                    Some("time_s"),
-                    format!(
-                        "time must increase strictly ({} after {})",
-                        time_s[k],
-                        time_s[k - 1]
-                    ),
-                ));
-            }
-        }
-        if time_s[0] < 0.0 {
-            return Err(err(
-                Some(1),
-                Some("time_s"),
-                "time starts before 0 (0 is the start of the experiment)".into(),
-            ));
-        }
+        check_time_base(path, &time_s)?;
         Ok(Self {
             file: path.to_path_buf(),
             time_s,
@@ -403,6 +384,36 @@ fn numeric(col: &Column, name: &str) -> Result<Vec<f64>, (Option<usize>, String)
     Ok(out)
 }
 
+/// The time column of a measurement file: strictly increasing (the first offending row named)
+/// and from 0 on.
+fn check_time_base(path: &Path, time_s: &[f64]) -> Result<(), MeasurementError> {
+    let err = |row: usize, reason: String| MeasurementError {
+        file: path.to_path_buf(),
+        row: Some(row),
+        column: Some("time_s".into()),
+        reason,
+    };
+    for k in 1..time_s.len() {
+        if time_s[k] <= time_s[k - 1] {
+            return Err(err(
+                k + 1,
+                format!(
+                    "time must increase strictly ({} after {})",
+                    time_s[k],
+                    time_s[k - 1]
+                ),
+            ));
+        }
+    }
+    if time_s[0] < 0.0 {
+        return Err(err(
+            1,
+            "time starts before 0 (0 is the start of the experiment)".into(),
+        ));
+    }
+    Ok(())
+}
+
 /// Surface signals of a field string (`time_s, setpoint_rad_s, surface_torque_n_m,
 /// surface_speed_rad_s`; one of the two channels may be missing), CSV or Parquet.
 #[derive(Debug, Clone, PartialEq)]
@@ -454,22 +465,7 @@ impl FieldMeasurement {
                 "neither `surface_torque_n_m` nor `surface_speed_rad_s` is present".into(),
             ));
         }
-        if time_s[0] < 0.0 {
-            return Err(err(Some(1), Some("time_s"), "time starts before 0".into()));
-        }
-        for k in 1..time_s.len() {
-            if time_s[k] <= time_s[k - 1] {
-                return Err(err(
-                    Some(k + 1),
-                    Some("time_s"),
-                    format!(
-                        "time must increase strictly ({} after {})",
-                        time_s[k],
-                        time_s[k - 1]
-                    ),
-                ));
-            }
-        }
+        check_time_base(path, &time_s)?;
         Ok(Self {
             file: path.to_path_buf(),
             time_s,
