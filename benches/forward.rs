@@ -167,6 +167,7 @@ fn estimation_inputs() -> (
     let data = MeasuredData::new(&m, |c| match c {
         Channel::Current => 0.005,
         Channel::DriveSpeed => 0.01,
+        Channel::SurfaceTorque | Channel::SurfaceSpeed => unreachable!("a bench file"),
     })
     .unwrap();
     let u = |parameter, initial, lower, upper| Unknown {
@@ -277,6 +278,7 @@ fn localization(c: &mut Criterion) {
         let sigma = |c: Channel| match c {
             Channel::Current => 0.005,
             Channel::DriveSpeed => 0.01,
+            Channel::SurfaceTorque | Channel::SurfaceSpeed => unreachable!("a bench file"),
         };
         let data = MeasuredData::new(&m, sigma).unwrap();
         let run = || {

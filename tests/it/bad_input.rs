@@ -105,7 +105,8 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
 /// Field studies and string files: an unknown key, a [bench] in a field study, a missing
 /// [string], a missing string file, and unphysical strings (ID above OD, mud denser than
 /// steel, a depth above the BHA, a dynamic ratio above one, a survey with one inclination too
-/// few): exit code 2 naming the file, the key and the reason.
+/// few), a field measurement file that is missing or has no set point: exit code 2 naming the
+/// file, the key and the reason.
 #[test]
 fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
     let freq =
@@ -131,7 +132,24 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
             Some(p),
         )
     };
+    // a field measurement file without its set point (written beside the study)
+    let no_setpoint = repo().join("studies/field/.test_bad_field_no_setpoint.csv");
+    std::fs::write(
+        &no_setpoint,
+        "time_s,surface_torque_n_m,surface_speed_rad_s\n0.0,0.0,0.0\n0.05,10.0,0.1\n",
+    )
+    .unwrap();
     let cases: Vec<(&str, (String, Option<PathBuf>), Vec<&str>)> = vec![
+        (
+            "field_measurement_missing",
+            (est_from_file("no_such_record.csv"), None),
+            vec!["measurement.file", "does not exist"],
+        ),
+        (
+            "field_measurement_no_setpoint",
+            (est_from_file(".test_bad_field_no_setpoint.csv"), None),
+            vec!["setpoint_rad_s", "missing"],
+        ),
         (
             "field_unknown_key",
             (
@@ -240,6 +258,7 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
             std::fs::remove_file(f).unwrap();
         }
     }
+    std::fs::remove_file(&no_setpoint).unwrap();
 }
 
 #[test]

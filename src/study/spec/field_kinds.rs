@@ -599,6 +599,9 @@ impl FieldEstimateSpec {
                         format!("{} does not exist", m.file.display()),
                     ));
                 }
+                // read now, so that a bad file is reported before anything runs
+                crate::measurement::FieldMeasurement::read(&m.file)
+                    .map_err(|e| ("measurement.file".to_string(), e.to_string()))?;
                 return self.validate_common();
             }
             (None, Some(_), Some(_)) => {
