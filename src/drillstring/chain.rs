@@ -5,9 +5,13 @@
 //! L_s gets n_s = max(1, round(N L_s / D)) equal elements: every section boundary is a node,
 //! no element spans two sections, and the element length is within a factor of two of D/N
 //! (except a section shorter than D/(2N), which gets one element). A concentrated inertia sits
-//! at the nearest node; a tight spot at depth d inside element [x_e, x_e+1] is shared linearly,
-//! (1 − w) on node e and w on node e+1 with w = (d − x_e)/h (so its depth is a smooth
-//! parameter inside an element).
+//! at the nearest node. A tight spot at depth d inside element [x_e, x_e+1] is a point friction
+//! of the material point at d: it sees the interpolated speed ω(d) = (1 − w)ω_e + wω_{e+1},
+//! w = (d − x_e)/h, and its torque goes to the two nodes by the same shape functions (the
+//! consistent point load), so it breaks loose as one contact wherever it sits and its depth is
+//! a smooth parameter inside an element. (Sharing its *level* between the nodes instead makes
+//! two contacts that stick and slip apart: the misfit over depth then ripples on the element
+//! scale, measured in the field localization.)
 //!
 //! Element e (length h, GJ, ρJ): stiffness GJ/h between its nodes, ρJh/2 of inertia at each.
 //! The lumped-mass frequencies converge to the exact ones from below, error O(h²)
@@ -47,13 +51,39 @@ pub struct StringChain {
     /// Static wall-friction torque per node, ∫ μ_s N'(x) r_o(x) dx over the node's half
     /// elements [N·m].
     pub node_static_friction_n_m: Vec<f64>,
-    /// Tight-spot static levels per node [N·m].
-    pub node_tight_spot_n_m: Vec<f64>,
+    /// The tight spots on the chain (element, share, level).
+    pub tight_spots: Vec<ChainSpot>,
     /// ∫ N'(x) r_o(x) dx over the node's half elements [N·m]: the static wall friction per unit
     /// friction coefficient (`node_static_friction_n_m` = μ_s × this).
     pub node_normal_moment_n_m: Vec<f64>,
     /// Elements per section (the mesh rule's result).
     pub elements_per_section: Vec<usize>,
+}
+
+/// A tight spot on the chain: inside `element`, at the share `weight` = w of its lower node.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChainSpot {
+    /// Element e (nodes e, e+1).
+    pub element: usize,
+    /// w = (d − x_e)/h ∈ [0, 1].
+    pub weight: f64,
+    /// Element length h [m].
+    pub element_length_m: f64,
+    /// Static level [N·m].
+    pub level_n_m: f64,
+}
+
+impl ChainSpot {
+    /// ω(d) = (1 − w)ω_e + wω_{e+1}: the speed of the material point at the spot.
+    pub fn speed(&self, omega: &[f64]) -> f64 {
+        (1.0 - self.weight) * omega[self.element] + self.weight * omega[self.element + 1]
+    }
+
+    /// Adds `torque` acting at the spot to its two nodes, (1 − w) and w.
+    pub fn distribute(&self, torque: f64, nodes: &mut [f64]) {
+        nodes[self.element] += (1.0 - self.weight) * torque;
+        nodes[self.element + 1] += self.weight * torque;
+    }
 }
 
 /// Frequencies and M-normalised modes of the chain.
@@ -137,12 +167,19 @@ impl StringChain {
         for c in &string.inertias {
             inertia[nearest(c.measured_depth_m)] += c.inertia_kg_m2;
         }
-        let mut tight = vec![0.0; n_nodes];
-        for t in &string.tight_spots {
-            let (e, w) = element_share(&node_depth, t.measured_depth_m);
-            tight[e] += (1.0 - w) * t.level_n_m;
-            tight[e + 1] += w * t.level_n_m;
-        }
+        let tight = string
+            .tight_spots
+            .iter()
+            .map(|t| {
+                let (element, weight) = element_share(&node_depth, t.measured_depth_m);
+                ChainSpot {
+                    element,
+                    weight,
+                    element_length_m: node_depth[element + 1] - node_depth[element],
+                    level_n_m: t.level_n_m,
+                }
+            })
+            .collect();
         let normal_moment = friction.clone();
         let mu = string.wall_friction.static_coefficient;
         friction.iter_mut().for_each(|f| *f *= mu);
@@ -154,7 +191,7 @@ impl StringChain {
             top_drive_inertia_kg_m2: string.top_drive.inertia_kg_m2,
             node_damping_n_m_s: damping,
             node_static_friction_n_m: friction,
-            node_tight_spot_n_m: tight,
+            tight_spots: tight,
             node_normal_moment_n_m: normal_moment,
             elements_per_section: per_section,
         })

@@ -5,18 +5,20 @@
 //! integral z = ∫e dt), optionally followed by three work integrals (drive work, friction
 //! dissipation, damping dissipation) for the energy ledger.
 //! ```text
-//! M_i ω̇_i = −(Kθ)_i − c_i ω_i − F_i f(ω_i) − T_i f(ω_i) + δ_{i0} τ
+//! M_i ω̇_i = −(Kθ)_i − c_i ω_i − F_i f(ω_i) − Σ_s φ_{s,i} T_s f(ω(d_s)) + δ_{i0} τ
 //! τ = sat_{±τmax}(k_p e + k_i z),  e = Ω_set(t) − ω_0,  ż = e (0 while saturated outward)
 //! ```
 //! with M_0 including the top drive, F_i the node's static wall friction (μ_s N' r_o
-//! integrated), T_i a tight spot's static level and f the Coulomb–Stribeck shape
-//! ([`super::wall_friction`]). Surface signals: τ (the drive torque) and ω_0.
+//! integrated), T_s a tight spot's static level at depth d_s, φ_{s,i} the linear shape
+//! functions of its element (ω(d_s) = Σ_i φ_{s,i} ω_i, see [`super::chain`]) and f the
+//! Coulomb–Stribeck shape ([`super::wall_friction`]). Surface signals: τ (the drive torque)
+//! and ω_0.
 
 use faer::complex::Complex;
 
-use super::chain::StringChain;
+use super::chain::{ChainSpot, StringChain};
 use super::wall_friction::{CoulombStribeck, SpeedFrictionLaw};
-use super::{TightSpot, TopDrive};
+use super::TopDrive;
 use crate::error::{ModelError, NumericalError};
 use crate::simulate::{integrate_ode, IntegrationStatus, IntegratorCounters, IntegratorSettings};
 
@@ -106,8 +108,6 @@ pub struct StringDynamics {
     pub setpoint: SetpointProgram,
     /// Append the three work integrals to the state.
     pub track_work: bool,
-    /// The tight spots the chain carries (for their parameter derivatives).
-    pub tight_spots: Vec<TightSpot>,
     mass: Vec<f64>,
 }
 
@@ -212,7 +212,6 @@ impl StringDynamics {
             law,
             setpoint,
             track_work: false,
-            tight_spots: Vec::new(),
             mass,
         })
     }
@@ -252,14 +251,21 @@ impl StringDynamics {
         self.controller(t, y).0
     }
 
-    /// Friction torque on node i at speed ω and its slope.
+    /// Wall-friction torque on node i at speed ω and its slope.
     fn node_friction(&self, i: usize, w: f64) -> (f64, f64) {
-        let level = self.chain.node_static_friction_n_m[i] + self.chain.node_tight_spot_n_m[i];
+        let level = self.chain.node_static_friction_n_m[i];
         if level == 0.0 {
             return (0.0, 0.0);
         }
         let (f, df) = self.law.shape_and_slope(w);
         (level * f, level * df)
+    }
+
+    /// A tight spot's speed ω(d), friction torque T f(ω(d)) and slope T f'(ω(d)).
+    fn spot_friction(&self, spot: &ChainSpot, omega: &[f64]) -> (f64, f64, f64) {
+        let w = spot.speed(omega);
+        let (f, df) = self.law.shape_and_slope(w);
+        (w, spot.level_n_m * f, spot.level_n_m * df)
     }
 
     /// dy/dt.
@@ -281,6 +287,13 @@ impl StringDynamics {
             dy[n + i] = torque / self.mass[i];
             p_fric += f * omega[i];
             p_damp += c * omega[i];
+        }
+        for spot in &self.chain.tight_spots {
+            let (w, f, _) = self.spot_friction(spot, omega);
+            let (e, share) = (spot.element, spot.weight);
+            dy[n + e] -= (1.0 - share) * f / self.mass[e];
+            dy[n + e + 1] -= share * f / self.mass[e + 1];
+            p_fric += f * w;
         }
         dy[2 * n] = if integrating {
             self.setpoint.at(t) - omega[0]
@@ -314,6 +327,14 @@ impl StringDynamics {
             out[n + i] = d / self.mass[i];
             dp_fric += (df * omega[i] + f) * v[n + i];
             dp_damp += 2.0 * c * omega[i] * v[n + i];
+        }
+        for spot in &self.chain.tight_spots {
+            let (w, f, df) = self.spot_friction(spot, omega);
+            let dw = spot.speed(&v[n..2 * n]);
+            let (e, share) = (spot.element, spot.weight);
+            out[n + e] -= (1.0 - share) * df * dw / self.mass[e];
+            out[n + e + 1] -= share * df * dw / self.mass[e + 1];
+            dp_fric += (df * w + f) * dw;
         }
         out[2 * n] = if integrating { -v[n] } else { 0.0 };
         if self.track_work {
@@ -364,12 +385,16 @@ impl StringDynamics {
     pub fn steady_rotation(&self, speed_rad_s: f64) -> Vec<f64> {
         let n = self.n_nodes();
         let mut y = vec![0.0; self.n_states()];
-        let load: Vec<f64> = (0..n)
+        let mut load: Vec<f64> = (0..n)
             .map(|i| {
                 self.node_friction(i, speed_rad_s).0
                     + self.chain.node_damping_n_m_s[i] * speed_rad_s
             })
             .collect();
+        for spot in &self.chain.tight_spots {
+            let f = self.spot_friction(spot, &vec![speed_rad_s; n]).1;
+            spot.distribute(f, &mut load);
+        }
         // element e carries the load of every node below it
         let mut below = 0.0;
         let mut twist = vec![0.0; n - 1];
@@ -498,8 +523,9 @@ impl StringDynamics {
 
 impl StringDynamics {
     /// ∂f/∂p at (t, y): the explicit dependence of the right-hand side on a parameter
-    /// (the chain's wall friction is μ_s × its normal moment; a tight spot at depth d is shared
-    /// (1 − w, w) between the nodes of its element, w = (d − x_e)/h).
+    /// (the chain's wall friction is μ_s × its normal moment; a tight spot at depth d acts at
+    /// ω(d) = (1 − w)ω_e + wω_{e+1} and loads its nodes by (1 − w, w), w = (d − x_e)/h, so
+    /// ∂/∂d moves both the share and the speed it sees).
     pub fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
         out.iter_mut().for_each(|o| *o = 0.0);
         let n = self.n_nodes();
@@ -512,36 +538,42 @@ impl StringDynamics {
                 }
             }
             StringParameter::DynamicRatio => {
-                for i in 0..n {
-                    let level =
-                        self.chain.node_static_friction_n_m[i] + self.chain.node_tight_spot_n_m[i];
-                    if level == 0.0 {
-                        continue;
-                    }
-                    let w = omega[i];
+                // ∂/∂r of tanh(u)[r + (1 − r)e^{−q²}] = tanh(u)(1 − e^{−q²})
+                let d_shape = |w: f64| {
                     let t = (w / self.law.regularization_speed_rad_s).tanh();
                     let q = w / self.law.threshold_speed_rad_s;
-                    // ∂/∂r of tanh(u)[r + (1 − r)e^{−q²}]
-                    out[n + i] = -level * t * (1.0 - (-q * q).exp()) / self.mass[i];
+                    t * (1.0 - (-q * q).exp())
+                };
+                for i in 0..n {
+                    let level = self.chain.node_static_friction_n_m[i];
+                    if level != 0.0 {
+                        out[n + i] = -level * d_shape(omega[i]) / self.mass[i];
+                    }
+                }
+                let mut nodes = vec![0.0; n];
+                for spot in &self.chain.tight_spots {
+                    spot.distribute(-spot.level_n_m * d_shape(spot.speed(omega)), &mut nodes);
+                }
+                for i in 0..n {
+                    out[n + i] += nodes[i] / self.mass[i];
                 }
             }
             StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {
-                let Some(spot) = self.tight_spots.first() else {
+                let Some(spot) = self.chain.tight_spots.first() else {
                     return;
                 };
-                let (e, w) = self.chain.tight_spot_share(spot.measured_depth_m);
-                let h = self.chain.node_depth_m[e + 1] - self.chain.node_depth_m[e];
-                let (fe, fe1) = (
-                    self.law.shape_and_slope(omega[e]).0,
-                    self.law.shape_and_slope(omega[e + 1]).0,
-                );
+                let (e, w, h) = (spot.element, spot.weight, spot.element_length_m);
+                let (speed, f, df) = self.spot_friction(spot, omega);
                 let (de, de1) = if p == StringParameter::TightSpotLevel {
-                    (1.0 - w, w)
+                    let shape = self.law.shape_and_slope(speed).0;
+                    (-(1.0 - w) * shape, -w * shape)
                 } else {
-                    (-spot.level_n_m / h, spot.level_n_m / h)
+                    // ∂w/∂d = 1/h; ∂ω(d)/∂d = (ω_{e+1} − ω_e)/h
+                    let dspeed = (omega[e + 1] - omega[e]) / h;
+                    (f / h - (1.0 - w) * df * dspeed, -f / h - w * df * dspeed)
                 };
-                out[n + e] = -de * fe / self.mass[e];
-                out[n + e + 1] = -de1 * fe1 / self.mass[e + 1];
+                out[n + e] = de / self.mass[e];
+                out[n + e + 1] = de1 / self.mass[e + 1];
             }
         }
     }

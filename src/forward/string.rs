@@ -66,15 +66,13 @@ impl StringOperator {
             reason: e.to_string(),
         };
         let chain = StringChain::new(&self.string, self.elements).map_err(fail)?;
-        let mut d = StringDynamics::new(
+        StringDynamics::new(
             chain,
             self.string.top_drive,
             self.string.wall_friction,
             self.setpoint.clone(),
         )
-        .map_err(fail)?;
-        d.tight_spots = self.string.tight_spots.clone();
-        Ok(d)
+        .map_err(fail)
     }
 
     fn run(

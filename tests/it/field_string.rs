@@ -927,8 +927,8 @@ fn friction_is_estimated_from_a_field_measurement_file() {
         .collect::<Vec<_>>()
         .join("\n");
     std::fs::write(&data_path, bad).unwrap();
-    let study = drillprobe::study::Study::load_text(&study_path, text).unwrap();
-    let err = drillprobe::study::runner::execute(&study)
+    // (read when the study is loaded, before anything runs)
+    let err = drillprobe::study::Study::load_text(&study_path, text)
         .unwrap_err()
         .to_string();
     std::fs::remove_file(&data_path).unwrap();

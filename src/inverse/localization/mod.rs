@@ -16,7 +16,9 @@
 //!    crosses), in parallel: a fit with x_c held (level and nuisance), then a free fit for the
 //!    starts whose held fit comes within `keep_fraction` of the best one's gain;
 //! 4. the misfit profile (x_c held at each point, level and nuisance refitted); a profile point
-//!    clearly below the best refinement restarts the refinement from there;
+//!    clearly below the best refinement restarts the refinement from there; optionally a dense
+//!    profile about the best (`zoom_points`): its lowest converged point below the best
+//!    refinement becomes the estimate, and it gives the position interval (profile likelihood);
 //! 5. a likelihood-ratio test against the contact-free fit (χ²(2) at the false-alarm
 //!    probability, residual variance scaled), and intervals = HAC sandwich ⊕ model
 //!    discrepancy (a finer reference operator) ⊕ consider terms of the calibrated values.
@@ -260,6 +262,7 @@ pub fn localize<O: ContactOperator>(
         held: vec![],
         refinements: vec![],
         profile: vec![],
+        zoom: vec![],
         restarts_m: vec![],
         widened_at_variance: None,
         detection: None,
@@ -477,6 +480,16 @@ pub fn localize<O: ContactOperator>(
         }
         report.profile = points;
     }
+    // 4b. the dense profile about the best refinement
+    if settings.zoom_points >= 3 {
+        if let Some(best) = refined.first().cloned() {
+            let (points, lowest) = dense_profile(&base, &contact_op, &best, settings, l);
+            if let Some(r) = lowest {
+                refined.insert(0, r);
+            }
+            report.zoom = points;
+        }
+    }
     let t_profile = started.elapsed().as_secs_f64();
     report.seconds.profile = t_profile - t_refine;
     // distinct minima (positions more than `minima_separation` l apart)
@@ -537,7 +550,18 @@ pub fn localize<O: ContactOperator>(
                     settings,
                     z,
                 ) {
-                    Ok((position, level, note)) => {
+                    Ok((mut position, level, mut note)) => {
+                        if rank == 0 && !report.zoom.is_empty() {
+                            let p_min = report
+                                .zoom
+                                .iter()
+                                .map(|p| p.fit.cost)
+                                .fold(best_cost, f64::min);
+                            let (interval, words) =
+                                profile_interval(&report.zoom, p_min, s2, &position, settings);
+                            position = interval;
+                            note += &words;
+                        }
                         report.interval_notes.push(note);
                         report.contacts.push(ContactEstimate {
                             rank: rank + 1,
@@ -575,6 +599,124 @@ pub fn localize<O: ContactOperator>(
     report.issues = issues;
     report.counts = base.pipeline_counts();
     report
+}
+
+/// The dense profile about `best` (see `LocalizationSettings::zoom_points`) and, if its lowest
+/// converged point lies below `best`, that point as a refinement.
+fn dense_profile<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    best: &Refinement<O::Parameter>,
+    settings: &LocalizationSettings,
+    l: f64,
+) -> (Vec<ProfilePoint>, Option<Refinement<O::Parameter>>) {
+    let x0 = best.fit.estimate[0];
+    let half = settings.zoom_half_width * l;
+    let (lo, hi) = (best.unknowns[0].lower, best.unknowns[0].upper);
+    let n = settings.zoom_points;
+    let xs: Vec<f64> = (0..n)
+        .map(|k| x0 - half + 2.0 * half * k as f64 / (n - 1) as f64)
+        .filter(|x| (lo..=hi).contains(x))
+        .collect();
+    let u: Vec<Unknown<O::Parameter>> = best
+        .unknowns
+        .iter()
+        .zip(&best.fit.estimate)
+        .map(|(u, v)| Unknown { initial: *v, ..*u })
+        .collect();
+    let points: Vec<ProfilePoint> = xs
+        .par_iter()
+        .map(|&x| ProfilePoint {
+            position_m: x,
+            fit: fit_at_position(base, contact_op, &u, x, settings, settings.zoom_iterations),
+        })
+        .collect();
+    let lowest = points
+        .iter()
+        .filter(|p| p.fit.cost.is_finite() && p.fit.status.is_converged())
+        .min_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost))
+        .filter(|p| p.fit.cost < best.fit.cost)
+        .map(|p| {
+            let x = p.position_m;
+            let mut unknowns = u.clone();
+            unknowns[0].initial = x;
+            for (k, v) in p.fit.estimate.iter().enumerate() {
+                unknowns[k + 1].initial = *v;
+            }
+            let mut fit = p.fit.clone();
+            fit.estimate.insert(0, x);
+            for it in &mut fit.iterations {
+                it.parameters.insert(0, x);
+            }
+            Refinement {
+                start_position_m: x,
+                start_level_n_m: p.fit.estimate[0],
+                unknowns,
+                fit,
+            }
+        });
+    (points, lowest)
+}
+
+/// The position interval from the dense profile: the hull of {x : 2(P(x) − P_min)/s² ≤
+/// χ²₁(confidence)} (non-converged points are upper bounds of P and count as inside when
+/// below the threshold) widened by one spacing, its ends moved out by the root-sum-square of
+/// the model-discrepancy and consider parts of the Gauss–Newton interval `local`.
+fn profile_interval(
+    points: &[ProfilePoint],
+    p_min: f64,
+    s2: f64,
+    local: &Interval,
+    settings: &LocalizationSettings,
+) -> (Interval, String) {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    let q = ChiSquared::new(1.0)
+        .map(|d| d.inverse_cdf(settings.confidence_level))
+        .unwrap_or(f64::NAN);
+    let inside: Vec<usize> = (0..points.len())
+        .filter(|&k| 2.0 * (points[k].fit.cost - p_min) / s2 <= q)
+        .collect();
+    let spacing = if points.len() > 1 {
+        (points[points.len() - 1].position_m - points[0].position_m) / (points.len() - 1) as f64
+    } else {
+        0.0
+    };
+    let (Some(&first), Some(&last)) = (inside.first(), inside.last()) else {
+        return (
+            local.clone(),
+            "; the dense profile has no point within the threshold (its minimum lies between points): the Gauss–Newton interval is kept".into(),
+        );
+    };
+    let open = first == 0 || last == points.len() - 1;
+    let widen = local
+        .parts
+        .consider
+        .iter()
+        .fold(local.parts.discrepancy, |a, c| a.hypot(c.1))
+        .abs();
+    let low = points[first].position_m - spacing - widen;
+    let high = points[last].position_m + spacing + widen;
+    let z = crate::inverse::estimation::normal_quantile(settings.confidence_level);
+    let words = format!(
+        "; position interval from the dense profile ({} points, spacing {spacing:.3} m): the χ²₁ set {:.3}–{:.3} m, ± one spacing, ± {widen:.3} m of discrepancy and consider terms{}",
+        points.len(),
+        points[first].position_m,
+        points[last].position_m,
+        if open {
+            " — the set reaches the window's edge, so the interval may be wider than shown"
+        } else {
+            ""
+        }
+    );
+    (
+        Interval {
+            std: (high - low) / (2.0 * z),
+            low,
+            high,
+            parts: local.parts.clone(),
+        },
+        words,
+    )
 }
 
 type ContactInterval = (Interval, Interval, String);

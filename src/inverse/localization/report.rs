@@ -184,7 +184,7 @@ pub struct StageSeconds {
     pub screening: f64,
     /// Held and free refinements.
     pub refinement: f64,
-    /// Misfit profile and restarts.
+    /// Misfit profile, restarts and the dense profile.
     pub profile: f64,
     /// Detection and intervals.
     pub uncertainty: f64,
@@ -212,6 +212,8 @@ pub struct LocalizationReport<P> {
     pub refinements: Vec<Refinement<P>>,
     /// The misfit profile.
     pub profile: Vec<ProfilePoint>,
+    /// The dense profile about the best refinement (empty unless `zoom_points` > 0).
+    pub zoom: Vec<ProfilePoint>,
     /// Positions the profile restarted the refinement from [m].
     pub restarts_m: Vec<f64>,
     /// The residual variance ratio of the best refinement that widened the held fits to every

@@ -67,6 +67,21 @@ pub struct LocalizationSettings {
     /// Levenberg–Marquardt steps (level and nuisance refitted) at each profile point.
     #[serde(default = "default_profile_iterations")]
     pub profile_iterations: u64,
+    /// Points of the dense misfit profile about the best refinement (0: none), each a fit with
+    /// x_c held over [x̂ − `zoom_half_width`·l, x̂ + `zoom_half_width`·l]. For a misfit that is
+    /// rough over x_c on the model's element scale (a field string's breakaway front moves
+    /// node by node), where the free refinement stalls between kinks: its lowest converged
+    /// point below the best refinement becomes the estimate, and the position interval is the
+    /// profile-likelihood set {x : 2(P(x) − P_min)/s² ≤ χ²₁(confidence)} widened by one spacing,
+    /// its ends moved out by the model discrepancy and consider terms.
+    #[serde(default)]
+    pub zoom_points: usize,
+    /// Half width of the dense profile as a fraction of the shaft length.
+    #[serde(default = "default_zoom_half_width")]
+    pub zoom_half_width: f64,
+    /// Levenberg–Marquardt steps (level and nuisance refitted) at each dense-profile point.
+    #[serde(default = "default_zoom_iterations")]
+    pub zoom_iterations: u64,
     /// Local minima within this much of the best (½χ², residual variance scaled) are reported
     /// as alternative positions; a profile point this far below the best refinement restarts it.
     #[serde(default = "default_margin")]
@@ -140,6 +155,12 @@ fn default_profile_points() -> usize {
 fn default_profile_iterations() -> u64 {
     2
 }
+fn default_zoom_half_width() -> f64 {
+    0.02
+}
+fn default_zoom_iterations() -> u64 {
+    4
+}
 fn default_margin() -> f64 {
     10.0
 }
@@ -169,6 +190,9 @@ impl Default for LocalizationSettings {
             free_iterations: default_free_iterations(),
             profile_points: default_profile_points(),
             profile_iterations: default_profile_iterations(),
+            zoom_points: 0,
+            zoom_half_width: default_zoom_half_width(),
+            zoom_iterations: default_zoom_iterations(),
             misfit_margin: default_margin(),
             minima_separation: default_separation(),
             false_alarm_probability: default_false_alarm(),
@@ -216,12 +240,22 @@ impl LocalizationSettings {
         if !(2..=200).contains(&self.profile_points) {
             return err("profile_points", "must lie in 2..=200");
         }
+        if self.zoom_points != 0 && !(3..=400).contains(&self.zoom_points) {
+            return err(
+                "zoom_points",
+                "must be 0 (no dense profile) or lie in 3..=400",
+            );
+        }
+        if !(self.zoom_half_width > 0.0 && self.zoom_half_width <= 0.5) {
+            return err("zoom_half_width", "must lie in (0, 0.5] (a fraction of l)");
+        }
         for (k, v) in [
             ("calibration_iterations", self.calibration_iterations),
             ("null_iterations", self.null_iterations),
             ("held_iterations", self.held_iterations),
             ("free_iterations", self.free_iterations),
             ("profile_iterations", self.profile_iterations),
+            ("zoom_iterations", self.zoom_iterations),
         ] {
             if !(1..=1000).contains(&v) {
                 return err(k, "must lie in 1..=1000");

@@ -555,8 +555,16 @@ pub(crate) fn write_report<P: ModelParameter>(
             ys: s.levels_n_m.clone(),
         });
     }
-    let px: Vec<f64> = report.profile.iter().map(|p| p.position_m).collect();
-    let pm: Vec<f64> = report.profile.iter().map(|p| p.fit.cost).collect();
+    // the coarse profile and the dense one about the best, by position
+    let mut points: Vec<(&crate::inverse::localization::ProfilePoint, bool)> = report
+        .profile
+        .iter()
+        .map(|p| (p, false))
+        .chain(report.zoom.iter().map(|p| (p, true)))
+        .collect();
+    points.sort_by(|a, b| a.0.position_m.total_cmp(&b.0.position_m));
+    let px: Vec<f64> = points.iter().map(|p| p.0.position_m).collect();
+    let pm: Vec<f64> = points.iter().map(|p| p.0.fit.cost).collect();
     out.record.push(RecordItem::Curve {
         entity: "contact/misfit_profile".into(),
         label: "best misfit at fixed x_c".into(),
@@ -571,22 +579,24 @@ pub(crate) fn write_report<P: ModelParameter>(
             .with(
                 "converged",
                 ColumnData::Bool(
-                    report
-                        .profile
+                    points
                         .iter()
-                        .map(|p| p.fit.status.is_converged())
+                        .map(|p| p.0.fit.status.is_converged())
                         .collect(),
                 ),
             )
             .with(
                 "iterations",
                 ColumnData::I64(
-                    report
-                        .profile
+                    points
                         .iter()
-                        .map(|p| p.fit.iteration_count() as i64)
+                        .map(|p| p.0.fit.iteration_count() as i64)
                         .collect(),
                 ),
+            )
+            .with(
+                "dense",
+                ColumnData::Bool(points.iter().map(|p| p.1).collect()),
             ),
     );
     // per channel: measured, the contact-free fit and the best contact overlaid, the residuals
