@@ -54,6 +54,76 @@ fn rotor_markers(j2_m: Option<f64>, length_m: f64) -> Vec<(f64, String)> {
     v
 }
 
+/// The profile likelihood of a contact's position from a localization run: the misfit above
+/// the best against the χ²(1) 95 % line that bounds the profile interval, the estimate with
+/// its reported interval, the `markers` and the truth (if the run knows it).
+fn misfit_profile_figure(
+    run: &Path,
+    figures: &Path,
+    stem: &str,
+    title: &str,
+    x_label: &str,
+    mut vertical: Vec<(f64, String)>,
+    length_m: f64,
+) -> Result<Vec<PathBuf>, Error> {
+    let mp = frame(run, "misfit_profile")?;
+    let est = frame(run, "contact_estimate")?;
+    let (px, pm) = (f64s(&mp, "position_m")?, f64s(&mp, "misfit")?);
+    let (ex, lo, hi, emis) = (
+        f64s(&est, "position_m")?,
+        f64s(&est, "ci95_low_m")?,
+        f64s(&est, "ci95_high_m")?,
+        f64s(&est, "misfit")?,
+    );
+    let truth = est
+        .column("truth_position_m")
+        .ok()
+        .and_then(|c| c.f64().ok().and_then(|c| c.get(0)));
+    let best = emis
+        .first()
+        .copied()
+        .unwrap_or_else(|| pm.iter().copied().fold(f64::INFINITY, f64::min));
+    let excess: Vec<f64> = pm.iter().map(|m| (m - best).max(0.0) + 0.1).collect();
+    if let Some(t) = truth {
+        vertical.push((t, "truth".into()));
+    }
+    let mut points = vec![Curve {
+        label: "profile points (level and nuisance refitted at fixed position)".into(),
+        xs: px,
+        ys: excess,
+    }];
+    let mut lines = vec![Curve {
+        label: "chi2(1) 95 %: 1/2 x 3.84 above the best".into(),
+        xs: vec![0.0, length_m],
+        ys: vec![0.5 * 3.84 + 0.1, 0.5 * 3.84 + 0.1],
+    }];
+    if let (Some(x), Some(a), Some(b)) = (ex.first(), lo.first(), hi.first()) {
+        lines.push(Curve {
+            label: format!("estimate {x:.4} m, 95 % interval [{a:.4}, {b:.4}] m"),
+            xs: vec![*a, *b],
+            ys: vec![0.1, 0.1],
+        });
+        points.push(Curve {
+            label: "estimate".into(),
+            xs: vec![*x],
+            ys: vec![0.1],
+        });
+    }
+    plot_figure(
+        figures,
+        stem,
+        &Plot {
+            title,
+            x_label,
+            y_label: "1/2 chi2 above the best fit (+0.1)",
+            lines: &lines,
+            points: &points,
+            log_y: true,
+            vertical: &vertical,
+        },
+    )
+}
+
 /// The newest run folder under `runs_dir/<name>/` whose parsed manifest passes `keep`.
 fn newest_run(
     runs_dir: &Path,
@@ -423,64 +493,14 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         &curves,
     )?);
     if let Some(r) = run_of.get("contact_localization") {
-        // the profile likelihood of x_c: misfit above the best, against the χ²(1) 95 % line
-        // that bounds the profile interval; the estimate with its reported interval, J2, truth
-        let mp = frame(r, "misfit_profile")?;
-        let est = frame(r, "contact_estimate")?;
-        let (px, pm) = (f64s(&mp, "position_m")?, f64s(&mp, "misfit")?);
-        let (ex, lo, hi, emis) = (
-            f64s(&est, "position_m")?,
-            f64s(&est, "ci95_low_m")?,
-            f64s(&est, "ci95_high_m")?,
-            f64s(&est, "misfit")?,
-        );
-        let truth = est
-            .column("truth_position_m")
-            .ok()
-            .and_then(|c| c.f64().ok().and_then(|c| c.get(0)));
-        let best = emis
-            .first()
-            .copied()
-            .unwrap_or_else(|| pm.iter().copied().fold(f64::INFINITY, f64::min));
-        let excess: Vec<f64> = pm.iter().map(|m| (m - best).max(0.0) + 0.1).collect();
-        let mut vertical = rotor_markers(j2_m, shaft_length_m.unwrap_or(f64::NAN));
-        if let Some(t) = truth {
-            vertical.push((t, "truth".into()));
-        }
-        let mut points = vec![Curve {
-            label: "profile points (level and nuisance refitted at fixed x_c)".into(),
-            xs: px.clone(),
-            ys: excess.clone(),
-        }];
-        let mut lines = vec![Curve {
-            label: "chi2(1) 95 %: 1/2 x 3.84 above the best".into(),
-            xs: vec![0.0, shaft_length_m.unwrap_or(2.43)],
-            ys: vec![0.5 * 3.84 + 0.1, 0.5 * 3.84 + 0.1],
-        }];
-        if let (Some(x), Some(a), Some(b)) = (ex.first(), lo.first(), hi.first()) {
-            lines.push(Curve {
-                label: format!("estimate {x:.4} m, 95 % interval [{a:.4}, {b:.4}] m"),
-                xs: vec![*a, *b],
-                ys: vec![0.1, 0.1],
-            });
-            points.push(Curve {
-                label: "estimate".into(),
-                xs: vec![*x],
-                ys: vec![0.1],
-            });
-        }
-        report.figures.extend(plot_figure(
+        report.figures.extend(misfit_profile_figure(
+            r,
             &figures,
             "contact_misfit_profile",
-            &Plot {
-                title: "Misfit profile of the contact position (contact_localization.toml)",
-                x_label: "contact position x_c [m]",
-                y_label: "1/2 chi2 above the best fit (+0.1)",
-                lines: &lines,
-                points: &points,
-                log_y: true,
-                vertical: &vertical,
-            },
+            "Misfit profile of the contact position (contact_localization.toml)",
+            "contact position x_c [m]",
+            rotor_markers(j2_m, shaft_length_m.unwrap_or(f64::NAN)),
+            shaft_length_m.unwrap_or(2.43),
         )?);
     }
     // the localization Monte Carlo (issue 14): from the newest complete run of the sweep under
@@ -754,6 +774,21 @@ fn field_figures(
                 log_y: true,
                 vertical: &[],
             },
+        )?);
+    }
+    if let Some(r) = run_of.get("field/well_b_tight_spot_localization") {
+        let depth = f64s(&frame(r, "localization_result")?, "shaft_length_m")?
+            .first()
+            .copied()
+            .unwrap_or(f64::NAN);
+        report.figures.extend(misfit_profile_figure(
+            r,
+            figures,
+            "field_tight_spot_misfit_profile",
+            "Misfit profile of the tight-spot depth, Well B (well_b_tight_spot_localization.toml)",
+            "tight-spot measured depth [m]",
+            vec![(0.0, "surface".to_string()), (depth, "bit".to_string())],
+            depth,
         )?);
     }
     if let Some(r) = run_of.get("field/well_b_stick_slip") {

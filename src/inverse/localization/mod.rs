@@ -10,7 +10,8 @@
 //!    covariance;
 //! 1. the contact-free fit (the null hypothesis);
 //! 2. the convex screening ([`screening`]) on a grid of candidate positions; its linear profile
-//!    gives the shortlist and a start level per candidate;
+//!    gives the shortlist and a start level per candidate (or, [`ScreeningMode::HeldFits`], a
+//!    held fit at every candidate: the misfit profile on the grid);
 //! 3. for each shortlisted start, plus the best candidate of each shaft segment (the local
 //!    speed, and so the misfit, has a kink at each concentrated inertia, which a fit rarely
 //!    crosses), in parallel: a fit with x_c held (level and nuisance), then a free fit for the
@@ -31,7 +32,7 @@ use rayon::prelude::*;
 
 pub use report::*;
 pub use screening::{local_minima, screen, Screening};
-pub use settings::LocalizationSettings;
+pub use settings::{LocalizationSettings, ScreeningMode};
 
 use super::estimation::{normal_quantile, Interval, IntervalParts};
 use super::fit::{fit_output_error, FitReport};
@@ -278,7 +279,8 @@ pub fn localize<O: ContactOperator>(
         },
         length_m: l,
     };
-    let screening = if no_contact_cost.is_finite() {
+    let held_screening = settings.screening == ScreeningMode::HeldFits;
+    let screening = if no_contact_cost.is_finite() && !held_screening {
         match screen(&base, &nuisance_fit, &positions, settings.level_max_n_m) {
             Ok(s) => Some(s),
             Err(e) => {
@@ -294,24 +296,30 @@ pub fn localize<O: ContactOperator>(
     };
     let t_screen = started.elapsed().as_secs_f64();
     report.seconds.screening = t_screen - t_null;
-    let Some(screening) = screening else {
+    if screening.is_none() && !(held_screening && no_contact_cost.is_finite()) {
         report.issues = issues;
         report.counts = base.pipeline_counts();
         return report;
-    };
-    if let Err(e) = &screening.convex {
+    }
+    if let Some(Err(e)) = screening.as_ref().map(|s| &s.convex) {
         issues.push(LocalizationIssue::ScreeningProgramFailed(e.to_string()));
     }
-    let mut shortlist: Vec<usize> = local_minima(&screening.linear_profile)
-        .into_iter()
-        .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
-        .take(settings.shortlist)
-        .collect();
+    let mut shortlist: Vec<usize> = match &screening {
+        Some(screening) => local_minima(&screening.linear_profile)
+            .into_iter()
+            .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
+            .take(settings.shortlist)
+            .collect(),
+        None => (0..positions.len()).collect(),
+    };
     // the best candidate of each shaft segment is always a start too
     let mut bounds = vec![f64::NEG_INFINITY];
     bounds.extend(op.kinks_m());
     bounds.push(f64::INFINITY);
     for seg in bounds.windows(2) {
+        let Some(screening) = &screening else {
+            break;
+        };
         let best = (0..positions.len())
             .filter(|&j| positions[j] > seg[0] && positions[j] < seg[1])
             .filter(|&j| screening.linear_profile[j] < screening.no_contact_cost)
@@ -342,11 +350,13 @@ pub fn localize<O: ContactOperator>(
         },
     ];
     unknowns.extend(report.nuisance.iter().copied());
-    let start_level = |j: usize| {
-        screening.single_levels_n_m[j].clamp(
-            settings.start_level_min_n_m,
-            settings.level_max_n_m * settings.start_level_max_fraction,
-        )
+    let start_range = (
+        settings.start_level_min_n_m,
+        settings.level_max_n_m * settings.start_level_max_fraction,
+    );
+    let start_level = |j: usize| match &screening {
+        Some(s) => s.single_levels_n_m[j].clamp(start_range.0, start_range.1),
+        None => (start_range.0 * start_range.1).sqrt(),
     };
     // (a) level and nuisance with x_c held at each shortlisted candidate
     let held_fit = |j: usize| {
@@ -366,9 +376,16 @@ pub fn localize<O: ContactOperator>(
     // (b) everything free from the held fits within `keep_fraction` of the best one's gain
     let best_held = held.iter().map(|h| h.2.cost).fold(f64::INFINITY, f64::min);
     let keep = best_held + settings.keep_fraction * (no_contact_cost - best_held).max(0.0);
-    let mut refined: Vec<Refinement<O::Parameter>> = held
+    // with held-fit screening, the best `shortlist` of them (the held fits are the screening)
+    let mut kept: Vec<&(usize, f64, FitReport)> =
+        held.iter().filter(|h| h.2.cost <= keep).collect();
+    if held_screening {
+        kept.sort_by(|a, b| a.2.cost.total_cmp(&b.2.cost));
+        kept.truncate(settings.shortlist);
+    }
+    let kept_positions: Vec<usize> = kept.iter().map(|h| h.0).collect();
+    let mut refined: Vec<Refinement<O::Parameter>> = kept
         .par_iter()
-        .filter(|h| h.2.cost <= keep)
         .map(|(j, _, fit)| {
             refine(
                 &base,
@@ -389,7 +406,7 @@ pub fn localize<O: ContactOperator>(
         .map(|r| r.fit.cost)
         .fold(f64::INFINITY, f64::min);
     let variance_ratio = 2.0 * best_refined / m_residuals;
-    if variance_ratio > settings.lack_of_fit_ratio {
+    if let (Some(screening), true) = (&screening, variance_ratio > settings.lack_of_fit_ratio) {
         report.widened_at_variance = Some(variance_ratio);
         let others: Vec<usize> = (0..positions.len())
             .filter(|j| !shortlist.contains(j))
@@ -420,7 +437,7 @@ pub fn localize<O: ContactOperator>(
         .map(|(j, level, fit)| HeldFit {
             position_m: positions[j],
             start_level_n_m: level,
-            refined: fit.cost <= keep,
+            refined: kept_positions.contains(&j),
             fit,
         })
         .collect();
@@ -431,33 +448,47 @@ pub fn localize<O: ContactOperator>(
     stage("misfit profile");
     let m_total = data.residual_count() as f64;
     if let Some(best) = refined.first().cloned() {
-        let px: Vec<f64> = (0..settings.profile_points)
-            .map(|k| {
-                l * (settings.range[0]
-                    + (settings.range[1] - settings.range[0]) * k as f64
-                        / (settings.profile_points - 1) as f64)
-            })
-            .collect();
+        let px: Vec<f64> = if held_screening {
+            report.held.iter().map(|h| h.position_m).collect()
+        } else {
+            (0..settings.profile_points)
+                .map(|k| {
+                    l * (settings.range[0]
+                        + (settings.range[1] - settings.range[0]) * k as f64
+                            / (settings.profile_points - 1) as f64)
+                })
+                .collect()
+        };
         let u: Vec<Unknown<O::Parameter>> = best
             .unknowns
             .iter()
             .zip(&best.fit.estimate)
             .map(|(u, v)| Unknown { initial: *v, ..*u })
             .collect();
-        let points: Vec<ProfilePoint> = px
-            .par_iter()
-            .map(|&x| ProfilePoint {
-                position_m: x,
-                fit: fit_at_position(
-                    &base,
-                    &contact_op,
-                    &u,
-                    x,
-                    settings,
-                    settings.profile_iterations,
-                ),
-            })
-            .collect();
+        let points: Vec<ProfilePoint> = if held_screening {
+            report
+                .held
+                .iter()
+                .map(|h| ProfilePoint {
+                    position_m: h.position_m,
+                    fit: h.fit.clone(),
+                })
+                .collect()
+        } else {
+            px.par_iter()
+                .map(|&x| ProfilePoint {
+                    position_m: x,
+                    fit: fit_at_position(
+                        &base,
+                        &contact_op,
+                        &u,
+                        x,
+                        settings,
+                        settings.profile_iterations,
+                    ),
+                })
+                .collect()
+        };
         let pm: Vec<f64> = points.iter().map(|p| p.fit.cost).collect();
         // a profile point clearly below the best refinement is a minimum the shortlist missed
         let s2 = (2.0 * best.fit.cost / m_total).max(1.0);
@@ -557,8 +588,24 @@ pub fn localize<O: ContactOperator>(
                                 .iter()
                                 .map(|p| p.fit.cost)
                                 .fold(best_cost, f64::min);
-                            let (interval, words) =
-                                profile_interval(&report.zoom, p_min, s2, &position, settings);
+                            let reference_shift = reference_without_contact.as_ref().map(|r| {
+                                reference_profile_shift(
+                                    &base,
+                                    r,
+                                    &refined[i],
+                                    zoom_spacing(&report.zoom),
+                                    settings,
+                                )
+                            });
+                            let (interval, words) = profile_interval(
+                                &report.zoom,
+                                refined[i].fit.estimate[0],
+                                p_min,
+                                s2,
+                                &position,
+                                reference_shift,
+                                settings,
+                            );
                             position = interval;
                             note += &words;
                         }
@@ -593,7 +640,7 @@ pub fn localize<O: ContactOperator>(
         report.best_prediction = problem.predict_plain(&best.fit.estimate).ok();
     }
     report.seconds.uncertainty = started.elapsed().as_secs_f64() - t_profile;
-    report.screening = Some(screening);
+    report.screening = screening;
     report.shortlist = shortlist;
     report.refinements = refined;
     report.issues = issues;
@@ -658,15 +705,70 @@ fn dense_profile<O: ContactOperator>(
     (points, lowest)
 }
 
+/// The spacing of a dense profile [m].
+fn zoom_spacing(points: &[ProfilePoint]) -> f64 {
+    if points.len() > 1 {
+        (points[points.len() - 1].position_m - points[0].position_m) / (points.len() - 1) as f64
+    } else {
+        0.0
+    }
+}
+
+/// The model discrepancy of the position where the misfit is rough: where the finer reference
+/// puts the minimum, from its held fits at x̂ + k s, k = −2…2 (the lowest, moved to the vertex
+/// of the parabola through it and its neighbours where that is convex), minus x̂.
+fn reference_profile_shift<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    reference_without_contact: &O,
+    best: &Refinement<O::Parameter>,
+    spacing: f64,
+    settings: &LocalizationSettings,
+) -> f64 {
+    let (x, level) = (best.fit.estimate[0], best.fit.estimate[1]);
+    let mut reference = reference_without_contact.clone();
+    reference.add_contact(x, level);
+    let u: Vec<Unknown<O::Parameter>> = best
+        .unknowns
+        .iter()
+        .zip(&best.fit.estimate)
+        .map(|(u, v)| Unknown { initial: *v, ..*u })
+        .collect();
+    let offsets = [-2.0, -1.0, 0.0, 1.0, 2.0];
+    let c: Vec<f64> = offsets
+        .par_iter()
+        .map(|&k| {
+            let p = x + k * spacing;
+            fit_at_position(base, &reference, &u, p, settings, settings.zoom_iterations).cost
+        })
+        .collect();
+    if !c.iter().all(|v| v.is_finite()) {
+        return f64::NAN;
+    }
+    let j = (0..c.len())
+        .min_by(|&a, &b| c[a].total_cmp(&c[b]))
+        .unwrap_or(2);
+    let mut offset = offsets[j] * spacing;
+    if j > 0 && j < c.len() - 1 {
+        let curvature = c[j - 1] - 2.0 * c[j] + c[j + 1];
+        if curvature > 0.0 {
+            offset += 0.5 * spacing * (c[j - 1] - c[j + 1]) / curvature;
+        }
+    }
+    offset
+}
+
 /// The position interval from the dense profile: the hull of {x : 2(P(x) − P_min)/s² ≤
 /// χ²₁(confidence)} (non-converged points are upper bounds of P and count as inside when
-/// below the threshold) widened by one spacing, its ends moved out by the root-sum-square of
-/// the model-discrepancy and consider parts of the Gauss–Newton interval `local`.
+/// below the threshold) widened by one spacing, joined with the finer reference's profile
+/// minimum ± one spacing where it was computed (else moved out by the first-order discrepancy
+/// of the Gauss–Newton interval `local`), its ends moved out by the consider parts.
 fn profile_interval(
     points: &[ProfilePoint],
+    estimate: f64,
     p_min: f64,
     s2: f64,
     local: &Interval,
+    reference_shift: Option<f64>,
     settings: &LocalizationSettings,
 ) -> (Interval, String) {
     use statrs::distribution::{ChiSquared, ContinuousCDF};
@@ -676,11 +778,7 @@ fn profile_interval(
     let inside: Vec<usize> = (0..points.len())
         .filter(|&k| 2.0 * (points[k].fit.cost - p_min) / s2 <= q)
         .collect();
-    let spacing = if points.len() > 1 {
-        (points[points.len() - 1].position_m - points[0].position_m) / (points.len() - 1) as f64
-    } else {
-        0.0
-    };
+    let spacing = zoom_spacing(points);
     let (Some(&first), Some(&last)) = (inside.first(), inside.last()) else {
         return (
             local.clone(),
@@ -688,20 +786,39 @@ fn profile_interval(
         );
     };
     let open = first == 0 || last == points.len() - 1;
+    // the model discrepancy: where the finer reference puts the minimum (the interval also
+    // holds it ± one spacing), else the first-order shift; the consider terms on top
     let widen = local
         .parts
         .consider
         .iter()
-        .fold(local.parts.discrepancy, |a, c| a.hypot(c.1))
+        .fold(0.0f64, |a, c| a.hypot(c.1))
         .abs();
-    let low = points[first].position_m - spacing - widen;
-    let high = points[last].position_m + spacing + widen;
+    let (mut low, mut high) = (
+        points[first].position_m - spacing,
+        points[last].position_m + spacing,
+    );
+    match reference_shift {
+        Some(d) if d.is_finite() => {
+            let x_ref = estimate + d;
+            low = low.min(x_ref - spacing);
+            high = high.max(x_ref + spacing);
+        }
+        _ => {
+            low -= local.parts.discrepancy.abs();
+            high += local.parts.discrepancy.abs();
+        }
+    }
+    low -= widen;
+    high += widen;
     let z = crate::inverse::estimation::normal_quantile(settings.confidence_level);
     let words = format!(
-        "; position interval from the dense profile ({} points, spacing {spacing:.3} m): the χ²₁ set {:.3}–{:.3} m, ± one spacing, ± {widen:.3} m of discrepancy and consider terms{}",
+        "; position interval from the dense profile ({} points, spacing {spacing:.3} m): the χ²₁ set {:.3}–{:.3} m ± one spacing, joined with the finer reference's profile minimum ({} m from the estimate; first-order discrepancy {:.3} m) ± one spacing, ± {widen:.3} m of consider terms{}",
         points.len(),
         points[first].position_m,
         points[last].position_m,
+        reference_shift.map_or("not computed".to_string(), |d| format!("{d:+.3}")),
+        local.parts.discrepancy.abs(),
         if open {
             " — the set reaches the window's edge, so the interval may be wider than shown"
         } else {

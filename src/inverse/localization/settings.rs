@@ -7,18 +7,40 @@ use crate::inverse::estimation::{check_open_unit, default_confidence, default_ei
 use crate::inverse::fit::{default_noise_floor_gain, FitSettings};
 use crate::numerics::lm::LmSettings;
 
+/// How the candidates are screened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScreeningMode {
+    /// The convex program on the model linearized about the contact-free run
+    /// ([`super::screening`]); its shortlist gets held fits (widened to every candidate on lack
+    /// of fit).
+    #[default]
+    Linearized,
+    /// A held fit (x_c fixed; level and nuisance fitted from the middle of the start-level
+    /// range) at every candidate: the misfit profile on the candidate grid, no linearization.
+    /// For a contact far outside the linear range about the contact-free run (a field tight
+    /// spot that stops the string: the linearized shortlist lands on the range's ends), it is
+    /// what the lack-of-fit widening does anyway, without the wasted shortlist first; it is
+    /// also the coarse misfit profile (no separate `profile_points` stage).
+    HeldFits,
+}
+
 /// Settings of [`super::localize`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LocalizationSettings {
-    /// Candidate positions of the convex screening, evenly spaced over the searched range.
+    /// Candidate positions of the screening, evenly spaced over the searched range.
     #[serde(default = "default_candidates")]
     pub candidates: usize,
+    /// How the candidates are screened.
+    #[serde(default)]
+    pub screening: ScreeningMode,
     /// Searched range as fractions of the shaft length.
     #[serde(default = "default_range")]
     pub range: [f64; 2],
     /// Shortlisted screening minima refined (the best candidate of each shaft segment is
-    /// always refined too).
+    /// always refined too); with held-fit screening, free refinements from at most this many
+    /// of the held fits that pass `keep_fraction`, best first.
     #[serde(default = "default_shortlist")]
     pub shortlist: usize,
     /// Upper bound of the contact level [N·m].
@@ -175,6 +197,7 @@ impl Default for LocalizationSettings {
     fn default() -> Self {
         Self {
             candidates: default_candidates(),
+            screening: ScreeningMode::default(),
             range: default_range(),
             shortlist: default_shortlist(),
             level_max_n_m: default_level_max(),

@@ -433,6 +433,12 @@ pub(crate) fn write_report<P: ModelParameter>(
                 .collect::<Vec<_>>()
         ));
     }
+    if report.screening.is_none() && !report.held.is_empty() {
+        out.notes.push(format!(
+            "screening by held fits (localization.screening = \"held_fits\"): x_c held at each of {} candidates, level and nuisance fitted; these are the coarse misfit profile",
+            report.held.len()
+        ));
+    }
     for h in &report.held {
         out.notes.push(format!(
             "x_c held at {:.3} m: T_c0 = {:.4} N m, cost {:.1}{}",
