@@ -95,6 +95,146 @@ impl SetpointProgram {
     }
 }
 
+/// The PI speed controller with its torque limit at surface speed ω_0 and integral z:
+/// (τ, whether the integral runs, ∂τ/∂ω_0, ∂τ/∂z); τ = sat_{±τmax}(k_p e + k_i z), e = Ω_set − ω_0,
+/// the integral stopped while saturated outward (conditional integration).
+pub fn pi_controller(
+    drive: &TopDrive,
+    setpoint: &SetpointProgram,
+    t: f64,
+    surface_speed_rad_s: f64,
+    integral: f64,
+) -> (f64, bool, f64, f64) {
+    let e = setpoint.at(t) - surface_speed_rad_s;
+    let raw =
+        drive.proportional_gain_n_m_s_per_rad * e + drive.integral_gain_n_m_per_rad * integral;
+    let lim = drive.torque_limit_n_m;
+    if raw.abs() <= lim {
+        (
+            raw,
+            true,
+            -drive.proportional_gain_n_m_s_per_rad,
+            drive.integral_gain_n_m_per_rad,
+        )
+    } else {
+        (lim.copysign(raw), e * raw < 0.0, 0.0, 0.0)
+    }
+}
+
+/// A closed loop seen from the surface: what [`simulate_loop_with_sensitivities`] and the
+/// string operator need of the FE chain ([`StringDynamics`]) and of the modal operator
+/// ([`super::modal::ModalStringDynamics`]).
+pub trait SurfaceLoop: Clone + Send + Sync + 'static {
+    /// Number of states.
+    fn n_states(&self) -> usize;
+    /// The set point (its breakpoints split the integration).
+    fn setpoint(&self) -> &SetpointProgram;
+    /// dy/dt.
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]);
+    /// J(t, y)·v.
+    fn jacobian_times(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]);
+    /// ∂f/∂p at (t, y).
+    fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]);
+    /// The surface speed ω_0 (linear in y, so also its sensitivity from a state sensitivity).
+    fn surface_speed(&self, y: &[f64]) -> f64;
+    /// The drive torque [N·m].
+    fn surface_torque_n_m(&self, t: f64, y: &[f64]) -> f64;
+    /// ∂τ/∂y·s.
+    fn surface_torque_sensitivity(&self, t: f64, y: &[f64], s: &[f64]) -> f64;
+}
+
+/// Integrates a loop's state and its forward sensitivities to `params` together (the augmented
+/// system s_q' = J s_q + ∂f/∂p_q) from `start` = (y0, ∂y0/∂p) or from rest (s(0) = 0: rest
+/// does not depend on p), split at the set point's breakpoints, and samples both at `times_s`
+/// (> 0, increasing). Meant for Tsit45 (explicit: the augmented Jacobian is not needed); with
+/// BDF the Newton matrix is the block-diagonal approximation.
+#[allow(clippy::type_complexity)]
+pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
+    model: &L,
+    params: &[StringParameter],
+    times_s: &[f64],
+    settings: IntegratorSettings,
+    start: Option<(&[f64], &[Vec<f64>])>,
+) -> Result<(Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>, IntegratorCounters), (f64, String)> {
+    let m = model.n_states();
+    let np = params.len();
+    let mut y = vec![0.0; m * (1 + np)];
+    if let Some((y0, s0)) = start {
+        y[..m].copy_from_slice(y0);
+        for (q, s) in s0.iter().enumerate().take(np) {
+            y[m * (1 + q)..m * (2 + q)].copy_from_slice(s);
+        }
+    }
+    let mut bounds: Vec<f64> = model
+        .setpoint()
+        .breakpoints()
+        .into_iter()
+        .filter(|&b| b > 0.0 && b < times_s[times_s.len() - 1])
+        .collect();
+    bounds.push(times_s[times_s.len() - 1]);
+    bounds.dedup();
+    let mut counters = IntegratorCounters::default();
+    let mut states = Vec::with_capacity(times_s.len());
+    let mut sens = Vec::with_capacity(times_s.len());
+    let (mut t0, mut k) = (0.0, 0);
+    for &t1 in &bounds {
+        let mut t_eval: Vec<f64> = times_s[k..]
+            .iter()
+            .copied()
+            .take_while(|&t| t < t1 - 1e-12)
+            .collect();
+        let inside = t_eval.len();
+        t_eval.push(t1);
+        let (a, b) = (model.clone(), model.clone());
+        let params_a = params.to_vec();
+        let rhs = move |t: f64, x: &[f64], d: &mut [f64]| {
+            let (state, rest) = x.split_at(m);
+            let (d_state, d_rest) = d.split_at_mut(m);
+            a.rhs(t, state, d_state);
+            let mut col = vec![0.0; m];
+            for (q, p) in params_a.iter().enumerate() {
+                let s = &rest[q * m..(q + 1) * m];
+                let out = &mut d_rest[q * m..(q + 1) * m];
+                a.jacobian_times(t, state, s, out);
+                a.parameter_derivative(*p, state, &mut col);
+                for (o, c) in out.iter_mut().zip(&col) {
+                    *o += c;
+                }
+            }
+        };
+        let jv = move |t: f64, x: &[f64], v: &[f64], out: &mut [f64]| {
+            for q in 0..=np {
+                b.jacobian_times(
+                    t,
+                    &x[..m],
+                    &v[q * m..(q + 1) * m],
+                    &mut out[q * m..(q + 1) * m],
+                );
+            }
+        };
+        let (out, c, failure) = integrate_ode(t0, &y, &t_eval, rhs, jv, settings);
+        counters.add(&c);
+        if let Some(f) = failure {
+            return Err(f);
+        }
+        y = out[out.len() - 1].clone();
+        let hit = times_s
+            .get(k + inside)
+            .is_some_and(|&t| (t - t1).abs() <= 1e-12);
+        for row in out.into_iter().take(inside + usize::from(hit)) {
+            states.push(row[..m].to_vec());
+            sens.push(
+                (0..np)
+                    .map(|q| row[m * (1 + q)..m * (2 + q)].to_vec())
+                    .collect(),
+            );
+        }
+        k += inside + usize::from(hit);
+        t0 = t1;
+    }
+    Ok((states, sens, counters))
+}
+
 /// The closed-loop string.
 #[derive(Debug, Clone)]
 pub struct StringDynamics {
@@ -229,21 +369,7 @@ impl StringDynamics {
     /// (τ, whether the integral runs, ∂τ/∂ω_0, ∂τ/∂z).
     fn controller(&self, t: f64, y: &[f64]) -> (f64, bool, f64, f64) {
         let n = self.n_nodes();
-        let e = self.setpoint.at(t) - y[n];
-        let raw = self.drive.proportional_gain_n_m_s_per_rad * e
-            + self.drive.integral_gain_n_m_per_rad * y[2 * n];
-        let lim = self.drive.torque_limit_n_m;
-        if raw.abs() <= lim {
-            (
-                raw,
-                true,
-                -self.drive.proportional_gain_n_m_s_per_rad,
-                self.drive.integral_gain_n_m_per_rad,
-            )
-        } else {
-            let tau = lim.copysign(raw);
-            (tau, e * raw < 0.0, 0.0, 0.0)
-        }
+        pi_controller(&self.drive, &self.setpoint, t, y[n], y[2 * n])
     }
 
     /// The drive torque at a state [N·m].
@@ -585,10 +711,7 @@ impl StringDynamics {
         dw * s[n] + dz * s[2 * n]
     }
 
-    /// Integrates the state and its forward sensitivities to `params` together (the augmented
-    /// system s_q' = J s_q + ∂f/∂p_q) from `start` = (y0, ∂y0/∂p) or from rest (s(0) = 0: rest
-    /// does not depend on p) and samples both at `times_s` (> 0, increasing). Meant for Tsit45 (explicit: the augmented
-    /// Jacobian is not needed); with BDF the Newton matrix is the block-diagonal approximation.
+    /// [`simulate_loop_with_sensitivities`] on the chain.
     #[allow(clippy::type_complexity)]
     pub fn simulate_with_sensitivities(
         &self,
@@ -597,83 +720,34 @@ impl StringDynamics {
         settings: IntegratorSettings,
         start: Option<(&[f64], &[Vec<f64>])>,
     ) -> Result<(Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>, IntegratorCounters), (f64, String)> {
-        let m = self.n_states();
-        let np = params.len();
-        let mut y = vec![0.0; m * (1 + np)];
-        if let Some((y0, s0)) = start {
-            y[..m].copy_from_slice(y0);
-            for (q, s) in s0.iter().enumerate().take(np) {
-                y[m * (1 + q)..m * (2 + q)].copy_from_slice(s);
-            }
-        }
-        let mut bounds: Vec<f64> = self
-            .setpoint
-            .breakpoints()
-            .into_iter()
-            .filter(|&b| b > 0.0 && b < times_s[times_s.len() - 1])
-            .collect();
-        bounds.push(times_s[times_s.len() - 1]);
-        bounds.dedup();
-        let mut counters = IntegratorCounters::default();
-        let mut states = Vec::with_capacity(times_s.len());
-        let mut sens = Vec::with_capacity(times_s.len());
-        let (mut t0, mut k) = (0.0, 0);
-        for &t1 in &bounds {
-            let mut t_eval: Vec<f64> = times_s[k..]
-                .iter()
-                .copied()
-                .take_while(|&t| t < t1 - 1e-12)
-                .collect();
-            let inside = t_eval.len();
-            t_eval.push(t1);
-            let (a, b) = (self.clone(), self.clone());
-            let params_a = params.to_vec();
-            let rhs = move |t: f64, x: &[f64], d: &mut [f64]| {
-                let (state, rest) = x.split_at(m);
-                let (d_state, d_rest) = d.split_at_mut(m);
-                a.rhs(t, state, d_state);
-                let mut col = vec![0.0; m];
-                for (q, p) in params_a.iter().enumerate() {
-                    let s = &rest[q * m..(q + 1) * m];
-                    let out = &mut d_rest[q * m..(q + 1) * m];
-                    a.jacobian_times(t, state, s, out);
-                    a.parameter_derivative(*p, state, &mut col);
-                    for (o, c) in out.iter_mut().zip(&col) {
-                        *o += c;
-                    }
-                }
-            };
-            let jv = move |t: f64, x: &[f64], v: &[f64], out: &mut [f64]| {
-                for q in 0..=np {
-                    b.jacobian_times(
-                        t,
-                        &x[..m],
-                        &v[q * m..(q + 1) * m],
-                        &mut out[q * m..(q + 1) * m],
-                    );
-                }
-            };
-            let (out, c, failure) = integrate_ode(t0, &y, &t_eval, rhs, jv, settings);
-            counters.add(&c);
-            if let Some(f) = failure {
-                return Err(f);
-            }
-            y = out[out.len() - 1].clone();
-            let hit = times_s
-                .get(k + inside)
-                .is_some_and(|&t| (t - t1).abs() <= 1e-12);
-            for row in out.into_iter().take(inside + usize::from(hit)) {
-                states.push(row[..m].to_vec());
-                sens.push(
-                    (0..np)
-                        .map(|q| row[m * (1 + q)..m * (2 + q)].to_vec())
-                        .collect(),
-                );
-            }
-            k += inside + usize::from(hit);
-            t0 = t1;
-        }
-        Ok((states, sens, counters))
+        simulate_loop_with_sensitivities(self, params, times_s, settings, start)
+    }
+}
+
+impl SurfaceLoop for StringDynamics {
+    fn n_states(&self) -> usize {
+        StringDynamics::n_states(self)
+    }
+    fn setpoint(&self) -> &SetpointProgram {
+        &self.setpoint
+    }
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        StringDynamics::rhs(self, t, y, dy)
+    }
+    fn jacobian_times(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        StringDynamics::jacobian_times(self, t, y, v, out)
+    }
+    fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+        StringDynamics::parameter_derivative(self, p, y, out)
+    }
+    fn surface_speed(&self, y: &[f64]) -> f64 {
+        y[self.n_nodes()]
+    }
+    fn surface_torque_n_m(&self, t: f64, y: &[f64]) -> f64 {
+        StringDynamics::surface_torque_n_m(self, t, y)
+    }
+    fn surface_torque_sensitivity(&self, t: f64, y: &[f64], s: &[f64]) -> f64 {
+        StringDynamics::surface_torque_sensitivity(self, t, y, s)
     }
 }
 

@@ -19,6 +19,7 @@
 pub mod chain;
 pub mod dynamics;
 pub mod exact;
+pub mod modal;
 pub mod record;
 pub mod stick_slip;
 pub mod wall_friction;

@@ -4,7 +4,10 @@
 //! and level ([`StringParameter`]).
 
 use crate::drillstring::chain::StringChain;
-use crate::drillstring::dynamics::{SetpointProgram, StringDynamics, StringParameter};
+use crate::drillstring::dynamics::{
+    simulate_loop_with_sensitivities, SetpointProgram, StringDynamics, StringParameter, SurfaceLoop,
+};
+use crate::drillstring::modal::ModalStringDynamics;
 use crate::drillstring::{DrillString, TightSpot};
 use crate::forward::{
     Channel, ContactOperator, ForwardFailure, ForwardOperator, Prediction, SensitivePrediction,
@@ -24,6 +27,22 @@ pub enum StartState {
     SteadyRotation,
 }
 
+/// What predicts: the FE chain or the modal operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StringBasis {
+    /// The FE chain of `elements` elements ([`StringDynamics`]).
+    #[default]
+    Chain,
+    /// The lowest `modes` exact modes of the free-top string, friction and damping at the
+    /// nodes of an `elements`-element quadrature chain ([`ModalStringDynamics`]); starts from
+    /// rest only.
+    Modal {
+        /// K (the rigid mode included).
+        modes: usize,
+    },
+}
+
 /// String + experiment + discretization + integrator.
 #[derive(Debug, Clone)]
 pub struct StringOperator {
@@ -31,8 +50,10 @@ pub struct StringOperator {
     pub start: StartState,
     /// The string (its parameters are what the estimators set).
     pub string: DrillString,
-    /// Elements of the chain.
+    /// Elements of the chain (of the quadrature chain for the modal operator).
     pub elements: usize,
+    /// Chain or modal.
+    pub basis: StringBasis,
     /// The set point.
     pub setpoint: SetpointProgram,
     /// Integrator.
@@ -53,6 +74,7 @@ impl StringOperator {
             start: StartState::Rest,
             string,
             elements,
+            basis: StringBasis::Chain,
             setpoint,
             settings,
             times_s,
@@ -75,13 +97,43 @@ impl StringOperator {
         .map_err(fail)
     }
 
+    /// The modal closed loop at the current parameters.
+    pub fn modal_dynamics(&self, modes: usize) -> Result<ModalStringDynamics, ForwardFailure> {
+        ModalStringDynamics::new(&self.string, modes, self.elements, self.setpoint.clone()).map_err(
+            |e| ForwardFailure {
+                time_s: 0.0,
+                reason: e.to_string(),
+            },
+        )
+    }
+
     fn run(
         &self,
         channels: &[Channel],
         wrt: &[StringParameter],
     ) -> Result<SensitivePrediction, ForwardFailure> {
+        let modes = match self.basis {
+            StringBasis::Chain => None,
+            StringBasis::Modal { modes } => Some(modes),
+        };
+        if let Some(modes) = modes {
+            if self.start != StartState::Rest {
+                return Err(ForwardFailure {
+                    time_s: 0.0,
+                    reason: "the modal string operator starts from rest only".into(),
+                });
+            }
+            let d = self.modal_dynamics(modes)?;
+            let m = SurfaceLoop::n_states(&d);
+            return self.sample(
+                &d,
+                vec![0.0; m],
+                vec![vec![0.0; m]; wrt.len()],
+                channels,
+                wrt,
+            );
+        }
         let d = self.dynamics()?;
-        let n = d.n_nodes();
         let (y0, s0) = match self.start {
             StartState::Rest => (
                 vec![0.0; d.n_states()],
@@ -109,16 +161,28 @@ impl StringOperator {
                 (d.steady_rotation(w0), s0)
             }
         };
+        self.sample(&d, y0, s0, channels, wrt)
+    }
+
+    /// Integrates `d` from (y0, ∂y0/∂p) and samples the channels and their sensitivities.
+    fn sample<L: SurfaceLoop>(
+        &self,
+        d: &L,
+        y0: Vec<f64>,
+        s0: Vec<Vec<f64>>,
+        channels: &[Channel],
+        wrt: &[StringParameter],
+    ) -> Result<SensitivePrediction, ForwardFailure> {
         // the samples after t = 0 (the state at 0 is the start)
         let first = usize::from(self.times_s.first().is_some_and(|&t| t <= 0.0));
-        let (states, sens, _) = d
-            .simulate_with_sensitivities(
-                wrt,
-                &self.times_s[first..],
-                self.settings,
-                Some((&y0, &s0)),
-            )
-            .map_err(|(time_s, reason)| ForwardFailure { time_s, reason })?;
+        let (states, sens, _) = simulate_loop_with_sensitivities(
+            d,
+            wrt,
+            &self.times_s[first..],
+            self.settings,
+            Some((&y0, &s0)),
+        )
+        .map_err(|(time_s, reason)| ForwardFailure { time_s, reason })?;
         let rest = y0.clone();
         let zero_sens = s0.clone();
         let all_states: Vec<&Vec<f64>> = std::iter::repeat_n(&rest, first)
@@ -132,9 +196,9 @@ impl StringOperator {
         for c in channels {
             let (sig, s): (Vec<f64>, Vec<Vec<f64>>) = match c {
                 Channel::SurfaceSpeed => (
-                    all_states.iter().map(|y| y[n]).collect(),
+                    all_states.iter().map(|y| d.surface_speed(y)).collect(),
                     (0..wrt.len())
-                        .map(|q| all_sens.iter().map(|s| s[q][n]).collect())
+                        .map(|q| all_sens.iter().map(|s| d.surface_speed(&s[q])).collect())
                         .collect(),
                 ),
                 Channel::SurfaceTorque => (
@@ -175,7 +239,10 @@ impl ForwardOperator for StringOperator {
     type Parameter = StringParameter;
 
     fn label(&self) -> String {
-        format!("string_chain_{}", self.elements)
+        match self.basis {
+            StringBasis::Chain => format!("string_chain_{}", self.elements),
+            StringBasis::Modal { modes } => format!("string_modal_{modes}_q{}", self.elements),
+        }
     }
 
     fn sample_times_s(&self) -> &[f64] {

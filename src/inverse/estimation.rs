@@ -142,7 +142,7 @@ pub fn normal_quantile(confidence_level: f64) -> f64 {
 
 /// The parts of an interval, as standard deviations in the parameter's SI unit (first order:
 /// σ_part ≈ p · σ_θ,part).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct IntervalParts {
     /// From the Gauss–Newton covariance with the nominal noise (not used in the interval).
     pub nominal: f64,

@@ -229,7 +229,7 @@ fn collect_case_tables(
 
 /// The sweep's own recording (`<folder>/recording.rrd`): per case on a `case` timeline, its
 /// status (1 = failed) and, for a localization, truth and estimate with the 95 % interval, the
-/// error in % of l with the goal max(0.5 % of l, 3 σ_CRB), interval coverage, detection; and
+/// error in % of l with the goal max(f l, 3 σ_CRB) (f: the kind's goal fraction), interval coverage, detection; and
 /// a document with the summary and the failed or ambiguous cases.
 pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Error> {
     use crate::record::layout::{Layout, ViewKind, ViewSpec};
@@ -316,6 +316,7 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
             f("crb_position_std_m")?,
             f("detected")?,
         );
+        let goal = goal_fractions(&df, k.len());
         let n = k.len();
         let series: Vec<(&str, &str, Vec<f64>)> = vec![
             ("position/truth_m", "truth [m]", xt.clone()),
@@ -331,9 +332,9 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
             ),
             (
                 "error/goal_pct_l",
-                "goal max(0.5 % l, 3 sigma_CRB) [% of l]",
+                "goal max(goal fraction of l, 3 sigma_CRB) [% of l]",
                 (0..n)
-                    .map(|i| 100.0 * position_goal_m(l[i], crb[i]) / l[i])
+                    .map(|i| 100.0 * position_goal_m(l[i], crb[i], goal[i]) / l[i])
                     .collect(),
             ),
             (
@@ -397,22 +398,37 @@ fn parquet_tables(dir: &Path) -> std::io::Result<Vec<(String, PathBuf)>> {
     Ok(files)
 }
 
-/// The position goal of issue 14 [m]: max(0.5 % of l, 3 σ_CRB), the CRB term dropped where the
-/// bound is unknown or infinite.
-fn position_goal_m(shaft_length_m: f64, crb_std_m: f64) -> f64 {
+/// The position goal [m]: max(fraction × l, 3 σ_CRB) (issue 14: 0.5 % of l; issue 16: 1 % of
+/// the measured depth), the CRB term dropped where the bound is unknown or infinite.
+fn position_goal_m(shaft_length_m: f64, crb_std_m: f64, fraction: f64) -> f64 {
     let information = if crb_std_m.is_finite() {
         3.0 * crb_std_m
     } else {
         0.0
     };
-    (0.005 * shaft_length_m).max(information)
+    (fraction * shaft_length_m).max(information)
+}
+
+/// The `goal_fraction_of_length` column of a result table (0.005, issue 14's, in tables written
+/// before it existed).
+fn goal_fractions(df: &polars::prelude::DataFrame, n: usize) -> Vec<f64> {
+    df.column("goal_fraction_of_length")
+        .ok()
+        .and_then(|c| c.cast(&polars::prelude::DataType::Float64).ok())
+        .and_then(|c| {
+            c.f64()
+                .ok()
+                .map(|c| (0..c.len()).map(|i| c.get(i).unwrap_or(0.005)).collect())
+        })
+        .unwrap_or_else(|| vec![0.005; n])
 }
 
 /// The localization error distribution over the cases of a sweep, from the collected
 /// `localization_result` and `cases` tables, if there are any: detections and false alarms
 /// (cases whose true contact has level 0 are the negative controls), failures, the median and
 /// 95th percentile of the position error (% of l) and of the level error (%), the coverage and
-/// median width of the 95 % intervals, the fraction within the goal max(0.5 % of l, 3 σ_CRB),
+/// median width of the 95 % intervals, the fraction within the goal max(f l, 3 σ_CRB) (f from
+/// the table's `goal_fraction_of_length`),
 /// the wall time per localization and per forward solve. A positive case without a detection
 /// counts against the goal and the coverage.
 pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
@@ -448,6 +464,7 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
     );
     let (xt, tt) = (f("truth_position_m")?, f("truth_level_n_m")?);
     let (crb, l) = (f("crb_position_std_m")?, f("shaft_length_m")?);
+    let goal = goal_fractions(&df, x.len());
     let (wall, ts, tp) = (
         f("localization_s")?,
         f("seconds_per_sensitivity_solve")?,
@@ -483,7 +500,7 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
         wt.push(100.0 * (thi[i] - tlo[i]) / tt[i]);
         covers_x += usize::from(lo[i] <= xt[i] && xt[i] <= hi[i]);
         covers_t += usize::from(tlo[i] <= tt[i] && tt[i] <= thi[i]);
-        within += usize::from(e <= position_goal_m(l[i], crb[i]));
+        within += usize::from(e <= position_goal_m(l[i], crb[i], goal[i]));
     }
     let pct = |v: &[f64], q: f64| -> f64 {
         let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();

@@ -810,12 +810,11 @@ fn psi2_through_the_law_interface_is_the_bench_friction() {
     }
 }
 
-/// The shipped tight-spot localization through the bench's pipeline (about a minute: 24
-/// screening candidates are needed; with 12 the refinement stops in the neighbouring valley at
-/// 1259 m): the spot is detected, its depth within 1 % of the measured depth, its level within
-/// 10 %, the interval around the estimate. Not asserted: that the interval covers the truth —
-/// it does not here ([1200.7, 1206.4] m for 1200 m) and covers in 22 % of the Monte Carlo
-/// (the estimator's discretization error is not in it; issue 16 note).
+/// The shipped tight-spot localization through the bench's pipeline (held fits at 24
+/// candidate depths, free refinements from the best two, the dense profile about the best; about
+/// 25 s): the spot is detected, its depth within 1 % of the measured depth, its level within
+/// 10 %, and the 95 % interval (the dense profile's χ²₁ set joined with the finer reference's
+/// minimum) covers the true depth and is narrower than 60 m.
 #[test]
 fn tight_spot_is_located_from_surface_signals() {
     let path = repo().join("studies/field/well_b_tight_spot_localization.toml");
@@ -835,8 +834,8 @@ fn tight_spot_is_located_from_surface_signals() {
     );
     assert!((x - 1200.0).abs() < 25.0, "depth {x} m");
     assert!(
-        lo < x && x < hi && hi - lo < 100.0,
-        "interval [{lo}, {hi}] m around {x} m"
+        lo < x && x < hi && lo <= 1200.0 && 1200.0 <= hi && hi - lo < 60.0,
+        "interval [{lo}, {hi}] m around {x} m, truth 1200 m"
     );
     assert!((level - 2000.0).abs() < 200.0, "level {level} N m");
 }
@@ -936,4 +935,140 @@ fn friction_is_estimated_from_a_field_measurement_file() {
         err.contains("setpoint_rad_s") && err.contains("missing"),
         "{err}"
     );
+}
+
+/// The modal operator (exact modes of the free-top string with the top drive, K of them) on a
+/// start-up without friction (a linear loop: only the truncation differs) against a fine FE
+/// chain (640 elements, itself within O(h²) of the continuum): the surface torque's RMS error
+/// relative to its RMS falls as K grows (measured 3.2e-3 / 2.6e-4 / 2.0e-5 at K = 4 / 8 / 16)
+/// and is below 1e-4 at K = 16; with the wall friction on (quadrature on 240 elements),
+/// against a 320-element chain through the breakaway of the whole string (10 s start-up to
+/// 100 rpm): falling with K (4.6e-3 / 5.5e-4 / 1.3e-4 at K = 12 / 24 / 48), below 2e-3 at 24.
+#[test]
+fn modal_operator_converges_to_the_fine_chain() {
+    use drillprobe::forward::string::{StringBasis, StringOperator};
+    use drillprobe::forward::{Channel, ForwardOperator};
+    let times: Vec<f64> = (0..=200).map(|k| 0.05 * k as f64).collect();
+    let settings = IntegratorSettings {
+        rtol: 1e-8,
+        atol: 1e-8,
+        method: drillprobe::simulate::OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let program = SetpointProgram {
+        points: vec![(0.0, 0.0), (2.0, 100.0 * std::f64::consts::PI / 30.0)],
+    };
+    let rms_error = |s: DrillString, chain_elements: usize, modes: &[usize]| -> Vec<f64> {
+        let chain = StringOperator::new(
+            s.clone(),
+            chain_elements,
+            program.clone(),
+            settings,
+            times.clone(),
+        );
+        let reference = chain.predict(&[Channel::SurfaceTorque]).unwrap().signals[0].clone();
+        let norm = (reference.iter().map(|v| v * v).sum::<f64>() / reference.len() as f64).sqrt();
+        modes
+            .iter()
+            .map(|&k| {
+                let mut op = chain.clone();
+                op.elements = 240;
+                op.basis = StringBasis::Modal { modes: k };
+                let y = op.predict(&[Channel::SurfaceTorque]).unwrap().signals[0].clone();
+                let e = y
+                    .iter()
+                    .zip(&reference)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>()
+                    / y.len() as f64;
+                e.sqrt() / norm
+            })
+            .collect()
+    };
+    let mut frictionless = well_b(BhaConvention::Sections);
+    frictionless.wall_friction.static_coefficient = 0.0;
+    let e = rms_error(frictionless, 640, &[4, 8, 16]);
+    eprintln!(
+        "modal operator, no friction, K = 4 / 8 / 16: relative RMS torque error {:?}",
+        e.iter().map(|v| format!("{v:.2e}")).collect::<Vec<_>>()
+    );
+    assert!(e[0] > e[1] && e[1] > e[2], "not converging with K: {e:?}");
+    assert!(e[2] < 1e-4, "K = 16 off by {:.2e}", e[2]);
+    let e = rms_error(well_b(BhaConvention::Sections), 320, &[12, 24, 48]);
+    eprintln!(
+        "modal operator, wall friction, K = 12 / 24 / 48: relative RMS torque error {:?}",
+        e.iter().map(|v| format!("{v:.2e}")).collect::<Vec<_>>()
+    );
+    assert!(e[0] > e[1] && e[1] > e[2], "not converging with K: {e:?}");
+    assert!(e[1] < 2e-3, "with friction, K = 24 off by {:.2e}", e[1]);
+}
+
+/// The modal operator's forward sensitivities against central differences, for the
+/// wall-friction coefficient, the dynamic ratio and a tight spot's depth and level (start-up
+/// to 100 rpm, a tight spot at 1234 m, 12 modes).
+#[test]
+fn modal_operator_sensitivities_match_finite_differences() {
+    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::drillstring::TightSpot;
+    use drillprobe::forward::string::{StringBasis, StringOperator};
+    use drillprobe::forward::{Channel, ForwardOperator};
+    let mut s = well_b(BhaConvention::Sections);
+    s.tight_spots.push(TightSpot {
+        measured_depth_m: 1234.0,
+        level_n_m: 2000.0,
+    });
+    let times: Vec<f64> = (0..=60).map(|k| 0.5 * k as f64).collect();
+    let settings = IntegratorSettings {
+        rtol: 1e-10,
+        atol: 1e-10,
+        method: drillprobe::simulate::OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let mut op = StringOperator::new(
+        s,
+        60,
+        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 10.0),
+        settings,
+        times,
+    );
+    op.basis = StringBasis::Modal { modes: 12 };
+    let params = [
+        P::WallFrictionCoefficient,
+        P::DynamicRatio,
+        P::TightSpotDepth,
+        P::TightSpotLevel,
+    ];
+    let channels = [Channel::SurfaceTorque, Channel::SurfaceSpeed];
+    let sp = op.predict_with_sensitivities(&channels, &params).unwrap();
+    for (q, p) in params.iter().enumerate() {
+        let v = op.value(*p);
+        let h = 1e-5 * v.abs();
+        let at = |x: f64| {
+            let mut o = op.clone();
+            o.set_value(*p, x);
+            o.predict(&channels).unwrap().signals
+        };
+        let (up, dn) = (at(v + h), at(v - h));
+        for c in 0..channels.len() {
+            let scale = sp.sensitivities[c][q]
+                .iter()
+                .fold(0.0f64, |a, x| a.max(x.abs()));
+            assert!(scale > 0.0, "{p:?} moves {:?}", channels[c]);
+            for k in 0..up[c].len() {
+                let fd = (up[c][k] - dn[c][k]) / (2.0 * h);
+                let a = sp.sensitivities[c][q][k];
+                assert!(
+                    (a - fd).abs() <= 2e-3 * scale,
+                    "{p:?} {:?} t = {}: {a} vs {fd} (scale {scale})",
+                    channels[c],
+                    op.sample_times_s()[k]
+                );
+            }
+        }
+    }
+    // the modal operator starts from rest only
+    let mut steady = op.clone();
+    steady.start = drillprobe::forward::string::StartState::SteadyRotation;
+    let err = steady.predict(&channels).unwrap_err();
+    assert!(err.reason.contains("from rest"), "{err}");
 }

@@ -511,12 +511,28 @@ pub fn localize<O: ContactOperator>(
         }
         report.profile = points;
     }
-    // 4b. the dense profile about the best refinement
+    // 4b. the dense profile about the best refinement; a best free refinement still short of
+    // convergence (stalled between kinks) gets one more round from where it stopped
     if settings.zoom_points >= 3 {
         if let Some(best) = refined.first().cloned() {
             let (points, lowest) = dense_profile(&base, &contact_op, &best, settings, l);
             if let Some(r) = lowest {
                 refined.insert(0, r);
+            } else if !best.fit.status.is_converged() {
+                let mut again = refine(
+                    &base,
+                    &contact_op,
+                    &best.unknowns,
+                    best.fit.estimate[0],
+                    &best.fit.estimate[1..],
+                    settings,
+                );
+                if again.fit.cost.is_finite() && again.fit.cost <= best.fit.cost {
+                    again.start_position_m = best.start_position_m;
+                    again.start_level_n_m = best.start_level_n_m;
+                    refined[0] = again;
+                    refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+                }
             }
             report.zoom = points;
         }
@@ -937,4 +953,90 @@ fn contact_interval<O: ContactOperator>(
         Interval::from_relative(t, &rel_t, z, parts(t, 1, consider_t)),
         note,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::inverse::fit::{FitStatus, StopCause};
+
+    /// Profile points at x = 0, 1, …, 20 m with ½χ² = 100 + a (x − 10)².
+    fn parabola(a: f64) -> Vec<ProfilePoint> {
+        (0..=20)
+            .map(|k| {
+                let x = k as f64;
+                ProfilePoint {
+                    position_m: x,
+                    fit: FitReport {
+                        estimate: vec![1.0],
+                        cost: 100.0 + a * (x - 10.0).powi(2),
+                        iterations: vec![],
+                        status: FitStatus::NoiseFloor {
+                            predicted_gain: 0.0,
+                            stopped_by: StopCause::IterationLimit,
+                        },
+                        counts: SolveCounts::default(),
+                    },
+                }
+            })
+            .collect()
+    }
+
+    fn local(discrepancy: f64) -> Interval {
+        Interval {
+            std: 0.1,
+            low: 9.8,
+            high: 10.2,
+            parts: IntervalParts {
+                discrepancy,
+                ..Default::default()
+            },
+        }
+    }
+
+    /// The χ²₁ set of a parabola: |x − 10| ≤ √(q s²/(2a)) (q = 3.84), as a hull of grid points
+    /// ± one spacing; joined with the reference's minimum ± one spacing; without a reference,
+    /// moved out by the first-order discrepancy.
+    #[test]
+    fn dense_profile_interval_is_the_chi2_set_joined_with_the_reference_minimum() {
+        let settings = LocalizationSettings::default();
+        // a = 0.25: |x − 10| ≤ 2.77 → grid points 8…12, ± 1 → [7, 13]
+        let points = parabola(0.25);
+        let (i, _) = profile_interval(&points, 10.0, 100.0, 1.0, &local(0.0), None, &settings);
+        assert!(
+            (i.low - 7.0).abs() < 1e-12 && (i.high - 13.0).abs() < 1e-12,
+            "{i:?}"
+        );
+        // residual variance 4: the set widens by 2 → |x − 10| ≤ 5.54 → [4, 16]
+        let (i, _) = profile_interval(&points, 10.0, 100.0, 4.0, &local(0.0), None, &settings);
+        assert!(
+            (i.low - 4.0).abs() < 1e-12 && (i.high - 16.0).abs() < 1e-12,
+            "{i:?}"
+        );
+        // the reference puts the minimum 6 m right: [7, 17]
+        let (i, words) =
+            profile_interval(&points, 10.0, 100.0, 1.0, &local(0.5), Some(6.0), &settings);
+        assert!(
+            (i.low - 7.0).abs() < 1e-12 && (i.high - 17.0).abs() < 1e-12,
+            "{i:?}"
+        );
+        assert!(words.contains("+6.000"), "{words}");
+        // no reference: the first-order discrepancy moves both ends
+        let (i, _) = profile_interval(&points, 10.0, 100.0, 1.0, &local(0.5), None, &settings);
+        assert!(
+            (i.low - 6.5).abs() < 1e-12 && (i.high - 13.5).abs() < 1e-12,
+            "{i:?}"
+        );
+        // a set that reaches the window's edge says so
+        let (_, words) = profile_interval(
+            &parabola(0.001),
+            10.0,
+            100.0,
+            1.0,
+            &local(0.0),
+            None,
+            &settings,
+        );
+        assert!(words.contains("window's edge"), "{words}");
+    }
 }

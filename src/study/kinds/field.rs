@@ -1134,6 +1134,7 @@ pub fn field_localize(
         &report,
         Some(&truth),
         crb,
+        0.01,
     ));
     out.record.push(string_schematic(&truth_op.string));
     Ok(out)

@@ -147,7 +147,8 @@ pub fn run(study: &Study, spec: &ContactLocalizationSpec) -> Result<StudyOutput,
             100.0 * st
         ));
     }
-    out.tables.push(result_table(&report, truth.as_ref(), crb));
+    out.tables
+        .push(result_table(&report, truth.as_ref(), crb, 0.005));
     record_answer(study, &report, truth.as_ref(), crb, &mut out)?;
     Ok(out)
 }
@@ -287,12 +288,14 @@ fn record_answer<P: ModelParameter>(
     Ok(())
 }
 
-/// One row: what this localization found, its truth and its information limit (collected over
-/// the cases of a Monte Carlo into the error summary).
+/// One row: what this localization found, its truth, its information limit and its position
+/// goal's length fraction (issue 14: 0.5 % of l on the bench; issue 16: 1 % of the measured
+/// depth), collected over the cases of a Monte Carlo into the error summary.
 pub(crate) fn result_table<P: ModelParameter>(
     report: &LocalizationReport<P>,
     truth: Option<&BTreeMap<String, f64>>,
     crb: Option<(f64, f64)>,
+    goal_fraction_of_length: f64,
 ) -> Table {
     let best = report.best();
     let nan = f64::NAN;
@@ -304,6 +307,10 @@ pub(crate) fn result_table<P: ModelParameter>(
     let s = &report.seconds;
     Table::new("localization_result")
         .with("shaft_length_m", ColumnData::F64(vec![report.length_m]))
+        .with(
+            "goal_fraction_of_length",
+            ColumnData::F64(vec![goal_fraction_of_length]),
+        )
         .with(
             "detected",
             ColumnData::Bool(vec![report.detection.is_some_and(|d| d.detected)]),
