@@ -16,7 +16,8 @@
 //!   the concentrated torques that act on the modal model ([`continuous::modal`]).
 //! - [`drillstring`]: field-scale strings (issue 16): sections and survey from
 //!   `data/strings/*.toml`, exact frequencies by transfer matrices (Wittrick–Williams count),
-//!   the FE chain, the PI top drive, wall friction and stick-slip.
+//!   the FE chain and the modal operator on the exact modes, the PI top drive, wall friction
+//!   and stick-slip.
 //! - [`lumped`]: the N-DOF chain (Eq. 8–12), the frequency fit (Table 4) and damping fits
 //!   (Table 5).
 //! - [`coupled`]: the electromechanical bench (Eq. 1–3, SI) on either structure

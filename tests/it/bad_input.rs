@@ -105,8 +105,8 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
 /// Field studies and string files: an unknown key, a [bench] in a field study, a missing
 /// [string], a missing string file, and unphysical strings (ID above OD, mud denser than
 /// steel, a depth above the BHA, a dynamic ratio above one, a survey with one inclination too
-/// few), a field measurement file that is missing or has no set point: exit code 2 naming the
-/// file, the key and the reason.
+/// few), a field measurement file that is missing or has no set point, a modal estimator on a
+/// protocol from steady rotation: exit code 2 naming the file, the key and the reason.
 #[test]
 fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
     let freq =
@@ -140,6 +140,14 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
     )
     .unwrap();
     let cases: Vec<(&str, (String, Option<PathBuf>), Vec<&str>)> = vec![
+        (
+            "field_modal_from_steady_rotation",
+            (
+                est.replace("[estimator]\n", "[estimator]\nmodes = 12\n"),
+                None,
+            ),
+            vec!["estimator.modes", "from rest"],
+        ),
         (
             "field_measurement_missing",
             (est_from_file("no_such_record.csv"), None),

@@ -817,8 +817,7 @@ pub fn field_estimate(
     for u in &spec.unknowns {
         op.set_value(u.parameter, u.initial);
     }
-    let mut reference = op.clone();
-    reference.elements = 2 * spec.estimator.elements;
+    let reference = estimator_basis(&mut op, &spec.estimator);
     let unknowns: Vec<Unknown<StringParameter>> =
         spec.unknowns.iter().map(|u| u.unknown()).collect();
     let spinner = crate::progress::spinner(&format!("{}: field estimation", study.name));
@@ -1013,6 +1012,26 @@ fn synthetic_surface_data(
     ))
 }
 
+/// Sets the estimator's basis (chain, or the modal operator with `modes`) and returns its finer
+/// reference: the chain with twice the elements, or the modal operator with twice the modes on
+/// the same quadrature (at 24 modes, 120 and 240 quadrature elements gave the same ½χ² to 0.1:
+/// the truncation, not the quadrature, limits it).
+fn estimator_basis(
+    op: &mut crate::forward::string::StringOperator,
+    estimator: &crate::study::spec::field_kinds::FieldEstimatorSection,
+) -> crate::forward::string::StringOperator {
+    use crate::forward::string::StringBasis;
+    let mut reference = op.clone();
+    match estimator.modes {
+        Some(modes) => {
+            op.basis = StringBasis::Modal { modes };
+            reference.basis = StringBasis::Modal { modes: 2 * modes };
+        }
+        None => reference.elements = 2 * estimator.elements,
+    }
+    reference
+}
+
 /// `field_localize`: the tight spot's depth and level through [`crate::inverse::localize`] on
 /// the [`StringOperator`], data from a finer truth chain with noise; the nuisance optionally
 /// calibrated on a tight-spot-free run.
@@ -1071,8 +1090,7 @@ pub fn field_localize(
     for u in &spec.unknowns {
         op.set_value(u.parameter, u.initial);
     }
-    let mut reference = op.clone();
-    reference.elements = 2 * spec.estimator.elements;
+    let reference = estimator_basis(&mut op, &spec.estimator);
     let nuisance: Vec<Unknown<_>> = spec.unknowns.iter().map(|u| u.unknown()).collect();
     let calibration = if spec.calibrate {
         let (cal, _, _) = synthetic_surface_data(

@@ -487,8 +487,13 @@ impl Default for FieldNoiseSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FieldEstimatorSection {
-    /// Elements of the estimator's chain.
+    /// Elements of the estimator's chain (with `modes`: of its friction quadrature chain).
     pub elements: usize,
+    /// If set, the estimator is the modal operator on this many exact modes (rigid mode
+    /// included; its finer reference has twice as many on the same quadrature); starts from
+    /// rest only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub modes: Option<usize>,
     /// Relative tolerance (Tsitouras 4(5)).
     #[serde(default = "default_estimator_rtol")]
     pub rtol: f64,
@@ -691,6 +696,21 @@ impl FieldEstimateSpec {
             }
         }
         check_tolerance(self.estimator.rtol, "estimator.rtol")?;
+        if let Some(k) = self.estimator.modes {
+            if !(2..=400).contains(&k) {
+                return Err((
+                    "estimator.modes".into(),
+                    format!("{k}: must lie in 2..=400"),
+                ));
+            }
+            let start = self.protocol.as_ref().map(|p| p.start);
+            if start.is_some_and(|s| s != crate::forward::string::StartState::Rest) {
+                return Err((
+                    "estimator.modes".into(),
+                    "the modal operator starts from rest only (protocol.start = \"rest\")".into(),
+                ));
+            }
+        }
         Ok(())
     }
 }
