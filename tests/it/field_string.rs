@@ -599,35 +599,14 @@ fn well_b_frequency_and_depth_studies_write_their_tables() {
     }
 }
 
-/// The string operator's forward sensitivities (augmented system, Tsit45 at tight
-/// tolerances) against central differences of its predictions, for the wall-friction
-/// coefficient, the dynamic ratio and a tight spot's depth and level; on a start-up to
-/// 100 rpm (through the static friction) with a tight spot at 1234 m.
-#[test]
-fn string_operator_sensitivities_match_finite_differences() {
+/// The string operator's sensitivities to μ_s, r, a tight spot's depth and level against
+/// central differences of its predictions (relative step 1e-5), on both surface channels:
+/// within 2e-3 of each channel's largest sensitivity, and each parameter moves each channel.
+fn assert_string_sensitivities_match_finite_differences(
+    op: &drillprobe::forward::string::StringOperator,
+) {
     use drillprobe::drillstring::dynamics::StringParameter as P;
-    use drillprobe::drillstring::TightSpot;
-    use drillprobe::forward::string::StringOperator;
     use drillprobe::forward::{Channel, ForwardOperator};
-    let mut s = well_b(BhaConvention::Sections);
-    s.tight_spots.push(TightSpot {
-        measured_depth_m: 1234.0,
-        level_n_m: 2000.0,
-    });
-    let times: Vec<f64> = (0..=60).map(|k| 0.5 * k as f64).collect();
-    let settings = IntegratorSettings {
-        rtol: 1e-10,
-        atol: 1e-10,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
-        ..Default::default()
-    };
-    let op = StringOperator::new(
-        s,
-        30,
-        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 10.0),
-        settings,
-        times,
-    );
     let params = [
         P::WallFrictionCoefficient,
         P::DynamicRatio,
@@ -662,6 +641,36 @@ fn string_operator_sensitivities_match_finite_differences() {
             }
         }
     }
+}
+
+/// The string operator's forward sensitivities (augmented system, Tsit45 at tight
+/// tolerances) against central differences of its predictions, for the wall-friction
+/// coefficient, the dynamic ratio and a tight spot's depth and level; on a start-up to
+/// 100 rpm (through the static friction) with a tight spot at 1234 m.
+#[test]
+fn string_operator_sensitivities_match_finite_differences() {
+    use drillprobe::drillstring::TightSpot;
+    use drillprobe::forward::string::StringOperator;
+    let mut s = well_b(BhaConvention::Sections);
+    s.tight_spots.push(TightSpot {
+        measured_depth_m: 1234.0,
+        level_n_m: 2000.0,
+    });
+    let times: Vec<f64> = (0..=60).map(|k| 0.5 * k as f64).collect();
+    let settings = IntegratorSettings {
+        rtol: 1e-10,
+        atol: 1e-10,
+        method: drillprobe::simulate::OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let op = StringOperator::new(
+        s,
+        30,
+        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 10.0),
+        settings,
+        times,
+    );
+    assert_string_sensitivities_match_finite_differences(&op);
 }
 
 /// The shipped friction estimation: μ_s from surface torque and speed in steady rotation with
@@ -1008,7 +1017,6 @@ fn modal_operator_converges_to_the_fine_chain() {
 /// to 100 rpm, a tight spot at 1234 m, 12 modes).
 #[test]
 fn modal_operator_sensitivities_match_finite_differences() {
-    use drillprobe::drillstring::dynamics::StringParameter as P;
     use drillprobe::drillstring::TightSpot;
     use drillprobe::forward::string::{StringBasis, StringOperator};
     use drillprobe::forward::{Channel, ForwardOperator};
@@ -1032,43 +1040,10 @@ fn modal_operator_sensitivities_match_finite_differences() {
         times,
     );
     op.basis = StringBasis::Modal { modes: 12 };
-    let params = [
-        P::WallFrictionCoefficient,
-        P::DynamicRatio,
-        P::TightSpotDepth,
-        P::TightSpotLevel,
-    ];
-    let channels = [Channel::SurfaceTorque, Channel::SurfaceSpeed];
-    let sp = op.predict_with_sensitivities(&channels, &params).unwrap();
-    for (q, p) in params.iter().enumerate() {
-        let v = op.value(*p);
-        let h = 1e-5 * v.abs();
-        let at = |x: f64| {
-            let mut o = op.clone();
-            o.set_value(*p, x);
-            o.predict(&channels).unwrap().signals
-        };
-        let (up, dn) = (at(v + h), at(v - h));
-        for c in 0..channels.len() {
-            let scale = sp.sensitivities[c][q]
-                .iter()
-                .fold(0.0f64, |a, x| a.max(x.abs()));
-            assert!(scale > 0.0, "{p:?} moves {:?}", channels[c]);
-            for k in 0..up[c].len() {
-                let fd = (up[c][k] - dn[c][k]) / (2.0 * h);
-                let a = sp.sensitivities[c][q][k];
-                assert!(
-                    (a - fd).abs() <= 2e-3 * scale,
-                    "{p:?} {:?} t = {}: {a} vs {fd} (scale {scale})",
-                    channels[c],
-                    op.sample_times_s()[k]
-                );
-            }
-        }
-    }
+    assert_string_sensitivities_match_finite_differences(&op);
     // the modal operator starts from rest only
     let mut steady = op.clone();
     steady.start = drillprobe::forward::string::StartState::SteadyRotation;
-    let err = steady.predict(&channels).unwrap_err();
+    let err = steady.predict(&[Channel::SurfaceTorque]).unwrap_err();
     assert!(err.reason.contains("from rest"), "{err}");
 }
