@@ -347,6 +347,55 @@ fn field_string(c: &mut Criterion) {
         });
     }
     group.finish();
+    // the localization's forward operator: a 10 s start-up to 100 rpm with a tight spot at
+    // 1200 m, surface torque and speed with sensitivities to its depth and level, on the
+    // 120-element chain and on the modal operator (24 and 48 modes, quadrature on 120)
+    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::drillstring::TightSpot;
+    use drillprobe::forward::string::{StringBasis, StringOperator};
+    use drillprobe::forward::{Channel, ForwardOperator};
+    let mut spotted = well.clone();
+    spotted.tight_spots = vec![TightSpot {
+        measured_depth_m: 1200.0,
+        level_n_m: 2000.0,
+    }];
+    let times: Vec<f64> = (0..=200).map(|k| 0.05 * k as f64).collect();
+    let settings = IntegratorSettings {
+        rtol: 1e-6,
+        atol: 1e-8,
+        method: OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let mut group = c.benchmark_group("field/tight_spot_startup_10s_sensitivities");
+    group.sample_size(10);
+    for (basis, name) in [
+        (StringBasis::Chain, "chain_120"),
+        (StringBasis::Modal { modes: 24 }, "modal_24_q120"),
+        (StringBasis::Modal { modes: 48 }, "modal_48_q120"),
+    ] {
+        let mut op = StringOperator::new(
+            spotted.clone(),
+            120,
+            SetpointProgram {
+                points: vec![(0.0, 0.0), (2.0, 100.0 * std::f64::consts::PI / 30.0)],
+            },
+            settings,
+            times.clone(),
+        );
+        op.basis = basis;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                black_box(
+                    op.predict_with_sensitivities(
+                        &[Channel::SurfaceTorque, Channel::SurfaceSpeed],
+                        &[P::TightSpotDepth, P::TightSpotLevel],
+                    )
+                    .unwrap(),
+                )
+            })
+        });
+    }
+    group.finish();
 }
 
 criterion_group!(
