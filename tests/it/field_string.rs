@@ -819,9 +819,9 @@ fn psi2_through_the_law_interface_is_the_bench_friction() {
     }
 }
 
-/// The shipped tight-spot localization through the bench's pipeline (held fits at 24
+/// The shipped tight-spot localization through the bench's pipeline (held fits at 20
 /// candidate depths, free refinements from the best two, the dense profile about the best; about
-/// 25 s): the spot is detected, its depth within 1 % of the measured depth, its level within
+/// 20 s): the spot is detected, its depth within 1 % of the measured depth, its level within
 /// 10 %, and the 95 % interval (the dense profile's χ²₁ set joined with the finer reference's
 /// minimum) covers the true depth and is narrower than 60 m.
 #[test]

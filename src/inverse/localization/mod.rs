@@ -731,8 +731,9 @@ fn zoom_spacing(points: &[ProfilePoint]) -> f64 {
 }
 
 /// The model discrepancy of the position where the misfit is rough: where the finer reference
-/// puts the minimum, from its held fits at x̂ + k s, k = −2…2 (the lowest, moved to the vertex
-/// of the parabola through it and its neighbours where that is convex), minus x̂.
+/// puts the minimum, from its held fits at x̂ + k s, k = −1, 0, 1, extended to k = ±2 on the
+/// side where the lowest of them is an end (the lowest moved to the vertex of the parabola
+/// through it and its neighbours where that is convex), minus x̂.
 fn reference_profile_shift<O: ContactOperator>(
     base: &OutputErrorProblem<O>,
     reference_without_contact: &O,
@@ -749,20 +750,35 @@ fn reference_profile_shift<O: ContactOperator>(
         .zip(&best.fit.estimate)
         .map(|(u, v)| Unknown { initial: *v, ..*u })
         .collect();
-    let offsets = [-2.0, -1.0, 0.0, 1.0, 2.0];
-    let c: Vec<f64> = offsets
-        .par_iter()
-        .map(|&k| {
-            let p = x + k * spacing;
-            fit_at_position(base, &reference, &u, p, settings, settings.zoom_iterations).cost
-        })
-        .collect();
+    let held = |k: f64| {
+        fit_at_position(
+            base,
+            &reference,
+            &u,
+            x + k * spacing,
+            settings,
+            settings.zoom_iterations,
+        )
+        .cost
+    };
+    let mut offsets = vec![-1.0, 0.0, 1.0];
+    let mut c: Vec<f64> = offsets.par_iter().map(|&k| held(k)).collect();
+    if !c.iter().all(|v| v.is_finite()) {
+        return f64::NAN;
+    }
+    if c[0] < c[1].min(c[2]) {
+        offsets.insert(0, -2.0);
+        c.insert(0, held(-2.0));
+    } else if c[2] < c[0].min(c[1]) {
+        offsets.push(2.0);
+        c.push(held(2.0));
+    }
     if !c.iter().all(|v| v.is_finite()) {
         return f64::NAN;
     }
     let j = (0..c.len())
         .min_by(|&a, &b| c[a].total_cmp(&c[b]))
-        .unwrap_or(2);
+        .unwrap_or(0);
     let mut offset = offsets[j] * spacing;
     if j > 0 && j < c.len() - 1 {
         let curvature = c[j - 1] - 2.0 * c[j] + c[j + 1];
