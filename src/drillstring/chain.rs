@@ -67,8 +67,6 @@ pub struct ChainSpot {
     pub element: usize,
     /// w = (d − x_e)/h ∈ [0, 1].
     pub weight: f64,
-    /// Element length h [m].
-    pub element_length_m: f64,
     /// Static level [N·m].
     pub level_n_m: f64,
 }
@@ -175,7 +173,6 @@ impl StringChain {
                 ChainSpot {
                     element,
                     weight,
-                    element_length_m: node_depth[element + 1] - node_depth[element],
                     level_n_m: t.level_n_m,
                 }
             })
@@ -195,11 +192,6 @@ impl StringChain {
             node_normal_moment_n_m: normal_moment,
             elements_per_section: per_section,
         })
-    }
-
-    /// The element holding depth `md_m` and the share w of its lower node (see module docs).
-    pub fn tight_spot_share(&self, md_m: f64) -> (usize, f64) {
-        element_share(&self.node_depth_m, md_m)
     }
 
     /// Number of nodes.

@@ -665,20 +665,19 @@ impl StringDynamics {
             }
             StringParameter::DynamicRatio => {
                 // ∂/∂r of tanh(u)[r + (1 − r)e^{−q²}] = tanh(u)(1 − e^{−q²})
-                let d_shape = |w: f64| {
-                    let t = (w / self.law.regularization_speed_rad_s).tanh();
-                    let q = w / self.law.threshold_speed_rad_s;
-                    t * (1.0 - (-q * q).exp())
-                };
                 for i in 0..n {
                     let level = self.chain.node_static_friction_n_m[i];
                     if level != 0.0 {
-                        out[n + i] = -level * d_shape(omega[i]) / self.mass[i];
+                        out[n + i] =
+                            -level * self.law.shape_ratio_derivative(omega[i]) / self.mass[i];
                     }
                 }
                 let mut nodes = vec![0.0; n];
                 for spot in &self.chain.tight_spots {
-                    spot.distribute(-spot.level_n_m * d_shape(spot.speed(omega)), &mut nodes);
+                    spot.distribute(
+                        -spot.level_n_m * self.law.shape_ratio_derivative(spot.speed(omega)),
+                        &mut nodes,
+                    );
                 }
                 for i in 0..n {
                     out[n + i] += nodes[i] / self.mass[i];
@@ -688,7 +687,8 @@ impl StringDynamics {
                 let Some(spot) = self.chain.tight_spots.first() else {
                     return;
                 };
-                let (e, w, h) = (spot.element, spot.weight, spot.element_length_m);
+                let (e, w) = (spot.element, spot.weight);
+                let h = self.chain.node_depth_m[e + 1] - self.chain.node_depth_m[e];
                 let (speed, f, df) = self.spot_friction(spot, omega);
                 let (de, de1) = if p == StringParameter::TightSpotLevel {
                     let shape = self.law.shape_and_slope(speed).0;

@@ -26,8 +26,6 @@ use crate::error::ModelError;
 /// A tight spot in modal form.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModalSpot {
-    /// Measured depth [m].
-    pub measured_depth_m: f64,
     /// Static level [N·m].
     pub level_n_m: f64,
     /// φ_k(d).
@@ -114,7 +112,6 @@ impl ModalStringDynamics {
                 let (lo, hi) = ((d - h).max(0.0), (d + h).min(depth));
                 let (a, b) = (at(lo), at(hi));
                 ModalSpot {
-                    measured_depth_m: s.measured_depth_m,
                     level_n_m: s.level_n_m,
                     modes: at(d),
                     mode_slopes: a.iter().zip(&b).map(|(a, b)| (b - a) / (hi - lo)).collect(),
@@ -160,14 +157,6 @@ impl ModalStringDynamics {
             Self::dot(&self.top_modes, &y[k..2 * k]),
             y[2 * k],
         )
-    }
-
-    /// The speed ω(x_j) at each quadrature point.
-    pub fn point_speeds(&self, y: &[f64]) -> Vec<f64> {
-        let k = self.modes();
-        (0..self.points_m.len())
-            .map(|j| Self::dot(self.point(j), &y[k..2 * k]))
-            .collect()
     }
 }
 
@@ -246,12 +235,6 @@ impl SurfaceLoop for ModalStringDynamics {
         out.iter_mut().for_each(|o| *o = 0.0);
         let k = self.modes();
         let v = &y[k..2 * k];
-        // ∂/∂r of tanh(u)[r + (1 − r)e^{−q²}] = tanh(u)(1 − e^{−q²})
-        let d_shape = |w: f64| {
-            let t = (w / self.law.regularization_speed_rad_s).tanh();
-            let q = w / self.law.threshold_speed_rad_s;
-            t * (1.0 - (-q * q).exp())
-        };
         match p {
             StringParameter::WallFrictionCoefficient | StringParameter::DynamicRatio => {
                 for j in 0..self.points_m.len() {
@@ -260,7 +243,7 @@ impl SurfaceLoop for ModalStringDynamics {
                     let g = if p == StringParameter::WallFrictionCoefficient {
                         self.point_normal_moment_n_m[j] * self.law.shape_and_slope(w).0
                     } else {
-                        self.point_static_friction_n_m[j] * d_shape(w)
+                        self.point_static_friction_n_m[j] * self.law.shape_ratio_derivative(w)
                     };
                     for m in 0..k {
                         out[k + m] -= phi[m] * g;
@@ -268,7 +251,8 @@ impl SurfaceLoop for ModalStringDynamics {
                 }
                 if p == StringParameter::DynamicRatio {
                     for s in &self.spots {
-                        let g = s.level_n_m * d_shape(Self::dot(&s.modes, v));
+                        let g =
+                            s.level_n_m * self.law.shape_ratio_derivative(Self::dot(&s.modes, v));
                         for m in 0..k {
                             out[k + m] -= s.modes[m] * g;
                         }

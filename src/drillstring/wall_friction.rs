@@ -94,6 +94,13 @@ impl CoulombStribeck {
         Ok(())
     }
 
+    /// ∂shape/∂r at ω: ∂/∂r of tanh(ω/ω_ε)[r + (1 − r)e^{−(ω/ω_th)²}] = tanh(ω/ω_ε)(1 − e^{−(ω/ω_th)²}).
+    pub fn shape_ratio_derivative(&self, speed_rad_s: f64) -> f64 {
+        let t = (speed_rad_s / self.regularization_speed_rad_s).tanh();
+        let q = speed_rad_s / self.threshold_speed_rad_s;
+        t * (1.0 - (-q * q).exp())
+    }
+
     /// μ(ω) and dμ/dω.
     pub fn coefficient_and_slope(&self, speed_rad_s: f64) -> (f64, f64) {
         let (f, df) = self.shape_and_slope(speed_rad_s);
