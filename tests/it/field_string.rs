@@ -599,6 +599,32 @@ fn well_b_frequency_and_depth_studies_write_their_tables() {
     }
 }
 
+/// Well B with a 2 kN·m tight spot at 1234 m on a 10 s ramp to 100 rpm (through the static
+/// friction), sampled every 0.5 s for 30 s, Tsit45 at 1e-10: the operator of the sensitivity
+/// checks (`elements` of the chain, or of the modal operator's quadrature).
+fn spotted_startup(elements: usize) -> drillprobe::forward::string::StringOperator {
+    use drillprobe::drillstring::TightSpot;
+    let mut s = well_b(BhaConvention::Sections);
+    s.tight_spots.push(TightSpot {
+        measured_depth_m: 1234.0,
+        level_n_m: 2000.0,
+    });
+    let times: Vec<f64> = (0..=60).map(|k| 0.5 * k as f64).collect();
+    let settings = IntegratorSettings {
+        rtol: 1e-10,
+        atol: 1e-10,
+        method: drillprobe::simulate::OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    drillprobe::forward::string::StringOperator::new(
+        s,
+        elements,
+        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 10.0),
+        settings,
+        times,
+    )
+}
+
 /// The string operator's sensitivities to μ_s, r, a tight spot's depth and level against
 /// central differences of its predictions (relative step 1e-5), on both surface channels:
 /// within 2e-3 of each channel's largest sensitivity, and each parameter moves each channel.
@@ -649,28 +675,7 @@ fn assert_string_sensitivities_match_finite_differences(
 /// 100 rpm (through the static friction) with a tight spot at 1234 m.
 #[test]
 fn string_operator_sensitivities_match_finite_differences() {
-    use drillprobe::drillstring::TightSpot;
-    use drillprobe::forward::string::StringOperator;
-    let mut s = well_b(BhaConvention::Sections);
-    s.tight_spots.push(TightSpot {
-        measured_depth_m: 1234.0,
-        level_n_m: 2000.0,
-    });
-    let times: Vec<f64> = (0..=60).map(|k| 0.5 * k as f64).collect();
-    let settings = IntegratorSettings {
-        rtol: 1e-10,
-        atol: 1e-10,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
-        ..Default::default()
-    };
-    let op = StringOperator::new(
-        s,
-        30,
-        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 10.0),
-        settings,
-        times,
-    );
-    assert_string_sensitivities_match_finite_differences(&op);
+    assert_string_sensitivities_match_finite_differences(&spotted_startup(30));
 }
 
 /// The shipped friction estimation: μ_s from surface torque and speed in steady rotation with
@@ -1017,28 +1022,9 @@ fn modal_operator_converges_to_the_fine_chain() {
 /// to 100 rpm, a tight spot at 1234 m, 12 modes).
 #[test]
 fn modal_operator_sensitivities_match_finite_differences() {
-    use drillprobe::drillstring::TightSpot;
-    use drillprobe::forward::string::{StringBasis, StringOperator};
+    use drillprobe::forward::string::StringBasis;
     use drillprobe::forward::{Channel, ForwardOperator};
-    let mut s = well_b(BhaConvention::Sections);
-    s.tight_spots.push(TightSpot {
-        measured_depth_m: 1234.0,
-        level_n_m: 2000.0,
-    });
-    let times: Vec<f64> = (0..=60).map(|k| 0.5 * k as f64).collect();
-    let settings = IntegratorSettings {
-        rtol: 1e-10,
-        atol: 1e-10,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
-        ..Default::default()
-    };
-    let mut op = StringOperator::new(
-        s,
-        60,
-        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 10.0),
-        settings,
-        times,
-    );
+    let mut op = spotted_startup(60);
     op.basis = StringBasis::Modal { modes: 12 };
     assert_string_sensitivities_match_finite_differences(&op);
     // the modal operator starts from rest only

@@ -459,12 +459,7 @@ pub fn localize<O: ContactOperator>(
                 })
                 .collect()
         };
-        let u: Vec<Unknown<O::Parameter>> = best
-            .unknowns
-            .iter()
-            .zip(&best.fit.estimate)
-            .map(|(u, v)| Unknown { initial: *v, ..*u })
-            .collect();
+        let u = best.unknowns_at_estimate();
         let points: Vec<ProfilePoint> = if held_screening {
             report
                 .held
@@ -681,12 +676,7 @@ fn dense_profile<O: ContactOperator>(
         .map(|k| x0 - half + 2.0 * half * k as f64 / (n - 1) as f64)
         .filter(|x| (lo..=hi).contains(x))
         .collect();
-    let u: Vec<Unknown<O::Parameter>> = best
-        .unknowns
-        .iter()
-        .zip(&best.fit.estimate)
-        .map(|(u, v)| Unknown { initial: *v, ..*u })
-        .collect();
+    let u = best.unknowns_at_estimate();
     let points: Vec<ProfilePoint> = xs
         .par_iter()
         .map(|&x| ProfilePoint {
@@ -744,12 +734,7 @@ fn reference_profile_shift<O: ContactOperator>(
     let (x, level) = (best.fit.estimate[0], best.fit.estimate[1]);
     let mut reference = reference_without_contact.clone();
     reference.add_contact(x, level);
-    let u: Vec<Unknown<O::Parameter>> = best
-        .unknowns
-        .iter()
-        .zip(&best.fit.estimate)
-        .map(|(u, v)| Unknown { initial: *v, ..*u })
-        .collect();
+    let u = best.unknowns_at_estimate();
     let held = |k: f64| {
         fit_at_position(
             base,

@@ -56,6 +56,17 @@ pub struct Refinement<P> {
     pub fit: FitReport,
 }
 
+impl<P: Copy> Refinement<P> {
+    /// The unknowns with the fit's estimate as their starts.
+    pub fn unknowns_at_estimate(&self) -> Vec<Unknown<P>> {
+        self.unknowns
+            .iter()
+            .zip(&self.fit.estimate)
+            .map(|(u, v)| Unknown { initial: *v, ..*u })
+            .collect()
+    }
+}
+
 /// One point of the misfit profile.
 #[derive(Debug, Clone)]
 pub struct ProfilePoint {
