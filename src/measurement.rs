@@ -97,24 +97,9 @@ pub struct Measurement {
 impl Measurement {
     /// Reads and validates a CSV or Parquet file (by extension).
     pub fn read(path: &Path) -> Result<Self, MeasurementError> {
-        let err = |row: Option<usize>, column: Option<&str>, reason: String| MeasurementError {
-            file: path.to_path_buf(),
-            row,
-            column: column.map(str::to_string),
-            reason,
-        };
-        if !path.is_file() {
-            return Err(err(None, None, "the file does not exist".into()));
-        }
-        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) == 0 {
-            return Err(err(None, None, "the file is empty".into()));
-        }
-        let frame = read_frame(path).map_err(|reason| err(None, None, reason))?;
-        if frame.height() == 0 {
-            return Err(err(None, None, "the file has a header but no rows".into()));
-        }
+        let file = FileFrame::read_rows(path)?;
         // a column that names a channel with another unit is an error, not silently ignored
-        for name in frame.get_column_names() {
+        for name in file.frame.get_column_names() {
             let name = name.as_str();
             if CHANNELS.contains(&name) {
                 continue;
@@ -127,7 +112,7 @@ impl Measurement {
                     base
                 };
                 if name.starts_with(&format!("{base}_")) || name == base {
-                    return Err(err(
+                    return Err(file.error(
                         None,
                         Some(name),
                         format!("unknown unit: the channel is read in SI as `{channel}`"),
@@ -135,26 +120,15 @@ impl Measurement {
                 }
             }
         }
-        let column = |name: &str| -> Result<Option<Vec<f64>>, MeasurementError> {
-            let Ok(col) = frame.column(name) else {
-                return Ok(None);
-            };
-            numeric(col, name)
-                .map(Some)
-                .map_err(|(row, reason)| err(row, Some(name), reason))
-        };
-        let time_s = column("time_s")?
-            .ok_or_else(|| err(None, Some("time_s"), "required column is missing".into()))?;
-        let voltage_v = column("voltage_v")?
-            .ok_or_else(|| err(None, Some("voltage_v"), "required column is missing".into()))?;
-        let current_a = column("current_a")?;
-        let drive_speed_rad_s = column("drive_speed_rad_s")?;
+        let time_s = file.required("time_s", REQUIRED)?;
+        let voltage_v = file.required("voltage_v", REQUIRED)?;
+        let current_a = file.optional("current_a")?;
+        let drive_speed_rad_s = file.optional("drive_speed_rad_s")?;
         if current_a.is_none() && drive_speed_rad_s.is_none() {
-            return Err(err(
+            return Err(file.error(
                 None,
                 None,
-                "neither `current_a` nor `drive_speed_rad_s` is present: nothing to estimate from"
-                    .into(),
+                "neither `current_a` nor `drive_speed_rad_s` is present: nothing to estimate from",
             ));
         }
         check_time_base(path, &time_s)?;
@@ -315,30 +289,87 @@ impl MeasuredData {
 /// A voltage table `time_s, voltage_v` (CSV or Parquet, by extension), rows by increasing
 /// time; a rejection names the file, the 1-based data row and the column, like a measurement's.
 pub fn read_voltage_table(path: &Path) -> Result<(Vec<f64>, Vec<f64>), MeasurementError> {
-    let err = |row: Option<usize>, column: Option<&str>, reason: String| MeasurementError {
-        file: path.to_path_buf(),
-        row,
-        column: column.map(str::to_string),
-        reason,
-    };
-    let frame = read_frame(path).map_err(|reason| err(None, None, reason))?;
-    let column = |name: &str| -> Result<Vec<f64>, MeasurementError> {
-        let col = frame.column(name).map_err(|_| {
-            err(
-                None,
-                Some(name),
-                "required column is missing (the table needs time_s and voltage_v, SI units)"
-                    .into(),
-            )
-        })?;
-        numeric(col, name).map_err(|(row, reason)| err(row, Some(name), reason))
-    };
-    let t = column("time_s")?;
-    let v = column("voltage_v")?;
+    let file = FileFrame::read(path)?;
+    let missing = "required column is missing (the table needs time_s and voltage_v, SI units)";
+    let t = file.required("time_s", missing)?;
+    let v = file.required("voltage_v", missing)?;
     if t.is_empty() {
-        return Err(err(None, None, "the voltage table has no rows".into()));
+        return Err(file.error(None, None, "the voltage table has no rows"));
     }
     Ok((t, v))
+}
+
+/// The reason given for a missing required column.
+const REQUIRED: &str = "required column is missing";
+
+/// A measurement file read into a frame; its errors name the file (and row and column).
+struct FileFrame<'a> {
+    path: &'a Path,
+    frame: DataFrame,
+}
+
+impl<'a> FileFrame<'a> {
+    /// The file as a frame (CSV or Parquet, by extension).
+    fn read(path: &'a Path) -> Result<Self, MeasurementError> {
+        let frame = read_frame(path).map_err(|reason| MeasurementError {
+            file: path.to_path_buf(),
+            row: None,
+            column: None,
+            reason,
+        })?;
+        Ok(Self { path, frame })
+    }
+
+    /// A measurement file: present, not empty, readable, with at least one data row.
+    fn read_rows(path: &'a Path) -> Result<Self, MeasurementError> {
+        let whole = |reason: &str| MeasurementError {
+            file: path.to_path_buf(),
+            row: None,
+            column: None,
+            reason: reason.into(),
+        };
+        if !path.is_file() {
+            return Err(whole("the file does not exist"));
+        }
+        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) == 0 {
+            return Err(whole("the file is empty"));
+        }
+        let file = Self::read(path)?;
+        if file.frame.height() == 0 {
+            return Err(whole("the file has a header but no rows"));
+        }
+        Ok(file)
+    }
+
+    fn error(
+        &self,
+        row: Option<usize>,
+        column: Option<&str>,
+        reason: impl Into<String>,
+    ) -> MeasurementError {
+        MeasurementError {
+            file: self.path.to_path_buf(),
+            row,
+            column: column.map(str::to_string),
+            reason: reason.into(),
+        }
+    }
+
+    /// A numeric column if present (a non-finite value is an error naming its row).
+    fn optional(&self, name: &str) -> Result<Option<Vec<f64>>, MeasurementError> {
+        let Ok(col) = self.frame.column(name) else {
+            return Ok(None);
+        };
+        numeric(col, name)
+            .map(Some)
+            .map_err(|(row, reason)| self.error(row, Some(name), reason))
+    }
+
+    /// A numeric column that must be present (`missing`: the reason when it is not).
+    fn required(&self, name: &str, missing: &str) -> Result<Vec<f64>, MeasurementError> {
+        self.optional(name)?
+            .ok_or_else(|| self.error(None, Some(name), missing))
+    }
 }
 
 /// Reads a CSV (header row) or Parquet file into a frame.
@@ -433,36 +464,16 @@ pub struct FieldMeasurement {
 impl FieldMeasurement {
     /// Reads and validates a field measurement; errors name the file, the row and the column.
     pub fn read(path: &Path) -> Result<Self, MeasurementError> {
-        let err = |row: Option<usize>, column: Option<&str>, reason: String| MeasurementError {
-            file: path.to_path_buf(),
-            row,
-            column: column.map(str::to_string),
-            reason,
-        };
-        let frame = read_frame(path).map_err(|reason| err(None, None, reason))?;
-        if frame.height() == 0 {
-            return Err(err(None, None, "the file has a header but no rows".into()));
-        }
-        let column = |name: &str| -> Result<Option<Vec<f64>>, MeasurementError> {
-            let Ok(col) = frame.column(name) else {
-                return Ok(None);
-            };
-            numeric(col, name)
-                .map(Some)
-                .map_err(|(row, reason)| err(row, Some(name), reason))
-        };
-        let required = |name: &str| {
-            column(name)?.ok_or_else(|| err(None, Some(name), "required column is missing".into()))
-        };
-        let time_s = required("time_s")?;
-        let setpoint_rad_s = required("setpoint_rad_s")?;
-        let surface_torque_n_m = column("surface_torque_n_m")?;
-        let surface_speed_rad_s = column("surface_speed_rad_s")?;
+        let file = FileFrame::read_rows(path)?;
+        let time_s = file.required("time_s", REQUIRED)?;
+        let setpoint_rad_s = file.required("setpoint_rad_s", REQUIRED)?;
+        let surface_torque_n_m = file.optional("surface_torque_n_m")?;
+        let surface_speed_rad_s = file.optional("surface_speed_rad_s")?;
         if surface_torque_n_m.is_none() && surface_speed_rad_s.is_none() {
-            return Err(err(
+            return Err(file.error(
                 None,
                 None,
-                "neither `surface_torque_n_m` nor `surface_speed_rad_s` is present".into(),
+                "neither `surface_torque_n_m` nor `surface_speed_rad_s` is present",
             ));
         }
         check_time_base(path, &time_s)?;
