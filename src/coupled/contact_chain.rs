@@ -9,11 +9,11 @@
 //! modes 653 — 12 fixed nodes plus the contact node 1.9, 20 plus it 0.8.
 //!
 //! ```text
-//! nodes  x_i: fixed ∪ {x_c}; a fixed interior node closer than `min_gap_fraction` × its grid
-//!        spacing to a contact is dropped; a contact closer than `rotor_gap_m` to a rotor gets
-//!        no node of its own but an auxiliary node at the rotor ± `rotor_gap_m`, and is shared
-//!        between the two by linear interpolation (continuous at the switch, where it sits on
-//!        the auxiliary node)
+//! nodes  x_i: fixed ∪ {x_c}; a contact closer than `rotor_gap_m` to a rotor gets no node of
+//!        its own but an auxiliary node at the rotor ± `rotor_gap_m`, and is shared between the
+//!        two by linear interpolation (continuous at the switch, where it sits on the auxiliary
+//!        node); a fixed interior node closer than `min_gap_fraction` × its grid spacing to a
+//!        contact's node (its own or the auxiliary one) is dropped
 //! I_i = ρJ (x_{i+1} − x_{i−1})/2 (+ a rotor),  k_i = GJ/(x_{i+1} − x_i),
 //! g_i = D (x_{i+1} − x_{i−1})/2  (Eq. 23's absolute damping, lumped)
 //! contact node c between a = c−1 and b = c+1, moving with x_c:
@@ -83,24 +83,29 @@ pub fn mesh_chain(mesh: &ContactMesh, contacts_m: &[f64]) -> (Structure, Vec<usi
         };
         left.min(right)
     };
+    // the node each contact puts into the mesh: its own, or next to a rotor the auxiliary node
+    // the contact is interpolated onto (which, as the contact's own node, drops the fixed nodes
+    // within the minimum gap: a short stiff segment at a light node makes the contact chatter)
+    let placed: Vec<f64> = contacts_m
+        .iter()
+        .map(|&c| match mesh.rotor_near(c) {
+            Some(r) => r + (c - r).signum() * mesh.rotor_gap_m,
+            None => c,
+        })
+        .collect();
     let mut nodes: Vec<f64> = mesh
         .fixed_m
         .iter()
         .enumerate()
         .filter(|&(i, &x)| {
             is_rotor(x)
-                || !contacts_m
+                || !placed
                     .iter()
                     .any(|&c| (c - x).abs() < mesh.min_gap_fraction * spacing(i))
         })
         .map(|(_, &x)| x)
         .collect();
-    for &c in contacts_m {
-        let at = match mesh.rotor_near(c) {
-            // next to a rotor: an auxiliary node, the contact interpolated onto it
-            Some(r) => r + (c - r).signum() * mesh.rotor_gap_m,
-            None => c,
-        };
+    for &at in &placed {
         // a contact on a rotor (or on another contact) shares its node
         if !nodes
             .iter()
@@ -187,4 +192,68 @@ pub fn position_derivative(
     let (dg, dm) = (0.5 * mesh.damping_per_m, 0.5 * mesh.inertia_per_m);
     out[a] -= dg * qd[a] + dm * u[a];
     out[b] += dg * qd[b] + dm * u[b];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2.4 m shaft, rotors at 0, 1.7 and 2.4 m, fixed nodes every 0.03 m in the second
+    /// segment.
+    fn mesh() -> ContactMesh {
+        let mut fixed_m: Vec<f64> = (0..=17).map(|k| 0.1 * k as f64).collect();
+        fixed_m.extend((1..=23).map(|k| 1.7 + 0.7 * k as f64 / 23.0));
+        ContactMesh {
+            fixed_m,
+            rotors: [(0.0, 1.0), (1.7, 0.1), (2.4, 0.1)],
+            inertia_per_m: 1e-5,
+            torsional_rigidity: 10.0,
+            damping_per_m: 0.0,
+            min_gap_fraction: 0.25,
+            rotor_gap_m: 0.024,
+        }
+    }
+
+    fn shortest_segment(structure: &Structure) -> f64 {
+        let Structure::Chain { positions_m, .. } = structure else {
+            unreachable!()
+        };
+        positions_m
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn no_segment_shorter_than_the_minimum_gap_next_to_a_contact_node() {
+        let m = mesh();
+        let h = 0.7 / 23.0;
+        // the auxiliary node of a contact 1.8 cm right of J2 sits at 1.724 m, 6.4 mm
+        // (0.21 h) from the fixed node 1.7304 m: that node goes, as for a contact's own node
+        for c in [1.718, 1.76, 1.75, 1.78, 1.7304 + 0.2 * h] {
+            let (s, nodes) = mesh_chain(&m, &[c]);
+            assert!(
+                shortest_segment(&s) >= m.min_gap_fraction * h - 1e-12,
+                "contact at {c}: shortest segment {} < {}",
+                shortest_segment(&s),
+                m.min_gap_fraction * h
+            );
+            let Structure::Chain { positions_m, .. } = &s else {
+                unreachable!()
+            };
+            // the contact's node is its own, or the auxiliary one next to J2
+            let expected = if (c - 1.7f64).abs() < m.rotor_gap_m {
+                1.7 + (c - 1.7f64).signum() * m.rotor_gap_m
+            } else {
+                c
+            };
+            assert!((positions_m[nodes[0]] - expected).abs() < 1e-12, "{c}");
+        }
+        // the rotors are never dropped
+        let (s, _) = mesh_chain(&m, &[1.7 + 0.3 * m.rotor_gap_m]);
+        let Structure::Chain { positions_m, .. } = &s else {
+            unreachable!()
+        };
+        assert!(positions_m.iter().any(|&x| (x - 1.7).abs() < 1e-12));
+    }
 }

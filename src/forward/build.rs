@@ -79,6 +79,12 @@ pub struct OperatorChoice {
     /// the frequency targets of a fitted chain).
     #[serde(default = "default_root_tolerance")]
     pub root_tolerance: f64,
+    /// BDF step limit per phase (before and after the clamp): a light contact node next to J2
+    /// chatters between stick and slip on Ψ2's falling branch, and a fine truth chain needs
+    /// millions of steps there (160 nodes, contact 3.9 cm right of J2, rtol 1e-9: 2M steps
+    /// reached 1.40 s of the 3 s clamp test).
+    #[serde(default = "default_max_steps")]
+    pub max_steps: usize,
 }
 
 fn default_n() -> usize {
@@ -93,6 +99,9 @@ fn default_rtol() -> f64 {
 fn default_root_tolerance() -> f64 {
     1e-14
 }
+fn default_max_steps() -> usize {
+    IntegratorSettings::default().max_steps
+}
 
 impl Default for OperatorChoice {
     /// The modal model with 12 modes and Eq. 23's absolute damping, rtol 1e-7.
@@ -106,6 +115,7 @@ impl Default for OperatorChoice {
             modal_damping: ModalDamping::default(),
             rtol: default_rtol(),
             root_tolerance: default_root_tolerance(),
+            max_steps: default_max_steps(),
         }
     }
 }
@@ -172,6 +182,7 @@ impl OperatorChoice {
         IntegratorSettings {
             rtol: self.rtol,
             atol: self.rtol * 1e-3,
+            max_steps: self.max_steps,
             ..Default::default()
         }
     }
@@ -189,6 +200,9 @@ impl OperatorChoice {
         }
         if !(self.root_tolerance > 0.0 && self.root_tolerance < 1e-6) {
             return Err(("root_tolerance".into(), "must lie in (0, 1e-6)".into()));
+        }
+        if !(1_000..=100_000_000).contains(&self.max_steps) {
+            return Err(("max_steps".into(), "must lie in 1000..=100000000".into()));
         }
         Ok(())
     }

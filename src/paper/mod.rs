@@ -287,7 +287,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             j2_m = Some(study.bench()?.rotor2_position_m);
             shaft_length_m = Some(study.bench()?.shaft_length_m);
         }
-        // the information limit (one sensitivity solve of the 160-node truth per position and
+        // the information limit (one sensitivity solve of the 80-node truth per position and
         // level; more than 15 min on 2 cores) is drawn from its newest succeeded run under the
         // runs folder (`drillprobe run studies/information_limit.toml`), never run here
         if name == "information_limit" {
@@ -535,7 +535,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             "localization_monte_carlo",
             &Plot {
                 title: &format!(
-                    "Localization Monte Carlo: {} located cases{} (160-node truth, 12-node contact chain)",
+                    "Localization Monte Carlo: {} located cases{} (80-node truth, 12-node contact chain)",
                     located.len(),
                     if complete { "" } else { " (quick run only)" }
                 ),
@@ -582,8 +582,10 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
                 "R, T_S0,3, T_S0,2, T_S0,1 free".to_string()
             } else if s == "none" {
                 "nothing else free".to_string()
-            } else {
+            } else if s.contains("drive_friction") {
                 "R, T_S0,3 free (rotor bearings calibrated)".to_string()
+            } else {
+                "R free (all bearings calibrated)".to_string()
             }
         };
         let mut lines: Vec<Curve> = keys
@@ -615,7 +617,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             &figures,
             "information_limit",
             &Plot {
-                title: "Information limit of the contact position (4 V clamp test, 160-node truth)",
+                title: "Information limit of the contact position (4 V clamp test, 80-node truth)",
                 x_label: "contact position x_c [m]",
                 y_label: "3 sigma_CRB(x_c) [mm]",
                 lines: &lines,

@@ -45,16 +45,16 @@ fn col(df: &polars::prelude::DataFrame, name: &str) -> Vec<f64> {
 #[test]
 fn a_contact_in_the_first_segment_is_located_within_1_percent_of_l() {
     let (_dir, folder) = run_variant("loc_seg1", &[]);
-    check_located(&folder, 0.80, 0.05);
+    check_located(&folder, 0.80, 0.05, 3);
 }
 
 #[test]
 fn a_contact_between_j2_and_j1_is_located_within_1_percent_of_l() {
     let (_dir, folder) = run_study_variant("contact_localization_seg2", "loc_seg2", &[]);
-    check_located(&folder, 2.05, 0.04);
+    check_located(&folder, 2.05, 0.04, 2);
 }
 
-fn check_located(folder: &std::path::Path, x_true: f64, t_true: f64) {
+fn check_located(folder: &std::path::Path, x_true: f64, t_true: f64, held_count: usize) {
     let est = read_parquet(&folder.join("tables/contact_estimate.parquet")).unwrap();
     assert!(est.height() >= 1, "a contact must be reported");
     let (x, lo, hi) = (
@@ -92,7 +92,7 @@ fn check_located(folder: &std::path::Path, x_true: f64, t_true: f64) {
     }
     let manifest = std::fs::read_to_string(folder.join("manifest.toml")).unwrap();
     assert!(manifest.contains("a contact is detected"));
-    // the calibration table: every nuisance unknown, the two rotor bearings held
+    // the calibration table: every nuisance unknown, the bearings the study names held
     let cal = read_parquet(&folder.join("tables/calibration.parquet")).unwrap();
     assert_eq!(cal.height(), 4);
     let held = cal
@@ -105,7 +105,81 @@ fn check_located(folder: &std::path::Path, x_true: f64, t_true: f64) {
         (0..held.len())
             .filter(|&i| held.get(i) == Some(true))
             .count(),
-        2
+        held_count
+    );
+}
+
+/// The Monte Carlo's study as a single generated case (its `[sweep]` removed): a contact at
+/// `x_true` with `t_true`, noise seed `seed`, and the `edits`.
+fn run_generated_case(
+    name: &str,
+    x_true: f64,
+    t_true: f64,
+    seed: u64,
+    edits: &[(&str, &str)],
+) -> (crate::common::TempDir, PathBuf) {
+    let text =
+        std::fs::read_to_string(repo().join("studies/localization_monte_carlo.toml")).unwrap();
+    let mut text = text[..text.find("[sweep]").unwrap()].replace(
+        "[[truth_contact]]\nposition_m = 1.0\nlevel_n_m = 0.05",
+        &format!("[[truth_contact]]\nposition_m = {x_true}\nlevel_n_m = {t_true}"),
+    );
+    text = text.replacen("seed = 1\n", &format!("seed = {seed}\n"), 1);
+    assert!(text.contains(&format!("position_m = {x_true}")));
+    for (a, b) in edits {
+        assert!(text.contains(a), "{a}");
+        text = text.replace(a, b);
+    }
+    let path = repo().join("studies").join(format!(".test_{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    let study = Study::load(&path);
+    std::fs::remove_file(&path).unwrap();
+    let out = crate::common::tempdir().unwrap();
+    let outcome = runner::run(&study.unwrap(), out.path()).unwrap();
+    assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
+    (out, outcome.folder)
+}
+
+/// Next to the drive a contact trades off against the drive bearing: with all three bearings
+/// calibrated on the contact-free run (as the Monte Carlo does) it is located within
+/// max(0.5 % of l, 3 σ_CRB) with covering intervals; with the drive bearing free the same data
+/// give an estimate several σ_CRB off (measured: 0.1-0.2 m at 0.04-0.10 m) or none.
+#[test]
+fn a_contact_next_to_the_drive_is_located_with_the_drive_bearing_calibrated() {
+    let (x_true, t_true, l): (f64, f64, f64) = (0.06, 0.04, 2.43);
+    let result = |folder: &std::path::Path| {
+        let r = read_parquet(&folder.join("tables/localization_result.parquet")).unwrap();
+        let get = |c: &str| col(&r, c)[0];
+        (
+            get("position_m"),
+            get("position_ci95_low_m"),
+            get("position_ci95_high_m"),
+            get("level_n_m"),
+            get("crb_position_std_m"),
+        )
+    };
+    let (_dir, folder) = run_generated_case("loc_drive", x_true, t_true, 31, &[]);
+    let (x, lo, hi, t, crb) = result(&folder);
+    eprintln!("calibrated: x_c = {x} [{lo}, {hi}], T_c0 = {t}, sigma_CRB = {crb}");
+    let goal = (0.005 * l).max(3.0 * crb);
+    assert!((x - x_true).abs() <= goal, "position {x}, goal {goal}");
+    assert!(lo <= x_true && x_true <= hi, "interval [{lo}, {hi}]");
+    assert!(((t - t_true) / t_true).abs() < 0.05, "level {t}");
+    let (_dir, folder) = run_generated_case(
+        "loc_drive_free",
+        x_true,
+        t_true,
+        31,
+        &[(
+            "held = [\"rotor1_friction_n_m\", \"rotor2_friction_n_m\", \"drive_friction_n_m\"]",
+            "held = [\"rotor1_friction_n_m\", \"rotor2_friction_n_m\"]",
+        )],
+    );
+    let (x_free, .., crb_free) = result(&folder);
+    eprintln!("drive bearing free: x_c = {x_free}, sigma_CRB = {crb_free}");
+    assert!(
+        !((x_free - x_true).abs() <= (0.005 * l).max(3.0 * crb_free)),
+        "with the drive bearing free the estimate {x_free} is expected off"
     );
 }
 

@@ -18,7 +18,8 @@
 //!    starts whose held fit comes within `keep_fraction` of the best one's gain;
 //! 4. the misfit profile (x_c held at each point, level and nuisance refitted); a profile point
 //!    clearly below the best refinement restarts the refinement from there; optionally a dense
-//!    profile about the best (`zoom_points`): its lowest converged point below the best
+//!    profile about the best (`zoom_points`; always, or `zoom_when` it stalled or its
+//!    σ(x_c) is resolvable on the profile): its lowest converged point below the best
 //!    refinement becomes the estimate, and it gives the position interval (profile likelihood);
 //! 5. a likelihood-ratio test against the contact-free fit (χ²(2) at the false-alarm
 //!    probability, residual variance scaled), and intervals = HAC sandwich ⊕ model
@@ -32,7 +33,7 @@ use rayon::prelude::*;
 
 pub use report::*;
 pub use screening::{local_minima, screen, Screening};
-pub use settings::{LocalizationSettings, ScreeningMode};
+pub use settings::{LocalizationSettings, ScreeningMode, ZoomWhen};
 
 use super::estimation::{normal_quantile, Interval, IntervalParts};
 use super::fit::{fit_output_error, FitReport};
@@ -509,7 +510,17 @@ pub fn localize<O: ContactOperator>(
     // 4b. the dense profile about the best refinement; a best free refinement still short of
     // convergence (stalled between kinks) gets one more round from where it stopped
     if settings.zoom_points >= 3 {
-        if let Some(best) = refined.first().cloned() {
+        let spacing = 2.0 * settings.zoom_half_width * l / (settings.zoom_points - 1) as f64;
+        if let Some(best) = refined
+            .first()
+            .filter(|b| {
+                let std = (settings.zoom_when == ZoomWhen::Resolvable)
+                    .then(|| gauss_newton_position_std(&base, &contact_op, b, settings))
+                    .flatten();
+                settings.zoom_when.wants_zoom(&b.fit.status, std, spacing)
+            })
+            .cloned()
+        {
             let (points, lowest) = dense_profile(&base, &contact_op, &best, settings, l);
             if let Some(r) = lowest {
                 refined.insert(0, r);
@@ -709,6 +720,31 @@ fn dense_profile<O: ContactOperator>(
             }
         });
     (points, lowest)
+}
+
+/// σ(x_c) [m] of a refinement from its interval's sandwich (no model discrepancy or consider
+/// terms), or None if the sensitivity solve fails.
+fn gauss_newton_position_std<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    refinement: &Refinement<O::Parameter>,
+    settings: &LocalizationSettings,
+) -> Option<f64> {
+    let problem = base
+        .with_operator(contact_op.clone())
+        .with_unknowns(refinement.unknowns.clone());
+    let estimate = &refinement.fit.estimate;
+    let (r, jac) = problem
+        .residuals_and_jacobian(&problem.encode(estimate))
+        .ok()?;
+    let lengths: Vec<usize> = problem
+        .data
+        .channels
+        .iter()
+        .map(|c| c.values.len())
+        .collect();
+    let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut).ok()?;
+    Some(estimate[0] * unc.honest_std[0])
 }
 
 /// The spacing of a dense profile [m].

@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::inverse::estimation::{check_open_unit, default_confidence, default_eigenvalue_cut};
-use crate::inverse::fit::{default_noise_floor_gain, FitSettings};
-use crate::numerics::lm::LmSettings;
+use crate::inverse::fit::{default_noise_floor_gain, FitSettings, FitStatus, StopCause};
+use crate::numerics::lm::{LmExit, LmSettings};
 
 /// How the candidates are screened.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -23,6 +23,56 @@ pub enum ScreeningMode {
     /// what the lack-of-fit widening does anyway, without the wasted shortlist first; it is
     /// also the coarse misfit profile (no separate `profile_points` stage).
     HeldFits,
+}
+
+/// When the dense profile about the best refinement is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZoomWhen {
+    /// After every localization that found a contact candidate.
+    #[default]
+    Always,
+    /// Only when the best refinement was not stopped by the gain test (the full Gauss–Newton
+    /// step would gain less than `noise_floor_gain`): a refinement that stopped because no
+    /// damped step decreased the cost, because the decrease stalled or at the iteration limit
+    /// may sit on a kink of a rough misfit (on the bench: at its start candidate, 0.1 m off,
+    /// measured), while one the gain test stopped sits at a smooth minimum, where the dense
+    /// profile only costs time (next to J2 on the bench, 13 points cost 57 s in the
+    /// chattering region) and its spacing widens an interval the curvature already gives.
+    Stalled,
+    /// When the best refinement's Gauss–Newton σ(x_c) (the sandwich of its interval) is at
+    /// least a quarter of the dense profile's spacing, so the profile can resolve the
+    /// interval, however the refinement stopped: one the gain test stopped can still sit in a
+    /// local minimum of a misfit that is rough on the model's element scale (on the bench: at
+    /// its start candidate 0.377 m, 2.6 % of l from a contact at 0.315 m whose σ_CRB is 15 mm,
+    /// measured), while next to J2 (σ ≈ 1 mm) the curvature is the interval, and a stalled
+    /// refinement there gained nothing from 13 profile points in the chattering region that
+    /// cost 88 s (measured at 1.76 m).
+    Resolvable,
+}
+
+impl ZoomWhen {
+    /// Whether a best refinement that ended with `status` and has the Gauss–Newton position
+    /// σ `position_std_m` (None: unknown) gets a dense profile of spacing `spacing_m`.
+    pub fn wants_zoom(
+        self,
+        status: &FitStatus,
+        position_std_m: Option<f64>,
+        spacing_m: f64,
+    ) -> bool {
+        match self {
+            Self::Always => true,
+            Self::Resolvable => position_std_m.is_none_or(|s| !(s < 0.25 * spacing_m)),
+            Self::Stalled => !matches!(
+                status,
+                FitStatus::Converged(LmExit::GainBelowTolerance { .. } | LmExit::CostTolerance)
+                    | FitStatus::NoiseFloor {
+                        stopped_by: StopCause::GainTest,
+                        ..
+                    }
+            ),
+        }
+    }
 }
 
 /// Settings of [`super::localize`].
@@ -98,6 +148,9 @@ pub struct LocalizationSettings {
     /// its ends moved out by the model discrepancy and consider terms.
     #[serde(default)]
     pub zoom_points: usize,
+    /// When the dense profile is computed.
+    #[serde(default)]
+    pub zoom_when: ZoomWhen,
     /// Half width of the dense profile as a fraction of the shaft length.
     #[serde(default = "default_zoom_half_width")]
     pub zoom_half_width: f64,
@@ -214,6 +267,7 @@ impl Default for LocalizationSettings {
             profile_points: default_profile_points(),
             profile_iterations: default_profile_iterations(),
             zoom_points: 0,
+            zoom_when: ZoomWhen::default(),
             zoom_half_width: default_zoom_half_width(),
             zoom_iterations: default_zoom_iterations(),
             misfit_margin: default_margin(),
@@ -323,5 +377,65 @@ impl LocalizationSettings {
         ChiSquared::new(2.0)
             .map(|d| d.inverse_cdf(1.0 - self.false_alarm_probability))
             .unwrap_or(f64::NAN)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stalled_zoom_skips_only_fits_the_gain_test_stopped() {
+        let gain_test = FitStatus::NoiseFloor {
+            predicted_gain: 1e-3,
+            stopped_by: StopCause::GainTest,
+        };
+        let own_gain = FitStatus::Converged(LmExit::GainBelowTolerance {
+            predicted_gain: 1e-3,
+        });
+        let at_candidate = FitStatus::Converged(LmExit::NoDecrease {
+            optimality: 1e-7,
+            at_minimum: true,
+        });
+        let stalled = FitStatus::Converged(LmExit::Stalled);
+        let at_limit = FitStatus::NoiseFloor {
+            predicted_gain: 1e-3,
+            stopped_by: StopCause::IterationLimit,
+        };
+        let not_converged = FitStatus::NotConverged {
+            predicted_gain: 5.0,
+            stopped_by: StopCause::NoDecrease { optimality: 1e-2 },
+        };
+        let spacing = 0.012;
+        for s in [&gain_test, &own_gain] {
+            assert!(
+                !ZoomWhen::Stalled.wants_zoom(s, Some(1.0), spacing),
+                "{s:?}"
+            );
+            assert!(ZoomWhen::Always.wants_zoom(s, Some(0.0), spacing));
+            // converged: the dense profile only where it resolves σ(x_c)
+            assert!(!ZoomWhen::Resolvable.wants_zoom(s, Some(0.002), spacing));
+            assert!(ZoomWhen::Resolvable.wants_zoom(s, Some(0.003), spacing));
+            assert!(ZoomWhen::Resolvable.wants_zoom(s, None, spacing));
+            assert!(ZoomWhen::Resolvable.wants_zoom(s, Some(f64::NAN), spacing));
+        }
+        for s in [&at_candidate, &stalled, &at_limit, &not_converged] {
+            assert!(ZoomWhen::Stalled.wants_zoom(s, None, spacing), "{s:?}");
+            // however it stopped: only σ(x_c) decides
+            assert!(
+                !ZoomWhen::Resolvable.wants_zoom(s, Some(1e-4), spacing),
+                "{s:?}"
+            );
+            assert!(
+                ZoomWhen::Resolvable.wants_zoom(s, Some(0.01), spacing),
+                "{s:?}"
+            );
+        }
+        let parsed: LocalizationSettings =
+            toml::from_str("zoom_points = 13\nzoom_when = \"stalled\"").unwrap();
+        assert_eq!(parsed.zoom_when, ZoomWhen::Stalled);
+        let parsed: LocalizationSettings = toml::from_str("zoom_when = \"resolvable\"").unwrap();
+        assert_eq!(parsed.zoom_when, ZoomWhen::Resolvable);
+        assert!(toml::from_str::<LocalizationSettings>("zoom_when = \"sometimes\"").is_err());
     }
 }
