@@ -254,6 +254,11 @@ impl MeasuredData {
         self.time_s.len()
     }
 
+    /// The number of values of each channel, in order (the blocks of a stacked residual).
+    pub fn channel_lengths(&self) -> Vec<usize> {
+        self.channels.iter().map(|c| c.values.len()).collect()
+    }
+
     /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.time_s.is_empty()

@@ -381,12 +381,7 @@ pub fn estimate<O: ForwardOperator>(
     let mut shift = vec![f64::NAN; p];
     match problem.residuals_and_jacobian(&theta) {
         Ok((r, jac)) => {
-            let lengths: Vec<usize> = problem
-                .data
-                .channels
-                .iter()
-                .map(|c| c.values.len())
-                .collect();
+            let lengths = problem.data.channel_lengths();
             match gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut) {
                 Ok(u) => uncertainty = Some(u),
                 Err(e) => issues.push(EstimationIssue::UncertaintyFailed(e.to_string())),

@@ -25,6 +25,12 @@ fn run_study_variant(
     for (a, b) in edits {
         text = text.replace(a, b);
     }
+    run_text(name, &text)
+}
+
+/// Runs a study file's `text` (written next to the shipped studies, so its relative paths
+/// resolve) into a scratch folder; the run must succeed.
+fn run_text(name: &str, text: &str) -> (crate::common::TempDir, PathBuf) {
     let path = repo().join("studies").join(format!(".test_{name}.toml"));
     std::fs::write(&path, text).unwrap();
     let study = Study::load(&path);
@@ -130,14 +136,7 @@ fn run_generated_case(
         assert!(text.contains(a), "{a}");
         text = text.replace(a, b);
     }
-    let path = repo().join("studies").join(format!(".test_{name}.toml"));
-    std::fs::write(&path, text).unwrap();
-    let study = Study::load(&path);
-    std::fs::remove_file(&path).unwrap();
-    let out = crate::common::tempdir().unwrap();
-    let outcome = runner::run(&study.unwrap(), out.path()).unwrap();
-    assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
-    (out, outcome.folder)
+    run_text(name, &text)
 }
 
 /// Next to the drive a contact trades off against the drive bearing: with all three bearings

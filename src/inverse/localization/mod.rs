@@ -143,12 +143,7 @@ pub fn localize<O: ContactOperator>(
             .residuals_and_jacobian(&theta)
             .map_err(|e| e.to_string())
             .and_then(|(r, jac)| {
-                let lengths: Vec<usize> = problem
-                    .data
-                    .channels
-                    .iter()
-                    .map(|c| c.values.len())
-                    .collect();
+                let lengths = problem.data.channel_lengths();
                 let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut)
                     .map_err(|e| e.to_string())?;
                 let shift = match reference {
@@ -737,12 +732,7 @@ fn gauss_newton_position_std<O: ContactOperator>(
     let (r, jac) = problem
         .residuals_and_jacobian(&problem.encode(estimate))
         .ok()?;
-    let lengths: Vec<usize> = problem
-        .data
-        .channels
-        .iter()
-        .map(|c| c.values.len())
-        .collect();
+    let lengths = problem.data.channel_lengths();
     let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut).ok()?;
     Some(estimate[0] * unc.honest_std[0])
 }
@@ -909,12 +899,7 @@ fn contact_interval<O: ContactOperator>(
     let (r, jac) = problem
         .residuals_and_jacobian(&theta)
         .map_err(|e| e.to_string())?;
-    let lengths: Vec<usize> = problem
-        .data
-        .channels
-        .iter()
-        .map(|c| c.values.len())
-        .collect();
+    let lengths = problem.data.channel_lengths();
     let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut)
         .map_err(|e| e.to_string())?;
     let shift = match reference_without_contact {
