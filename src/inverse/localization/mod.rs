@@ -505,7 +505,7 @@ pub fn localize<O: ContactOperator>(
     // 4b. the dense profile about the best refinement; a best free refinement still short of
     // convergence (stalled between kinks) gets one more round from where it stopped
     if settings.zoom_points >= 3 {
-        let spacing = 2.0 * settings.zoom_half_width * l / (settings.zoom_points - 1) as f64;
+        let spacing = settings.zoom_spacing_m(l);
         if let Some(best) = refined
             .first()
             .filter(|b| {
@@ -675,11 +675,10 @@ fn dense_profile<O: ContactOperator>(
     l: f64,
 ) -> (Vec<ProfilePoint>, Option<Refinement<O::Parameter>>) {
     let x0 = best.fit.estimate[0];
-    let half = settings.zoom_half_width * l;
     let (lo, hi) = (best.unknowns[0].lower, best.unknowns[0].upper);
-    let n = settings.zoom_points;
-    let xs: Vec<f64> = (0..n)
-        .map(|k| x0 - half + 2.0 * half * k as f64 / (n - 1) as f64)
+    let spacing = settings.zoom_spacing_m(l);
+    let xs: Vec<f64> = (0..settings.zoom_points)
+        .map(|k| x0 - settings.zoom_half_width * l + spacing * k as f64)
         .filter(|x| (lo..=hi).contains(x))
         .collect();
     let u = best.unknowns_at_estimate();
@@ -717,6 +716,46 @@ fn dense_profile<O: ContactOperator>(
     (points, lowest)
 }
 
+/// A refinement's problem at its estimate: θ, the whitened residuals, ∂r/∂θ and the HAC
+/// sandwich (the start of its interval).
+struct AtEstimate<O: ContactOperator> {
+    problem: OutputErrorProblem<O>,
+    theta: Vec<f64>,
+    r: Vec<f64>,
+    jac: Vec<Vec<f64>>,
+    unc: super::uncertainty::Uncertainty,
+}
+
+/// [`AtEstimate`] of `refinement` (one sensitivity solve), or why it failed.
+fn at_estimate<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    refinement: &Refinement<O::Parameter>,
+    settings: &LocalizationSettings,
+) -> Result<AtEstimate<O>, String> {
+    let problem = base
+        .with_operator(contact_op.clone())
+        .with_unknowns(refinement.unknowns.clone());
+    let theta = problem.encode(&refinement.fit.estimate);
+    let (r, jac) = problem
+        .residuals_and_jacobian(&theta)
+        .map_err(|e| e.to_string())?;
+    let unc = gauss_newton_uncertainty(
+        &r,
+        &jac,
+        &problem.data.channel_lengths(),
+        settings.eigenvalue_cut,
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(AtEstimate {
+        problem,
+        theta,
+        r,
+        jac,
+        unc,
+    })
+}
+
 /// σ(x_c) [m] of a refinement from its interval's sandwich (no model discrepancy or consider
 /// terms), or None if the sensitivity solve fails.
 fn gauss_newton_position_std<O: ContactOperator>(
@@ -725,16 +764,8 @@ fn gauss_newton_position_std<O: ContactOperator>(
     refinement: &Refinement<O::Parameter>,
     settings: &LocalizationSettings,
 ) -> Option<f64> {
-    let problem = base
-        .with_operator(contact_op.clone())
-        .with_unknowns(refinement.unknowns.clone());
-    let estimate = &refinement.fit.estimate;
-    let (r, jac) = problem
-        .residuals_and_jacobian(&problem.encode(estimate))
-        .ok()?;
-    let lengths = problem.data.channel_lengths();
-    let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut).ok()?;
-    Some(estimate[0] * unc.honest_std[0])
+    let at = at_estimate(base, contact_op, refinement, settings).ok()?;
+    Some(refinement.fit.estimate[0] * at.unc.honest_std[0])
 }
 
 /// The spacing of a dense profile [m].
@@ -891,17 +922,14 @@ fn contact_interval<O: ContactOperator>(
     settings: &LocalizationSettings,
     z: f64,
 ) -> Result<ContactInterval, String> {
-    let problem = base
-        .with_operator(contact_op.clone())
-        .with_unknowns(refinement.unknowns.clone());
+    let AtEstimate {
+        problem,
+        theta,
+        r,
+        jac,
+        unc,
+    } = at_estimate(base, contact_op, refinement, settings)?;
     let fit = &refinement.fit;
-    let theta = problem.encode(&fit.estimate);
-    let (r, jac) = problem
-        .residuals_and_jacobian(&theta)
-        .map_err(|e| e.to_string())?;
-    let lengths = problem.data.channel_lengths();
-    let unc = gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut)
-        .map_err(|e| e.to_string())?;
     let shift = match reference_without_contact {
         Some(reference) => {
             let mut reference = reference.clone();

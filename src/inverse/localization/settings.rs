@@ -371,6 +371,11 @@ impl LocalizationSettings {
         }
     }
 
+    /// The spacing [m] of the dense profile on a shaft of `length_m`.
+    pub fn zoom_spacing_m(&self, length_m: f64) -> f64 {
+        2.0 * self.zoom_half_width * length_m / (self.zoom_points.max(2) - 1) as f64
+    }
+
     /// The χ²(2) quantile of the detection test.
     pub fn detection_threshold(&self) -> f64 {
         use statrs::distribution::{ChiSquared, ContinuousCDF};
