@@ -122,6 +122,15 @@ impl ForwardOperator for BenchOperator {
         Channel::ALL.to_vec()
     }
 
+    fn relative_tolerance(&self) -> Option<f64> {
+        Some(self.settings.rtol)
+    }
+
+    fn scale_tolerances(&mut self, factor: f64) {
+        self.settings.rtol *= factor;
+        self.settings.atol *= factor;
+    }
+
     fn value(&self, p: BenchParameter) -> f64 {
         p.get(&self.model)
     }

@@ -114,6 +114,15 @@ pub trait ForwardOperator: Clone + Send + Sync + 'static {
     /// Sets a parameter.
     fn set_value(&mut self, p: Self::Parameter, value: f64);
 
+    /// The relative tolerance of its integrator, if it has one it can tighten.
+    fn relative_tolerance(&self) -> Option<f64> {
+        None
+    }
+
+    /// Scales its integrator's tolerances (relative and absolute alike) by `factor` (< 1:
+    /// tighter); a no-op where [`Self::relative_tolerance`] is None.
+    fn scale_tolerances(&mut self, _factor: f64) {}
+
     /// The channels at every sample time (one forward solve).
     fn predict(&self, channels: &[Channel]) -> Result<Prediction, ForwardFailure>;
 

@@ -257,6 +257,15 @@ impl ForwardOperator for StringOperator {
         Channel::FIELD.to_vec()
     }
 
+    fn relative_tolerance(&self) -> Option<f64> {
+        Some(self.settings.rtol)
+    }
+
+    fn scale_tolerances(&mut self, factor: f64) {
+        self.settings.rtol *= factor;
+        self.settings.atol *= factor;
+    }
+
     fn value(&self, p: StringParameter) -> f64 {
         match p {
             StringParameter::WallFrictionCoefficient => {

@@ -59,6 +59,7 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
     let t4 = study_text("table4_lumped_frequency_fit.toml");
     let fig2 = study_text("fig2_friction_law.toml");
     let fig3 = study_text("fig3_clamp_test.toml");
+    let loc = study_text("contact_localization.toml");
     let over = |kv: &str| {
         t3.replacen(
             "[bench]\n",
@@ -92,6 +93,11 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
         ("missing_bench", t3.replace("paper_bench.toml", "no_such_bench.toml"), vec!["bench.file", "does not exist"]),
         ("self_reference", t3.replace("../data/bench/paper_bench.toml", ".test_bad_self_reference.toml"), vec!["bench.file", "itself"]),
         ("empty_study", String::new(), vec!["empty"]),
+        (
+            "retry_factor_zero",
+            loc.replace("[localization]\n", "[localization]\nstalled_rtol_factor = 0.0\n"),
+            vec!["localization.stalled_rtol_factor", "[1e-4, 1]"],
+        ),
     ];
     for (tag, text, needles) in cases {
         let p = scratch_study(tag, &text);

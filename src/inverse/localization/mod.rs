@@ -262,6 +262,7 @@ pub fn localize<O: ContactOperator>(
         zoom: vec![],
         restarts_m: vec![],
         widened_at_variance: None,
+        tolerance_retry: None,
         detection: None,
         contacts: vec![],
         interval_notes: vec![],
@@ -502,6 +503,49 @@ pub fn localize<O: ContactOperator>(
         }
         report.profile = points;
     }
+    // 4a. a best refinement stopped short of convergence: once more from where it stopped at
+    // tighter tolerances, which the rest of the run keeps if it is taken
+    let mut reference = reference.cloned();
+    let factor = settings.stalled_rtol_factor;
+    if let (true, Some(rtol)) = (factor < 1.0, contact_op.relative_tolerance()) {
+        if let Some(best) = refined
+            .first()
+            .filter(|b| !b.fit.status.is_converged())
+            .cloned()
+        {
+            stage("refinement at tighter tolerances");
+            let mut tight = contact_op.clone();
+            tight.scale_tolerances(factor);
+            let mut again = refine(
+                &base,
+                &tight,
+                &best.unknowns,
+                best.fit.estimate[0],
+                &best.fit.estimate[1..],
+                settings,
+            );
+            let accepted = again.fit.cost.is_finite()
+                && (again.fit.status.is_converged() || again.fit.cost <= best.fit.cost);
+            report.tolerance_retry = Some(ToleranceRetry {
+                rtol: [rtol, rtol * factor],
+                stalled_status: best.fit.status.clone(),
+                stalled_position_m: best.fit.estimate[0],
+                stalled_cost: best.fit.cost,
+                accepted,
+            });
+            if accepted {
+                again.start_position_m = best.start_position_m;
+                again.start_level_n_m = best.start_level_n_m;
+                refined[0] = again;
+                refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+                contact_op = tight;
+                if let Some(r) = reference.as_mut() {
+                    r.scale_tolerances(factor);
+                }
+            }
+        }
+    }
+    let reference = reference.as_ref();
     // 4b. the dense profile about the best refinement; a best free refinement still short of
     // convergence (stalled between kinks) gets one more round from where it stopped
     if settings.zoom_points >= 3 {

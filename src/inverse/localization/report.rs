@@ -201,6 +201,23 @@ pub struct StageSeconds {
     pub uncertainty: f64,
 }
 
+/// The retry of a best refinement that stopped short of convergence, at tighter tolerances
+/// (`LocalizationSettings::stalled_rtol_factor`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ToleranceRetry {
+    /// The operator's relative tolerance before and after.
+    pub rtol: [f64; 2],
+    /// How the stopped refinement had ended.
+    pub stalled_status: FitStatus,
+    /// Its x_c [m] and ½χ² (at the looser tolerance).
+    pub stalled_position_m: f64,
+    /// See `stalled_position_m`.
+    pub stalled_cost: f64,
+    /// Whether the retry replaced it (it converged, or ended lower); the rest of the run then
+    /// uses the tighter tolerances.
+    pub accepted: bool,
+}
+
 /// What a localization found.
 #[derive(Debug, Clone)]
 pub struct LocalizationReport<P> {
@@ -230,6 +247,8 @@ pub struct LocalizationReport<P> {
     /// The residual variance ratio of the best refinement that widened the held fits to every
     /// screening candidate (lack of fit), if it did.
     pub widened_at_variance: Option<f64>,
+    /// The retry at tighter tolerances, if the best refinement stopped short of convergence.
+    pub tolerance_retry: Option<ToleranceRetry>,
     /// The detection test (None if there was no refinement).
     pub detection: Option<Detection>,
     /// The reported contacts, best first (empty: no contact detected).

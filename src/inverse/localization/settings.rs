@@ -157,6 +157,16 @@ pub struct LocalizationSettings {
     /// Levenberg–Marquardt steps (level and nuisance refitted) at each dense-profile point.
     #[serde(default = "default_zoom_iterations")]
     pub zoom_iterations: u64,
+    /// A best refinement that stops short of convergence (not at the noise floor) is refined
+    /// once more from where it stopped, with the operator's tolerances (relative and absolute)
+    /// scaled by this factor, and the rest of the run (dense profile, intervals, the finer
+    /// reference) keeps them; 1: no retry. The misfit of a contact whose node chatters between
+    /// stick and slip is rough at the estimator's tolerance, and the roughness, not the data,
+    /// stops the fit (bench, contact at 1.76 m, 0.075 N·m: at rtol 1e-6 no damped step
+    /// decreased the cost with a predicted gain of 9.8 in ½χ², at 1e-7 of 0.72; at 1e-8 the
+    /// gain test stopped it at 1.1e-3, measured).
+    #[serde(default = "default_stalled_rtol_factor")]
+    pub stalled_rtol_factor: f64,
     /// Local minima within this much of the best (½χ², residual variance scaled) are reported
     /// as alternative positions; a profile point this far below the best refinement restarts it.
     #[serde(default = "default_margin")]
@@ -236,6 +246,9 @@ fn default_zoom_half_width() -> f64 {
 fn default_zoom_iterations() -> u64 {
     4
 }
+fn default_stalled_rtol_factor() -> f64 {
+    0.01
+}
 fn default_margin() -> f64 {
     10.0
 }
@@ -270,6 +283,7 @@ impl Default for LocalizationSettings {
             zoom_when: ZoomWhen::default(),
             zoom_half_width: default_zoom_half_width(),
             zoom_iterations: default_zoom_iterations(),
+            stalled_rtol_factor: default_stalled_rtol_factor(),
             misfit_margin: default_margin(),
             minima_separation: default_separation(),
             false_alarm_probability: default_false_alarm(),
@@ -337,6 +351,12 @@ impl LocalizationSettings {
             if !(1..=1000).contains(&v) {
                 return err(k, "must lie in 1..=1000");
             }
+        }
+        if !(self.stalled_rtol_factor >= 1e-4 && self.stalled_rtol_factor <= 1.0) {
+            return err(
+                "stalled_rtol_factor",
+                "must lie in [1e-4, 1] (1: no retry at tighter tolerances)",
+            );
         }
         if !(self.misfit_margin.is_finite() && self.misfit_margin >= 0.0) {
             return err("misfit_margin", "must be finite and >= 0");

@@ -486,6 +486,21 @@ pub(crate) fn write_report<P: ModelParameter>(
             r.fit.status
         ));
     }
+    if let Some(t) = &report.tolerance_retry {
+        out.notes.push(format!(
+            "the best refinement stopped short of convergence at rtol {:.0e} (x_c = {:.4} m, cost {:.1}: {}); refined once more from there at rtol {:.0e} (localization.stalled_rtol_factor): {}",
+            t.rtol[0],
+            t.stalled_position_m,
+            t.stalled_cost,
+            t.stalled_status,
+            t.rtol[1],
+            if t.accepted {
+                "taken; the dense profile and the intervals use the tighter tolerances (its refinement is listed above)"
+            } else {
+                "not taken (it neither converged nor ended lower)"
+            }
+        ));
+    }
     match &report.detection {
         Some(d) => out.notes.push(format!(
             "contact-free cost {:.1}, best with a contact {:.1}: likelihood-ratio statistic {:.1} (residual variance {:.2}); {}",
