@@ -12,7 +12,7 @@ mod friction_law;
 mod fuzz_inputs;
 mod inverse_layer;
 mod localization;
-mod localization_tolerance;
+mod localization_toy_operator;
 mod lumped_chain;
 mod lumped_damping;
 mod modal_operator;

@@ -17,10 +17,13 @@
 //!    crosses), in parallel: a fit with x_c held (level and nuisance), then a free fit for the
 //!    starts whose held fit comes within `keep_fraction` of the best one's gain;
 //! 4. the misfit profile (x_c held at each point, level and nuisance refitted); a profile point
-//!    clearly below the best refinement restarts the refinement from there; optionally a dense
-//!    profile about the best (`zoom_points`; always, or `zoom_when` it stalled or its
-//!    σ(x_c) is resolvable on the profile): its lowest converged point below the best
-//!    refinement becomes the estimate, and it gives the position interval (profile likelihood);
+//!    clearly below the best refinement restarts the refinement from there; where the best
+//!    refinement passes the detection test of step 5: a best refinement stopped short of
+//!    convergence is refined once more at tighter tolerances (`stalled_rtol_factor`), and
+//!    optionally a dense profile about the best (`zoom_points`; always, or `zoom_when` it
+//!    stalled or its σ(x_c) is resolvable on the profile; over the window or out to the χ²₁
+//!    threshold, `zoom_extent`): its lowest converged point below the best refinement becomes
+//!    the estimate, and it gives the position interval (profile likelihood);
 //! 5. a likelihood-ratio test against the contact-free fit (χ²(2) at the false-alarm
 //!    probability, residual variance scaled), and intervals = HAC sandwich ⊕ model
 //!    discrepancy (a finer reference operator) ⊕ consider terms of the calibrated values.
@@ -33,7 +36,7 @@ use rayon::prelude::*;
 
 pub use report::*;
 pub use screening::{local_minima, screen, Screening};
-pub use settings::{LocalizationSettings, ScreeningMode, ZoomWhen};
+pub use settings::{LocalizationSettings, ScreeningMode, ZoomExtent, ZoomWhen};
 
 use super::estimation::{normal_quantile, Interval, IntervalParts};
 use super::fit::{fit_output_error, FitReport};
@@ -503,6 +506,12 @@ pub fn localize<O: ContactOperator>(
         }
         report.profile = points;
     }
+    // 4a and 4b refine the position of a detected contact: on data the best refinement does not
+    // tell from the contact-free fit (the likelihood-ratio test of step 5) they are skipped
+    let detected = |r: &Refinement<O::Parameter>| {
+        let s2 = (2.0 * r.fit.cost / m_total).max(1.0);
+        2.0 * (no_contact_cost - r.fit.cost) / s2 > settings.detection_threshold()
+    };
     // 4a. a best refinement stopped short of convergence: once more from where it stopped at
     // tighter tolerances, which the rest of the run keeps if it is taken
     let mut reference = reference.cloned();
@@ -510,7 +519,7 @@ pub fn localize<O: ContactOperator>(
     if let (true, Some(rtol)) = (factor < 1.0, contact_op.relative_tolerance()) {
         if let Some(best) = refined
             .first()
-            .filter(|b| !b.fit.status.is_converged())
+            .filter(|b| !b.fit.status.is_converged() && detected(b))
             .cloned()
         {
             stage("refinement at tighter tolerances");
@@ -545,22 +554,48 @@ pub fn localize<O: ContactOperator>(
             }
         }
     }
-    let reference = reference.as_ref();
-    // 4b. the dense profile about the best refinement; a best free refinement still short of
-    // convergence (stalled between kinks) gets one more round from where it stopped
+    // the finer reference with the calibrated values (the model discrepancy of every interval)
+    let reference_without_contact = reference.as_ref().map(|r| {
+        let mut r = r.clone();
+        for (param, _) in &considered {
+            r.set_value(*param, op.value(*param));
+        }
+        r
+    });
+    // 4b. the dense profile about the best refinement, and beside it the finer reference's
+    // profile minimum there; a best free refinement still short of convergence (stalled
+    // between kinks) gets one more round from where it stopped. The zoom decision's
+    // sensitivity solve is kept for the best refinement's interval.
+    let mut best_at: Option<AtEstimate<O>> = None;
+    let mut reference_minimum_m: Option<f64> = None;
     if settings.zoom_points >= 3 {
         let spacing = settings.zoom_spacing_m(l);
         if let Some(best) = refined
             .first()
+            .filter(|b| detected(b))
             .filter(|b| {
-                let std = (settings.zoom_when == ZoomWhen::Resolvable)
-                    .then(|| gauss_newton_position_std(&base, &contact_op, b, settings))
-                    .flatten();
+                let std = if settings.zoom_when == ZoomWhen::Resolvable {
+                    best_at = at_estimate(&base, &contact_op, b, settings).ok();
+                    best_at
+                        .as_ref()
+                        .map(|at| b.fit.estimate[0] * at.unc.honest_std[0])
+                } else {
+                    None
+                };
                 settings.zoom_when.wants_zoom(&b.fit.status, std, spacing)
             })
             .cloned()
         {
-            let (points, lowest) = dense_profile(&base, &contact_op, &best, settings, l);
+            let ((points, lowest), minimum) = rayon::join(
+                || dense_profile(&base, &contact_op, &best, settings, l),
+                || {
+                    reference_without_contact.as_ref().map(|r| {
+                        best.fit.estimate[0]
+                            + reference_profile_shift(&base, r, &best, spacing, settings)
+                    })
+                },
+            );
+            reference_minimum_m = minimum;
             if let Some(r) = lowest {
                 refined.insert(0, r);
             } else if !best.fit.status.is_converged() {
@@ -620,22 +655,20 @@ pub fn localize<O: ContactOperator>(
         }
         if detected {
             let z = normal_quantile(settings.confidence_level);
-            // the finer reference with the calibrated values, once for every minimum
-            let reference_without_contact = reference.map(|r| {
-                let mut r = r.clone();
-                for (param, _) in &considered {
-                    r.set_value(*param, op.value(*param));
-                }
-                r
-            });
             for (rank, &i) in minima.iter().enumerate() {
                 let fit = &refined[i].fit;
                 if fit.cost > best_cost + settings.misfit_margin * s2 {
                     continue;
                 }
+                // the zoom decision's solve, if it was at this refinement's estimate
+                let at = best_at
+                    .take_if(|at| at.estimate == fit.estimate)
+                    .map_or_else(
+                        || at_estimate(&base, &contact_op, &refined[i], settings),
+                        Ok,
+                    );
                 match contact_interval(
-                    &base,
-                    &contact_op,
+                    at,
                     &refined[i],
                     reference_without_contact.as_ref(),
                     &considered,
@@ -649,15 +682,8 @@ pub fn localize<O: ContactOperator>(
                                 .iter()
                                 .map(|p| p.fit.cost)
                                 .fold(best_cost, f64::min);
-                            let reference_shift = reference_without_contact.as_ref().map(|r| {
-                                reference_profile_shift(
-                                    &base,
-                                    r,
-                                    &refined[i],
-                                    zoom_spacing(&report.zoom),
-                                    settings,
-                                )
-                            });
+                            let reference_shift =
+                                reference_minimum_m.map(|x| x - refined[i].fit.estimate[0]);
                             let (interval, words) = profile_interval(
                                 &report.zoom,
                                 refined[i].fit.estimate[0],
@@ -710,7 +736,12 @@ pub fn localize<O: ContactOperator>(
 }
 
 /// The dense profile about `best` (see `LocalizationSettings::zoom_points`) and, if its lowest
-/// converged point lies below `best`, that point as a refinement.
+/// converged point lies below `best`, that point as a refinement. With [`ZoomExtent::Window`]
+/// every point of the window is fitted; with [`ZoomExtent::Threshold`] the profile walks out
+/// from x̂ one spacing per round on both sides (the two fits in parallel), and a side stops at
+/// the window's edge or at the first point that is past the χ²₁ threshold above the lowest
+/// point so far and not lower than its neighbour towards x̂: there the profile has left the
+/// interval and rises, so the rest of the window cannot join it (x̂ itself is `best`).
 fn dense_profile<O: ContactOperator>(
     base: &OutputErrorProblem<O>,
     contact_op: &O,
@@ -721,20 +752,78 @@ fn dense_profile<O: ContactOperator>(
     let x0 = best.fit.estimate[0];
     let (lo, hi) = (best.unknowns[0].lower, best.unknowns[0].upper);
     let spacing = settings.zoom_spacing_m(l);
-    let xs: Vec<f64> = (0..settings.zoom_points)
-        .map(|k| x0 - settings.zoom_half_width * l + spacing * k as f64)
-        .filter(|x| (lo..=hi).contains(x))
-        .collect();
     let u = best.unknowns_at_estimate();
-    let points: Vec<ProfilePoint> = xs
-        .par_iter()
-        .map(|&x| ProfilePoint {
-            position_m: x,
-            fit: fit_at_position(base, contact_op, &u, x, settings, settings.zoom_iterations),
-        })
-        .collect();
+    let fit_at = |x: f64| ProfilePoint {
+        position_m: x,
+        fit: fit_at_position(base, contact_op, &u, x, settings, settings.zoom_iterations),
+    };
+    let points: Vec<ProfilePoint> = match settings.zoom_extent {
+        ZoomExtent::Window => {
+            let xs: Vec<f64> = (0..settings.zoom_points)
+                .map(|k| x0 - settings.zoom_half_width * l + spacing * k as f64)
+                .filter(|x| (lo..=hi).contains(x))
+                .collect();
+            xs.par_iter().map(|&x| fit_at(x)).collect()
+        }
+        ZoomExtent::Threshold => {
+            use statrs::distribution::{ChiSquared, ContinuousCDF};
+            let q = ChiSquared::new(1.0)
+                .map(|d| d.inverse_cdf(settings.confidence_level))
+                .unwrap_or(f64::NAN);
+            let s2 = (2.0 * best.fit.cost / base.data.residual_count() as f64).max(1.0);
+            // x̂ itself: the best refinement, as a held fit there would find it
+            let mut centre = best.fit.clone();
+            centre.estimate.remove(0);
+            for it in &mut centre.iterations {
+                it.parameters.remove(0);
+            }
+            let mut p_min = best.fit.cost;
+            let steps = (settings.zoom_points - 1) / 2;
+            // per side (−1, +1): the cost of its last point, or None once it stopped
+            let mut last = [Some(best.fit.cost), Some(best.fit.cost)];
+            let mut found = vec![ProfilePoint {
+                position_m: x0,
+                fit: centre,
+            }];
+            for k in 1..=steps {
+                let xs: Vec<(usize, f64)> = [0usize, 1]
+                    .into_iter()
+                    .filter(|&side| last[side].is_some())
+                    .map(|side| (side, x0 + (2.0 * side as f64 - 1.0) * spacing * k as f64))
+                    .filter(|(_, x)| (lo..=hi).contains(x))
+                    .collect();
+                if xs.is_empty() {
+                    break;
+                }
+                let batch: Vec<(usize, ProfilePoint)> =
+                    xs.par_iter().map(|&(side, x)| (side, fit_at(x))).collect();
+                for (_, p) in &batch {
+                    if p.fit.cost.is_finite() && p.fit.status.is_converged() {
+                        p_min = p_min.min(p.fit.cost);
+                    }
+                }
+                let mut open = [false, false];
+                for (side, p) in batch {
+                    let c = p.fit.cost;
+                    let rising = !(c < last[side].unwrap_or(f64::INFINITY));
+                    let past = !(2.0 * (c - p_min) / s2 <= q);
+                    open[side] = !(past && rising);
+                    last[side] = Some(c);
+                    found.push(p);
+                }
+                for side in 0..2 {
+                    if !open[side] {
+                        last[side] = None;
+                    }
+                }
+            }
+            found.sort_by(|a, b| a.position_m.total_cmp(&b.position_m));
+            found
+        }
+    };
     let lowest = points
         .iter()
+        .filter(|p| p.position_m != x0 || settings.zoom_extent == ZoomExtent::Window)
         .filter(|p| p.fit.cost.is_finite() && p.fit.status.is_converged())
         .min_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost))
         .filter(|p| p.fit.cost < best.fit.cost)
@@ -763,6 +852,8 @@ fn dense_profile<O: ContactOperator>(
 /// A refinement's problem at its estimate: θ, the whitened residuals, ∂r/∂θ and the HAC
 /// sandwich (the start of its interval).
 struct AtEstimate<O: ContactOperator> {
+    /// The refinement's estimate (SI) it was computed at.
+    estimate: Vec<f64>,
     problem: OutputErrorProblem<O>,
     theta: Vec<f64>,
     r: Vec<f64>,
@@ -792,24 +883,13 @@ fn at_estimate<O: ContactOperator>(
     )
     .map_err(|e| e.to_string())?;
     Ok(AtEstimate {
+        estimate: refinement.fit.estimate.clone(),
         problem,
         theta,
         r,
         jac,
         unc,
     })
-}
-
-/// σ(x_c) [m] of a refinement from its interval's sandwich (no model discrepancy or consider
-/// terms), or None if the sensitivity solve fails.
-fn gauss_newton_position_std<O: ContactOperator>(
-    base: &OutputErrorProblem<O>,
-    contact_op: &O,
-    refinement: &Refinement<O::Parameter>,
-    settings: &LocalizationSettings,
-) -> Option<f64> {
-    let at = at_estimate(base, contact_op, refinement, settings).ok()?;
-    Some(refinement.fit.estimate[0] * at.unc.honest_std[0])
 }
 
 /// The spacing of a dense profile [m].
@@ -958,8 +1038,7 @@ type ContactInterval = (Interval, Interval, String);
 
 /// The intervals of x_c and T_c0 at a refinement: HAC ⊕ model discrepancy ⊕ consider terms.
 fn contact_interval<O: ContactOperator>(
-    base: &OutputErrorProblem<O>,
-    contact_op: &O,
+    at: Result<AtEstimate<O>, String>,
     refinement: &Refinement<O::Parameter>,
     reference_without_contact: Option<&O>,
     considered: &[(O::Parameter, f64)],
@@ -972,7 +1051,8 @@ fn contact_interval<O: ContactOperator>(
         r,
         jac,
         unc,
-    } = at_estimate(base, contact_op, refinement, settings)?;
+        ..
+    } = at?;
     let fit = &refinement.fit;
     let shift = match reference_without_contact {
         Some(reference) => {

@@ -51,6 +51,21 @@ pub enum ZoomWhen {
     Resolvable,
 }
 
+/// How far the dense profile extends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZoomExtent {
+    /// Every point of the window ±`zoom_half_width`·l (all fits in parallel): sees a lower
+    /// minimum behind a rise, as a field string's misfit that is rough node by node has.
+    #[default]
+    Window,
+    /// Outwards from the estimate one spacing per round on both sides, each side stopping at
+    /// the first point past the χ²₁ threshold that does not descend (or at the window's edge):
+    /// the same interval where the profile rises beyond it, in fewer fits where the interval
+    /// is narrow against the window (bench, contact at 1.22 m, 0.022 N·m: 2 fits instead of 9).
+    Threshold,
+}
+
 impl ZoomWhen {
     /// Whether a best refinement that ended with `status` and has the Gauss–Newton position
     /// σ `position_std_m` (None: unknown) gets a dense profile of spacing `spacing_m`.
@@ -151,6 +166,9 @@ pub struct LocalizationSettings {
     /// When the dense profile is computed.
     #[serde(default)]
     pub zoom_when: ZoomWhen,
+    /// How far it extends.
+    #[serde(default)]
+    pub zoom_extent: ZoomExtent,
     /// Half width of the dense profile as a fraction of the shaft length.
     #[serde(default = "default_zoom_half_width")]
     pub zoom_half_width: f64,
@@ -281,6 +299,7 @@ impl Default for LocalizationSettings {
             profile_iterations: default_profile_iterations(),
             zoom_points: 0,
             zoom_when: ZoomWhen::default(),
+            zoom_extent: ZoomExtent::default(),
             zoom_half_width: default_zoom_half_width(),
             zoom_iterations: default_zoom_iterations(),
             stalled_rtol_factor: default_stalled_rtol_factor(),

@@ -1,18 +1,24 @@
-//! The localization's retry at tighter tolerances (`LocalizationSettings::stalled_rtol_factor`),
-//! proven on an operator whose sensitivities are only as good as its tolerance, as an
-//! integrator's derivative solves are: y(t) = a + Σ_k T_k exp(−(t − x_k)²/w²), with the
+//! Stages of the localization proven on a toy contact operator with a known answer.
+//!
+//! The retry at tighter tolerances (`LocalizationSettings::stalled_rtol_factor`), on an operator
+//! whose sensitivities are only as good as its tolerance, as an integrator's derivative solves
+//! are: y(t) = a + Σ_k T_k exp(−(t − x_k)²/w²), with the
 //! reported ∂y/∂x_k off by ε(x_k) T_k cos 5t, ε proportional to the relative tolerance and of
 //! pseudo-random size and sign at every x_k (1 nm apart), as the error of a solve's derivative
 //! changes with the solve's step sequence. At rtol 1e-6
 //! the error turns the Gauss–Newton step away from descent near the minimum, and the refinement
 //! stops short of convergence (no damped step decreases the cost; it predicts a gain above the
 //! noise floor), as the bench's contact next to J2 does at rtol 1e-6; at 1e-8 it converges.
+//!
+//! The dense profile that walks out to the χ²₁ threshold (`ZoomExtent::Threshold`) against the
+//! one that fits the whole window, on the same operator with exact sensitivities (rtol 0).
 
 use drillprobe::forward::{
     Channel, ContactOperator, ForwardFailure, ForwardOperator, ModelParameter, Prediction,
     SensitivePrediction, Unknown,
 };
 use drillprobe::inverse::fit::FitStatus;
+use drillprobe::inverse::localization::{ZoomExtent, ZoomWhen};
 use drillprobe::inverse::localize;
 use drillprobe::inverse::LocalizationSettings;
 use drillprobe::measurement::{MeasuredChannel, MeasuredData};
@@ -223,6 +229,14 @@ fn run(factor: f64, seed: u64) -> drillprobe::inverse::LocalizationReport<BumpPa
         stalled_rtol_factor: factor,
         ..LocalizationSettings::default()
     };
+    run_with(1e-6, &settings, seed)
+}
+
+fn run_with(
+    rtol: f64,
+    settings: &LocalizationSettings,
+    seed: u64,
+) -> drillprobe::inverse::LocalizationReport<BumpParameter> {
     let nuisance = vec![Unknown {
         parameter: BumpParameter::Offset,
         initial: 0.3,
@@ -230,12 +244,12 @@ fn run(factor: f64, seed: u64) -> drillprobe::inverse::LocalizationReport<BumpPa
         upper: 10.0,
     }];
     localize(
-        &operator(1e-6),
+        &operator(rtol),
         None,
         data(seed),
         nuisance,
         None,
-        &settings,
+        settings,
         &|_| {},
     )
 }
@@ -287,4 +301,55 @@ fn a_refinement_stopped_by_a_rough_misfit_converges_at_tighter_tolerances() {
         stalled >= 2,
         "{stalled} of 8 seeds stalled at rtol 1e-6: the sensitivity error no longer tests the retry"
     );
+}
+
+#[test]
+fn the_dense_profile_walked_to_the_threshold_gives_the_window_s_interval_in_fewer_fits() {
+    for (seed, spacing_m) in [(1, 0.002), (2, 0.004), (3, 0.008)] {
+        // 21 points about the estimate; σ(x_c) is about 3 mm here, so the χ²₁ set spans a few
+        // spacings and the window reaches well past it on both sides
+        let window = LocalizationSettings {
+            level_max_n_m: 1.0,
+            zoom_points: 21,
+            zoom_half_width: 10.0 * spacing_m / LENGTH,
+            zoom_iterations: 6,
+            zoom_when: ZoomWhen::Always,
+            ..LocalizationSettings::default()
+        };
+        let walked = LocalizationSettings {
+            zoom_extent: ZoomExtent::Threshold,
+            ..window.clone()
+        };
+        let (a, b) = (run_with(0.0, &window, seed), run_with(0.0, &walked, seed));
+        let (ca, cb) = (a.best().expect("a contact"), b.best().expect("a contact"));
+        assert_eq!(a.zoom.len(), 21, "seed {seed}");
+        assert!(
+            b.zoom.len() < a.zoom.len(),
+            "seed {seed}: {} points walked",
+            b.zoom.len()
+        );
+        // the same χ²₁ set: the walk stopped only past the threshold where the profile rises
+        assert!(
+            (ca.position.low - cb.position.low).abs() < 1e-12
+                && (ca.position.high - cb.position.high).abs() < 1e-12,
+            "seed {seed}: window [{}, {}] vs walked [{}, {}]",
+            ca.position.low,
+            ca.position.high,
+            cb.position.low,
+            cb.position.high
+        );
+        // and each side ends on a point past the threshold
+        let s2 = b.detection.unwrap().residual_variance;
+        let p_min = b
+            .zoom
+            .iter()
+            .map(|p| p.fit.cost)
+            .fold(f64::INFINITY, f64::min);
+        for end in [&b.zoom[0], &b.zoom[b.zoom.len() - 1]] {
+            assert!(2.0 * (end.fit.cost - p_min) / s2 > 3.84, "seed {seed}");
+        }
+        assert!(
+            ca.position.low <= TRUE_POSITION_M + 0.02 && TRUE_POSITION_M - 0.02 <= ca.position.high
+        );
+    }
 }
