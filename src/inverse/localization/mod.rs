@@ -18,12 +18,13 @@
 //!    starts whose held fit comes within `keep_fraction` of the best one's gain;
 //! 4. the misfit profile (x_c held at each point, level and nuisance refitted); a profile point
 //!    clearly below the best refinement restarts the refinement from there; where the best
-//!    refinement passes the detection test of step 5: a best refinement stopped short of
-//!    convergence is refined once more at tighter tolerances (`stalled_rtol_factor`), and
-//!    optionally a dense profile about the best (`zoom_points`; always, or `zoom_when` it
-//!    stalled or its σ(x_c) is resolvable on the profile; over the window or out to the χ²₁
-//!    threshold, `zoom_extent`): its lowest converged point below the best refinement becomes
-//!    the estimate, and it gives the position interval (profile likelihood);
+//!    refinement passes the detection test of step 5: optionally a dense profile about the
+//!    best (`zoom_points`; always, or `zoom_when` it stalled or its σ(x_c) is resolvable on the
+//!    profile; over the window or out to the χ²₁ threshold, `zoom_extent`): its lowest
+//!    converged point below the best refinement becomes the estimate, and it gives the
+//!    position interval (profile likelihood); then a best refinement still short of
+//!    convergence is refined once more at tighter tolerances (`stalled_rtol_factor`), which
+//!    the rest of the run keeps (the dense profile is computed again with them);
 //! 5. a likelihood-ratio test against the contact-free fit (χ²(2) at the false-alarm
 //!    probability, residual variance scaled), and intervals = HAC sandwich ⊕ model
 //!    discrepancy (a finer reference operator) ⊕ consider terms of the calibrated values.
@@ -399,13 +400,15 @@ pub fn localize<O: ContactOperator>(
         .collect();
     let mut held = held;
     // lack of fit: the shortlist of the linearized screening can miss a strong contact (its
-    // trajectory is far from the contact-free one); then every other candidate gets a held fit
+    // trajectory is far from the contact-free one); then every other candidate gets a held fit.
+    // The best fit so far is the contact-free one where nothing was refined (no candidate of
+    // the screening gained over it: contact-free data, which the contact-free fit explains)
     let m_residuals = data.residual_count() as f64;
     let best_refined = refined
         .iter()
         .map(|r| r.fit.cost)
         .fold(f64::INFINITY, f64::min);
-    let variance_ratio = 2.0 * best_refined / m_residuals;
+    let variance_ratio = 2.0 * best_refined.min(no_contact_cost) / m_residuals;
     if let (Some(screening), true) = (&screening, variance_ratio > settings.lack_of_fit_ratio) {
         report.widened_at_variance = Some(variance_ratio);
         let others: Vec<usize> = (0..positions.len())
@@ -512,9 +515,78 @@ pub fn localize<O: ContactOperator>(
         let s2 = (2.0 * r.fit.cost / m_total).max(1.0);
         2.0 * (no_contact_cost - r.fit.cost) / s2 > settings.detection_threshold()
     };
-    // 4a. a best refinement stopped short of convergence: once more from where it stopped at
-    // tighter tolerances, which the rest of the run keeps if it is taken
-    let mut reference = reference.cloned();
+    // the finer reference with the calibrated values (the model discrepancy of every interval)
+    let mut reference_without_contact = reference.map(|r| {
+        let mut r = r.clone();
+        for (param, _) in &considered {
+            r.set_value(*param, op.value(*param));
+        }
+        r
+    });
+    // 4a. the dense profile about the best refinement, and beside it the finer reference's
+    // profile minimum there; a best free refinement still short of convergence (stalled
+    // between kinks) gets one more round from where it stopped. The zoom decision's
+    // sensitivity solve is kept for the best refinement's interval.
+    let mut best_at: Option<AtEstimate<O>> = None;
+    let mut reference_minimum_m: Option<f64> = None;
+    let spacing = settings.zoom_spacing_m(l);
+    let zoom = |best: &Refinement<O::Parameter>,
+                contact_op: &O,
+                reference_without_contact: Option<&O>| {
+        rayon::join(
+            || dense_profile(&base, contact_op, best, settings, l),
+            || {
+                reference_without_contact.map(|r| {
+                    best.fit.estimate[0] + reference_profile_shift(&base, r, best, spacing, settings)
+                })
+            },
+        )
+    };
+    if settings.zoom_points >= 3 {
+        if let Some(best) = refined
+            .first()
+            .filter(|b| detected(b))
+            .filter(|b| {
+                let std = if settings.zoom_when == ZoomWhen::Resolvable {
+                    best_at = at_estimate(&base, &contact_op, b, settings).ok();
+                    best_at
+                        .as_ref()
+                        .map(|at| b.fit.estimate[0] * at.unc.honest_std[0])
+                } else {
+                    None
+                };
+                settings.zoom_when.wants_zoom(&b.fit.status, std, spacing)
+            })
+            .cloned()
+        {
+            let ((points, lowest), minimum) =
+                zoom(&best, &contact_op, reference_without_contact.as_ref());
+            reference_minimum_m = minimum;
+            if let Some(r) = lowest {
+                refined.insert(0, r);
+            } else if !best.fit.status.is_converged() {
+                let mut again = refine(
+                    &base,
+                    &contact_op,
+                    &best.unknowns,
+                    best.fit.estimate[0],
+                    &best.fit.estimate[1..],
+                    settings,
+                );
+                if again.fit.cost.is_finite() && again.fit.cost <= best.fit.cost {
+                    again.start_position_m = best.start_position_m;
+                    again.start_level_n_m = best.start_level_n_m;
+                    refined[0] = again;
+                    refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+                }
+            }
+            report.zoom = points;
+        }
+    }
+    // 4b. a best refinement still short of convergence: once more from where it stopped at
+    // tighter tolerances, which the rest of the run keeps if it is taken (the dense profile,
+    // if there was one, is computed again with them, so that its misfits and the estimate's
+    // are alike)
     let factor = settings.stalled_rtol_factor;
     if let (true, Some(rtol)) = (factor < 1.0, contact_op.relative_tolerance()) {
         if let Some(best) = refined
@@ -548,73 +620,21 @@ pub fn localize<O: ContactOperator>(
                 refined[0] = again;
                 refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
                 contact_op = tight;
-                if let Some(r) = reference.as_mut() {
+                if let Some(r) = reference_without_contact.as_mut() {
                     r.scale_tolerances(factor);
                 }
-            }
-        }
-    }
-    // the finer reference with the calibrated values (the model discrepancy of every interval)
-    let reference_without_contact = reference.as_ref().map(|r| {
-        let mut r = r.clone();
-        for (param, _) in &considered {
-            r.set_value(*param, op.value(*param));
-        }
-        r
-    });
-    // 4b. the dense profile about the best refinement, and beside it the finer reference's
-    // profile minimum there; a best free refinement still short of convergence (stalled
-    // between kinks) gets one more round from where it stopped. The zoom decision's
-    // sensitivity solve is kept for the best refinement's interval.
-    let mut best_at: Option<AtEstimate<O>> = None;
-    let mut reference_minimum_m: Option<f64> = None;
-    if settings.zoom_points >= 3 {
-        let spacing = settings.zoom_spacing_m(l);
-        if let Some(best) = refined
-            .first()
-            .filter(|b| detected(b))
-            .filter(|b| {
-                let std = if settings.zoom_when == ZoomWhen::Resolvable {
-                    best_at = at_estimate(&base, &contact_op, b, settings).ok();
-                    best_at
-                        .as_ref()
-                        .map(|at| b.fit.estimate[0] * at.unc.honest_std[0])
-                } else {
-                    None
-                };
-                settings.zoom_when.wants_zoom(&b.fit.status, std, spacing)
-            })
-            .cloned()
-        {
-            let ((points, lowest), minimum) = rayon::join(
-                || dense_profile(&base, &contact_op, &best, settings, l),
-                || {
-                    reference_without_contact.as_ref().map(|r| {
-                        best.fit.estimate[0]
-                            + reference_profile_shift(&base, r, &best, spacing, settings)
-                    })
-                },
-            );
-            reference_minimum_m = minimum;
-            if let Some(r) = lowest {
-                refined.insert(0, r);
-            } else if !best.fit.status.is_converged() {
-                let mut again = refine(
-                    &base,
-                    &contact_op,
-                    &best.unknowns,
-                    best.fit.estimate[0],
-                    &best.fit.estimate[1..],
-                    settings,
-                );
-                if again.fit.cost.is_finite() && again.fit.cost <= best.fit.cost {
-                    again.start_position_m = best.start_position_m;
-                    again.start_level_n_m = best.start_level_n_m;
-                    refined[0] = again;
-                    refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+                best_at = None;
+                if !report.zoom.is_empty() {
+                    let best = refined[0].clone();
+                    let ((points, lowest), minimum) =
+                        zoom(&best, &contact_op, reference_without_contact.as_ref());
+                    reference_minimum_m = minimum;
+                    if let Some(r) = lowest {
+                        refined.insert(0, r);
+                    }
+                    report.zoom = points;
                 }
             }
-            report.zoom = points;
         }
     }
     let t_profile = started.elapsed().as_secs_f64();
