@@ -530,18 +530,18 @@ pub fn localize<O: ContactOperator>(
     let mut best_at: Option<AtEstimate<O>> = None;
     let mut reference_minimum_m: Option<f64> = None;
     let spacing = settings.zoom_spacing_m(l);
-    let zoom = |best: &Refinement<O::Parameter>,
-                contact_op: &O,
-                reference_without_contact: Option<&O>| {
-        rayon::join(
-            || dense_profile(&base, contact_op, best, settings, l),
-            || {
-                reference_without_contact.map(|r| {
-                    best.fit.estimate[0] + reference_profile_shift(&base, r, best, spacing, settings)
-                })
-            },
-        )
-    };
+    let zoom =
+        |best: &Refinement<O::Parameter>, contact_op: &O, reference_without_contact: Option<&O>| {
+            rayon::join(
+                || dense_profile(&base, contact_op, best, settings, l),
+                || {
+                    reference_without_contact.map(|r| {
+                        best.fit.estimate[0]
+                            + reference_profile_shift(&base, r, best, spacing, settings)
+                    })
+                },
+            )
+        };
     if settings.zoom_points >= 3 {
         if let Some(best) = refined
             .first()
