@@ -112,6 +112,32 @@ fn refine<O: ContactOperator>(
     }
 }
 
+/// `best` refined once more from where it stopped (on `contact_op`), with `best`'s start.
+fn refine_again<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    best: &Refinement<O::Parameter>,
+    settings: &LocalizationSettings,
+) -> Refinement<O::Parameter> {
+    let mut again = refine(
+        base,
+        contact_op,
+        &best.unknowns,
+        best.fit.estimate[0],
+        &best.fit.estimate[1..],
+        settings,
+    );
+    again.start_position_m = best.start_position_m;
+    again.start_level_n_m = best.start_level_n_m;
+    again
+}
+
+/// Replaces the best (first) refinement and keeps them sorted by cost.
+fn replace_best<P>(refined: &mut [Refinement<P>], replacement: Refinement<P>) {
+    refined[0] = replacement;
+    refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+}
+
 /// Runs the localization (see the module docs). `operator` carries no contact; `reference`
 /// (finer, no contact) gives the model-discrepancy term. `stage` is told each stage's name.
 pub fn localize<O: ContactOperator>(
@@ -565,19 +591,9 @@ pub fn localize<O: ContactOperator>(
             if let Some(r) = lowest {
                 refined.insert(0, r);
             } else if !best.fit.status.is_converged() {
-                let mut again = refine(
-                    &base,
-                    &contact_op,
-                    &best.unknowns,
-                    best.fit.estimate[0],
-                    &best.fit.estimate[1..],
-                    settings,
-                );
+                let again = refine_again(&base, &contact_op, &best, settings);
                 if again.fit.cost.is_finite() && again.fit.cost <= best.fit.cost {
-                    again.start_position_m = best.start_position_m;
-                    again.start_level_n_m = best.start_level_n_m;
-                    refined[0] = again;
-                    refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+                    replace_best(&mut refined, again);
                 }
             }
             report.zoom = points;
@@ -597,14 +613,7 @@ pub fn localize<O: ContactOperator>(
             stage("refinement at tighter tolerances");
             let mut tight = contact_op.clone();
             tight.scale_tolerances(factor);
-            let mut again = refine(
-                &base,
-                &tight,
-                &best.unknowns,
-                best.fit.estimate[0],
-                &best.fit.estimate[1..],
-                settings,
-            );
+            let again = refine_again(&base, &tight, &best, settings);
             let accepted = again.fit.cost.is_finite()
                 && (again.fit.status.is_converged() || again.fit.cost <= best.fit.cost);
             report.tolerance_retry = Some(ToleranceRetry {
@@ -615,10 +624,7 @@ pub fn localize<O: ContactOperator>(
                 accepted,
             });
             if accepted {
-                again.start_position_m = best.start_position_m;
-                again.start_level_n_m = best.start_level_n_m;
-                refined[0] = again;
-                refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
+                replace_best(&mut refined, again);
                 contact_op = tight;
                 if let Some(r) = reference_without_contact.as_mut() {
                     r.scale_tolerances(factor);
