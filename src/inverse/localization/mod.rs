@@ -132,6 +132,19 @@ fn refine_again<O: ContactOperator>(
     again
 }
 
+/// The residual variance s² = max(2·½χ²/m, 1) of a fit of cost ½χ² to m residuals (1 at the
+/// noise floor; the misfit margins and the test statistics are scaled by it).
+fn residual_variance(cost: f64, residuals: f64) -> f64 {
+    (2.0 * cost / residuals).max(1.0)
+}
+
+/// s² of a contact fit of cost `cost` and its likelihood-ratio statistic against the
+/// contact-free fit, 2 (no_contact − cost) / s² (compared with the χ²(2) detection threshold).
+fn detection_statistic(no_contact_cost: f64, cost: f64, residuals: f64) -> (f64, f64) {
+    let s2 = residual_variance(cost, residuals);
+    (s2, 2.0 * (no_contact_cost - cost) / s2)
+}
+
 /// Replaces the best (first) refinement and keeps them sorted by cost.
 fn replace_best<P>(refined: &mut [Refinement<P>], replacement: Refinement<P>) {
     refined[0] = replacement;
@@ -515,7 +528,7 @@ pub fn localize<O: ContactOperator>(
         };
         let pm: Vec<f64> = points.iter().map(|p| p.fit.cost).collect();
         // a profile point clearly below the best refinement is a minimum the shortlist missed
-        let s2 = (2.0 * best.fit.cost / m_total).max(1.0);
+        let s2 = residual_variance(best.fit.cost, m_total);
         let mut restarts: Vec<(f64, Vec<f64>)> = Vec::new();
         for k in local_minima(&pm) {
             if pm[k] < best.fit.cost - settings.misfit_margin * s2
@@ -537,9 +550,8 @@ pub fn localize<O: ContactOperator>(
     }
     // 4a and 4b refine the position of a detected contact: on data the best refinement does not
     // tell from the contact-free fit (the likelihood-ratio test of step 5) they are skipped
-    let detected = |r: &Refinement<O::Parameter>| {
-        let s2 = (2.0 * r.fit.cost / m_total).max(1.0);
-        2.0 * (no_contact_cost - r.fit.cost) / s2 > settings.detection_threshold()
+    let passes_detection = |r: &Refinement<O::Parameter>| {
+        detection_statistic(no_contact_cost, r.fit.cost, m_total).1 > settings.detection_threshold()
     };
     // the finer reference with the calibrated values (the model discrepancy of every interval)
     let mut reference_without_contact = reference.map(|r| {
@@ -571,7 +583,7 @@ pub fn localize<O: ContactOperator>(
     if settings.zoom_points >= 3 {
         if let Some(best) = refined
             .first()
-            .filter(|b| detected(b))
+            .filter(|b| passes_detection(b))
             .filter(|b| {
                 let std = if settings.zoom_when == ZoomWhen::Resolvable {
                     best_at = at_estimate(&base, &contact_op, b, settings).ok();
@@ -607,7 +619,7 @@ pub fn localize<O: ContactOperator>(
     if let (true, Some(rtol)) = (factor < 1.0, contact_op.relative_tolerance()) {
         if let Some(best) = refined
             .first()
-            .filter(|b| !b.fit.status.is_converged() && detected(b))
+            .filter(|b| !b.fit.status.is_converged() && passes_detection(b))
             .cloned()
         {
             stage("refinement at tighter tolerances");
@@ -658,8 +670,7 @@ pub fn localize<O: ContactOperator>(
     stage("detection test and intervals");
     if let Some(best) = refined.first() {
         let best_cost = best.fit.cost;
-        let s2 = (2.0 * best_cost / m_total).max(1.0);
-        let statistic = 2.0 * (no_contact_cost - best_cost) / s2;
+        let (s2, statistic) = detection_statistic(no_contact_cost, best_cost, m_total);
         let threshold = settings.detection_threshold();
         let detected = statistic > threshold;
         report.detection = Some(Detection {
@@ -792,11 +803,8 @@ fn dense_profile<O: ContactOperator>(
             xs.par_iter().map(|&x| fit_at(x)).collect()
         }
         ZoomExtent::Threshold => {
-            use statrs::distribution::{ChiSquared, ContinuousCDF};
-            let q = ChiSquared::new(1.0)
-                .map(|d| d.inverse_cdf(settings.confidence_level))
-                .unwrap_or(f64::NAN);
-            let s2 = (2.0 * best.fit.cost / base.data.residual_count() as f64).max(1.0);
+            let q = settings.profile_threshold();
+            let s2 = residual_variance(best.fit.cost, base.data.residual_count() as f64);
             // x̂ itself: the best refinement, as a held fit there would find it
             let mut centre = best.fit.clone();
             centre.estimate.remove(0);
@@ -995,10 +1003,7 @@ fn profile_interval(
     reference_shift: Option<f64>,
     settings: &LocalizationSettings,
 ) -> (Interval, String) {
-    use statrs::distribution::{ChiSquared, ContinuousCDF};
-    let q = ChiSquared::new(1.0)
-        .map(|d| d.inverse_cdf(settings.confidence_level))
-        .unwrap_or(f64::NAN);
+    let q = settings.profile_threshold();
     let inside: Vec<usize> = (0..points.len())
         .filter(|&k| 2.0 * (points[k].fit.cost - p_min) / s2 <= q)
         .collect();

@@ -415,6 +415,15 @@ impl LocalizationSettings {
         2.0 * self.zoom_half_width * length_m / (self.zoom_points.max(2) - 1) as f64
     }
 
+    /// The χ²(1) quantile at the confidence level: the profile-likelihood threshold of the
+    /// dense profile's interval (and of its walk).
+    pub fn profile_threshold(&self) -> f64 {
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        ChiSquared::new(1.0)
+            .map(|d| d.inverse_cdf(self.confidence_level))
+            .unwrap_or(f64::NAN)
+    }
+
     /// The χ²(2) quantile of the detection test.
     pub fn detection_threshold(&self) -> f64 {
         use statrs::distribution::{ChiSquared, ContinuousCDF};
