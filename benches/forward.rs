@@ -151,6 +151,7 @@ fn estimation_inputs() -> (
         modal_damping: Default::default(),
         rtol: 1e-7,
         root_tolerance: 1e-14,
+        ..OperatorChoice::default()
     };
     let reference = choice.discrepancy_reference();
     let op = BenchOperator::new(

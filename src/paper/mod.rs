@@ -170,6 +170,34 @@ fn newest_complete_sweep(runs_dir: &Path, name: &str) -> Option<PathBuf> {
     })
 }
 
+/// The run a Monte Carlo figure is drawn from, and whether it ran every case: the newest
+/// complete sweep under `runs_dir`; without one, `None` where the figure `stem` already exists
+/// (a figure from a complete run is not replaced by one of the quick cases: the report says it
+/// was kept), else the quick run `quick` of this paper job.
+fn monte_carlo_source(
+    quick: Option<&PathBuf>,
+    runs_dir: &Path,
+    sweep: &str,
+    figures: &Path,
+    stem: &str,
+    study: &str,
+    report: &mut PaperReport,
+) -> Option<(PathBuf, bool)> {
+    let quick = quick?;
+    if let Some(full) = newest_complete_sweep(runs_dir, sweep) {
+        return Some((full, true));
+    }
+    if figures.join(format!("{stem}.png")).is_file() {
+        report.skipped.push(format!(
+            "{stem}: no complete run of the sweep under {}; the figure there is kept (redraw it \
+             after `drillprobe run {study}`)",
+            runs_dir.display()
+        ));
+        return None;
+    }
+    Some((quick.clone(), false))
+}
+
 fn frame(run: &Path, table: &str) -> Result<DataFrame, Error> {
     read_parquet(&run.join("tables").join(format!("{table}.parquet")))
         .map_err(|e| Error::Run(format!("{}: table {table}: {e}", run.display())))
@@ -504,14 +532,17 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
         )?);
     }
     // the localization Monte Carlo (issue 14): from the newest complete run of the sweep under
-    // the runs folder (`drillprobe run studies/localization_monte_carlo.toml`), else from the
-    // quick cases just run
-    if let Some(r) = run_of.get("localization_monte_carlo") {
-        let (folder, complete) =
-            match newest_complete_sweep(&opts.runs_dir, "localization_monte_carlo") {
-                Some(f) => (f, true),
-                None => (r.clone(), false),
-            };
+    // the runs folder (`drillprobe run studies/localization_monte_carlo.toml`); without one, a
+    // figure already there (from a complete run) is kept, else the quick cases just run are drawn
+    if let Some((folder, complete)) = monte_carlo_source(
+        run_of.get("localization_monte_carlo"),
+        &opts.runs_dir,
+        "localization_monte_carlo",
+        &figures,
+        "localization_monte_carlo",
+        "studies/localization_monte_carlo.toml",
+        &mut report,
+    ) {
         let res = frame(&folder, "localization_result")?;
         let (xt, x, l, crb, tt, det) = (
             f64s(&res, "truth_position_m")?,
@@ -722,12 +753,15 @@ fn field_figures(
 ) -> Result<(), Error> {
     // the tight-spot Monte Carlo: the newest complete sweep under the runs folder, else the
     // quick case just run
-    if let Some(r) = run_of.get("field/well_b_tight_spot_monte_carlo") {
-        let (folder, complete) =
-            match newest_complete_sweep(runs_dir, "well_b_tight_spot_monte_carlo") {
-                Some(f) => (f, true),
-                None => (r.clone(), false),
-            };
+    if let Some((folder, complete)) = monte_carlo_source(
+        run_of.get("field/well_b_tight_spot_monte_carlo"),
+        runs_dir,
+        "well_b_tight_spot_monte_carlo",
+        figures,
+        "field_tight_spot_monte_carlo",
+        "studies/field/well_b_tight_spot_monte_carlo.toml",
+        report,
+    ) {
         let res = frame(&folder, "localization_result")?;
         let (dt, d, md, crb, tt) = (
             f64s(&res, "truth_position_m")?,
@@ -951,4 +985,43 @@ fn field_figures(
         )?);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Without a complete sweep, a figure already drawn is kept (and the report says so); with
+    /// no figure the quick run is drawn, marked as not complete.
+    #[test]
+    fn a_monte_carlo_figure_is_not_replaced_by_its_quick_cases() {
+        let root =
+            std::env::temp_dir().join(format!("drillprobe-mc-source-{}", std::process::id()));
+        let (runs, figures) = (root.join("runs"), root.join("figures"));
+        std::fs::create_dir_all(&figures).unwrap();
+        let quick = runs.join("mc/20261216T000000Z-quick");
+        let mut report = PaperReport::default();
+        let source = |report: &mut PaperReport| {
+            monte_carlo_source(
+                Some(&quick),
+                &runs,
+                "mc",
+                &figures,
+                "mc_fig",
+                "s.toml",
+                report,
+            )
+        };
+        assert_eq!(source(&mut report), Some((quick.clone(), false)));
+        assert!(report.skipped.is_empty());
+        std::fs::write(figures.join("mc_fig.png"), b"png").unwrap();
+        assert_eq!(source(&mut report), None);
+        assert!(report.skipped[0].contains("kept"), "{:?}", report.skipped);
+        // no quick run in this job: nothing to draw
+        assert_eq!(
+            monte_carlo_source(None, &runs, "mc", &figures, "mc_fig", "s.toml", &mut report),
+            None
+        );
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }

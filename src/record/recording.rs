@@ -111,63 +111,159 @@ impl Recording {
     }
 
     /// Sends `layout` as the recording's blueprint, active and default on open.
+    ///
+    /// Logged from rerun's blueprint archetypes rather than its high-level views, because
+    /// those cannot set a view's time axis: without one, the viewer falls back to a window of
+    /// ±30 s (or ±1000 steps) around the time cursor on anything longer than 60 s (2000
+    /// steps), so a 120 s run opened on its last minute. Every time-series view here opens on
+    /// its whole timeline.
     pub fn blueprint(&self, layout: &Layout) -> RrResult<()> {
-        use rerun::blueprint::{
-            Blueprint, BlueprintActivation, ContainerLike, Grid, Horizontal, Tabs, TimePanel,
-            Vertical,
+        use rerun::external::re_log_types::BlueprintActivationCommand;
+        use rerun::external::re_sdk_types::blueprint::archetypes::{
+            TimeAxis, TimePanelBlueprint, ViewportBlueprint,
         };
-        fn view(v: &ViewSpec) -> ContainerLike {
-            use rerun::blueprint::{BarChartView, Spatial2DView, TextDocumentView, TimeSeriesView};
-            let c = v.contents.clone();
-            match v.kind {
-                ViewKind::TimeSeries => TimeSeriesView::new(&v.name).with_contents(c).into(),
-                ViewKind::BarChart => BarChartView::new(&v.name).with_contents(c).into(),
-                ViewKind::Text => TextDocumentView::new(&v.name).with_contents(c).into(),
-                ViewKind::Spatial2D => Spatial2DView::new(&v.name).with_contents(c).into(),
+        use rerun::external::re_sdk_types::blueprint::components::{
+            LinkAxis, RootContainer, TimelineName,
+        };
+        let app = self
+            .stream
+            .store_info()
+            .map(|info| info.application_id().clone())
+            .unwrap_or_else(|| "drillprobe".into());
+        let (bp, storage) = RecordingStreamBuilder::new(app)
+            .recording_id(rerun::external::re_log_types::RecordingId::random())
+            .blueprint()
+            .memory()?;
+        // the viewer identifies blueprint data by this timeline
+        bp.set_time_sequence("blueprint", 0);
+        let mut ids = BlueprintIds::default();
+
+        let mut tabs = Vec::new();
+        for (name, views) in layout.tabs.iter().filter(|t| !t.1.is_empty()) {
+            // geometry as a strip across the top, the plots in a grid below
+            let (geometry, plots): (Vec<&ViewSpec>, Vec<&ViewSpec>) =
+                views.iter().partition(|v| v.kind == ViewKind::Spatial2D);
+            let cols = (plots.len() as f64).sqrt().ceil().max(1.0) as u32;
+            let mut plot_paths = Vec::new();
+            for v in plots {
+                plot_paths.push(log_view(&bp, &mut ids, v)?);
             }
-        }
-        let tabs: Vec<ContainerLike> = layout
-            .tabs
-            .iter()
-            .filter(|t| !t.1.is_empty())
-            .map(|(name, views)| {
-                // geometry as a strip across the top, the plots in a grid below
-                let (geometry, plots): (Vec<&ViewSpec>, Vec<&ViewSpec>) =
-                    views.iter().partition(|v| v.kind == ViewKind::Spatial2D);
-                let cols = (plots.len() as f64).sqrt().ceil().max(1.0) as u32;
-                let grid = Grid::new(plots.into_iter().map(view)).with_grid_columns(cols);
-                if geometry.is_empty() {
-                    grid.with_name(name).into()
-                } else {
-                    Vertical::new([
-                        Horizontal::new(geometry.into_iter().map(view)).into(),
-                        grid.into(),
-                    ])
-                    .with_row_shares([1.0, 3.0])
-                    .with_name(name)
-                    .into()
+            let grid = log_container(
+                &bp,
+                &mut ids,
+                ContainerSpec {
+                    kind: ContainerKind::Grid,
+                    name: geometry.is_empty().then_some(name.as_str()),
+                    contents: plot_paths,
+                    grid_columns: Some(cols),
+                    ..ContainerSpec::default()
+                },
+            )?
+            .0;
+            let tab = if geometry.is_empty() {
+                grid
+            } else {
+                let mut strip_paths = Vec::new();
+                for v in geometry {
+                    strip_paths.push(log_view(&bp, &mut ids, v)?);
                 }
-            })
-            .collect();
-        let main: ContainerLike = Tabs::new(tabs).into();
-        let root: ContainerLike = if layout.side.is_empty() {
+                let strip = log_container(
+                    &bp,
+                    &mut ids,
+                    ContainerSpec {
+                        kind: ContainerKind::Horizontal,
+                        contents: strip_paths,
+                        ..ContainerSpec::default()
+                    },
+                )?
+                .0;
+                log_container(
+                    &bp,
+                    &mut ids,
+                    ContainerSpec {
+                        kind: ContainerKind::Vertical,
+                        name: Some(name.as_str()),
+                        contents: vec![strip, grid],
+                        row_shares: Some(vec![1.0, 3.0]),
+                        ..ContainerSpec::default()
+                    },
+                )?
+                .0
+            };
+            tabs.push(tab);
+        }
+        let main = log_container(
+            &bp,
+            &mut ids,
+            ContainerSpec {
+                kind: ContainerKind::Tabs,
+                contents: tabs,
+                ..ContainerSpec::default()
+            },
+        )?;
+        let root = if layout.side.is_empty() {
             main
         } else {
-            Horizontal::new([main, Vertical::new(layout.side.iter().map(view)).into()])
-                .with_column_shares([3.0, 1.0])
-                .into()
+            let mut side_paths = Vec::new();
+            for v in &layout.side {
+                side_paths.push(log_view(&bp, &mut ids, v)?);
+            }
+            let side = log_container(
+                &bp,
+                &mut ids,
+                ContainerSpec {
+                    kind: ContainerKind::Vertical,
+                    contents: side_paths,
+                    ..ContainerSpec::default()
+                },
+            )?
+            .0;
+            log_container(
+                &bp,
+                &mut ids,
+                ContainerSpec {
+                    kind: ContainerKind::Horizontal,
+                    contents: vec![main.0, side],
+                    column_shares: Some(vec![3.0, 1.0]),
+                    ..ContainerSpec::default()
+                },
+            )?
         };
-        let mut bp = Blueprint::new(root);
+        bp.log(
+            "viewport",
+            &ViewportBlueprint::new().with_root_container(RootContainer(root.1)),
+        )?;
         if let Some(t) = &layout.timeline {
-            bp = bp.with_time_panel(TimePanel::new().with_timeline(t.as_str()));
+            bp.log(
+                "time_panel",
+                &TimePanelBlueprint::new().with_timeline(TimelineName(t.as_str().into())),
+            )?;
         }
-        bp.send(
-            &self.stream,
-            BlueprintActivation {
+        // every time-series view on its whole timeline
+        for path in &ids.time_series_views {
+            bp.log(
+                format!("{path}/TimeAxis"),
+                &TimeAxis::new()
+                    .with_link(LinkAxis::Independent)
+                    .with_view_range(
+                        rerun::external::re_sdk_types::datatypes::TimeRange::EVERYTHING,
+                    ),
+            )?;
+        }
+        bp.flush_blocking()?;
+        let msgs = storage.take();
+        let blueprint_id = msgs
+            .first()
+            .map(|m| m.store_id().clone())
+            .ok_or("the blueprint stream wrote no message")?;
+        self.stream.send_blueprint(
+            msgs,
+            BlueprintActivationCommand {
+                blueprint_id,
                 make_active: true,
                 make_default: true,
             },
-        )?;
+        );
         Ok(())
     }
 
@@ -221,4 +317,127 @@ impl Recording {
         self.stream.flush_blocking()?;
         Ok(())
     }
+}
+
+/// Ids of the blueprint's containers and views: UUIDs made from a counter (the viewer parses
+/// `container/<uuid>` and `view/<uuid>`), so a recording's blueprint is reproducible.
+#[derive(Default)]
+struct BlueprintIds {
+    next: u64,
+    time_series_views: Vec<String>,
+}
+
+impl BlueprintIds {
+    /// The next id, as the datatype and as the hyphenated text of an RFC 4122 version-4 UUID.
+    fn next(&mut self) -> (rerun::external::re_sdk_types::datatypes::Uuid, String) {
+        self.next += 1;
+        let mut bytes = [0u8; 16];
+        bytes[..8].copy_from_slice(&0x6472_696c_6c70_726fu64.to_be_bytes()); // "drillpro"
+        bytes[8..].copy_from_slice(&self.next.to_be_bytes());
+        bytes[6] = 0x40 | (bytes[6] & 0x0f);
+        bytes[8] = 0x80 | (bytes[8] & 0x3f);
+        let h: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+        let text = format!(
+            "{}-{}-{}-{}-{}",
+            &h[0..8],
+            &h[8..12],
+            &h[12..16],
+            &h[16..20],
+            &h[20..32]
+        );
+        (
+            rerun::external::re_sdk_types::datatypes::Uuid { bytes },
+            text,
+        )
+    }
+}
+
+#[derive(Clone, Copy, Default)]
+enum ContainerKind {
+    Tabs,
+    Horizontal,
+    Vertical,
+    #[default]
+    Grid,
+}
+
+#[derive(Default)]
+struct ContainerSpec<'a> {
+    kind: ContainerKind,
+    name: Option<&'a str>,
+    contents: Vec<String>,
+    column_shares: Option<Vec<f32>>,
+    row_shares: Option<Vec<f32>>,
+    grid_columns: Option<u32>,
+}
+
+/// Logs a container (`container/<id>`, rerun's `ContainerBlueprint`); returns its path.
+fn log_container(
+    bp: &RecordingStream,
+    ids: &mut BlueprintIds,
+    spec: ContainerSpec<'_>,
+) -> RrResult<(String, rerun::external::re_sdk_types::datatypes::Uuid)> {
+    use rerun::external::re_sdk_types::blueprint::archetypes::ContainerBlueprint;
+    use rerun::external::re_sdk_types::blueprint::components::{
+        ColumnShare, ContainerKind as Kind, GridColumns, IncludedContent, RowShare,
+    };
+    let kind = match spec.kind {
+        ContainerKind::Tabs => Kind::Tabs,
+        ContainerKind::Horizontal => Kind::Horizontal,
+        ContainerKind::Vertical => Kind::Vertical,
+        ContainerKind::Grid => Kind::Grid,
+    };
+    let mut arch = ContainerBlueprint::new(kind).with_contents(
+        spec.contents
+            .iter()
+            .map(|p| IncludedContent(p.as_str().into())),
+    );
+    if let Some(name) = spec.name {
+        arch = arch.with_display_name(rerun::components::Name(name.into()));
+    }
+    if let Some(shares) = spec.column_shares {
+        arch = arch.with_col_shares(shares.into_iter().map(|s| ColumnShare(s.into())));
+    }
+    if let Some(shares) = spec.row_shares {
+        arch = arch.with_row_shares(shares.into_iter().map(|s| RowShare(s.into())));
+    }
+    if let Some(cols) = spec.grid_columns {
+        arch = arch.with_grid_columns(GridColumns(cols.into()));
+    }
+    let (uuid, id) = ids.next();
+    let path = format!("container/{id}");
+    bp.log(path.as_str(), &arch)?;
+    Ok((path, uuid))
+}
+
+/// Logs a view (`view/<id>`: rerun's `ViewBlueprint` and `ViewContents`); returns its path.
+fn log_view(bp: &RecordingStream, ids: &mut BlueprintIds, v: &ViewSpec) -> RrResult<String> {
+    use rerun::external::re_sdk_types::blueprint::archetypes::{ViewBlueprint, ViewContents};
+    use rerun::external::re_sdk_types::blueprint::components::{QueryExpression, ViewClass};
+    let class = match v.kind {
+        ViewKind::TimeSeries => "TimeSeries",
+        ViewKind::BarChart => "BarChart",
+        ViewKind::Text => "TextDocument",
+        ViewKind::Spatial2D => "2D",
+    };
+    let (_, id) = ids.next();
+    let path = format!("view/{id}");
+    bp.log(
+        format!("{path}/ViewContents"),
+        &ViewContents::new(
+            v.contents
+                .iter()
+                .map(|q| QueryExpression(q.as_str().into())),
+        ),
+    )?;
+    bp.log(
+        path.as_str(),
+        &ViewBlueprint::new(ViewClass(class.into()))
+            .with_display_name(rerun::components::Name(v.name.as_str().into()))
+            .with_space_origin("/"),
+    )?;
+    if v.kind == ViewKind::TimeSeries {
+        ids.time_series_views.push(path.clone());
+    }
+    Ok(path)
 }

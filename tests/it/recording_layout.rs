@@ -82,3 +82,58 @@ fn a_curve_is_drawn_on_a_timeline_in_the_unit_of_its_x() {
     assert_eq!(layout.timeline.as_deref(), Some("eta_x1000"));
     assert_eq!(layout.tabs[0].0, "eta_x1000");
 }
+
+/// Every time-series view carries a time axis on its whole timeline: without one the viewer
+/// opens a record longer than 60 s (or 2000 sequence steps) on ±30 s about the time cursor.
+/// Read back with the rerun CLI of the matching version (skipped without it outside CI).
+#[test]
+fn every_time_series_view_of_the_blueprint_opens_on_its_whole_timeline() {
+    use drillprobe::record::layout::{Layout, ViewSpec};
+    use drillprobe::record::Recording;
+    let out = crate::common::tempdir().unwrap();
+    let rrd = out.path().join("recording.rrd");
+    let rec = Recording::create(&rrd, "layout_check").unwrap();
+    let times: Vec<f64> = (0..=1200).map(|k| 0.1 * k as f64).collect();
+    let values: Vec<f64> = times.iter().map(|t| t.sin()).collect();
+    rec.series_by_time("signals/speed_rad_s/bit", "time", &times, &values)
+        .unwrap();
+    let view = |name: &str, kind: ViewKind| ViewSpec {
+        name: name.into(),
+        kind,
+        contents: vec![format!("+ /{name}/**")],
+    };
+    rec.blueprint(&Layout {
+        tabs: vec![
+            (
+                "time".into(),
+                vec![
+                    view("signals/speed_rad_s", ViewKind::TimeSeries),
+                    view("signals/torque_n_m", ViewKind::TimeSeries),
+                    view("string", ViewKind::Spatial2D),
+                ],
+            ),
+            ("bars".into(), vec![view("modes", ViewKind::BarChart)]),
+        ],
+        side: vec![view("summary", ViewKind::Text)],
+        timeline: Some("time".into()),
+    })
+    .unwrap();
+    rec.finish().unwrap();
+    let Some(cli) = crate::common::rerun_cli() else {
+        if std::env::var_os("CI").is_some() {
+            panic!("rerun CLI 0.36.3 not found in CI: .ci/run installs it into .venv");
+        }
+        eprintln!("SKIPPED blueprint read-back: no rerun 0.36.3 CLI");
+        return;
+    };
+    let text = crate::common::rrd_print(&cli, &rrd);
+    let lines = |needle: &str| text.lines().filter(|l| l.contains(needle)).count();
+    // 5 views, each with its contents; 2 time-series views, each with a time axis
+    assert_eq!(lines("ViewBlueprint:class_identifier"), 5, "{text}");
+    assert_eq!(lines("/ViewContents"), 5, "{text}");
+    assert_eq!(lines("TimeAxis:view_range"), 2, "{text}");
+    // containers: 2 grids, the geometry strip, the tab with it, the tabs, the side, the root
+    assert_eq!(lines("ContainerBlueprint:container_kind"), 7, "{text}");
+    assert_eq!(lines("/viewport"), 1, "{text}");
+    assert_eq!(lines("TimePanelBlueprint:timeline"), 1, "{text}");
+}

@@ -170,6 +170,8 @@ fn recordings_load_in_the_matching_rerun_tooling() {
         "/time_panel",
         "TimePanelBlueprint:timeline",
         "ViewBlueprint:class_identifier",
+        // the time-series views open on their whole timeline
+        "TimeAxis:view_range",
     ] {
         assert!(
             text.contains(entity),
