@@ -10,7 +10,10 @@
 //! ΔG = ½ gᵀ (JᵀJ)⁺ g,    g = Jᵀr       (pseudo-inverse: eigenvalues below 1e-12 λ_max left out)
 //! ```
 //! and ΔG < `noise_floor_gain` (default 0.01, a hundredth of one unit of ½χ²) is
-//! [`FitStatus::NoiseFloor`]: converged. A larger ΔG is a real failure to converge.
+//! [`FitStatus::NoiseFloor`]: converged. A larger ΔG is a real failure to converge. A stalled
+//! cost decrease (three accepted steps in a row below the relative stall tolerance) takes the
+//! same test: on a misfit that is rough on the model's element scale a stall can sit on a kink
+//! with a large ΔG left.
 
 use std::sync::{Arc, Mutex};
 
@@ -102,6 +105,8 @@ pub enum StopCause {
         /// ‖Jᵀr‖/(‖J‖_F‖r‖).
         optimality: f64,
     },
+    /// Three accepted steps in a row decreased the cost by less than the stall tolerance.
+    Stalled,
 }
 
 impl FitStatus {
@@ -119,6 +124,7 @@ impl std::fmt::Display for FitStatus {
             StopCause::NoDecrease { optimality } => format!(
                 "no decrease along the damped step (first-order optimality {optimality:.2e})"
             ),
+            StopCause::Stalled => "relative cost decrease stalled".to_string(),
         };
         match self {
             Self::Converged(exit) => write!(f, "converged: {exit}"),
@@ -221,6 +227,51 @@ pub fn gauss_newton_gain(r: &[f64], jac: &[Vec<f64>]) -> f64 {
     }
 }
 
+/// Relative distance (in θ = ln p/p0) within which a parameter counts as sitting on its bound.
+const AT_BOUND_THETA: f64 = 1e-3;
+
+/// ΔG of a fit whose parameters may sit on their bounds: a parameter within
+/// [`AT_BOUND_THETA`] of a bound that the Gauss–Newton step δ = −(JᵀJ)⁺g would carry past
+/// it is held there (its column of J dropped) and ΔG is that of the others (the projected
+/// test of a bound-constrained minimum: the gain outside the feasible set is not a gain).
+/// Elsewhere it is [`gauss_newton_gain`].
+pub fn gain_within_bounds<O: ForwardOperator>(
+    problem: &OutputErrorProblem<O>,
+    theta: &[f64],
+    r: &[f64],
+    jac: &[Vec<f64>],
+) -> f64 {
+    let gain = gauss_newton_gain(r, jac);
+    let Ok(h) = SymmetricPseudoInverse::new(&gram(jac), 1e-12) else {
+        return gain;
+    };
+    let step = h.apply(&gradient(jac, r));
+    let held: Vec<bool> = problem
+        .unknowns
+        .iter()
+        .zip(theta)
+        .zip(&step)
+        .map(|((u, &t), &s)| {
+            let bound_theta = |b: f64| (b / u.initial).ln();
+            let (lo, hi) = (bound_theta(u.lower), bound_theta(u.upper));
+            (t - lo < AT_BOUND_THETA && t - s < lo) || (hi - t < AT_BOUND_THETA && t - s > hi)
+        })
+        .collect();
+    if !held.iter().any(|&h| h) {
+        return gain;
+    }
+    let free: Vec<Vec<f64>> = jac
+        .iter()
+        .map(|row| {
+            row.iter()
+                .zip(&held)
+                .map(|(&v, &h)| if h { 0.0 } else { v })
+                .collect()
+        })
+        .collect();
+    gauss_newton_gain(r, &free)
+}
+
 fn half_norm2(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
 }
@@ -278,7 +329,7 @@ pub fn fit_output_error<O: ForwardOperator>(
         Err(e) => return failed(format!("at the estimate: {e}"), iterations()),
     };
     let stopped = |stopped_by: StopCause| {
-        let predicted_gain = gauss_newton_gain(&r, &jac);
+        let predicted_gain = gain_within_bounds(problem, &theta, &r, &jac);
         if predicted_gain < settings.noise_floor_gain {
             FitStatus::NoiseFloor {
                 predicted_gain,
@@ -296,6 +347,7 @@ pub fn fit_output_error<O: ForwardOperator>(
             predicted_gain,
             stopped_by: StopCause::GainTest,
         },
+        Some(LmExit::Stalled) => stopped(StopCause::Stalled),
         Some(e) if e.is_converged() => FitStatus::Converged(e),
         Some(LmExit::NoDecrease { optimality, .. }) => {
             stopped(StopCause::NoDecrease { optimality })

@@ -355,6 +355,76 @@ fn a_fit_stopped_far_from_the_minimum_is_not_converged_and_says_why() {
     );
 }
 
+/// A stalled cost decrease is converged only at the noise floor: with a heavy initial damping
+/// (tiny steps) and a stall tolerance of 0.9, the optimizer stalls far from the minimum, and
+/// the predicted Gauss–Newton gain says it is not converged; started at the least-squares
+/// solution, the same settings give a converged fit.
+#[test]
+fn a_stalled_fit_is_converged_only_at_the_noise_floor() {
+    use drillprobe::numerics::lm::LmSettings;
+    let d = data(5);
+    let settings = FitSettings {
+        lm: LmSettings {
+            initial_damping: 1e6,
+            stall_tolerance: 0.9,
+            ..LmSettings::default()
+        },
+        ..FitSettings::iterations(50)
+    };
+    let problem = OutputErrorProblem::new(operator(), d.clone(), unknowns([0.01, 0.01, 0.01]));
+    let fit = fit_output_error(&problem, &[0.01, 0.01, 0.01], &settings);
+    match &fit.status {
+        FitStatus::NotConverged {
+            predicted_gain,
+            stopped_by: StopCause::Stalled,
+        } => assert!(*predicted_gain > 1.0, "{predicted_gain}"),
+        other => panic!("expected NotConverged by a stall, got {other}"),
+    }
+    assert!(!fit.status.is_converged());
+    assert!(fit.status.to_string().contains("stalled"), "{}", fit.status);
+    // started at the least-squares solution: converged
+    let (p_ls, _) = least_squares(&d);
+    let problem = OutputErrorProblem::new(operator(), d, unknowns(p_ls));
+    let fit = fit_output_error(&problem, &p_ls, &settings);
+    assert!(fit.status.is_converged(), "{}", fit.status);
+}
+
+/// The noise-floor gain of a fit on a bound: a parameter on its bound that the Gauss–Newton
+/// step would carry past it is held, and the gain is that of the others (the same number as
+/// with its column of J dropped); off the bound, or with a step that points inwards, it is the
+/// unconstrained gain.
+#[test]
+fn the_gain_test_holds_a_parameter_on_its_bound_only_where_the_step_leaves_it() {
+    use drillprobe::inverse::fit::{gain_within_bounds, gauss_newton_gain};
+    let d = data(5);
+    let (p_ls, _) = least_squares(&d);
+    let upper = 0.8 * p_ls[0];
+    let mut bounded = unknowns(p_ls);
+    bounded[0].upper = upper;
+    let problem = OutputErrorProblem::new(operator(), d, bounded);
+    let gains = |p0: f64| {
+        let theta = problem.encode(&[p0, p_ls[1], p_ls[2]]);
+        let (r, jac) = problem.residuals_and_jacobian(&theta).unwrap();
+        let dropped: Vec<Vec<f64>> = jac
+            .iter()
+            .map(|row| vec![0.0, row[1], row[2]])
+            .collect();
+        (
+            gain_within_bounds(&problem, &theta, &r, &jac),
+            gauss_newton_gain(&r, &jac),
+            gauss_newton_gain(&r, &dropped),
+        )
+    };
+    // just inside the upper bound, the step (towards p_ls[0]) leaves it: held
+    let (within, unconstrained, without_p0) = gains(upper * (1.0 - 1e-5));
+    assert!(unconstrained > 10.0, "{unconstrained}");
+    assert!((within - without_p0).abs() <= 1e-9 * unconstrained, "{within} {without_p0}");
+    assert!(within < unconstrained, "{within} {unconstrained}");
+    // away from the bound: the unconstrained gain, although the step crosses the bound
+    let (within, unconstrained, _) = gains(0.5 * upper);
+    assert_eq!(within, unconstrained);
+}
+
 #[test]
 fn the_pseudo_inverse_is_the_minimum_norm_solution_and_names_the_null_space() {
     use drillprobe::numerics::linalg::SymmetricPseudoInverse;

@@ -450,7 +450,10 @@ mod tests {
             optimality: 1e-7,
             at_minimum: true,
         });
-        let stalled = FitStatus::Converged(LmExit::Stalled);
+        let stalled = FitStatus::NoiseFloor {
+            predicted_gain: 1e-3,
+            stopped_by: StopCause::Stalled,
+        };
         let at_limit = FitStatus::NoiseFloor {
             predicted_gain: 1e-3,
             stopped_by: StopCause::IterationLimit,

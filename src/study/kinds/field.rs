@@ -118,9 +118,32 @@ fn string_schematic(string: &DrillString) -> RecordItem {
             .iter()
             .map(|s| s.outer_diameter_m)
             .fold(0.0, f64::max);
+    let md = string.measured_depth_m();
     let mut strips = Vec::new();
+    // a section shorter than a tenth of the string (the BHA's) is labelled by a point in a row
+    // of its own below the string (rerun's y points down; the strips reach 0.025 MD), so that
+    // the labels of neighbouring sections do not overlap
+    let mut short_labels = Vec::new();
     for (k, s) in string.sections.iter().enumerate() {
         let h = 0.5 * s.outer_diameter_m * scale;
+        let label = format!(
+            "{}: {:.1} m, OD {:.1} mm, ID {:.1} mm",
+            s.label,
+            s.length_m,
+            1e3 * s.outer_diameter_m,
+            1e3 * s.inner_diameter_m
+        );
+        let colour = palette[k % palette.len()];
+        let long = s.length_m >= 0.1 * md;
+        if !long {
+            let row = short_labels.len() as f64 + 1.0;
+            short_labels.push((
+                [0.5 * (b[k] + b[k + 1]), 0.025 * md + 0.03 * md * row],
+                label.clone(),
+                colour,
+                3.0,
+            ));
+        }
         strips.push((
             vec![
                 [b[k], -h],
@@ -129,17 +152,10 @@ fn string_schematic(string: &DrillString) -> RecordItem {
                 [b[k], h],
                 [b[k], -h],
             ],
-            format!(
-                "{}: {:.1} m, OD {:.1} mm, ID {:.1} mm",
-                s.label,
-                s.length_m,
-                1e3 * s.outer_diameter_m,
-                1e3 * s.inner_diameter_m
-            ),
-            palette[k % palette.len()],
+            if long { label } else { String::new() },
+            colour,
         ));
     }
-    let md = string.measured_depth_m();
     let survey: Vec<[f64; 2]> = (0..=50)
         .map(|k| {
             let x = md * k as f64 / 50.0;
@@ -163,6 +179,7 @@ fn string_schematic(string: &DrillString) -> RecordItem {
         ),
         ([md, 0.0], format!("bit, MD {md:.0} m"), [0, 0, 0], 6.0),
     ];
+    let points: Vec<_> = points.into_iter().chain(short_labels).collect();
     RecordItem::Shapes2D {
         entity: "string/schematic".into(),
         strips,
