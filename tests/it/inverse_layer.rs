@@ -405,10 +405,7 @@ fn the_gain_test_holds_a_parameter_on_its_bound_only_where_the_step_leaves_it() 
     let gains = |p0: f64| {
         let theta = problem.encode(&[p0, p_ls[1], p_ls[2]]);
         let (r, jac) = problem.residuals_and_jacobian(&theta).unwrap();
-        let dropped: Vec<Vec<f64>> = jac
-            .iter()
-            .map(|row| vec![0.0, row[1], row[2]])
-            .collect();
+        let dropped: Vec<Vec<f64>> = jac.iter().map(|row| vec![0.0, row[1], row[2]]).collect();
         (
             gain_within_bounds(&problem, &theta, &r, &jac),
             gauss_newton_gain(&r, &jac),
@@ -418,7 +415,10 @@ fn the_gain_test_holds_a_parameter_on_its_bound_only_where_the_step_leaves_it() 
     // just inside the upper bound, the step (towards p_ls[0]) leaves it: held
     let (within, unconstrained, without_p0) = gains(upper * (1.0 - 1e-5));
     assert!(unconstrained > 10.0, "{unconstrained}");
-    assert!((within - without_p0).abs() <= 1e-9 * unconstrained, "{within} {without_p0}");
+    assert!(
+        (within - without_p0).abs() <= 1e-9 * unconstrained,
+        "{within} {without_p0}"
+    );
     assert!(within < unconstrained, "{within} {unconstrained}");
     // away from the bound: the unconstrained gain, although the step crosses the bound
     let (within, unconstrained, _) = gains(0.5 * upper);

@@ -655,6 +655,31 @@ pub fn localize<O: ContactOperator>(
             }
         }
     }
+    // 4c. a best refinement still not converged (after 4a and 4b): the dense profile about
+    // it, drawn here if it was not. Where no point of it is lower on either side, x_c is the
+    // profile's minimum at its spacing and the position interval is the profile's (step 5): a
+    // warning; otherwise the run fails
+    let mut profile_minimum = false;
+    if settings.zoom_points >= 3 {
+        if let Some(best) = refined
+            .first()
+            .filter(|b| !b.fit.status.is_converged() && passes_detection(b))
+            .cloned()
+        {
+            if report.zoom.is_empty() {
+                stage("dense profile about a refinement that did not converge");
+                let ((points, lowest), minimum) =
+                    zoom(&best, &contact_op, reference_without_contact.as_ref());
+                reference_minimum_m = minimum;
+                if let Some(r) = lowest {
+                    refined.insert(0, r);
+                }
+                report.zoom = points;
+                best_at = None;
+            }
+            profile_minimum = is_dense_profile_minimum(&refined[0], &report.zoom);
+        }
+    }
     let t_profile = started.elapsed().as_secs_f64();
     report.seconds.profile = t_profile - t_refine;
     // distinct minima (positions more than `minima_separation` l apart)
@@ -681,7 +706,14 @@ pub fn localize<O: ContactOperator>(
             threshold,
             detected,
         });
-        if detected && !best.fit.status.is_converged() {
+        if detected && !best.fit.status.is_converged() && profile_minimum {
+            issues.push(LocalizationIssue::DenseProfileMinimum {
+                status: best.fit.status.clone(),
+                position_m: best.fit.estimate[0],
+                spacing_m: spacing,
+                points: report.zoom.len(),
+            });
+        } else if detected && !best.fit.status.is_converged() {
             issues.push(LocalizationIssue::BestNotConverged {
                 status: best.fit.status.clone(),
                 position_m: best.fit.estimate[0],
@@ -779,6 +811,16 @@ pub fn localize<O: ContactOperator>(
 /// the window's edge or at the first point that is past the χ²₁ threshold above the lowest
 /// point so far and not lower than its neighbour towards x̂: there the profile has left the
 /// interval and rises, so the rest of the window cannot join it (x̂ itself is `best`).
+/// Whether a refinement that did not converge is the minimum of the dense profile about it:
+/// a finite point on each side of its x_c, and no point with a lower ½χ².
+fn is_dense_profile_minimum<P>(best: &Refinement<P>, zoom: &[ProfilePoint]) -> bool {
+    let x = best.fit.estimate[0];
+    let finite = |p: &&ProfilePoint| p.fit.cost.is_finite();
+    zoom.iter().filter(finite).any(|p| p.position_m < x)
+        && zoom.iter().filter(finite).any(|p| p.position_m > x)
+        && zoom.iter().all(|p| !(p.fit.cost < best.fit.cost))
+}
+
 fn dense_profile<O: ContactOperator>(
     base: &OutputErrorProblem<O>,
     contact_op: &O,
@@ -1197,6 +1239,40 @@ mod tests {
                 ..Default::default()
             },
         }
+    }
+
+    /// A refinement is the dense profile's minimum only with a finite point on each side and
+    /// none lower; a NaN (failed) point neither counts as a side nor as lower.
+    #[test]
+    fn a_refinement_is_the_dense_profile_minimum_only_with_both_sides_and_none_lower() {
+        let points = parabola(0.25);
+        let at = |x: f64, cost: f64| Refinement::<usize> {
+            start_position_m: x,
+            start_level_n_m: 0.0,
+            unknowns: vec![],
+            fit: FitReport {
+                estimate: vec![x, 1.0],
+                cost,
+                ..points[0].fit.clone()
+            },
+        };
+        // at the parabola's vertex, from its grid points (all ≥ 100)
+        assert!(is_dense_profile_minimum(&at(10.0, 100.0), &points));
+        // a grid point 0.25 lower
+        assert!(!is_dense_profile_minimum(&at(9.0, 100.25), &points));
+        // off the vertex where a neighbour is lower
+        assert!(!is_dense_profile_minimum(&at(12.0, 101.0), &points));
+        // at the window's end: no point beyond it
+        assert!(!is_dense_profile_minimum(&at(20.5, 90.0), &points));
+        // one side failed (NaN): no side there, and NaN is not lower
+        let mut one_sided = points.clone();
+        for p in one_sided.iter_mut().filter(|p| p.position_m < 10.0) {
+            p.fit.cost = f64::NAN;
+        }
+        assert!(!is_dense_profile_minimum(&at(10.0, 100.0), &one_sided));
+        one_sided[0].fit.cost = 150.0;
+        assert!(is_dense_profile_minimum(&at(10.0, 100.0), &one_sided));
+        assert!(!is_dense_profile_minimum(&at(10.0, 100.0), &[]));
     }
 
     /// The χ²₁ set of a parabola: |x − 10| ≤ √(q s²/(2a)) (q = 3.84), as a hull of grid points

@@ -128,6 +128,19 @@ pub enum LocalizationIssue {
         /// Iterations.
         iterations: usize,
     },
+    /// The refinement of the best contact did not converge, but no point of the dense profile
+    /// about it is lower: x_c is the profile's minimum at its spacing, and the position
+    /// interval is the profile's (warning).
+    DenseProfileMinimum {
+        /// The refinement's status.
+        status: FitStatus,
+        /// x_c [m].
+        position_m: f64,
+        /// The dense profile's spacing [m].
+        spacing_m: f64,
+        /// Its points.
+        points: usize,
+    },
     /// A second position explains the data within the misfit margin (warning).
     Ambiguous {
         /// x_c [m] of the other minimum.
@@ -170,6 +183,15 @@ impl LocalizationIssue {
                 iterations,
             } => format!(
                 "the refinement of the best contact did not converge: {status} after {iterations} iterations (x_c = {position_m:.4} m, T_c0 = {level_n_m:.4} N m, cost {cost:.1})"
+            ),
+            Self::DenseProfileMinimum {
+                status,
+                position_m,
+                spacing_m,
+                points,
+            } => format!(
+                "the refinement of the best contact did not converge ({status}), but none of the {points} held fits of the dense profile about it is lower: x_c = {position_m:.4} m is the profile's minimum at its spacing of {:.1} mm, and its interval is the profile's",
+                1e3 * spacing_m
             ),
             Self::Ambiguous {
                 position_m,
