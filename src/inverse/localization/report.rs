@@ -190,8 +190,7 @@ impl LocalizationIssue {
                 spacing_m,
                 points,
             } => format!(
-                "the refinement of the best contact did not converge ({status}), but none of the {points} held fits of the dense profile about it is lower: x_c = {position_m:.4} m is the profile's minimum at its spacing of {:.1} mm, and its interval is the profile's",
-                1e3 * spacing_m
+                "the refinement of the best contact did not converge ({status}), but none of the {points} held fits of the dense profile about it is lower: x_c = {position_m:.4} m is the profile's minimum at its spacing of {spacing_m:.4} m, and its interval is the profile's"
             ),
             Self::Ambiguous {
                 position_m,
