@@ -597,18 +597,18 @@ pub fn localize<O: ContactOperator>(
             })
             .cloned()
         {
-            let ((points, lowest), minimum) =
-                zoom(&best, &contact_op, reference_without_contact.as_ref());
-            reference_minimum_m = minimum;
-            if let Some(r) = lowest {
-                refined.insert(0, r);
-            } else if !best.fit.status.is_converged() {
+            let lower = keep_dense_profile(
+                zoom(&best, &contact_op, reference_without_contact.as_ref()),
+                &mut refined,
+                &mut report.zoom,
+                &mut reference_minimum_m,
+            );
+            if !lower && !best.fit.status.is_converged() {
                 let again = refine_again(&base, &contact_op, &best, settings);
                 if again.fit.cost.is_finite() && again.fit.cost <= best.fit.cost {
                     replace_best(&mut refined, again);
                 }
             }
-            report.zoom = points;
         }
     }
     // 4b. a best refinement still short of convergence: once more from where it stopped at
@@ -644,13 +644,12 @@ pub fn localize<O: ContactOperator>(
                 best_at = None;
                 if !report.zoom.is_empty() {
                     let best = refined[0].clone();
-                    let ((points, lowest), minimum) =
-                        zoom(&best, &contact_op, reference_without_contact.as_ref());
-                    reference_minimum_m = minimum;
-                    if let Some(r) = lowest {
-                        refined.insert(0, r);
-                    }
-                    report.zoom = points;
+                    keep_dense_profile(
+                        zoom(&best, &contact_op, reference_without_contact.as_ref()),
+                        &mut refined,
+                        &mut report.zoom,
+                        &mut reference_minimum_m,
+                    );
                 }
             }
         }
@@ -668,13 +667,12 @@ pub fn localize<O: ContactOperator>(
         {
             if report.zoom.is_empty() {
                 stage("dense profile about a refinement that did not converge");
-                let ((points, lowest), minimum) =
-                    zoom(&best, &contact_op, reference_without_contact.as_ref());
-                reference_minimum_m = minimum;
-                if let Some(r) = lowest {
-                    refined.insert(0, r);
-                }
-                report.zoom = points;
+                keep_dense_profile(
+                    zoom(&best, &contact_op, reference_without_contact.as_ref()),
+                    &mut refined,
+                    &mut report.zoom,
+                    &mut reference_minimum_m,
+                );
                 best_at = None;
             }
             profile_minimum = is_dense_profile_minimum(&refined[0], &report.zoom);
@@ -804,13 +802,27 @@ pub fn localize<O: ContactOperator>(
     report
 }
 
-/// The dense profile about `best` (see `LocalizationSettings::zoom_points`) and, if its lowest
-/// converged point lies below `best`, that point as a refinement. With [`ZoomExtent::Window`]
-/// every point of the window is fitted; with [`ZoomExtent::Threshold`] the profile walks out
-/// from x̂ one spacing per round on both sides (the two fits in parallel), and a side stops at
-/// the window's edge or at the first point that is past the χ²₁ threshold above the lowest
-/// point so far and not lower than its neighbour towards x̂: there the profile has left the
-/// interval and rises, so the rest of the window cannot join it (x̂ itself is `best`).
+/// A dense profile's result kept: its points as the report's, the finer reference's profile
+/// minimum, and the refinement from a lower point of it first among the refinements. Whether
+/// there was such a refinement.
+fn keep_dense_profile<P>(
+    ((points, lowest), minimum): DenseProfileResult<P>,
+    refined: &mut Vec<Refinement<P>>,
+    zoom: &mut Vec<ProfilePoint>,
+    reference_minimum_m: &mut Option<f64>,
+) -> bool {
+    *reference_minimum_m = minimum;
+    *zoom = points;
+    let lower = lowest.is_some();
+    if let Some(r) = lowest {
+        refined.insert(0, r);
+    }
+    lower
+}
+
+/// The dense profile with its lower refinement, if any, and the finer reference's minimum.
+type DenseProfileResult<P> = ((Vec<ProfilePoint>, Option<Refinement<P>>), Option<f64>);
+
 /// Whether a refinement that did not converge is the minimum of the dense profile about it:
 /// a finite point on each side of its x_c, and no point with a lower ½χ².
 fn is_dense_profile_minimum<P>(best: &Refinement<P>, zoom: &[ProfilePoint]) -> bool {
@@ -821,6 +833,13 @@ fn is_dense_profile_minimum<P>(best: &Refinement<P>, zoom: &[ProfilePoint]) -> b
         && zoom.iter().all(|p| !(p.fit.cost < best.fit.cost))
 }
 
+/// The dense profile about `best` (see `LocalizationSettings::zoom_points`) and, if its lowest
+/// converged point lies below `best`, that point as a refinement. With [`ZoomExtent::Window`]
+/// every point of the window is fitted; with [`ZoomExtent::Threshold`] the profile walks out
+/// from x̂ one spacing per round on both sides (the two fits in parallel), and a side stops at
+/// the window's edge or at the first point that is past the χ²₁ threshold above the lowest
+/// point so far and not lower than its neighbour towards x̂: there the profile has left the
+/// interval and rises, so the rest of the window cannot join it (x̂ itself is `best`).
 fn dense_profile<O: ContactOperator>(
     base: &OutputErrorProblem<O>,
     contact_op: &O,
