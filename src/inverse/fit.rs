@@ -241,11 +241,16 @@ pub fn gain_within_bounds<O: ForwardOperator>(
     r: &[f64],
     jac: &[Vec<f64>],
 ) -> f64 {
-    let gain = gauss_newton_gain(r, jac);
+    if jac.first().map_or(0, |row| row.len()) == 0 {
+        return 0.0;
+    }
+    // the same pseudo-inverse as gauss_newton_gain, decomposed once for the gain and the step
     let Ok(h) = SymmetricPseudoInverse::new(&gram(jac), 1e-12) else {
-        return gain;
+        return f64::INFINITY;
     };
-    let step = h.apply(&gradient(jac, r));
+    let g = gradient(jac, r);
+    let gain = 0.5 * h.quadratic_form(&g);
+    let step = h.apply(&g);
     let held: Vec<bool> = problem
         .unknowns
         .iter()
