@@ -123,7 +123,7 @@ impl Recording {
             TimeAxis, TimePanelBlueprint, ViewportBlueprint,
         };
         use rerun::external::re_sdk_types::blueprint::components::{
-            LinkAxis, RootContainer, TimelineName,
+            ContainerKind, LinkAxis, RootContainer, TimelineName,
         };
         let app = self
             .stream
@@ -144,10 +144,7 @@ impl Recording {
             let (geometry, plots): (Vec<&ViewSpec>, Vec<&ViewSpec>) =
                 views.iter().partition(|v| v.kind == ViewKind::Spatial2D);
             let cols = (plots.len() as f64).sqrt().ceil().max(1.0) as u32;
-            let mut plot_paths = Vec::new();
-            for v in plots {
-                plot_paths.push(log_view(&bp, &mut ids, v)?);
-            }
+            let plot_paths = log_views(&bp, &mut ids, plots)?;
             let grid = log_container(
                 &bp,
                 &mut ids,
@@ -163,10 +160,7 @@ impl Recording {
             let tab = if geometry.is_empty() {
                 grid
             } else {
-                let mut strip_paths = Vec::new();
-                for v in geometry {
-                    strip_paths.push(log_view(&bp, &mut ids, v)?);
-                }
+                let strip_paths = log_views(&bp, &mut ids, geometry)?;
                 let strip = log_container(
                     &bp,
                     &mut ids,
@@ -204,10 +198,7 @@ impl Recording {
         let root = if layout.side.is_empty() {
             main
         } else {
-            let mut side_paths = Vec::new();
-            for v in &layout.side {
-                side_paths.push(log_view(&bp, &mut ids, v)?);
-            }
+            let side_paths = log_views(&bp, &mut ids, &layout.side)?;
             let side = log_container(
                 &bp,
                 &mut ids,
@@ -352,18 +343,9 @@ impl BlueprintIds {
     }
 }
 
-#[derive(Clone, Copy, Default)]
-enum ContainerKind {
-    Tabs,
-    Horizontal,
-    Vertical,
-    #[default]
-    Grid,
-}
-
 #[derive(Default)]
 struct ContainerSpec<'a> {
-    kind: ContainerKind,
+    kind: rerun::external::re_sdk_types::blueprint::components::ContainerKind,
     name: Option<&'a str>,
     contents: Vec<String>,
     column_shares: Option<Vec<f32>>,
@@ -379,15 +361,9 @@ fn log_container(
 ) -> RrResult<(String, rerun::external::re_sdk_types::datatypes::Uuid)> {
     use rerun::external::re_sdk_types::blueprint::archetypes::ContainerBlueprint;
     use rerun::external::re_sdk_types::blueprint::components::{
-        ColumnShare, ContainerKind as Kind, GridColumns, IncludedContent, RowShare,
+        ColumnShare, GridColumns, IncludedContent, RowShare,
     };
-    let kind = match spec.kind {
-        ContainerKind::Tabs => Kind::Tabs,
-        ContainerKind::Horizontal => Kind::Horizontal,
-        ContainerKind::Vertical => Kind::Vertical,
-        ContainerKind::Grid => Kind::Grid,
-    };
-    let mut arch = ContainerBlueprint::new(kind).with_contents(
+    let mut arch = ContainerBlueprint::new(spec.kind).with_contents(
         spec.contents
             .iter()
             .map(|p| IncludedContent(p.as_str().into())),
@@ -408,6 +384,15 @@ fn log_container(
     let path = format!("container/{id}");
     bp.log(path.as_str(), &arch)?;
     Ok((path, uuid))
+}
+
+/// Logs views in order; returns their paths.
+fn log_views<'v>(
+    bp: &RecordingStream,
+    ids: &mut BlueprintIds,
+    views: impl IntoIterator<Item = &'v ViewSpec>,
+) -> RrResult<Vec<String>> {
+    views.into_iter().map(|v| log_view(bp, ids, v)).collect()
 }
 
 /// Logs a view (`view/<id>`: rerun's `ViewBlueprint` and `ViewContents`); returns its path.
