@@ -294,7 +294,34 @@ where
     R: Fn(f64, &[f64], &mut [f64]) + 'static,
     J: Fn(f64, &[f64], &[f64], &mut [f64]) + 'static,
 {
+    integrate_ode_controlling(t0, y0, t_eval, rhs, jacobian_times, settings, y0.len())
+}
+
+/// [`integrate_ode`] with the local error test on the first `controlled` components only: the
+/// others (an augmented system's sensitivities) get an absolute tolerance of 1e20, and rtol
+/// and atol are scaled by √(n/controlled), so diffsol's RMS error norm over all n components
+/// equals the norm of the controlled ones alone. An explicit method then takes the steps of the
+/// run of the controlled components by themselves, and the rest are the exact derivatives of
+/// those steps when they are its variational equations.
+#[allow(clippy::type_complexity)]
+pub fn integrate_ode_controlling<R, J>(
+    t0: f64,
+    y0: &[f64],
+    t_eval: &[f64],
+    rhs: R,
+    jacobian_times: J,
+    settings: IntegratorSettings,
+    controlled: usize,
+) -> (Vec<Vec<f64>>, IntegratorCounters, Option<(f64, String)>)
+where
+    R: Fn(f64, &[f64], &mut [f64]) + 'static,
+    J: Fn(f64, &[f64], &[f64], &mut [f64]) + 'static,
+{
     let nstates = y0.len();
+    let controlled = controlled.clamp(1, nstates.max(1));
+    let scale = (controlled as f64 / nstates.max(1) as f64).sqrt();
+    let mut atol = vec![settings.atol * scale; nstates];
+    atol[controlled.min(nstates)..].fill(1e20);
     let rhs_count = Arc::new(AtomicUsize::new(0));
     let jv_count = Arc::new(AtomicUsize::new(0));
     let start = y0.to_vec();
@@ -314,8 +341,8 @@ where
     let (f, jv) = (rhs.clone(), jacobian_times.clone());
     let built = OdeBuilder::<$M>::new()
         .t0(t0)
-        .rtol(settings.rtol)
-        .atol(vec![settings.atol; nstates])
+        .rtol(settings.rtol * scale)
+        .atol(atol.clone())
         .rhs_implicit(
             move |x: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
                 rc.fetch_add(1, Ordering::Relaxed);

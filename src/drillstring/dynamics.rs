@@ -20,7 +20,10 @@ use super::chain::{ChainSpot, StringChain};
 use super::wall_friction::{CoulombStribeck, SpeedFrictionLaw};
 use super::TopDrive;
 use crate::error::{ModelError, NumericalError};
-use crate::simulate::{integrate_ode, IntegrationStatus, IntegratorCounters, IntegratorSettings};
+use crate::simulate::{
+    integrate_ode, integrate_ode_controlling, IntegrationStatus, IntegratorCounters,
+    IntegratorSettings,
+};
 
 /// A set-point program: piecewise linear through (t, Ω) points, constant outside; a repeated
 /// time is a step.
@@ -141,13 +144,41 @@ pub trait SurfaceLoop: Clone + Send + Sync + 'static {
     fn surface_torque_n_m(&self, t: f64, y: &[f64]) -> f64;
     /// ∂τ/∂y·s.
     fn surface_torque_sensitivity(&self, t: f64, y: &[f64], s: &[f64]) -> f64;
+    /// The augmented system's right-hand side: dy = f(t, y) and, for every parameter q,
+    /// ds_q = J(t, y) s_q + ∂f/∂p_q, with `sens` and `dsens` the n_states-long blocks of the
+    /// parameters in order. This default calls [`Self::rhs`], [`Self::jacobian_times`] and
+    /// [`Self::parameter_derivative`]; a loop can share the work that depends on (t, y) only.
+    fn augmented_rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        params: &[StringParameter],
+        sens: &[f64],
+        dy: &mut [f64],
+        dsens: &mut [f64],
+    ) {
+        self.rhs(t, y, dy);
+        let m = self.n_states();
+        let mut col = vec![0.0; m];
+        for (q, p) in params.iter().enumerate() {
+            let block = &mut dsens[q * m..(q + 1) * m];
+            self.jacobian_times(t, y, &sens[q * m..(q + 1) * m], block);
+            self.parameter_derivative(*p, y, &mut col);
+            for (o, c) in block.iter_mut().zip(&col) {
+                *o += c;
+            }
+        }
+    }
 }
 
 /// Integrates a loop's state and its forward sensitivities to `params` together (the augmented
 /// system s_q' = J s_q + ∂f/∂p_q) from `start` = (y0, ∂y0/∂p) or from rest (s(0) = 0: rest
 /// does not depend on p), split at the set point's breakpoints, and samples both at `times_s`
 /// (> 0, increasing). Meant for Tsit45 (explicit: the augmented Jacobian is not needed); with
-/// BDF the Newton matrix is the block-diagonal approximation.
+/// BDF the Newton matrix is the block-diagonal approximation. Unless
+/// `settings.sensitivity_error_control`, only the state takes part in the error test: Tsit45
+/// then takes the steps of the run without sensitivities, and the sensitivities are the exact
+/// derivatives of those steps (the same Runge–Kutta scheme on the variational equations).
 #[allow(clippy::type_complexity)]
 pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
     model: &L,
@@ -190,17 +221,7 @@ pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
         let rhs = move |t: f64, x: &[f64], d: &mut [f64]| {
             let (state, rest) = x.split_at(m);
             let (d_state, d_rest) = d.split_at_mut(m);
-            a.rhs(t, state, d_state);
-            let mut col = vec![0.0; m];
-            for (q, p) in params_a.iter().enumerate() {
-                let s = &rest[q * m..(q + 1) * m];
-                let out = &mut d_rest[q * m..(q + 1) * m];
-                a.jacobian_times(t, state, s, out);
-                a.parameter_derivative(*p, state, &mut col);
-                for (o, c) in out.iter_mut().zip(&col) {
-                    *o += c;
-                }
-            }
+            a.augmented_rhs(t, state, &params_a, rest, d_state, d_rest);
         };
         let jv = move |t: f64, x: &[f64], v: &[f64], out: &mut [f64]| {
             for q in 0..=np {
@@ -212,7 +233,13 @@ pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
                 );
             }
         };
-        let (out, c, failure) = integrate_ode(t0, &y, &t_eval, rhs, jv, settings);
+        let controlled = if settings.sensitivity_error_control {
+            y.len()
+        } else {
+            m
+        };
+        let (out, c, failure) =
+            integrate_ode_controlling(t0, &y, &t_eval, rhs, jv, settings, controlled);
         counters.add(&c);
         if let Some(f) = failure {
             return Err(f);
@@ -748,6 +775,98 @@ impl SurfaceLoop for StringDynamics {
     }
     fn surface_torque_sensitivity(&self, t: f64, y: &[f64], s: &[f64]) -> f64 {
         StringDynamics::surface_torque_sensitivity(self, t, y, s)
+    }
+    /// The chain's f and J s_q + ∂f/∂p_q with the controller's partials and every friction
+    /// law evaluated once for the state and all parameters (the rest is linear in s_q: the
+    /// elastic torques, the spot's speed). Same values as the default.
+    fn augmented_rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        params: &[StringParameter],
+        sens: &[f64],
+        dy: &mut [f64],
+        dsens: &mut [f64],
+    ) {
+        let n = self.n_nodes();
+        let m = self.n_states();
+        if self.track_work || params.is_empty() {
+            // the work integrals' rows: the generic path
+            self.rhs(t, y, dy);
+            let mut col = vec![0.0; m];
+            for (q, p) in params.iter().enumerate() {
+                let block = &mut dsens[q * m..(q + 1) * m];
+                self.jacobian_times(t, y, &sens[q * m..(q + 1) * m], block);
+                self.parameter_derivative(*p, y, &mut col);
+                block.iter_mut().zip(&col).for_each(|(o, c)| *o += c);
+            }
+            return;
+        }
+        let (theta, omega) = (&y[..n], &y[n..2 * n]);
+        let (tau, integrating, dtau_dw0, dtau_dz) = self.controller(t, y);
+        // per node: the wall-friction shape, and the slope of friction + damping
+        let mut shape = vec![0.0; n];
+        let mut slope = vec![0.0; n];
+        let mut elastic = vec![0.0; n];
+        self.chain.elastic_torque(theta, &mut elastic);
+        dy[..n].copy_from_slice(omega);
+        for i in 0..n {
+            let level = self.chain.node_static_friction_n_m[i];
+            let c = self.chain.node_damping_n_m_s[i];
+            let mut friction = 0.0;
+            slope[i] = c;
+            // (the normal moment without μ_s: ∂/∂μ_s needs the shape where μ_s = 0 too)
+            if level != 0.0 || self.chain.node_normal_moment_n_m[i] != 0.0 {
+                let (f, df) = self.law.shape_and_slope(omega[i]);
+                shape[i] = f;
+                friction = level * f;
+                slope[i] += level * df;
+            }
+            let mut torque = -elastic[i] - c * omega[i] - friction;
+            if i == 0 {
+                torque += tau;
+            }
+            dy[n + i] = torque / self.mass[i];
+        }
+        let mut spot_slopes = Vec::with_capacity(self.chain.tight_spots.len());
+        for spot in &self.chain.tight_spots {
+            let (_, f, df) = self.spot_friction(spot, omega);
+            let (e, share) = (spot.element, spot.weight);
+            dy[n + e] -= (1.0 - share) * f / self.mass[e];
+            dy[n + e + 1] -= share * f / self.mass[e + 1];
+            spot_slopes.push(df);
+        }
+        dy[2 * n] = if integrating {
+            self.setpoint.at(t) - omega[0]
+        } else {
+            0.0
+        };
+        let mut col = vec![0.0; m];
+        for (q, p) in params.iter().enumerate() {
+            let s = &sens[q * m..(q + 1) * m];
+            let o = &mut dsens[q * m..(q + 1) * m];
+            self.chain.elastic_torque(&s[..n], &mut elastic);
+            o[..n].copy_from_slice(&s[n..2 * n]);
+            for i in 0..n {
+                o[n + i] = (-elastic[i] - slope[i] * s[n + i]) / self.mass[i];
+            }
+            o[n] += (dtau_dw0 * s[n] + dtau_dz * s[2 * n]) / self.mass[0];
+            for (spot, df) in self.chain.tight_spots.iter().zip(&spot_slopes) {
+                let dw = spot.speed(&s[n..2 * n]);
+                let (e, share) = (spot.element, spot.weight);
+                o[n + e] -= (1.0 - share) * df * dw / self.mass[e];
+                o[n + e + 1] -= share * df * dw / self.mass[e + 1];
+            }
+            o[2 * n] = if integrating { -s[n] } else { 0.0 };
+            if *p == StringParameter::WallFrictionCoefficient {
+                for i in 0..n {
+                    o[n + i] -= self.chain.node_normal_moment_n_m[i] * shape[i] / self.mass[i];
+                }
+            } else {
+                self.parameter_derivative(*p, y, &mut col);
+                o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
+            }
+        }
     }
 }
 

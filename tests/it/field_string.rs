@@ -1033,3 +1033,112 @@ fn modal_operator_sensitivities_match_finite_differences() {
     let err = steady.predict(&[Channel::SurfaceTorque]).unwrap_err();
     assert!(err.reason.contains("from rest"), "{err}");
 }
+
+/// The chain's fused augmented right-hand side (the friction law evaluated once for the state
+/// and every sensitivity) against the generic one (rhs, J·s_q and ∂f/∂p_q separately), for
+/// all four string parameters, at a state with sticking and sliding nodes and a tight spot;
+/// also with μ_s = 0, where ∂f/∂μ_s still needs the law's shape.
+#[test]
+fn the_fused_augmented_rhs_is_the_generic_one() {
+    use drillprobe::drillstring::dynamics::{StringParameter as P, SurfaceLoop};
+    use drillprobe::drillstring::TightSpot;
+    let mut s = well_b(BhaConvention::Sections);
+    s.tight_spots.push(TightSpot {
+        measured_depth_m: 1234.0,
+        level_n_m: 2000.0,
+    });
+    for mu in [s.wall_friction.static_coefficient, 0.0] {
+        s.wall_friction.static_coefficient = mu;
+        let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
+        let (m, n) = (dynamics.n_states(), dynamics.n_nodes());
+        let params = [
+            P::WallFrictionCoefficient,
+            P::DynamicRatio,
+            P::TightSpotDepth,
+            P::TightSpotLevel,
+        ];
+        let mut y: Vec<f64> = (0..m).map(|k| 0.01 * k as f64).collect();
+        for i in 0..n {
+            y[n + i] = if i % 3 == 0 {
+                0.02
+            } else {
+                1.0 + 0.3 * i as f64
+            };
+        }
+        let sens: Vec<f64> = (0..m * params.len())
+            .map(|k| ((k * 7919) % 101) as f64 / 101.0 - 0.5)
+            .collect();
+        let (mut dy, mut ds) = (vec![0.0; m], vec![0.0; m * params.len()]);
+        dynamics.augmented_rhs(3.0, &y, &params, &sens, &mut dy, &mut ds);
+        let mut expected = vec![0.0; m];
+        dynamics.rhs(3.0, &y, &mut expected);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
+        for r in 0..m {
+            assert!(
+                close(dy[r], expected[r]),
+                "f[{r}]: {} vs {}",
+                dy[r],
+                expected[r]
+            );
+        }
+        let mut col = vec![0.0; m];
+        for (q, p) in params.iter().enumerate() {
+            dynamics.jacobian_times(3.0, &y, &sens[q * m..(q + 1) * m], &mut expected);
+            dynamics.parameter_derivative(*p, &y, &mut col);
+            for r in 0..m {
+                let e = expected[r] + col[r];
+                let a = ds[q * m + r];
+                assert!(close(a, e), "μ_s = {mu}, {p:?} row {r}: {a} vs {e}");
+            }
+        }
+        let moved = ds[..m].iter().any(|v| *v != 0.0);
+        assert!(moved, "∂f/∂μ_s is not zero at μ_s = {mu}");
+    }
+}
+
+/// Without sensitivity error control the augmented run takes the steps of the run without
+/// sensitivities (only the state is error-tested; the same number, the step sizes to
+/// rounding) and gives the same states to 1e-9 (at rtol 1e-6 other steps would differ by
+/// ~1e-6); with it,
+/// the sensitivities take part in the step-size control and the steps differ.
+#[test]
+fn sensitivities_ride_on_the_steps_of_the_plain_run() {
+    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::drillstring::TightSpot;
+    let mut s = well_b(BhaConvention::Sections);
+    s.tight_spots.push(TightSpot {
+        measured_depth_m: 1200.0,
+        level_n_m: 2000.0,
+    });
+    let dynamics = loop_of(
+        &s,
+        40,
+        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 2.0),
+    );
+    let times: Vec<f64> = (1..=100).map(|k| 0.05 * k as f64).collect();
+    let mut settings = IntegratorSettings {
+        rtol: 1e-6,
+        atol: 1e-8,
+        method: drillprobe::simulate::OdeMethod::Tsit45,
+        ..Default::default()
+    };
+    let params = [P::TightSpotDepth, P::TightSpotLevel];
+    let (plain, _, c_plain) = dynamics
+        .simulate_with_sensitivities(&[], &times, settings, None)
+        .unwrap();
+    let (states, _, c_sens) = dynamics
+        .simulate_with_sensitivities(&params, &times, settings, None)
+        .unwrap();
+    assert_eq!(c_sens.steps, c_plain.steps);
+    assert_eq!(c_sens.rejected_steps, c_plain.rejected_steps);
+    for (a, b) in states.iter().zip(&plain) {
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-9 * (1.0 + y.abs()), "{x} vs {y}");
+        }
+    }
+    settings.sensitivity_error_control = true;
+    let (_, _, c_controlled) = dynamics
+        .simulate_with_sensitivities(&params, &times, settings, None)
+        .unwrap();
+    assert_ne!(c_controlled.steps, c_plain.steps);
+}
