@@ -114,7 +114,9 @@ impl SpeedFrictionLaw for CoulombStribeck {
         let u = w / self.regularization_speed_rad_s;
         let t = u.tanh();
         let q = w / self.threshold_speed_rad_s;
-        let e = (-q * q).exp();
+        // e^{−q²} < 4.3e-18 beyond q² = 40: below half an ulp of g ≥ r, so g is unchanged and
+        // the slope moves by < 1e-16 of the threshold's scale; one exp saved per sliding node
+        let e = if q * q > 40.0 { 0.0 } else { (-q * q).exp() };
         let g = r + (1.0 - r) * e;
         let dg = (1.0 - r) * e * (-2.0 * q / self.threshold_speed_rad_s);
         let dt = (1.0 - t * t) / self.regularization_speed_rad_s;
