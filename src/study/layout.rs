@@ -64,13 +64,25 @@ pub fn default_layout(items: &[RecordItem]) -> Layout {
             .iter()
             .filter(|i| timeline_of(i) == Some(timeline.as_str()))
         {
-            let name = view_of(entity_of(item));
-            if !views.iter().any(|v| v.name == name) {
-                views.push(ViewSpec {
-                    contents: vec![format!("+ /{name}"), format!("+ /{name}/**")],
+            // a view holds the entities of its own timeline only: `fit/n03` on the iteration
+            // tab is the cost, on the position tab the layout and the mode shapes (with the
+            // view's whole subtree, each view showed the other timeline's entities as errors)
+            let entity = entity_of(item);
+            let name = view_of(entity);
+            let queries = [format!("+ /{entity}"), format!("+ /{entity}/**")];
+            match views.iter_mut().find(|v| v.name == name) {
+                Some(view) => {
+                    for q in queries {
+                        if !view.contents.contains(&q) {
+                            view.contents.push(q);
+                        }
+                    }
+                }
+                None => views.push(ViewSpec {
+                    contents: queries.to_vec(),
                     name,
                     kind: ViewKind::TimeSeries,
-                });
+                }),
             }
         }
         let tab = if k == 0 {

@@ -121,8 +121,17 @@ proptest! {
                 up.x_star[i] += h;
                 let mut dn = chain.clone();
                 dn.x_star[i] -= h;
-                let fd = (up.eigen().unwrap().lambda_squared[j] - dn.eigen().unwrap().lambda_squared[j]) / (2.0 * h);
-                prop_assert!((fd - dx[i]).abs() < 1e-5 * (1.0 + fd.abs()) + noise, "dmu/dx node {} mode {}: {} vs fd {}", i, j, dx[i], fd);
+                let fd_h = (up.eigen().unwrap().lambda_squared[j] - dn.eigen().unwrap().lambda_squared[j]) / (2.0 * h);
+                // Richardson with h/2: the O(h²) error of a central difference is large where
+                // two eigenvalues nearly cross (seed 3484, n = 9, mode 3: 1.8e-4 relative at h = 1e-6, 2e-9 with Richardson)
+                let mut up2 = chain.clone();
+                up2.x_star[i] += 0.5 * h;
+                let mut dn2 = chain.clone();
+                dn2.x_star[i] -= 0.5 * h;
+                let fd_h2 = (up2.eigen().unwrap().lambda_squared[j] - dn2.eigen().unwrap().lambda_squared[j]) / h;
+                let fd = (4.0 * fd_h2 - fd_h) / 3.0;
+                let noise = 3.0 * noise;
+                prop_assert!((fd - dx[i]).abs() < 1e-5 * (1.0 + fd.abs()) + noise, "dmu/dx node {} mode {}: {} vs fd {} (h: {})", i, j, dx[i], fd, fd_h);
                 let hg = 1e-6 * chain.gamma[i];
                 let noise_g = 20.0 * f64::EPSILON * eig.lambda_squared[n - 1] / hg;
                 let mut up = chain.clone();

@@ -12,6 +12,58 @@ fn series(entity: &str, timeline: &str) -> RecordItem {
     }
 }
 
+/// A view of one name on two timelines (the lumped fit's `fit/n03`: its cost per iteration,
+/// its layout and mode shapes against the position) holds on each tab only that timeline's
+/// entities: the viewer shows an entity without data on the view's timeline as an error.
+#[test]
+fn a_view_holds_only_the_entities_of_its_timeline() {
+    let curve = |entity: &str| RecordItem::Curve {
+        entity: entity.into(),
+        label: entity.into(),
+        x_axis: XAxis::RELATIVE_POSITION_MILLI,
+        xs: vec![0.1, 0.2],
+        ys: vec![3.0, 1.0],
+    };
+    let items = vec![
+        RecordItem::SeriesByIndex {
+            entity: "fit/n03/log10_cost".into(),
+            timeline: "iteration".into(),
+            index: vec![0, 1],
+            values: vec![2.0, 1.0],
+        },
+        curve("fit/n03/layout_log10_gamma"),
+        curve("fit/n03/mode_02/lumped"),
+        curve("fit/n03/mode_02/continuous"),
+    ];
+    let layout = default_layout(&items);
+    let view = |tab: usize, name: &str| {
+        layout.tabs[tab]
+            .1
+            .iter()
+            .find(|v| v.name == name)
+            .unwrap_or_else(|| panic!("tab {tab} has a view {name}"))
+            .contents
+            .clone()
+    };
+    let on_iteration = view(0, "fit/n03");
+    assert!(on_iteration.contains(&"+ /fit/n03/log10_cost".to_string()));
+    assert!(
+        on_iteration
+            .iter()
+            .all(|q| !q.contains("layout") && !q.contains("mode")),
+        "{on_iteration:?}"
+    );
+    let on_position = view(1, "fit/n03");
+    assert!(on_position.contains(&"+ /fit/n03/layout_log10_gamma".to_string()));
+    assert!(on_position
+        .iter()
+        .all(|q| !q.contains("log10_cost") && !q.contains("mode")));
+    // the mode's two variants overlaid in one view
+    let mode = view(1, "fit/n03/mode_02");
+    assert!(mode.contains(&"+ /fit/n03/mode_02/lumped".to_string()));
+    assert!(mode.contains(&"+ /fit/n03/mode_02/continuous".to_string()));
+}
+
 #[test]
 fn variants_of_one_quantity_share_a_view_and_each_timeline_is_a_tab() {
     assert_eq!(view_of("signals/current_a/measured"), "signals/current_a");
@@ -53,10 +105,13 @@ fn variants_of_one_quantity_share_a_view_and_each_timeline_is_a_tab() {
     // measured and predicted overlaid in one view, the residuals in another
     let time_views: Vec<&str> = layout.tabs[0].1.iter().map(|v| v.name.as_str()).collect();
     assert_eq!(time_views, ["signals/current_a", "residuals/current_a"]);
-    assert!(layout.tabs[0].1[0]
-        .contents
+    let contents = &layout.tabs[0].1[0].contents;
+    assert!(contents
         .iter()
-        .any(|q| q == "+ /signals/current_a/**"));
+        .any(|q| q == "+ /signals/current_a/measured"));
+    assert!(contents
+        .iter()
+        .any(|q| q == "+ /signals/current_a/predicted"));
     assert!(layout.tabs[0]
         .1
         .iter()
