@@ -157,16 +157,29 @@ pub trait SurfaceLoop: Clone + Send + Sync + 'static {
         dy: &mut [f64],
         dsens: &mut [f64],
     ) {
-        self.rhs(t, y, dy);
-        let m = self.n_states();
-        let mut col = vec![0.0; m];
-        for (q, p) in params.iter().enumerate() {
-            let block = &mut dsens[q * m..(q + 1) * m];
-            self.jacobian_times(t, y, &sens[q * m..(q + 1) * m], block);
-            self.parameter_derivative(*p, y, &mut col);
-            for (o, c) in block.iter_mut().zip(&col) {
-                *o += c;
-            }
+        generic_augmented_rhs(self, t, y, params, sens, dy, dsens)
+    }
+}
+
+/// [`SurfaceLoop::augmented_rhs`] from the loop's rhs, J·v and ∂f/∂p, one parameter at a time.
+fn generic_augmented_rhs<L: SurfaceLoop + ?Sized>(
+    model: &L,
+    t: f64,
+    y: &[f64],
+    params: &[StringParameter],
+    sens: &[f64],
+    dy: &mut [f64],
+    dsens: &mut [f64],
+) {
+    model.rhs(t, y, dy);
+    let m = model.n_states();
+    let mut col = vec![0.0; m];
+    for (q, p) in params.iter().enumerate() {
+        let block = &mut dsens[q * m..(q + 1) * m];
+        model.jacobian_times(t, y, &sens[q * m..(q + 1) * m], block);
+        model.parameter_derivative(*p, y, &mut col);
+        for (o, c) in block.iter_mut().zip(&col) {
+            *o += c;
         }
     }
 }
@@ -791,16 +804,8 @@ impl SurfaceLoop for StringDynamics {
         let n = self.n_nodes();
         let m = self.n_states();
         if self.track_work || params.is_empty() {
-            // the work integrals' rows: the generic path
-            self.rhs(t, y, dy);
-            let mut col = vec![0.0; m];
-            for (q, p) in params.iter().enumerate() {
-                let block = &mut dsens[q * m..(q + 1) * m];
-                self.jacobian_times(t, y, &sens[q * m..(q + 1) * m], block);
-                self.parameter_derivative(*p, y, &mut col);
-                block.iter_mut().zip(&col).for_each(|(o, c)| *o += c);
-            }
-            return;
+            // the work integrals' rows need the friction values too: the generic path
+            return generic_augmented_rhs(self, t, y, params, sens, dy, dsens);
         }
         let (theta, omega) = (&y[..n], &y[n..2 * n]);
         let (tau, integrating, dtau_dw0, dtau_dz) = self.controller(t, y);

@@ -1034,6 +1034,16 @@ fn modal_operator_sensitivities_match_finite_differences() {
     assert!(err.reason.contains("from rest"), "{err}");
 }
 
+/// Well B (four BHA sections) with a 2 kN·m tight spot at `depth_m`.
+fn well_b_with_spot(depth_m: f64) -> DrillString {
+    let mut s = well_b(BhaConvention::Sections);
+    s.tight_spots.push(drillprobe::drillstring::TightSpot {
+        measured_depth_m: depth_m,
+        level_n_m: 2000.0,
+    });
+    s
+}
+
 /// The chain's fused augmented right-hand side (the friction law evaluated once for the state
 /// and every sensitivity) against the generic one (rhs, J·s_q and ∂f/∂p_q separately), for
 /// all four string parameters, at a state with sticking and sliding nodes and a tight spot;
@@ -1041,12 +1051,7 @@ fn modal_operator_sensitivities_match_finite_differences() {
 #[test]
 fn the_fused_augmented_rhs_is_the_generic_one() {
     use drillprobe::drillstring::dynamics::{StringParameter as P, SurfaceLoop};
-    use drillprobe::drillstring::TightSpot;
-    let mut s = well_b(BhaConvention::Sections);
-    s.tight_spots.push(TightSpot {
-        measured_depth_m: 1234.0,
-        level_n_m: 2000.0,
-    });
+    let mut s = well_b_with_spot(1234.0);
     for mu in [s.wall_friction.static_coefficient, 0.0] {
         s.wall_friction.static_coefficient = mu;
         let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
@@ -1104,12 +1109,7 @@ fn the_fused_augmented_rhs_is_the_generic_one() {
 #[test]
 fn sensitivities_ride_on_the_steps_of_the_plain_run() {
     use drillprobe::drillstring::dynamics::StringParameter as P;
-    use drillprobe::drillstring::TightSpot;
-    let mut s = well_b(BhaConvention::Sections);
-    s.tight_spots.push(TightSpot {
-        measured_depth_m: 1200.0,
-        level_n_m: 2000.0,
-    });
+    let s = well_b_with_spot(1200.0);
     let dynamics = loop_of(
         &s,
         40,
