@@ -318,10 +318,10 @@ where
     J: Fn(f64, &[f64], &[f64], &mut [f64]) + 'static,
 {
     let nstates = y0.len();
-    let controlled = controlled.clamp(1, nstates.max(1));
+    let controlled = controlled.clamp(1, nstates.max(1)).min(nstates);
     let scale = (controlled as f64 / nstates.max(1) as f64).sqrt();
     let mut atol = vec![settings.atol * scale; nstates];
-    atol[controlled.min(nstates)..].fill(1e20);
+    atol[controlled..].fill(1e20);
     let rhs_count = Arc::new(AtomicUsize::new(0));
     let jv_count = Arc::new(AtomicUsize::new(0));
     let start = y0.to_vec();

@@ -275,6 +275,14 @@ pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
     Ok((states, sens, counters))
 }
 
+/// What the sensitivities reuse of a right-hand side ([`StringDynamics`]' state rows): per
+/// node the law's shape and the slope of friction + damping, per tight spot its friction slope.
+struct FrictionSlopes {
+    shape: Vec<f64>,
+    slope: Vec<f64>,
+    spot: Vec<f64>,
+}
+
 /// The closed-loop string.
 #[derive(Debug, Clone)]
 pub struct StringDynamics {
@@ -434,18 +442,41 @@ impl StringDynamics {
         (w, spot.level_n_m * f, spot.level_n_m * df)
     }
 
-    /// dy/dt.
-    pub fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+    /// The state rows of dy/dt (angles, speeds, the controller's integral; not the work
+    /// integrals). Returns the controller's (τ, whether the integral runs, ∂τ/∂ω_0, ∂τ/∂z) and
+    /// the friction and damping powers. With `slopes`, also fills what the sensitivities reuse:
+    /// each node's law shape (also where μ_s = 0 but the normal moment is not: ∂/∂μ_s needs it),
+    /// its friction + damping slope, each tight spot's friction slope.
+    fn state_rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+        mut slopes: Option<&mut FrictionSlopes>,
+    ) -> ((f64, bool, f64, f64), f64, f64) {
         let n = self.n_nodes();
         let (theta, omega) = (&y[..n], &y[n..2 * n]);
-        let (tau, integrating, _, _) = self.controller(t, y);
+        let controller = self.controller(t, y);
+        let (tau, integrating, _, _) = controller;
         let mut elastic = vec![0.0; n];
         self.chain.elastic_torque(theta, &mut elastic);
         dy[..n].copy_from_slice(omega);
         let (mut p_fric, mut p_damp) = (0.0, 0.0);
         for i in 0..n {
-            let (f, _) = self.node_friction(i, omega[i]);
-            let c = self.chain.node_damping_n_m_s[i] * omega[i];
+            let level = self.chain.node_static_friction_n_m[i];
+            let damping = self.chain.node_damping_n_m_s[i];
+            let need_shape = slopes.is_some() && self.chain.node_normal_moment_n_m[i] != 0.0;
+            let (shape, shape_slope) = if level != 0.0 || need_shape {
+                self.law.shape_and_slope(omega[i])
+            } else {
+                (0.0, 0.0)
+            };
+            let f = level * shape;
+            if let Some(sl) = slopes.as_deref_mut() {
+                sl.shape[i] = shape;
+                sl.slope[i] = damping + level * shape_slope;
+            }
+            let c = damping * omega[i];
             let mut torque = -elastic[i] - c - f;
             if i == 0 {
                 torque += tau;
@@ -454,18 +485,29 @@ impl StringDynamics {
             p_fric += f * omega[i];
             p_damp += c * omega[i];
         }
-        for spot in &self.chain.tight_spots {
-            let (w, f, _) = self.spot_friction(spot, omega);
+        for (k, spot) in self.chain.tight_spots.iter().enumerate() {
+            let (w, f, df) = self.spot_friction(spot, omega);
             let (e, share) = (spot.element, spot.weight);
             dy[n + e] -= (1.0 - share) * f / self.mass[e];
             dy[n + e + 1] -= share * f / self.mass[e + 1];
             p_fric += f * w;
+            if let Some(sl) = slopes.as_deref_mut() {
+                sl.spot[k] = df;
+            }
         }
         dy[2 * n] = if integrating {
             self.setpoint.at(t) - omega[0]
         } else {
             0.0
         };
+        (controller, p_fric, p_damp)
+    }
+
+    /// dy/dt.
+    pub fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        let n = self.n_nodes();
+        let ((tau, ..), p_fric, p_damp) = self.state_rhs(t, y, dy, None);
+        let omega = &y[n..2 * n];
         if self.track_work {
             dy[2 * n + 1] = tau * omega[0];
             dy[2 * n + 2] = p_fric;
@@ -807,45 +849,14 @@ impl SurfaceLoop for StringDynamics {
             // the work integrals' rows need the friction values too: the generic path
             return generic_augmented_rhs(self, t, y, params, sens, dy, dsens);
         }
-        let (theta, omega) = (&y[..n], &y[n..2 * n]);
-        let (tau, integrating, dtau_dw0, dtau_dz) = self.controller(t, y);
-        // per node: the wall-friction shape, and the slope of friction + damping
-        let mut shape = vec![0.0; n];
-        let mut slope = vec![0.0; n];
-        let mut elastic = vec![0.0; n];
-        self.chain.elastic_torque(theta, &mut elastic);
-        dy[..n].copy_from_slice(omega);
-        for i in 0..n {
-            let level = self.chain.node_static_friction_n_m[i];
-            let c = self.chain.node_damping_n_m_s[i];
-            let mut friction = 0.0;
-            slope[i] = c;
-            // (the normal moment without μ_s: ∂/∂μ_s needs the shape where μ_s = 0 too)
-            if level != 0.0 || self.chain.node_normal_moment_n_m[i] != 0.0 {
-                let (f, df) = self.law.shape_and_slope(omega[i]);
-                shape[i] = f;
-                friction = level * f;
-                slope[i] += level * df;
-            }
-            let mut torque = -elastic[i] - c * omega[i] - friction;
-            if i == 0 {
-                torque += tau;
-            }
-            dy[n + i] = torque / self.mass[i];
-        }
-        let mut spot_slopes = Vec::with_capacity(self.chain.tight_spots.len());
-        for spot in &self.chain.tight_spots {
-            let (_, f, df) = self.spot_friction(spot, omega);
-            let (e, share) = (spot.element, spot.weight);
-            dy[n + e] -= (1.0 - share) * f / self.mass[e];
-            dy[n + e + 1] -= share * f / self.mass[e + 1];
-            spot_slopes.push(df);
-        }
-        dy[2 * n] = if integrating {
-            self.setpoint.at(t) - omega[0]
-        } else {
-            0.0
+        let mut slopes = FrictionSlopes {
+            shape: vec![0.0; n],
+            slope: vec![0.0; n],
+            spot: vec![0.0; self.chain.tight_spots.len()],
         };
+        let ((_, integrating, dtau_dw0, dtau_dz), _, _) =
+            self.state_rhs(t, y, dy, Some(&mut slopes));
+        let mut elastic = vec![0.0; n];
         let mut col = vec![0.0; m];
         for (q, p) in params.iter().enumerate() {
             let s = &sens[q * m..(q + 1) * m];
@@ -853,10 +864,10 @@ impl SurfaceLoop for StringDynamics {
             self.chain.elastic_torque(&s[..n], &mut elastic);
             o[..n].copy_from_slice(&s[n..2 * n]);
             for i in 0..n {
-                o[n + i] = (-elastic[i] - slope[i] * s[n + i]) / self.mass[i];
+                o[n + i] = (-elastic[i] - slopes.slope[i] * s[n + i]) / self.mass[i];
             }
             o[n] += (dtau_dw0 * s[n] + dtau_dz * s[2 * n]) / self.mass[0];
-            for (spot, df) in self.chain.tight_spots.iter().zip(&spot_slopes) {
+            for (spot, df) in self.chain.tight_spots.iter().zip(&slopes.spot) {
                 let dw = spot.speed(&s[n..2 * n]);
                 let (e, share) = (spot.element, spot.weight);
                 o[n + e] -= (1.0 - share) * df * dw / self.mass[e];
@@ -865,7 +876,8 @@ impl SurfaceLoop for StringDynamics {
             o[2 * n] = if integrating { -s[n] } else { 0.0 };
             if *p == StringParameter::WallFrictionCoefficient {
                 for i in 0..n {
-                    o[n + i] -= self.chain.node_normal_moment_n_m[i] * shape[i] / self.mass[i];
+                    o[n + i] -=
+                        self.chain.node_normal_moment_n_m[i] * slopes.shape[i] / self.mass[i];
                 }
             } else {
                 self.parameter_derivative(*p, y, &mut col);

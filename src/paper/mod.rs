@@ -316,8 +316,9 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
             shaft_length_m = Some(study.bench()?.shaft_length_m);
         }
         // the information limit (one sensitivity solve of the 80-node truth per position and
-        // level; 7 min on 2 cores on 2026-12-19, up to 15 min) is drawn from its newest succeeded run under the
-        // runs folder (`drillprobe run studies/information_limit.toml`), never run here
+        // level; 7 min on 2 cores on 2026-12-19, up to 15 min) is drawn from its newest
+        // succeeded run under the runs folder (`drillprobe run studies/information_limit.toml`),
+        // never run here
         if name == "information_limit" {
             match newest_succeeded_run(&opts.runs_dir, name) {
                 Some(f) => {

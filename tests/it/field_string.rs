@@ -267,6 +267,21 @@ fn loop_of(s: &DrillString, elements: usize, setpoint: SetpointProgram) -> Strin
     .unwrap()
 }
 
+/// A state of `dynamics` with every third node near stick (0.02 rad/s) and the others sliding
+/// at 1 + 0.3 i rad/s, angles 0.01 k.
+fn sticking_and_sliding_state(dynamics: &StringDynamics) -> Vec<f64> {
+    let (m, n) = (dynamics.n_states(), dynamics.n_nodes());
+    let mut y: Vec<f64> = (0..m).map(|k| 0.01 * k as f64).collect();
+    for i in 0..n {
+        y[n + i] = if i % 3 == 0 {
+            0.02
+        } else {
+            1.0 + 0.3 * i as f64
+        };
+    }
+    y
+}
+
 /// Energy balance of the string with the controller: kinetic + elastic + dissipated − drive
 /// work stays at its initial value (0) along a start-up, to the integrator's tolerance.
 #[test]
@@ -311,14 +326,7 @@ fn closed_loop_jacobian_matches_finite_differences() {
     dynamics.track_work = true;
     let m = dynamics.n_states();
     let n = dynamics.n_nodes();
-    let mut y: Vec<f64> = (0..m).map(|k| 0.01 * k as f64).collect();
-    for i in 0..n {
-        y[n + i] = if i % 3 == 0 {
-            0.02
-        } else {
-            1.0 + 0.3 * i as f64
-        };
-    }
+    let mut y = sticking_and_sliding_state(&dynamics);
     y[2 * n] = 0.3;
     let jac = dynamics.jacobian(1.0, &y);
     let mut f_plus = vec![0.0; m];
@@ -1055,21 +1063,14 @@ fn the_fused_augmented_rhs_is_the_generic_one() {
     for mu in [s.wall_friction.static_coefficient, 0.0] {
         s.wall_friction.static_coefficient = mu;
         let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
-        let (m, n) = (dynamics.n_states(), dynamics.n_nodes());
+        let m = dynamics.n_states();
         let params = [
             P::WallFrictionCoefficient,
             P::DynamicRatio,
             P::TightSpotDepth,
             P::TightSpotLevel,
         ];
-        let mut y: Vec<f64> = (0..m).map(|k| 0.01 * k as f64).collect();
-        for i in 0..n {
-            y[n + i] = if i % 3 == 0 {
-                0.02
-            } else {
-                1.0 + 0.3 * i as f64
-            };
-        }
+        let y = sticking_and_sliding_state(&dynamics);
         let sens: Vec<f64> = (0..m * params.len())
             .map(|k| ((k * 7919) % 101) as f64 / 101.0 - 0.5)
             .collect();
