@@ -173,6 +173,10 @@ pub enum OdeMethod {
     /// Explicit Tsitouras 4(5) with error control (non-stiff problems; each step is six
     /// right-hand sides and no factorization).
     Tsit45,
+    /// drillprobe's additive Runge–Kutta ARK4(3)6L[2]SA ([`crate::numerics::imex`]): a
+    /// string's tight spots implicit (one scalar equation per spot and stage), the rest
+    /// explicit. FE-chain strings only (not [`integrate_ode`], not the bench).
+    Imex,
 }
 
 impl Default for IntegratorSettings {
@@ -318,6 +322,16 @@ where
     J: Fn(f64, &[f64], &[f64], &mut [f64]) + 'static,
 {
     let nstates = y0.len();
+    if settings.method == OdeMethod::Imex {
+        return (
+            vec![],
+            IntegratorCounters::default(),
+            Some((
+                t0,
+                "the IMEX method needs a split system (a string's FE chain), not a plain right-hand side".into(),
+            )),
+        );
+    }
     let controlled = controlled.clamp(1, nstates.max(1)).min(nstates);
     let scale = (controlled as f64 / nstates.max(1) as f64).sqrt();
     let mut atol = vec![settings.atol * scale; nstates];
@@ -424,6 +438,7 @@ where
     match settings.method {
         OdeMethod::Bdf => run!(problem.bdf::<$LS>()),
         OdeMethod::Tsit45 => run!(problem.tsit45()),
+        OdeMethod::Imex => unreachable!("refused above"),
     }
         }};
     }

@@ -20,9 +20,10 @@ use super::chain::{ChainSpot, StringChain};
 use super::wall_friction::{CoulombStribeck, SpeedFrictionLaw};
 use super::TopDrive;
 use crate::error::{ModelError, NumericalError};
+use crate::numerics::imex::{integrate_imex, ImexSettings, SplitSystem};
 use crate::simulate::{
     integrate_ode, integrate_ode_controlling, IntegrationStatus, IntegratorCounters,
-    IntegratorSettings,
+    IntegratorSettings, OdeMethod,
 };
 
 /// A set-point program: piecewise linear through (t, Ω) points, constant outside; a repeated
@@ -159,6 +160,11 @@ pub trait SurfaceLoop: Clone + Send + Sync + 'static {
     ) {
         generic_augmented_rhs(self, t, y, params, sens, dy, dsens)
     }
+    /// The loop split for the IMEX method ([`crate::numerics::imex`]) with sensitivities to
+    /// `params`; a loop without one says why.
+    fn imex_split(&self, _params: &[StringParameter]) -> Result<Box<dyn SplitSystem + '_>, String> {
+        Err("the IMEX method is implemented for the FE chain only".into())
+    }
 }
 
 /// [`SurfaceLoop::augmented_rhs`] from the loop's rhs, J·v and ∂f/∂p, one parameter at a time.
@@ -221,6 +227,15 @@ pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
     let mut states = Vec::with_capacity(times_s.len());
     let mut sens = Vec::with_capacity(times_s.len());
     let (mut t0, mut k) = (0.0, 0);
+    let split = match settings.method {
+        OdeMethod::Imex => Some(model.imex_split(params).map_err(|e| (0.0, e))?),
+        _ => None,
+    };
+    let controlled = if settings.sensitivity_error_control {
+        y.len()
+    } else {
+        m
+    };
     for &t1 in &bounds {
         let mut t_eval: Vec<f64> = times_s[k..]
             .iter()
@@ -229,30 +244,34 @@ pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
             .collect();
         let inside = t_eval.len();
         t_eval.push(t1);
-        let (a, b) = (model.clone(), model.clone());
-        let params_a = params.to_vec();
-        let rhs = move |t: f64, x: &[f64], d: &mut [f64]| {
-            let (state, rest) = x.split_at(m);
-            let (d_state, d_rest) = d.split_at_mut(m);
-            a.augmented_rhs(t, state, &params_a, rest, d_state, d_rest);
-        };
-        let jv = move |t: f64, x: &[f64], v: &[f64], out: &mut [f64]| {
-            for q in 0..=np {
-                b.jacobian_times(
-                    t,
-                    &x[..m],
-                    &v[q * m..(q + 1) * m],
-                    &mut out[q * m..(q + 1) * m],
-                );
-            }
-        };
-        let controlled = if settings.sensitivity_error_control {
-            y.len()
+        let (out, c, failure) = if let Some(split) = &split {
+            integrate_imex(
+                split.as_ref(),
+                t0,
+                &y,
+                &t_eval,
+                imex_settings(&settings, controlled),
+            )
         } else {
-            m
+            let (a, b) = (model.clone(), model.clone());
+            let params_a = params.to_vec();
+            let rhs = move |t: f64, x: &[f64], d: &mut [f64]| {
+                let (state, rest) = x.split_at(m);
+                let (d_state, d_rest) = d.split_at_mut(m);
+                a.augmented_rhs(t, state, &params_a, rest, d_state, d_rest);
+            };
+            let jv = move |t: f64, x: &[f64], v: &[f64], out: &mut [f64]| {
+                for q in 0..=np {
+                    b.jacobian_times(
+                        t,
+                        &x[..m],
+                        &v[q * m..(q + 1) * m],
+                        &mut out[q * m..(q + 1) * m],
+                    );
+                }
+            };
+            integrate_ode_controlling(t0, &y, &t_eval, rhs, jv, settings, controlled)
         };
-        let (out, c, failure) =
-            integrate_ode_controlling(t0, &y, &t_eval, rhs, jv, settings, controlled);
         counters.add(&c);
         if let Some(f) = failure {
             return Err(f);
@@ -273,6 +292,16 @@ pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
         t0 = t1;
     }
     Ok((states, sens, counters))
+}
+
+/// The IMEX integrator's step control from the integrator settings.
+fn imex_settings(settings: &IntegratorSettings, controlled: usize) -> ImexSettings {
+    ImexSettings {
+        rtol: settings.rtol,
+        atol: settings.atol,
+        max_steps: settings.max_steps,
+        controlled,
+    }
 }
 
 /// What the sensitivities reuse of a right-hand side ([`StringDynamics`]' state rows): per
@@ -446,13 +475,15 @@ impl StringDynamics {
     /// integrals). Returns the controller's (τ, whether the integral runs, ∂τ/∂ω_0, ∂τ/∂z) and
     /// the friction and damping powers. With `slopes`, also fills what the sensitivities reuse:
     /// each node's law shape (also where μ_s = 0 but the normal moment is not: ∂/∂μ_s needs it),
-    /// its friction + damping slope, each tight spot's friction slope.
+    /// its friction + damping slope, each tight spot's friction slope. Without `spots`, the
+    /// tight spots are left out (the explicit part of [`SpotSplit`]).
     fn state_rhs(
         &self,
         t: f64,
         y: &[f64],
         dy: &mut [f64],
         mut slopes: Option<&mut FrictionSlopes>,
+        spots: bool,
     ) -> ((f64, bool, f64, f64), f64, f64) {
         let n = self.n_nodes();
         let (theta, omega) = (&y[..n], &y[n..2 * n]);
@@ -485,7 +516,12 @@ impl StringDynamics {
             p_fric += f * omega[i];
             p_damp += c * omega[i];
         }
-        for (k, spot) in self.chain.tight_spots.iter().enumerate() {
+        let active = if spots {
+            self.chain.tight_spots.len()
+        } else {
+            0
+        };
+        for (k, spot) in self.chain.tight_spots.iter().enumerate().take(active) {
             let (w, f, df) = self.spot_friction(spot, omega);
             let (e, share) = (spot.element, spot.weight);
             dy[n + e] -= (1.0 - share) * f / self.mass[e];
@@ -506,7 +542,7 @@ impl StringDynamics {
     /// dy/dt.
     pub fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
         let n = self.n_nodes();
-        let ((tau, ..), p_fric, p_damp) = self.state_rhs(t, y, dy, None);
+        let ((tau, ..), p_fric, p_damp) = self.state_rhs(t, y, dy, None, true);
         let omega = &y[n..2 * n];
         if self.track_work {
             dy[2 * n + 1] = tau * omega[0];
@@ -664,7 +700,6 @@ impl StringDynamics {
         settings: IntegratorSettings,
     ) -> StringTrajectory {
         let m = self.n_states();
-        let n = self.n_nodes();
         let mut y = y0.unwrap_or_else(|| vec![0.0; m]);
         let steps = (t_end_s / sample_s).round() as usize;
         let times: Vec<f64> = (0..=steps).map(|k| k as f64 * sample_s).collect();
@@ -681,6 +716,23 @@ impl StringDynamics {
         let mut status = IntegrationStatus::Completed;
         let mut t0 = 0.0;
         let mut k = 1;
+        let split = match settings.method {
+            OdeMethod::Imex => match self.spot_split(&[]) {
+                Ok(split) => Some(split),
+                Err(reason) => {
+                    return self.trajectory(
+                        states,
+                        &times,
+                        counters,
+                        IntegrationStatus::Failed {
+                            time_s: 0.0,
+                            reason,
+                        },
+                    )
+                }
+            },
+            _ => None,
+        };
         for &t1 in &bounds {
             let mut t_eval: Vec<f64> = times[k..]
                 .iter()
@@ -689,15 +741,19 @@ impl StringDynamics {
                 .collect();
             let n_inside = t_eval.len();
             t_eval.push(t1);
-            let (a, b) = (self.clone(), self.clone());
-            let (out, c, failure) = integrate_ode(
-                t0,
-                &y,
-                &t_eval,
-                move |t, x, d| a.rhs(t, x, d),
-                move |t, x, v, o| b.jacobian_times(t, x, v, o),
-                settings,
-            );
+            let (out, c, failure) = if let Some(split) = &split {
+                integrate_imex(split, t0, &y, &t_eval, imex_settings(&settings, m))
+            } else {
+                let (a, b) = (self.clone(), self.clone());
+                integrate_ode(
+                    t0,
+                    &y,
+                    &t_eval,
+                    move |t, x, d| a.rhs(t, x, d),
+                    move |t, x, v, o| b.jacobian_times(t, x, v, o),
+                    settings,
+                )
+            };
             counters.add(&c);
             if let Some((tf, reason)) = failure {
                 states.extend(out.into_iter().take(n_inside));
@@ -711,6 +767,18 @@ impl StringDynamics {
             k += n_inside + usize::from(hit);
             t0 = t1;
         }
+        self.trajectory(states, &times, counters, status)
+    }
+
+    /// A sampled run from its states (at the first `states.len()` of `times`).
+    fn trajectory(
+        &self,
+        states: Vec<Vec<f64>>,
+        times: &[f64],
+        counters: IntegratorCounters,
+        status: IntegrationStatus,
+    ) -> StringTrajectory {
+        let n = self.n_nodes();
         let times_s: Vec<f64> = times[..states.len()].to_vec();
         StringTrajectory {
             setpoint_rad_s: times_s.iter().map(|&t| self.setpoint.at(t)).collect(),
@@ -735,6 +803,18 @@ impl StringDynamics {
     /// ω(d) = (1 − w)ω_e + wω_{e+1} and loads its nodes by (1 − w, w), w = (d − x_e)/h, so
     /// ∂/∂d moves both the share and the speed it sees).
     pub fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+        self.wall_parameter_derivative(p, y, out);
+        let n = self.n_nodes();
+        let omega = &y[n..2 * n];
+        for (k, spot) in self.chain.tight_spots.iter().enumerate() {
+            let (a, b) = self.spot_torque_derivative(p, k, spot, omega);
+            out[n + spot.element] += a / self.mass[spot.element];
+            out[n + spot.element + 1] += b / self.mass[spot.element + 1];
+        }
+    }
+
+    /// The wall-friction part of [`Self::parameter_derivative`] (0 for a spot's depth and level).
+    fn wall_parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
         out.iter_mut().for_each(|o| *o = 0.0);
         let n = self.n_nodes();
         let omega = &y[n..2 * n];
@@ -754,35 +834,40 @@ impl StringDynamics {
                             -level * self.law.shape_ratio_derivative(omega[i]) / self.mass[i];
                     }
                 }
-                let mut nodes = vec![0.0; n];
-                for spot in &self.chain.tight_spots {
-                    spot.distribute(
-                        -spot.level_n_m * self.law.shape_ratio_derivative(spot.speed(omega)),
-                        &mut nodes,
-                    );
-                }
-                for i in 0..n {
-                    out[n + i] += nodes[i] / self.mass[i];
-                }
             }
-            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {
-                let Some(spot) = self.chain.tight_spots.first() else {
-                    return;
-                };
-                let (e, w) = (spot.element, spot.weight);
-                let h = self.chain.node_depth_m[e + 1] - self.chain.node_depth_m[e];
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {}
+        }
+    }
+
+    /// ∂/∂p of the friction torque tight spot `k` puts on its nodes (e, e+1), before the
+    /// masses, at node speeds ω: the ratio moves every spot's law; the depth and the level are
+    /// those of the first spot (∂w/∂d = 1/h, ∂ω(d)/∂d = (ω_{e+1} − ω_e)/h).
+    fn spot_torque_derivative(
+        &self,
+        p: StringParameter,
+        k: usize,
+        spot: &ChainSpot,
+        omega: &[f64],
+    ) -> (f64, f64) {
+        let (e, w) = (spot.element, spot.weight);
+        match p {
+            StringParameter::WallFrictionCoefficient => (0.0, 0.0),
+            StringParameter::DynamicRatio => {
+                let d = -spot.level_n_m * self.law.shape_ratio_derivative(spot.speed(omega));
+                ((1.0 - w) * d, w * d)
+            }
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel if k == 0 => {
                 let (speed, f, df) = self.spot_friction(spot, omega);
-                let (de, de1) = if p == StringParameter::TightSpotLevel {
+                if p == StringParameter::TightSpotLevel {
                     let shape = self.law.shape_and_slope(speed).0;
                     (-(1.0 - w) * shape, -w * shape)
                 } else {
-                    // ∂w/∂d = 1/h; ∂ω(d)/∂d = (ω_{e+1} − ω_e)/h
+                    let h = self.chain.node_depth_m[e + 1] - self.chain.node_depth_m[e];
                     let dspeed = (omega[e + 1] - omega[e]) / h;
                     (f / h - (1.0 - w) * df * dspeed, -f / h - w * df * dspeed)
-                };
-                out[n + e] = de / self.mass[e];
-                out[n + e + 1] = de1 / self.mass[e + 1];
+                }
             }
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => (0.0, 0.0),
         }
     }
 
@@ -843,21 +928,47 @@ impl SurfaceLoop for StringDynamics {
         dy: &mut [f64],
         dsens: &mut [f64],
     ) {
-        let n = self.n_nodes();
-        let m = self.n_states();
         if self.track_work || params.is_empty() {
             // the work integrals' rows need the friction values too: the generic path
             return generic_augmented_rhs(self, t, y, params, sens, dy, dsens);
         }
+        self.fused_augmented_rhs(t, y, params, sens, dy, dsens, true)
+    }
+    fn imex_split(&self, params: &[StringParameter]) -> Result<Box<dyn SplitSystem + '_>, String> {
+        Ok(Box::new(self.spot_split(params)?))
+    }
+}
+
+impl StringDynamics {
+    /// [`SurfaceLoop::augmented_rhs`] with the friction laws evaluated once (no work
+    /// integrals); without `spots` the tight spots are left out of f, J s_q and ∂f/∂p_q.
+    #[allow(clippy::too_many_arguments)]
+    fn fused_augmented_rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        params: &[StringParameter],
+        sens: &[f64],
+        dy: &mut [f64],
+        dsens: &mut [f64],
+        spots: bool,
+    ) {
+        let n = self.n_nodes();
+        let m = self.n_states();
         let mut slopes = FrictionSlopes {
             shape: vec![0.0; n],
             slope: vec![0.0; n],
             spot: vec![0.0; self.chain.tight_spots.len()],
         };
         let ((_, integrating, dtau_dw0, dtau_dz), _, _) =
-            self.state_rhs(t, y, dy, Some(&mut slopes));
+            self.state_rhs(t, y, dy, Some(&mut slopes), spots);
         let mut elastic = vec![0.0; n];
         let mut col = vec![0.0; m];
+        let active = if spots {
+            self.chain.tight_spots.len()
+        } else {
+            0
+        };
         for (q, p) in params.iter().enumerate() {
             let s = &sens[q * m..(q + 1) * m];
             let o = &mut dsens[q * m..(q + 1) * m];
@@ -867,22 +978,191 @@ impl SurfaceLoop for StringDynamics {
                 o[n + i] = (-elastic[i] - slopes.slope[i] * s[n + i]) / self.mass[i];
             }
             o[n] += (dtau_dw0 * s[n] + dtau_dz * s[2 * n]) / self.mass[0];
-            for (spot, df) in self.chain.tight_spots.iter().zip(&slopes.spot) {
+            for (spot, df) in self.chain.tight_spots.iter().zip(&slopes.spot).take(active) {
                 let dw = spot.speed(&s[n..2 * n]);
                 let (e, share) = (spot.element, spot.weight);
                 o[n + e] -= (1.0 - share) * df * dw / self.mass[e];
                 o[n + e + 1] -= share * df * dw / self.mass[e + 1];
             }
             o[2 * n] = if integrating { -s[n] } else { 0.0 };
-            if *p == StringParameter::WallFrictionCoefficient {
-                for i in 0..n {
-                    o[n + i] -=
-                        self.chain.node_normal_moment_n_m[i] * slopes.shape[i] / self.mass[i];
+            match (*p, spots) {
+                (StringParameter::WallFrictionCoefficient, _) => {
+                    for i in 0..n {
+                        o[n + i] -=
+                            self.chain.node_normal_moment_n_m[i] * slopes.shape[i] / self.mass[i];
+                    }
                 }
-            } else {
-                self.parameter_derivative(*p, y, &mut col);
-                o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
+                (StringParameter::TightSpotDepth | StringParameter::TightSpotLevel, false) => {}
+                (_, true) => {
+                    self.parameter_derivative(*p, y, &mut col);
+                    o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
+                }
+                (_, false) => {
+                    self.wall_parameter_derivative(*p, y, &mut col);
+                    o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
+                }
             }
+        }
+    }
+
+    /// The chain split for the IMEX integrator ([`SpotSplit`]) with sensitivities to `params`.
+    /// Refused with the work integrals tracked, or when two tight spots share a node (their
+    /// stage equations would couple).
+    pub fn spot_split(&self, params: &[StringParameter]) -> Result<SpotSplit<'_>, String> {
+        if self.track_work {
+            return Err("the IMEX split does not carry the work integrals".into());
+        }
+        let mut nodes: Vec<usize> = self
+            .chain
+            .tight_spots
+            .iter()
+            .flat_map(|s| [s.element, s.element + 1])
+            .collect();
+        nodes.sort_unstable();
+        if nodes.windows(2).any(|w| w[0] == w[1]) {
+            return Err(
+                "two tight spots share a chain node: the IMEX split solves one spot at a time"
+                    .into(),
+            );
+        }
+        Ok(SpotSplit {
+            model: self,
+            params: params.to_vec(),
+        })
+    }
+}
+
+/// The chain split for [`crate::numerics::imex`]: every tight spot's friction is the implicit
+/// part, the rest (chain, wall friction, damping, drive) explicit; with parameters, the augmented
+/// system (state, then one sensitivity block per parameter). A spot's stage equation is scalar
+/// in its speed ω(d) = (1 − w)ω_e + wω_{e+1}:
+/// ```text
+/// ω − ω_Z + g κ T f(ω) = 0,   κ = (1 − w)²/M_e + w²/M_{e+1}
+/// ```
+/// (a root lies within ±gκT of ω_Z since |f| ≤ 1: safeguarded Newton), and a sensitivity's is
+/// linear: σ (1 + gκT f'(ω)) = σ_Z + g vᵀ∂f_I/∂p.
+#[derive(Debug, Clone)]
+pub struct SpotSplit<'a> {
+    model: &'a StringDynamics,
+    params: Vec<StringParameter>,
+}
+
+impl SpotSplit<'_> {
+    /// The root of ω − ω_Z + c f(ω) = 0 (c = gκT ≥ 0) and the Newton iterations.
+    fn spot_speed(&self, omega_z: f64, c: f64) -> Result<(f64, usize), String> {
+        if c == 0.0 {
+            return Ok((omega_z, 0));
+        }
+        let law = &self.model.law;
+        let (mut lo, mut hi) = (omega_z - c, omega_z + c);
+        // start from the better of ω_Z and the root of the law linearized at rest (a stuck
+        // spot: f ≈ ω/ω_ε)
+        let linear = omega_z / (1.0 + c / law.regularization_speed_rad_s);
+        let residual = |w: f64| (w - omega_z + c * law.shape_and_slope(w).0).abs();
+        let mut w = if residual(linear) < residual(omega_z) {
+            linear
+        } else {
+            omega_z
+        };
+        let tol = 1e-14 * (1.0 + omega_z.abs() + c.min(1.0));
+        for it in 1..=100 {
+            let (f, df) = law.shape_and_slope(w);
+            let phi = w - omega_z + c * f;
+            if phi > 0.0 {
+                hi = w;
+            } else {
+                lo = w;
+            }
+            let slope = 1.0 + c * df;
+            if slope > 0.0 && (phi / slope).abs() <= tol {
+                return Ok((w - phi / slope, it));
+            }
+            let mut next = w - phi / slope;
+            if !(slope > 0.0 && next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - w).abs() <= tol || hi - lo <= tol {
+                return Ok((next, it));
+            }
+            w = next;
+        }
+        Err(format!(
+            "a tight spot's stage equation did not converge (ω_Z = {omega_z} rad/s, gκT = {c})"
+        ))
+    }
+}
+
+impl SplitSystem for SpotSplit<'_> {
+    fn len(&self) -> usize {
+        self.model.n_states() * (1 + self.params.len())
+    }
+
+    fn explicit_rhs(&self, t: f64, y: &[f64], out: &mut [f64]) {
+        let m = self.model.n_states();
+        let (state, sens) = y.split_at(m);
+        let (d_state, d_sens) = out.split_at_mut(m);
+        if self.params.is_empty() {
+            self.model.state_rhs(t, state, d_state, None, false);
+        } else {
+            self.model
+                .fused_augmented_rhs(t, state, &self.params, sens, d_state, d_sens, false);
+        }
+    }
+
+    fn solve_implicit(
+        &self,
+        _t: f64,
+        g: f64,
+        z: &mut [f64],
+        fi: &mut [f64],
+    ) -> Result<usize, String> {
+        let d = self.model;
+        let (n, m) = (d.n_nodes(), d.n_states());
+        fi.iter_mut().for_each(|v| *v = 0.0);
+        let mut iterations = 0;
+        for (k, spot) in d.chain.tight_spots.iter().enumerate() {
+            let (e, w) = (spot.element, spot.weight);
+            let (me, me1) = (d.mass[e], d.mass[e + 1]);
+            let kappa = (1.0 - w) * (1.0 - w) / me + w * w / me1;
+            let (speed, it) =
+                self.spot_speed(spot.speed(&z[n..2 * n]), g * kappa * spot.level_n_m)?;
+            iterations += it;
+            let (f, df) = d.law.shape_and_slope(speed);
+            let (torque, slope) = (spot.level_n_m * f, spot.level_n_m * df);
+            fi[n + e] = -(1.0 - w) * torque / me;
+            fi[n + e + 1] = -w * torque / me1;
+            z[n + e] += g * fi[n + e];
+            z[n + e + 1] += g * fi[n + e + 1];
+            for (q, p) in self.params.iter().enumerate() {
+                let o = m * (1 + q);
+                let (a, b) = d.spot_torque_derivative(*p, k, spot, &z[n..2 * n]);
+                let (be, be1) = (a / me, b / me1);
+                let sigma_z = (1.0 - w) * z[o + n + e] + w * z[o + n + e + 1];
+                let sigma = (sigma_z + g * ((1.0 - w) * be + w * be1)) / (1.0 + g * kappa * slope);
+                fi[o + n + e] = -(1.0 - w) * slope * sigma / me + be;
+                fi[o + n + e + 1] = -w * slope * sigma / me1 + be1;
+                z[o + n + e] += g * fi[o + n + e];
+                z[o + n + e + 1] += g * fi[o + n + e + 1];
+            }
+        }
+        Ok(iterations)
+    }
+
+    /// (I − g J_I(y))⁻¹ on the state part of the error: per spot σ' = σ/(1 + gκT f'(ω(d))).
+    fn filter_error(&self, g: f64, y: &[f64], error: &mut [f64]) {
+        let d = self.model;
+        let n = d.n_nodes();
+        if error.len() < 2 * n {
+            return;
+        }
+        for spot in &d.chain.tight_spots {
+            let (e, w) = (spot.element, spot.weight);
+            let (me, me1) = (d.mass[e], d.mass[e + 1]);
+            let kappa = (1.0 - w) * (1.0 - w) / me + w * w / me1;
+            let slope = spot.level_n_m * d.law.shape_and_slope(spot.speed(&y[n..2 * n])).1;
+            let sigma = spot.speed(&error[n..2 * n]) / (1.0 + g * kappa * slope);
+            error[n + e] -= g * (1.0 - w) * slope * sigma / me;
+            error[n + e + 1] -= g * w * slope * sigma / me1;
         }
     }
 }

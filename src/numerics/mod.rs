@@ -5,10 +5,13 @@
 //! - [`qp`]: convex quadratic programs with linear inequality constraints (clarabel), with the
 //!   solver status checked before a solution is used;
 //! - [`lm`]: the minimum-norm Levenberg–Marquardt solver (an argmin `Solver`) with a typed exit,
-//!   used by the frequency fit of the lumped chain and by the output-error estimators.
+//!   used by the frequency fit of the lumped chain and by the output-error estimators;
+//! - [`imex`]: an additive Runge–Kutta integrator whose implicit part is local (a string's tight
+//!   spots), for stiffness that lives on a few components.
 //!
 //! Nothing here knows about the bench: these are plain matrices and vectors.
 
+pub mod imex;
 pub mod linalg;
 pub mod lm;
 pub mod qp;

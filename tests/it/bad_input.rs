@@ -155,6 +155,17 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
             vec!["estimator.modes", "from rest"],
         ),
         (
+            "field_imex_modal",
+            (
+                est.replace(
+                    "[estimator]\n",
+                    "[estimator]\nmodes = 12\nmethod = \"imex\"\n",
+                ),
+                None,
+            ),
+            vec!["estimator.method", "modal operator"],
+        ),
+        (
             "field_measurement_missing",
             (est_from_file("no_such_record.csv"), None),
             vec!["measurement.file", "does not exist"],

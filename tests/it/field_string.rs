@@ -1143,3 +1143,166 @@ fn sensitivities_ride_on_the_steps_of_the_plain_run() {
         .unwrap();
     assert_ne!(c_controlled.steps, c_plain.steps);
 }
+
+/// The IMEX split of the chain: its explicit and implicit parts (the latter at g = 0, i.e.
+/// f_I(y)) add up to the full right-hand side, for the state and for the sensitivity blocks of
+/// all four parameters (the generic augmented rhs), at a state with sticking and sliding nodes.
+#[test]
+fn the_imex_split_adds_up_to_the_full_rhs() {
+    use drillprobe::drillstring::dynamics::{StringParameter as P, SurfaceLoop};
+    use drillprobe::numerics::imex::SplitSystem;
+    let s = well_b_with_spot(1234.0);
+    let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
+    let m = dynamics.n_states();
+    let params = [
+        P::WallFrictionCoefficient,
+        P::DynamicRatio,
+        P::TightSpotDepth,
+        P::TightSpotLevel,
+    ];
+    let y = sticking_and_sliding_state(&dynamics);
+    let sens: Vec<f64> = (0..m * params.len())
+        .map(|k| ((k * 7919) % 101) as f64 / 101.0 - 0.5)
+        .collect();
+    let (mut dy, mut ds) = (vec![0.0; m], vec![0.0; m * params.len()]);
+    dynamics.augmented_rhs(3.0, &y, &params, &sens, &mut dy, &mut ds);
+    let expected: Vec<f64> = dy.iter().chain(&ds).copied().collect();
+    for with_params in [false, true] {
+        let p: &[P] = if with_params { &params } else { &[] };
+        let split = dynamics.spot_split(p).unwrap();
+        let full: Vec<f64> = y
+            .iter()
+            .chain(if with_params { &sens[..] } else { &[] })
+            .copied()
+            .collect();
+        let (mut fe, mut fi) = (vec![0.0; full.len()], vec![0.0; full.len()]);
+        split.explicit_rhs(3.0, &full, &mut fe);
+        let mut z = full.clone();
+        split.solve_implicit(3.0, 0.0, &mut z, &mut fi).unwrap();
+        assert_eq!(z, full, "g = 0 leaves the stage");
+        let scale = expected.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (k, (a, b)) in fe.iter().zip(&fi).enumerate() {
+            let diff = (a + b - expected[k]).abs();
+            assert!(
+                diff <= 1e-12 * scale,
+                "component {k}: {} vs {}",
+                a + b,
+                expected[k]
+            );
+        }
+        assert!(
+            fi.iter().any(|v| *v != 0.0),
+            "the spot is in the implicit part"
+        );
+    }
+    // an implicit stage solves Y = Z + g f_I(Y)
+    let split = dynamics.spot_split(&[]).unwrap();
+    let g = 2e-3;
+    let (mut z, mut fi) = (y.clone(), vec![0.0; m]);
+    split.solve_implicit(3.0, g, &mut z, &mut fi).unwrap();
+    let (mut fe_z, mut fi_z) = (vec![0.0; m], vec![0.0; m]);
+    let mut same = z.clone();
+    split
+        .solve_implicit(3.0, 0.0, &mut same, &mut fi_z)
+        .unwrap();
+    split.explicit_rhs(3.0, &z, &mut fe_z);
+    for k in 0..m {
+        assert!(
+            (z[k] - (y[k] + g * fi_z[k])).abs() <= 1e-12 * (1.0 + y[k].abs()),
+            "component {k}"
+        );
+        assert!((fi[k] - fi_z[k]).abs() <= 1e-9 * (1.0 + fi_z[k].abs()));
+    }
+}
+
+/// Start-up of Well B (40 elements) against a 3.5 kN·m tight spot that sticks for the first
+/// seconds: the IMEX integrator at (1e-6, 1e-6) matches a tight Tsit45 run within 2 % of the
+/// torque noise of the localization studies (1 % of ~15 kN·m; 2.5 N·m when written), its
+/// sensitivities stay within 5 % of the continuous ones (Tsit45 with sensitivity error control
+/// at 1e-10; 2.0 % and 0.7 %), and it takes fewer steps than Tsit45 at the same tolerances
+/// (2171 against 2734).
+#[test]
+fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
+    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::simulate::OdeMethod;
+    let mut s = well_b_with_spot(1200.0);
+    s.tight_spots[0].level_n_m = 3500.0;
+    let dynamics = loop_of(
+        &s,
+        40,
+        SetpointProgram::ramp(100.0 * std::f64::consts::PI / 30.0, 2.0),
+    );
+    let n = dynamics.n_nodes();
+    let times: Vec<f64> = (1..=200).map(|k| 0.05 * k as f64).collect();
+    let params = [P::TightSpotDepth, P::TightSpotLevel];
+    let at = |method, rtol: f64, atol: f64, control: bool| IntegratorSettings {
+        rtol,
+        atol,
+        method,
+        sensitivity_error_control: control,
+        ..Default::default()
+    };
+    let (reference, ref_sens, _) = dynamics
+        .simulate_with_sensitivities(
+            &params,
+            &times,
+            at(OdeMethod::Tsit45, 1e-10, 1e-10, true),
+            None,
+        )
+        .unwrap();
+    let torque_error = |states: &Vec<Vec<f64>>| {
+        states
+            .iter()
+            .zip(&reference)
+            .zip(&times)
+            .map(|((a, b), &t)| {
+                (dynamics.surface_torque_n_m(t, a) - dynamics.surface_torque_n_m(t, b)).abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    let sens_error = |sens: &Vec<Vec<Vec<f64>>>, q: usize| {
+        let (mut e, mut scale) = (0.0f64, 0.0f64);
+        for (a, b) in sens.iter().zip(&ref_sens) {
+            e = e.max((a[q][n] - b[q][n]).abs());
+            scale = scale.max(b[q][n].abs());
+        }
+        e / scale
+    };
+    let (imex, imex_sens, c_imex) = dynamics
+        .simulate_with_sensitivities(
+            &params,
+            &times,
+            at(OdeMethod::Imex, 1e-6, 1e-6, false),
+            None,
+        )
+        .unwrap();
+    let err = torque_error(&imex);
+    assert!(err < 0.02 * 150.0, "IMEX surface torque off by {err} N m");
+    for q in 0..2 {
+        let e = sens_error(&imex_sens, q);
+        assert!(e < 0.05, "IMEX sensitivity {q}: relative error {e}");
+    }
+    let (_, _, c_tsit) = dynamics
+        .simulate_with_sensitivities(
+            &params,
+            &times,
+            at(OdeMethod::Tsit45, 1e-6, 1e-6, false),
+            None,
+        )
+        .unwrap();
+    assert!(
+        c_imex.steps < c_tsit.steps,
+        "{} vs {} steps",
+        c_imex.steps,
+        c_tsit.steps
+    );
+}
+
+/// The string operator's sensitivities with the IMEX integrator against central differences
+/// (the test of the Tsit45 operator, same tolerances).
+#[test]
+fn imex_string_operator_sensitivities_match_finite_differences() {
+    let mut op = spotted_startup(30);
+    op.settings.method = drillprobe::simulate::OdeMethod::Imex;
+    assert_string_sensitivities_match_finite_differences(&op);
+}

@@ -10,6 +10,7 @@ mod estimation;
 mod field_string;
 mod friction_law;
 mod fuzz_inputs;
+mod imex;
 mod inverse_layer;
 mod localization;
 mod localization_toy_operator;

@@ -34,6 +34,16 @@ fn tsit45(rtol: f64, atol: f64) -> IntegratorSettings {
     }
 }
 
+/// The field estimators' integrator: `[estimator]` method at (rtol, atol).
+fn estimator_settings(
+    e: &crate::study::spec::field_kinds::FieldEstimatorSection,
+) -> IntegratorSettings {
+    IntegratorSettings {
+        method: e.method,
+        ..tsit45(e.rtol, e.atol)
+    }
+}
+
 /// The string with a study's `[truth]` values (μ_s, ratio, tight spot) over the file's.
 fn truth_string(
     base: &DrillString,
@@ -827,7 +837,7 @@ pub fn field_estimate(
         estimator_string,
         spec.estimator.elements,
         program.clone(),
-        tsit45(spec.estimator.rtol, spec.estimator.atol),
+        estimator_settings(&spec.estimator),
         times.clone(),
     );
     op.start = start;
@@ -1099,7 +1109,7 @@ pub fn field_localize(
         base.clone(),
         spec.estimator.elements,
         program.clone(),
-        tsit45(spec.estimator.rtol, spec.estimator.atol),
+        estimator_settings(&spec.estimator),
         times.clone(),
     );
     op.start = spec.protocol.start;

@@ -494,7 +494,10 @@ pub struct FieldEstimatorSection {
     /// rest only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub modes: Option<usize>,
-    /// Relative tolerance (Tsitouras 4(5)).
+    /// Integrator: `tsit45` (the default) or `imex` (the tight spots implicit: FE chain only).
+    #[serde(default = "default_method")]
+    pub method: OdeMethod,
+    /// Relative tolerance.
     #[serde(default = "default_estimator_rtol")]
     pub rtol: f64,
     /// Absolute tolerance.
@@ -696,6 +699,22 @@ impl FieldEstimateSpec {
             }
         }
         check_tolerance(self.estimator.rtol, "estimator.rtol")?;
+        if !matches!(self.estimator.method, OdeMethod::Tsit45 | OdeMethod::Imex) {
+            return Err((
+                "estimator.method".into(),
+                format!(
+                    "{:?}: the field estimators integrate with tsit45 or imex",
+                    self.estimator.method
+                ),
+            ));
+        }
+        if self.estimator.method == OdeMethod::Imex && self.estimator.modes.is_some() {
+            return Err((
+                "estimator.method".into(),
+                "imex is implemented for the FE chain, not the modal operator (estimator.modes)"
+                    .into(),
+            ));
+        }
         if let Some(k) = self.estimator.modes {
             if !(2..=400).contains(&k) {
                 return Err((

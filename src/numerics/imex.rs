@@ -1,0 +1,315 @@
+//! An additive (IMEX) Runge–Kutta integrator for y' = f_E(t, y) + f_I(t, y) where the stiff part
+//! f_I acts on a few components and its stage equations are solved by the system itself.
+//!
+//! Why it is written here: a strong tight spot while it sticks has a friction slope T/ω_ε that
+//! is a large, local, real eigenvalue; it holds an explicit method at its stability limit
+//! (Tsit45 takes 10 087 steps for 10 s of Well B with a 3.8 kN·m spot against 2 845 without the
+//! spot), while diffsol's implicit methods pay a factorization of the whole chain for it (BDF
+//! 2.2×, ESDIRK3(4) 7.8×, TR-BDF2 10× Tsit45's time, measured 2026-12-19) and diffsol has no
+//! additive method. Here only the spot's scalar stage equation is implicit.
+//!
+//! The method is ARK4(3)6L[2]SA of Kennedy & Carpenter (2003, Appl. Numer. Math. 44, 139–181):
+//! six stages, order 4 with an embedded order 3 for the error estimate, an L-stable, stiffly
+//! accurate ESDIRK (γ = 1/4) paired with an explicit tableau; the coefficients as SUNDIALS'
+//! ARKODE ships them (`ARK436L2SA_ERK_6_3_4`, `ARK436L2SA_DIRK_6_3_4`), checked by the order
+//! conditions in the tests. Stage i:
+//! ```text
+//! Z_i = y_n + h Σ_{j<i} (aE_ij FE_j + aI_ij FI_j),  Y_i = Z_i + γh f_I(t_i, Y_i),
+//! FE_i = f_E(t_i, Y_i), FI_i = f_I(t_i, Y_i);   y_{n+1} = y_n + h Σ b_j (FE_j + FI_j)
+//! ```
+//! and the error estimate h Σ (b_j − b̂_j)(FE_j + FI_j), filtered by (I − γh J_I)⁻¹
+//! ([`SplitSystem::filter_error`]), in an RMS norm over the first `controlled` components. Steps end exactly on the output times (no interpolation), so an
+//! augmented system's sensitivities are the exact derivatives of the steps taken.
+
+use crate::simulate::IntegratorCounters;
+
+/// y' = f_E + f_I with a local implicit part.
+pub trait SplitSystem {
+    /// Number of components.
+    fn len(&self) -> usize;
+    /// Whether there are no components.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// f_E(t, y).
+    fn explicit_rhs(&self, t: f64, y: &[f64], out: &mut [f64]);
+    /// Replaces `z` by the solution Y of Y = z + g f_I(t, Y) (g ≥ 0; g = 0 leaves z) and writes
+    /// f_I(t, Y) into `fi` (all components). Returns the Newton iterations it took.
+    fn solve_implicit(
+        &self,
+        t: f64,
+        g: f64,
+        z: &mut [f64],
+        fi: &mut [f64],
+    ) -> Result<usize, String>;
+    /// Replaces the local error estimate `error` (of the first error.len() components) by
+    /// (I − g J_I(y))⁻¹ error: the estimate of the embedded pair is not damped on the stiff
+    /// components, and this filter (Hairer & Wanner, Solving ODEs II, IV.8) removes what the
+    /// implicit stages damp anyway. The default leaves it.
+    fn filter_error(&self, _g: f64, _y: &[f64], _error: &mut [f64]) {}
+}
+
+/// ARK4(3)6L[2]SA (module docs): (explicit A, implicit A, b, embedded b̂, c), row-major 6 × 6.
+pub struct ArkTableau {
+    /// Explicit stage coefficients.
+    pub explicit: [[f64; 6]; 6],
+    /// Implicit stage coefficients (diagonal γ from the second stage on).
+    pub implicit: [[f64; 6]; 6],
+    /// Weights (shared by both parts).
+    pub b: [f64; 6],
+    /// Embedded weights (order 3).
+    pub b_embedded: [f64; 6],
+    /// Stage times.
+    pub c: [f64; 6],
+}
+
+/// The tableau of ARK4(3)6L[2]SA.
+pub fn ark436l2sa() -> ArkTableau {
+    let b = [
+        82889.0 / 524892.0,
+        0.0,
+        15625.0 / 83664.0,
+        69875.0 / 102672.0,
+        -2260.0 / 8211.0,
+        0.25,
+    ];
+    let explicit = [
+        [0.0; 6],
+        [0.5, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [13861.0 / 62500.0, 6889.0 / 62500.0, 0.0, 0.0, 0.0, 0.0],
+        [
+            -116923316275.0 / 2393684061468.0,
+            -2731218467317.0 / 15368042101831.0,
+            9408046702089.0 / 11113171139209.0,
+            0.0,
+            0.0,
+            0.0,
+        ],
+        [
+            -451086348788.0 / 2902428689909.0,
+            -2682348792572.0 / 7519795681897.0,
+            12662868775082.0 / 11960479115383.0,
+            3355817975965.0 / 11060851509271.0,
+            0.0,
+            0.0,
+        ],
+        [
+            647845179188.0 / 3216320057751.0,
+            73281519250.0 / 8382639484533.0,
+            552539513391.0 / 3454668386233.0,
+            3354512671639.0 / 8306763924573.0,
+            4040.0 / 17871.0,
+            0.0,
+        ],
+    ];
+    let implicit = [
+        [0.0; 6],
+        [0.25, 0.25, 0.0, 0.0, 0.0, 0.0],
+        [8611.0 / 62500.0, -1743.0 / 31250.0, 0.25, 0.0, 0.0, 0.0],
+        [
+            5012029.0 / 34652500.0,
+            -654441.0 / 2922500.0,
+            174375.0 / 388108.0,
+            0.25,
+            0.0,
+            0.0,
+        ],
+        [
+            15267082809.0 / 155376265600.0,
+            -71443401.0 / 120774400.0,
+            730878875.0 / 902184768.0,
+            2285395.0 / 8070912.0,
+            0.25,
+            0.0,
+        ],
+        b,
+    ];
+    ArkTableau {
+        explicit,
+        implicit,
+        b,
+        b_embedded: [
+            4586570599.0 / 29645900160.0,
+            0.0,
+            178811875.0 / 945068544.0,
+            814220225.0 / 1159782912.0,
+            -3700637.0 / 11593932.0,
+            61727.0 / 225920.0,
+        ],
+        c: [0.0, 0.5, 83.0 / 250.0, 31.0 / 50.0, 17.0 / 20.0, 1.0],
+    }
+}
+
+/// Step control of [`integrate_imex`].
+#[derive(Debug, Clone, Copy)]
+pub struct ImexSettings {
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+    /// Step limit.
+    pub max_steps: usize,
+    /// The error test covers components 0..controlled (an augmented system's state).
+    pub controlled: usize,
+}
+
+/// Integrates from (t0, y0) and returns y at each time of `t_eval` (> t0, increasing), the work
+/// counters, and on failure the time and reason (with the samples reached so far).
+#[allow(clippy::type_complexity)]
+pub fn integrate_imex<S: SplitSystem + ?Sized>(
+    system: &S,
+    t0: f64,
+    y0: &[f64],
+    t_eval: &[f64],
+    settings: ImexSettings,
+) -> (Vec<Vec<f64>>, IntegratorCounters, Option<(f64, String)>) {
+    const STAGES: usize = 6;
+    let tab = ark436l2sa();
+    let gamma = tab.implicit[1][1];
+    let n = system.len();
+    let controlled = settings.controlled.clamp(1, n.max(1)).min(n);
+    let mut counters = IntegratorCounters {
+        phases: 1,
+        ..Default::default()
+    };
+    let mut out = Vec::with_capacity(t_eval.len());
+    let Some(&t_end) = t_eval.last() else {
+        return (out, counters, None);
+    };
+    let mut fe = vec![vec![0.0; n]; STAGES];
+    let mut fi = vec![vec![0.0; n]; STAGES];
+    let mut y = y0.to_vec();
+    let mut stage = vec![0.0; n];
+    let mut y_new = vec![0.0; n];
+    let mut error = vec![0.0; controlled];
+    let mut t = t0;
+    // f at the start of a step (stage 1 is explicit: Y_1 = y_n)
+    let start_stage =
+        |t: f64, y: &[f64], fe0: &mut [f64], fi0: &mut [f64], c: &mut IntegratorCounters| {
+            system.explicit_rhs(t, y, fe0);
+            c.rhs_evaluations += 1;
+            let mut z = y.to_vec();
+            system
+                .solve_implicit(t, 0.0, &mut z, fi0)
+                .map(|k| c.newton_iterations += k)
+        };
+    {
+        let (a, b) = (&mut fe[0], &mut fi[0]);
+        if let Err(e) = start_stage(t, &y, a, b, &mut counters) {
+            return (out, counters, Some((t, e)));
+        }
+    }
+    let span = (t_end - t0).abs().max(1e-300);
+    let mut h = 1e-6 * span;
+    let mut k = 0;
+    let mut rejected_last = false;
+    while k < t_eval.len() {
+        if counters.steps + counters.rejected_steps >= settings.max_steps {
+            return (
+                out,
+                counters,
+                Some((t, format!("step limit {} reached", settings.max_steps))),
+            );
+        }
+        let target = t_eval[k];
+        if target <= t {
+            // an output time at (or before) the start of the phase: the state itself
+            out.push(y.clone());
+            k += 1;
+            continue;
+        }
+        // end exactly on the next output time; avoid a sliver of a step after this one
+        let (h_step, clipped) = if t + 1.05 * h >= target {
+            (target - t, true)
+        } else {
+            (h, false)
+        };
+        if !(h_step > 1e-14 * t.abs().max(span)) {
+            return (
+                out,
+                counters,
+                Some((t, format!("step size collapsed to {h_step:e} s"))),
+            );
+        }
+        let mut failure = None;
+        for i in 1..STAGES {
+            stage.copy_from_slice(&y);
+            for j in 0..i {
+                let (ae, ai) = (h_step * tab.explicit[i][j], h_step * tab.implicit[i][j]);
+                let (fej, fij) = (&fe[j], &fi[j]);
+                for ((s, a), b) in stage.iter_mut().zip(fej).zip(fij) {
+                    *s += ae * a + ai * b;
+                }
+            }
+            let ti = t + tab.c[i] * h_step;
+            match system.solve_implicit(ti, gamma * h_step, &mut stage, &mut fi[i]) {
+                Ok(it) => counters.newton_iterations += it,
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            }
+            system.explicit_rhs(ti, &stage, &mut fe[i]);
+            counters.rhs_evaluations += 1;
+        }
+        let mut err_norm = f64::INFINITY;
+        if failure.is_none() {
+            y_new.copy_from_slice(&y);
+            for j in 0..STAGES {
+                let w = h_step * tab.b[j];
+                for ((s, a), b) in y_new.iter_mut().zip(&fe[j]).zip(&fi[j]) {
+                    *s += w * (a + b);
+                }
+            }
+            for (c, e) in error.iter_mut().enumerate() {
+                *e = h_step
+                    * (0..STAGES)
+                        .map(|j| (tab.b[j] - tab.b_embedded[j]) * (fe[j][c] + fi[j][c]))
+                        .sum::<f64>();
+            }
+            system.filter_error(gamma * h_step, &y_new, &mut error);
+            let mut sum = 0.0;
+            for (c, e) in error.iter().enumerate() {
+                let scale = settings.atol + settings.rtol * y[c].abs().max(y_new[c].abs());
+                let r = e / scale;
+                sum += r * r;
+            }
+            err_norm = (sum / controlled as f64).sqrt();
+        }
+        if err_norm.is_finite() && err_norm <= 1.0 {
+            counters.steps += 1;
+            t = if clipped { target } else { t + h_step };
+            std::mem::swap(&mut y, &mut y_new);
+            let (a, b) = (&mut fe[0], &mut fi[0]);
+            if let Err(e) = start_stage(t, &y, a, b, &mut counters) {
+                return (out, counters, Some((t, e)));
+            }
+            let grow = if rejected_last { 1.0 } else { 5.0 };
+            let factor = if err_norm == 0.0 {
+                grow
+            } else {
+                (0.9 * err_norm.powf(-0.25)).clamp(0.2, grow)
+            };
+            // a step cut short to land on an output time does not shrink the next one
+            h = if clipped && factor >= 1.0 {
+                h.max(h_step * factor)
+            } else {
+                h_step * factor
+            };
+            if clipped {
+                out.push(y.clone());
+                k += 1;
+            }
+            rejected_last = false;
+        } else {
+            counters.rejected_steps += 1;
+            h = if err_norm.is_finite() {
+                h_step * (0.9 * err_norm.powf(-0.25)).clamp(0.2, 0.9)
+            } else {
+                0.2 * h_step
+            };
+            rejected_last = true;
+        }
+    }
+    (out, counters, None)
+}
