@@ -355,27 +355,69 @@ fn field_string(c: &mut Criterion) {
     use drillprobe::drillstring::TightSpot;
     use drillprobe::forward::string::{StringBasis, StringOperator};
     use drillprobe::forward::{Channel, ForwardOperator};
-    let mut spotted = well.clone();
-    spotted.tight_spots = vec![TightSpot {
-        measured_depth_m: 1200.0,
-        level_n_m: 2000.0,
-    }];
     let times: Vec<f64> = (0..=200).map(|k| 0.05 * k as f64).collect();
-    let settings = IntegratorSettings {
-        rtol: 1e-6,
-        atol: 1e-8,
-        method: OdeMethod::Tsit45,
-        ..Default::default()
-    };
     let mut group = c.benchmark_group("field/tight_spot_startup_10s_sensitivities");
     group.sample_size(10);
-    for (basis, name) in [
-        (StringBasis::Chain, "chain_120"),
-        (StringBasis::Modal { modes: 24 }, "modal_24_q120"),
-        (StringBasis::Modal { modes: 48 }, "modal_48_q120"),
+    // 2 kN·m (the shipped localization) and 3.8 kN·m (the slowest Monte Carlo cases: a spot that
+    // sticks for the first seconds); Tsit45 at atol 1e-8 against the IMEX method at 1e-6, as
+    // the field localization studies run them since 2026-12-19
+    for (level, basis, method, atol, name) in [
+        (
+            2000.0,
+            StringBasis::Chain,
+            OdeMethod::Tsit45,
+            1e-8,
+            "2kNm_chain_120_tsit45",
+        ),
+        (
+            2000.0,
+            StringBasis::Chain,
+            OdeMethod::Imex,
+            1e-6,
+            "2kNm_chain_120_imex",
+        ),
+        (
+            2000.0,
+            StringBasis::Modal { modes: 24 },
+            OdeMethod::Tsit45,
+            1e-8,
+            "2kNm_modal_24_q120",
+        ),
+        (
+            2000.0,
+            StringBasis::Modal { modes: 48 },
+            OdeMethod::Tsit45,
+            1e-8,
+            "2kNm_modal_48_q120",
+        ),
+        (
+            3800.0,
+            StringBasis::Chain,
+            OdeMethod::Tsit45,
+            1e-8,
+            "3.8kNm_chain_120_tsit45",
+        ),
+        (
+            3800.0,
+            StringBasis::Chain,
+            OdeMethod::Imex,
+            1e-6,
+            "3.8kNm_chain_120_imex",
+        ),
     ] {
+        let mut spotted = well.clone();
+        spotted.tight_spots = vec![TightSpot {
+            measured_depth_m: 1200.0,
+            level_n_m: level,
+        }];
+        let settings = IntegratorSettings {
+            rtol: 1e-6,
+            atol,
+            method,
+            ..Default::default()
+        };
         let mut op = StringOperator::new(
-            spotted.clone(),
+            spotted,
             120,
             SetpointProgram {
                 points: vec![(0.0, 0.0), (2.0, 100.0 * std::f64::consts::PI / 30.0)],
