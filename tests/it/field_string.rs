@@ -1052,30 +1052,46 @@ fn well_b_with_spot(depth_m: f64) -> DrillString {
     s
 }
 
+/// The four string parameters the sensitivities are taken to.
+const ALL_STRING_PARAMETERS: [drillprobe::drillstring::dynamics::StringParameter; 4] = {
+    use drillprobe::drillstring::dynamics::StringParameter as P;
+    [
+        P::WallFrictionCoefficient,
+        P::DynamicRatio,
+        P::TightSpotDepth,
+        P::TightSpotLevel,
+    ]
+};
+
+/// At t = 3 s: a state with sticking and sliding nodes, deterministic sensitivity blocks of
+/// mixed sign in [−0.5, 0.5) for all four parameters, and the loop's augmented right-hand
+/// side there: (y, sens, dy, dsens).
+fn augmented_at_mixed_state(dynamics: &StringDynamics) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    use drillprobe::drillstring::dynamics::SurfaceLoop;
+    let m = dynamics.n_states();
+    let np = ALL_STRING_PARAMETERS.len();
+    let y = sticking_and_sliding_state(dynamics);
+    let sens: Vec<f64> = (0..m * np)
+        .map(|k| ((k * 7919) % 101) as f64 / 101.0 - 0.5)
+        .collect();
+    let (mut dy, mut ds) = (vec![0.0; m], vec![0.0; m * np]);
+    dynamics.augmented_rhs(3.0, &y, &ALL_STRING_PARAMETERS, &sens, &mut dy, &mut ds);
+    (y, sens, dy, ds)
+}
+
 /// The chain's fused augmented right-hand side (the friction law evaluated once for the state
 /// and every sensitivity) against the generic one (rhs, J·s_q and ∂f/∂p_q separately), for
 /// all four string parameters, at a state with sticking and sliding nodes and a tight spot;
 /// also with μ_s = 0, where ∂f/∂μ_s still needs the law's shape.
 #[test]
 fn the_fused_augmented_rhs_is_the_generic_one() {
-    use drillprobe::drillstring::dynamics::{StringParameter as P, SurfaceLoop};
     let mut s = well_b_with_spot(1234.0);
     for mu in [s.wall_friction.static_coefficient, 0.0] {
         s.wall_friction.static_coefficient = mu;
         let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
         let m = dynamics.n_states();
-        let params = [
-            P::WallFrictionCoefficient,
-            P::DynamicRatio,
-            P::TightSpotDepth,
-            P::TightSpotLevel,
-        ];
-        let y = sticking_and_sliding_state(&dynamics);
-        let sens: Vec<f64> = (0..m * params.len())
-            .map(|k| ((k * 7919) % 101) as f64 / 101.0 - 0.5)
-            .collect();
-        let (mut dy, mut ds) = (vec![0.0; m], vec![0.0; m * params.len()]);
-        dynamics.augmented_rhs(3.0, &y, &params, &sens, &mut dy, &mut ds);
+        let params = ALL_STRING_PARAMETERS;
+        let (y, sens, dy, ds) = augmented_at_mixed_state(&dynamics);
         let mut expected = vec![0.0; m];
         dynamics.rhs(3.0, &y, &mut expected);
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
@@ -1149,23 +1165,13 @@ fn sensitivities_ride_on_the_steps_of_the_plain_run() {
 /// all four parameters (the generic augmented rhs), at a state with sticking and sliding nodes.
 #[test]
 fn the_imex_split_adds_up_to_the_full_rhs() {
-    use drillprobe::drillstring::dynamics::{StringParameter as P, SurfaceLoop};
+    use drillprobe::drillstring::dynamics::StringParameter as P;
     use drillprobe::numerics::imex::SplitSystem;
     let s = well_b_with_spot(1234.0);
     let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
     let m = dynamics.n_states();
-    let params = [
-        P::WallFrictionCoefficient,
-        P::DynamicRatio,
-        P::TightSpotDepth,
-        P::TightSpotLevel,
-    ];
-    let y = sticking_and_sliding_state(&dynamics);
-    let sens: Vec<f64> = (0..m * params.len())
-        .map(|k| ((k * 7919) % 101) as f64 / 101.0 - 0.5)
-        .collect();
-    let (mut dy, mut ds) = (vec![0.0; m], vec![0.0; m * params.len()]);
-    dynamics.augmented_rhs(3.0, &y, &params, &sens, &mut dy, &mut ds);
+    let params = ALL_STRING_PARAMETERS;
+    let (y, sens, dy, ds) = augmented_at_mixed_state(&dynamics);
     let expected: Vec<f64> = dy.iter().chain(&ds).copied().collect();
     for with_params in [false, true] {
         let p: &[P] = if with_params { &params } else { &[] };
