@@ -919,6 +919,12 @@ fn field_figures(
         );
         let mut names: Vec<String> = proto.clone();
         names.dedup();
+        // σ_CRB above the measured depth means "not identifiable" (its value is the
+        // pseudo-inverse of a near-singular Fisher matrix): drawn at the cap, and said so
+        let cap = f64s(&df, "measured_depth_m")?
+            .first()
+            .copied()
+            .unwrap_or(f64::INFINITY);
         let mut curves = Vec::new();
         for name in &names {
             for (n, label) in [
@@ -926,13 +932,21 @@ fn field_figures(
                 ("friction_free", "mu_s free"),
             ] {
                 let keep: Vec<usize> = (0..depth.len())
-                    .filter(|&i| &proto[i] == name && nuis[i] == n && sd[i].is_finite())
+                    .filter(|&i| &proto[i] == name && nuis[i] == n && !sd[i].is_nan())
                     .collect();
                 if !keep.is_empty() {
+                    let capped = keep.iter().any(|&i| sd[i] >= cap);
                     curves.push(Curve {
-                        label: format!("{name}, {label}"),
+                        label: format!(
+                            "{name}, {label}{}",
+                            if capped {
+                                " (at the cap: not identifiable)"
+                            } else {
+                                ""
+                            }
+                        ),
                         xs: keep.iter().map(|&i| depth[i]).collect(),
-                        ys: keep.iter().map(|&i| sd[i]).collect(),
+                        ys: keep.iter().map(|&i| sd[i].min(cap)).collect(),
                     });
                 }
             }

@@ -724,8 +724,9 @@ fn well_b_friction_estimate_recovers_the_wall_friction() {
 
 /// The information limit of a tight spot's depth, on a coarse truth and two depths: in steady
 /// rotation (every element sliding, a speed-independent friction) the surface signals do not
-/// see the depth (σ_CRB above the string's length); a start-up from rest does (σ_CRB below
-/// 1 % of the depth). With μ_s free the bound never shrinks.
+/// see the depth (σ_CRB above the string's length, flagged not identifiable in the table); a
+/// start-up from rest does (σ_CRB below 1 % of the depth). With μ_s free the bound never
+/// shrinks.
 #[test]
 fn tight_spot_depth_is_seen_only_where_the_friction_changes() {
     let text =
@@ -748,7 +749,14 @@ fn tight_spot_depth_is_seen_only_where_the_friction_changes() {
         str_column(&t, "nuisance"),
         f64_column(&t, "sigma_crb_depth_m"),
     );
+    let identifiable = t
+        .column("depth_identifiable")
+        .unwrap()
+        .bool()
+        .unwrap()
+        .clone();
     for k in 0..proto.len() {
+        assert_eq!(identifiable.get(k), Some(sd[k] < 2500.0), "row {k}");
         if proto[k] == "steady_steps" {
             assert!(
                 sd[k] > 2500.0,

@@ -904,6 +904,10 @@ pub fn field_information(
     let mut out = StudyOutput::default();
     let (mut proto_c, mut depth_c, mut nuis_c, mut sd_c, mut sl_c, mut corr_c, mut cond_c) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    // a depth whose σ_CRB exceeds the string's length is not identifiable: the number is the
+    // pseudo-inverse of a near-singular Fisher matrix and changes from run to run
+    let mut identifiable_c = vec![];
+    let measured_depth_m = base.measured_depth_m();
     let mut worst: Vec<String> = Vec::new();
     for named in &spec.protocols {
         let p = &named.protocol;
@@ -948,6 +952,7 @@ pub fn field_information(
                 depth_c.push(d);
                 nuis_c.push(name.to_string());
                 sd_c.push(crb.std[0]);
+                identifiable_c.push(crb.std[0] < measured_depth_m);
                 sl_c.push(crb.std[1]);
                 corr_c.push(crb.correlation[0][1]);
                 cond_c.push(crb.condition_number);
@@ -989,6 +994,11 @@ pub fn field_information(
             .with("tight_spot_depth_m", ColumnData::F64(depth_c))
             .with("nuisance", ColumnData::Str(nuis_c))
             .with("sigma_crb_depth_m", ColumnData::F64(sd_c))
+            .with(
+                "measured_depth_m",
+                ColumnData::F64(vec![measured_depth_m; identifiable_c.len()]),
+            )
+            .with("depth_identifiable", ColumnData::Bool(identifiable_c))
             .with("sigma_crb_level_n_m", ColumnData::F64(sl_c))
             .with("correlation_depth_level", ColumnData::F64(corr_c))
             .with("condition_number", ColumnData::F64(cond_c)),
