@@ -1256,14 +1256,12 @@ fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
         sensitivity_error_control: control,
         ..Default::default()
     };
-    let (reference, ref_sens, _) = dynamics
-        .simulate_with_sensitivities(
-            &params,
-            &times,
-            at(OdeMethod::Tsit45, 1e-10, 1e-10, true),
-            None,
-        )
-        .unwrap();
+    let run = |settings| {
+        dynamics
+            .simulate_with_sensitivities(&params, &times, settings, None)
+            .unwrap()
+    };
+    let (reference, ref_sens, _) = run(at(OdeMethod::Tsit45, 1e-10, 1e-10, true));
     let torque_error = |states: &Vec<Vec<f64>>| {
         states
             .iter()
@@ -1282,28 +1280,14 @@ fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
         }
         e / scale
     };
-    let (imex, imex_sens, c_imex) = dynamics
-        .simulate_with_sensitivities(
-            &params,
-            &times,
-            at(OdeMethod::Imex, 1e-6, 1e-6, false),
-            None,
-        )
-        .unwrap();
+    let (imex, imex_sens, c_imex) = run(at(OdeMethod::Imex, 1e-6, 1e-6, false));
     let err = torque_error(&imex);
     assert!(err < 0.02 * 150.0, "IMEX surface torque off by {err} N m");
     for q in 0..2 {
         let e = sens_error(&imex_sens, q);
         assert!(e < 0.05, "IMEX sensitivity {q}: relative error {e}");
     }
-    let (_, _, c_tsit) = dynamics
-        .simulate_with_sensitivities(
-            &params,
-            &times,
-            at(OdeMethod::Tsit45, 1e-6, 1e-6, false),
-            None,
-        )
-        .unwrap();
+    let (_, _, c_tsit) = run(at(OdeMethod::Tsit45, 1e-6, 1e-6, false));
     assert!(
         c_imex.steps < c_tsit.steps,
         "{} vs {} steps",
