@@ -168,7 +168,7 @@ pub trait SurfaceLoop: Clone + Send + Sync + 'static {
 }
 
 /// [`SurfaceLoop::augmented_rhs`] from the loop's rhs, J·v and ∂f/∂p, one parameter at a time.
-fn generic_augmented_rhs<L: SurfaceLoop + ?Sized>(
+fn generic_augmented_rhs<L: SurfaceLoop>(
     model: &L,
     t: f64,
     y: &[f64],
@@ -857,11 +857,11 @@ impl StringDynamics {
                 ((1.0 - w) * d, w * d)
             }
             StringParameter::TightSpotDepth | StringParameter::TightSpotLevel if k == 0 => {
-                let (speed, f, df) = self.spot_friction(spot, omega);
+                let (shape, shape_slope) = self.law.shape_and_slope(spot.speed(omega));
                 if p == StringParameter::TightSpotLevel {
-                    let shape = self.law.shape_and_slope(speed).0;
                     (-(1.0 - w) * shape, -w * shape)
                 } else {
+                    let (f, df) = (spot.level_n_m * shape, spot.level_n_m * shape_slope);
                     let h = self.chain.node_depth_m[e + 1] - self.chain.node_depth_m[e];
                     let dspeed = (omega[e + 1] - omega[e]) / h;
                     (f / h - (1.0 - w) * df * dspeed, -f / h - w * df * dspeed)
@@ -1048,6 +1048,15 @@ pub struct SpotSplit<'a> {
 }
 
 impl SpotSplit<'_> {
+    /// A spot's load shares over the node masses, u = ((1 − w)/M_e, w/M_{e+1}), and
+    /// κ = (1 − w)u_e + wu_{e+1}: a spot torque F accelerates its nodes by −uF and its own speed
+    /// ω(d) by −κF.
+    fn shares(&self, spot: &ChainSpot) -> (f64, f64, f64) {
+        let (e, w) = (spot.element, spot.weight);
+        let (ue, ue1) = ((1.0 - w) / self.model.mass[e], w / self.model.mass[e + 1]);
+        (ue, ue1, (1.0 - w) * ue + w * ue1)
+    }
+
     /// The root of ω − ω_Z + c f(ω) = 0 (c = gκT ≥ 0) and the Newton iterations.
     fn spot_speed(&self, omega_z: f64, c: f64) -> Result<(f64, usize), String> {
         if c == 0.0 {
@@ -1123,14 +1132,14 @@ impl SplitSystem for SpotSplit<'_> {
         for (k, spot) in d.chain.tight_spots.iter().enumerate() {
             let (e, w) = (spot.element, spot.weight);
             let (me, me1) = (d.mass[e], d.mass[e + 1]);
-            let kappa = (1.0 - w) * (1.0 - w) / me + w * w / me1;
+            let (ue, ue1, kappa) = self.shares(spot);
             let (speed, it) =
                 self.spot_speed(spot.speed(&z[n..2 * n]), g * kappa * spot.level_n_m)?;
             iterations += it;
             let (f, df) = d.law.shape_and_slope(speed);
             let (torque, slope) = (spot.level_n_m * f, spot.level_n_m * df);
-            fi[n + e] = -(1.0 - w) * torque / me;
-            fi[n + e + 1] = -w * torque / me1;
+            fi[n + e] = -ue * torque;
+            fi[n + e + 1] = -ue1 * torque;
             z[n + e] += g * fi[n + e];
             z[n + e + 1] += g * fi[n + e + 1];
             for (q, p) in self.params.iter().enumerate() {
@@ -1139,8 +1148,8 @@ impl SplitSystem for SpotSplit<'_> {
                 let (be, be1) = (a / me, b / me1);
                 let sigma_z = (1.0 - w) * z[o + n + e] + w * z[o + n + e + 1];
                 let sigma = (sigma_z + g * ((1.0 - w) * be + w * be1)) / (1.0 + g * kappa * slope);
-                fi[o + n + e] = -(1.0 - w) * slope * sigma / me + be;
-                fi[o + n + e + 1] = -w * slope * sigma / me1 + be1;
+                fi[o + n + e] = -ue * slope * sigma + be;
+                fi[o + n + e + 1] = -ue1 * slope * sigma + be1;
                 z[o + n + e] += g * fi[o + n + e];
                 z[o + n + e + 1] += g * fi[o + n + e + 1];
             }
@@ -1156,13 +1165,12 @@ impl SplitSystem for SpotSplit<'_> {
             return;
         }
         for spot in &d.chain.tight_spots {
-            let (e, w) = (spot.element, spot.weight);
-            let (me, me1) = (d.mass[e], d.mass[e + 1]);
-            let kappa = (1.0 - w) * (1.0 - w) / me + w * w / me1;
+            let e = spot.element;
+            let (ue, ue1, kappa) = self.shares(spot);
             let slope = spot.level_n_m * d.law.shape_and_slope(spot.speed(&y[n..2 * n])).1;
             let sigma = spot.speed(&error[n..2 * n]) / (1.0 + g * kappa * slope);
-            error[n + e] -= g * (1.0 - w) * slope * sigma / me;
-            error[n + e + 1] -= g * w * slope * sigma / me1;
+            error[n + e] -= g * ue * slope * sigma;
+            error[n + e + 1] -= g * ue1 * slope * sigma;
         }
     }
 }

@@ -183,21 +183,23 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
     let mut y_new = vec![0.0; n];
     let mut error = vec![0.0; controlled];
     let mut t = t0;
-    // f at the start of a step (stage 1 is explicit: Y_1 = y_n)
-    let start_stage =
-        |t: f64, y: &[f64], fe0: &mut [f64], fi0: &mut [f64], c: &mut IntegratorCounters| {
-            system.explicit_rhs(t, y, fe0);
-            c.rhs_evaluations += 1;
-            let mut z = y.to_vec();
-            system
-                .solve_implicit(t, 0.0, &mut z, fi0)
-                .map(|k| c.newton_iterations += k)
-        };
-    {
-        let (a, b) = (&mut fe[0], &mut fi[0]);
-        if let Err(e) = start_stage(t, &y, a, b, &mut counters) {
-            return (out, counters, Some((t, e)));
-        }
+    // f at the start of a step (stage 1 is explicit: Y_1 = y_n; `scratch` takes the stage
+    // that g = 0 leaves as it is)
+    let start_stage = |t: f64,
+                       y: &[f64],
+                       fe0: &mut [f64],
+                       fi0: &mut [f64],
+                       scratch: &mut [f64],
+                       c: &mut IntegratorCounters| {
+        system.explicit_rhs(t, y, fe0);
+        c.rhs_evaluations += 1;
+        scratch.copy_from_slice(y);
+        system
+            .solve_implicit(t, 0.0, scratch, fi0)
+            .map(|k| c.newton_iterations += k)
+    };
+    if let Err(e) = start_stage(t, &y, &mut fe[0], &mut fi[0], &mut stage, &mut counters) {
+        return (out, counters, Some((t, e)));
     }
     let span = (t_end - t0).abs().max(1e-300);
     let mut h = 1e-6 * span;
@@ -280,8 +282,7 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
             counters.steps += 1;
             t = if clipped { target } else { t + h_step };
             std::mem::swap(&mut y, &mut y_new);
-            let (a, b) = (&mut fe[0], &mut fi[0]);
-            if let Err(e) = start_stage(t, &y, a, b, &mut counters) {
+            if let Err(e) = start_stage(t, &y, &mut fe[0], &mut fi[0], &mut stage, &mut counters) {
                 return (out, counters, Some((t, e)));
             }
             let grow = if rejected_last { 1.0 } else { 5.0 };
