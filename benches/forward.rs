@@ -226,12 +226,12 @@ fn localization(c: &mut Criterion) {
     use drillprobe::inverse::localization::{localize, Calibration, LocalizationSettings};
     use drillprobe::measurement::{MeasuredData, Measurement};
     // inverse problem II as the library function, on the shipped data of both segments: the
-    // modal-6 estimator, the rotor bearings calibrated on a contact-free run (the settings of
-    // studies/contact_localization*.toml)
+    // 12-node contact chain, the three bearings calibrated on a contact-free run and held, its
+    // 20-node discrepancy reference (the settings of studies/contact_localization*.toml)
     let (lumped, _, calibration_data, unknowns) = estimation_inputs();
     let choice = OperatorChoice {
-        operator: OperatorKind::Modal,
-        modal_modes: 6,
+        operator: OperatorKind::ContactChain,
+        n_dof: 12,
         rtol: 1e-6,
         ..Default::default()
     };
@@ -259,8 +259,15 @@ fn localization(c: &mut Criterion) {
     let settings = LocalizationSettings {
         candidates: 16,
         shortlist: 2,
-        profile_points: 10,
+        profile_points: 16,
+        profile_iterations: 4,
         free_iterations: 20,
+        zoom_points: 9,
+        zoom_half_width: 0.03,
+        zoom_iterations: 2,
+        zoom_when: drillprobe::inverse::localization::ZoomWhen::Resolvable,
+        zoom_extent: drillprobe::inverse::localization::ZoomExtent::Threshold,
+        noise_floor_gain: 0.1,
         ..Default::default()
     };
     let mut group = c.benchmark_group("localization");
@@ -290,7 +297,7 @@ fn localization(c: &mut Criterion) {
                 unknowns.clone(),
                 Some(Calibration {
                     data: calibration_data.clone(),
-                    held: vec![P::Rotor1FrictionNm, P::Rotor2FrictionNm],
+                    held: vec![P::Rotor1FrictionNm, P::Rotor2FrictionNm, P::DriveFrictionNm],
                 }),
                 &settings,
                 &|_| {},
@@ -441,12 +448,72 @@ fn field_string(c: &mut Criterion) {
     group.finish();
 }
 
+/// One forward solve of the localization's estimator, the 12-node contact chain (25 states;
+/// contact at 1.0 m, 0.05 N·m; 4 V clamp test, 3 s, rtol 1e-6), plain and with the three
+/// sensitivities of a free refinement (x_c, T_c0, R): the dense LU (nalgebra, the default at
+/// this size) against faer's sparse LU (the default above 48 states).
+fn contact_chain_solve(c: &mut Criterion) {
+    use drillprobe::coupled::parameters::BenchParameter as P;
+    use drillprobe::coupled::{ContactFriction, CoupledBench};
+    use drillprobe::simulate::{
+        simulate, simulate_with_sensitivities, Clamp, ClampMode, Experiment, IntegratorSettings,
+    };
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
+    let sel = BenchSelection {
+        variant: Some("table3_l1".into()),
+        overrides: Default::default(),
+    };
+    let bench = Bench::load(&path, &sel, None).unwrap();
+    let mut model = CoupledBench::contact_chain(&bench, 12).unwrap();
+    model.add_contact(
+        "contact",
+        ContactFriction {
+            position_m: 1.0,
+            law: bench.bearing_friction(0.05),
+            active_from_s: None,
+            active_until_s: None,
+        },
+    );
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let params = [
+        P::ContactPositionM(0),
+        P::ContactLevelNm(0),
+        P::ArmatureResistanceOhm,
+    ];
+    let mut group = c.benchmark_group("contact_chain_n12_clamp_test_3s_rtol1e-6");
+    group.sample_size(20);
+    for (name, sparse_above_states) in [("dense", Some(48)), ("sparse", Some(1))] {
+        let settings = IntegratorSettings {
+            rtol: 1e-6,
+            atol: 1e-9,
+            sparse_above_states,
+            ..Default::default()
+        };
+        group.bench_function(format!("plain_{name}"), |b| {
+            b.iter(|| black_box(simulate(&model, &experiment, settings)))
+        });
+        group.bench_function(format!("3_sensitivities_{name}"), |b| {
+            b.iter(|| {
+                black_box(simulate_with_sensitivities(
+                    &model,
+                    &experiment,
+                    &params,
+                    settings,
+                ))
+            })
+        });
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     field_string,
     continuous,
     lumped,
     clamp_test,
+    contact_chain_solve,
     estimation,
     localization
 );

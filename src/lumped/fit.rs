@@ -333,6 +333,8 @@ impl FrequencyFit {
                 svd_cut: cut,
                 optimality_tolerance: 1e-4,
                 gain_tolerance: None,
+                // its residuals and Jacobian are computed apart (no cache)
+                sensitive_trials: false,
             });
             let res = Executor::new(self.clone(), solver)
                 .configure(|s| {

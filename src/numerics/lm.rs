@@ -13,8 +13,10 @@
 //! - `CostTolerance`: ½‖r‖² ≤ the absolute tolerance (a zero-residual fit);
 //! - `Stalled`: three accepted steps in a row reduced the cost by less than the relative stall
 //!   tolerance;
-//! - `NoDecrease`: no damped step decreases the cost; `optimality` = ‖Jᵀr‖/(‖J‖_F‖r‖) says
-//!   whether that point is a (possibly non-zero) minimum (≤ `optimality_tolerance`) or stuck.
+//! - `NoDecrease`: no damped step decreases the cost (with a gain tolerance: none does before
+//!   the damped step's predicted decrease falls below it); `optimality` = ‖Jᵀr‖/(‖J‖_F‖r‖)
+//!   says whether that point is a (possibly non-zero) minimum (≤ `optimality_tolerance`) or
+//!   stuck.
 //!
 //! The Levenberg damping is μI, not Marquardt's diag(JᵀJ): the callers' parameters are all
 //! logarithms, so one unit means the same everywhere, and Marquardt's scaling makes a parameter
@@ -72,6 +74,20 @@ pub struct LmSettings {
     /// zero-residual fit). The callers with noisy data set it to their noise-floor gain.
     #[serde(skip)]
     pub gain_tolerance: Option<f64>,
+    /// Evaluate an iteration's first trial step with its Jacobian (the problem's `jacobian`,
+    /// which must leave the residuals where `apply` finds them:
+    /// [`crate::inverse::problem::OutputErrorProblem`] caches both). An accepted first step then
+    /// needs no second solve; a rejected one cost a sensitivity solve instead of a plain one,
+    /// and the iteration's further trials are plain. Worth it where most first steps are
+    /// accepted: a sensitivity solve costs less than a plain one plus the acceptance rate's
+    /// share of a sensitivity solve (on the bench's contact chain one with 2–3 sensitivities
+    /// costs ~3 plain ones).
+    #[serde(default = "default_sensitive_trials")]
+    pub sensitive_trials: bool,
+}
+
+fn default_sensitive_trials() -> bool {
+    true
 }
 
 fn default_damping() -> f64 {
@@ -102,6 +118,7 @@ impl Default for LmSettings {
             svd_cut: default_svd_cut(),
             optimality_tolerance: default_optimality(),
             gain_tolerance: None,
+            sensitive_trials: default_sensitive_trials(),
         }
     }
 }
@@ -236,6 +253,9 @@ where
             .get_param()
             .cloned()
             .ok_or_else(|| ArgminError::msg("initial parameter vector required"))?;
+        // the Jacobian first: a problem that caches its residuals with it (one sensitivity
+        // solve) then answers `apply` without a second, plain, solve
+        let j = problem.jacobian(&p);
         let r = problem.apply(&p)?;
         let c = half_norm2(&r);
         if !c.is_finite() {
@@ -243,7 +263,7 @@ where
                 "the residuals at the start are not finite (the forward solve failed)",
             ));
         }
-        let j = problem.jacobian(&p)?;
+        let j = j?;
         self.current = Some((r, j, c));
         Ok((state.cost(c), None))
     }
@@ -289,7 +309,7 @@ where
             self.scaled = true;
         }
         let mut accepted = None;
-        for _ in 0..60 {
+        for attempt in 0..60 {
             let mu = self.damping;
             let a = Mat::from_fn(m + n, n, |i, q| {
                 if i < m {
@@ -310,18 +330,40 @@ where
             if largest > 2.0 {
                 step.iter_mut().for_each(|v| *v *= 2.0 / largest);
             }
+            // predicted decrease of the linear model: ½‖r‖² − ½‖r + J h‖²
+            let linear: f64 = (0..m)
+                .map(|i| {
+                    let v = r[i] + (0..n).map(|q| jac[i][q] * step[q]).sum::<f64>();
+                    v * v
+                })
+                .sum();
+            let predicted = cost - 0.5 * linear;
+            // after a rejection, a damped step that would gain less than the noise floor even
+            // if the model were exact is not worth a solve: no step decreases the cost by what
+            // the data can tell (on a misfit made rough by the solver's tolerance, 30 and more
+            // ever smaller steps were rejected, each a forward solve)
+            if attempt > 0
+                && self
+                    .settings
+                    .gain_tolerance
+                    .is_some_and(|tolerance| predicted < tolerance)
+            {
+                break;
+            }
             let trial: Vec<f64> = p.iter().zip(&step).map(|(a, b)| a + b).collect();
-            let r_new = problem.apply(&trial)?;
+            // with sensitive trials `apply` finds the residuals the Jacobian's solve left, and
+            // a failed solve is a rejected step (as NaN residuals are); only the first trial
+            // of an iteration: after a rejection the next, more damped, ones are often
+            // rejected too (a rough misfit took 60 in a row), and those are plain solves
+            let r_new = if !self.settings.sensitive_trials || attempt > 0 {
+                problem.apply(&trial)?
+            } else if problem.jacobian(&trial).is_ok() {
+                problem.apply(&trial)?
+            } else {
+                vec![f64::NAN; m]
+            };
             let c_new = half_norm2(&r_new);
             if nielsen {
-                // predicted decrease of the linear model: ½‖r‖² − ½‖r + J h‖²
-                let linear: f64 = (0..m)
-                    .map(|i| {
-                        let v = r[i] + (0..n).map(|q| jac[i][q] * step[q]).sum::<f64>();
-                        v * v
-                    })
-                    .sum();
-                let predicted = cost - 0.5 * linear;
                 let actual = cost - c_new;
                 if c_new.is_finite() && actual > 0.0 {
                     let rho = if predicted > 0.0 {

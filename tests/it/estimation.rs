@@ -145,7 +145,11 @@ fn shipped_synthetic_data_regenerates_from_its_study() {
         .zip(shipped.current_a.as_ref().unwrap())
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
-    assert!(worst < 1e-12, "regenerated data differ by {worst}");
+    // the same seed and model give the same noise (a changed seed moves a sample by ~σ = 5 mA);
+    // the trajectory itself is reproduced to the truth's integration tolerance (rtol 1e-9), not
+    // bit for bit: the dense LU's pivoting order enters it (7.5e-9 A when the dense backend
+    // moved from faer's full-pivoting LU to nalgebra's partial-pivoting one)
+    assert!(worst < 1e-7, "regenerated data differ by {worst}");
     let truth = read_parquet(&folder.join("tables/truth.parquet")).unwrap();
     assert_eq!(
         truth.height(),

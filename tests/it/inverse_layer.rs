@@ -40,6 +40,8 @@ struct LinearOperator {
     times: Vec<f64>,
     p: [f64; 3],
     fails_for_p0: Option<(f64, f64)>,
+    /// Report −∂y/∂p (a Jacobian whose every step points uphill).
+    negated_sensitivities: bool,
 }
 
 fn basis(q: usize, t: f64) -> f64 {
@@ -106,7 +108,14 @@ impl ForwardOperator for LinearOperator {
                 .iter()
                 .map(|_| {
                     wrt.iter()
-                        .map(|q| self.times.iter().map(|&t| basis(q.0, t)).collect())
+                        .map(|q| {
+                            let sign = if self.negated_sensitivities {
+                                -1.0
+                            } else {
+                                1.0
+                            };
+                            self.times.iter().map(|&t| sign * basis(q.0, t)).collect()
+                        })
                         .collect()
                 })
                 .collect(),
@@ -126,6 +135,7 @@ fn data(seed: u64) -> MeasuredData {
         times: times(),
         p: TRUTH,
         fails_for_p0: None,
+        negated_sensitivities: false,
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let noise = Normal::new(0.0, SIGMA).unwrap();
@@ -205,6 +215,7 @@ fn operator() -> LinearOperator {
         times: vec![],
         p: [1.0, 1.0, 1.0],
         fails_for_p0: None,
+        negated_sensitivities: false,
     }
 }
 
@@ -490,6 +501,7 @@ fn the_cramer_rao_bound_of_a_linear_model_is_its_analytic_covariance() {
         times: times(),
         p: TRUTH,
         fails_for_p0: None,
+        negated_sensitivities: false,
     };
     let all = [Coefficient(0), Coefficient(1), Coefficient(2)];
     let crb = cramer_rao(&op, &[(Channel::Current, SIGMA)], &all).unwrap();
@@ -522,4 +534,96 @@ fn the_cramer_rao_bound_of_a_linear_model_is_its_analytic_covariance() {
     };
     let none = cramer_rao(&blind, &[(Channel::Current, SIGMA)], &all).unwrap();
     assert!(none.std.iter().all(|s| s.is_infinite()), "{:?}", none.std);
+}
+
+/// An iteration's first trial step evaluated with its Jacobian (the estimators' default) takes
+/// the same iterates as plain trial steps followed by a Jacobian at each accepted one, with
+/// fewer solves (none plain where every first trial is accepted); a failed trial is still a
+/// rejected step, counted once.
+#[test]
+fn sensitive_trials_take_the_same_steps_with_fewer_solves() {
+    use drillprobe::numerics::lm::LmSettings;
+    let fit_with = |sensitive_trials: bool, fails: Option<(f64, f64)>| {
+        let op = LinearOperator {
+            fails_for_p0: fails,
+            ..operator()
+        };
+        let problem = OutputErrorProblem::new(op, data(3), unknowns([0.01, 1.0, 1.0]));
+        let settings = FitSettings {
+            lm: LmSettings {
+                sensitive_trials,
+                ..LmSettings::default()
+            },
+            noise_floor_gain: 1e-12,
+            ..FitSettings::iterations(60)
+        };
+        fit_output_error(&problem, &[0.01, 1.0, 1.0], &settings)
+    };
+    for fails in [None, Some((0.9, 1.3))] {
+        let (plain, sensitive) = (fit_with(false, fails), fit_with(true, fails));
+        assert!(sensitive.status.is_converged(), "{}", sensitive.status);
+        assert_eq!(sensitive.estimate, plain.estimate, "fails {fails:?}");
+        assert_eq!(sensitive.iterations.len(), plain.iterations.len());
+        assert!(
+            sensitive.counts.plain_solves < plain.counts.plain_solves,
+            "{:?} vs {:?}",
+            sensitive.counts,
+            plain.counts
+        );
+        if fails.is_none() {
+            assert_eq!(sensitive.counts.plain_solves, 0, "{:?}", sensitive.counts);
+        }
+        assert!(
+            sensitive.counts.total_solves() < plain.counts.total_solves(),
+            "{:?} vs {:?}",
+            sensitive.counts,
+            plain.counts
+        );
+        assert_eq!(sensitive.counts.failed_solves, plain.counts.failed_solves);
+        if fails.is_some() {
+            assert!(sensitive.counts.failed_solves >= 1);
+        }
+    }
+}
+
+/// With a noise floor, the damping loop of an iteration whose steps are all rejected stops once
+/// the damped step's predicted gain falls below it (no step could then gain what the data tell
+/// apart) instead of trying ever smaller steps, each a forward solve: a Jacobian that points
+/// every step uphill, from a start whose Gauss–Newton gain is large.
+#[test]
+fn rejected_steps_stop_at_the_noise_floor_of_their_predicted_gain() {
+    let d = data(2);
+    let (p_ls, _) = least_squares(&d);
+    let start = [p_ls[0] * 1.5, p_ls[1] * 0.7, p_ls[2] * 1.2];
+    let op = LinearOperator {
+        negated_sensitivities: true,
+        ..operator()
+    };
+    let fit_with = |noise_floor_gain: f64| {
+        let problem = OutputErrorProblem::new(op.clone(), d.clone(), unknowns(start));
+        let settings = FitSettings {
+            noise_floor_gain,
+            ..FitSettings::iterations(10)
+        };
+        fit_output_error(&problem, &start, &settings)
+    };
+    let (without, with) = (fit_with(0.0), fit_with(0.1));
+    for fit in [&without, &with] {
+        match &fit.status {
+            FitStatus::NotConverged {
+                predicted_gain,
+                stopped_by: StopCause::NoDecrease { .. },
+            } => assert!(*predicted_gain > 100.0, "{predicted_gain}"),
+            other => panic!("expected NotConverged by no decrease, got {other}"),
+        }
+        assert_eq!(fit.estimate, start.to_vec(), "no step was taken");
+    }
+    // one solve at the start, then one per trial step
+    assert!(without.counts.total_solves() > 25, "{:?}", without.counts);
+    assert!(
+        3 * with.counts.total_solves() < without.counts.total_solves(),
+        "{:?} vs {:?}",
+        with.counts,
+        without.counts
+    );
 }

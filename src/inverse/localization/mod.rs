@@ -145,6 +145,14 @@ fn detection_statistic(no_contact_cost: f64, cost: f64, residuals: f64) -> (f64,
     (s2, 2.0 * (no_contact_cost - cost) / s2)
 }
 
+/// Sets the starts of a held fit's unknowns (`unknowns[1..]`: x_c, `unknowns[0]`, is held) to
+/// another held fit's `estimate`, within their bounds.
+fn start_held_fit_from<P>(unknowns: &mut [Unknown<P>], estimate: &[f64]) {
+    for (u, v) in unknowns[1..].iter_mut().zip(estimate) {
+        u.initial = v.clamp(u.lower, u.upper);
+    }
+}
+
 /// Replaces the best (first) refinement and keeps them sorted by cost.
 fn replace_best<P>(refined: &mut [Refinement<P>], replacement: Refinement<P>) {
     refined[0] = replacement;
@@ -851,10 +859,11 @@ fn dense_profile<O: ContactOperator>(
     let (lo, hi) = (best.unknowns[0].lower, best.unknowns[0].upper);
     let spacing = settings.zoom_spacing_m(l);
     let u = best.unknowns_at_estimate();
-    let fit_at = |x: f64| ProfilePoint {
+    let fit_from = |u: &[Unknown<O::Parameter>], x: f64| ProfilePoint {
         position_m: x,
-        fit: fit_at_position(base, contact_op, &u, x, settings, settings.zoom_iterations),
+        fit: fit_at_position(base, contact_op, u, x, settings, settings.zoom_iterations),
     };
+    let fit_at = |x: f64| fit_from(&u, x);
     let points: Vec<ProfilePoint> = match settings.zoom_extent {
         ZoomExtent::Window => {
             let xs: Vec<f64> = (0..settings.zoom_points)
@@ -874,8 +883,10 @@ fn dense_profile<O: ContactOperator>(
             }
             let mut p_min = best.fit.cost;
             let steps = (settings.zoom_points - 1) / 2;
-            // per side (−1, +1): the cost of its last point, or None once it stopped
+            // per side (−1, +1): the cost of its last point, or None once it stopped, and the
+            // start of its next fit (continuation: its last finite estimate)
             let mut last = [Some(best.fit.cost), Some(best.fit.cost)];
+            let mut starts = [u.clone(), u.clone()];
             let mut found = vec![ProfilePoint {
                 position_m: x0,
                 fit: centre,
@@ -890,8 +901,10 @@ fn dense_profile<O: ContactOperator>(
                 if xs.is_empty() {
                     break;
                 }
-                let batch: Vec<(usize, ProfilePoint)> =
-                    xs.par_iter().map(|&(side, x)| (side, fit_at(x))).collect();
+                let batch: Vec<(usize, ProfilePoint)> = xs
+                    .par_iter()
+                    .map(|&(side, x)| (side, fit_from(&starts[side], x)))
+                    .collect();
                 for (_, p) in &batch {
                     if p.fit.cost.is_finite() && p.fit.status.is_converged() {
                         p_min = p_min.min(p.fit.cost);
@@ -900,6 +913,9 @@ fn dense_profile<O: ContactOperator>(
                 let mut open = [false, false];
                 for (side, p) in batch {
                     let c = p.fit.cost;
+                    if c.is_finite() {
+                        start_held_fit_from(&mut starts[side], &p.fit.estimate);
+                    }
                     let rising = !(c < last[side].unwrap_or(f64::INFINITY));
                     let past = !(2.0 * (c - p_min) / s2 <= q);
                     open[side] = !(past && rising);
