@@ -573,7 +573,7 @@ pub fn localize<O: ContactOperator>(
     // profile minimum there; a best free refinement still short of convergence (stalled
     // between kinks) gets one more round from where it stopped. The zoom decision's
     // sensitivity solve is kept for the best refinement's interval.
-    let mut best_at: Option<AtEstimate<O>> = None;
+    let mut best_at: Option<AtEstimate> = None;
     let mut reference_minimum_m: Option<f64> = None;
     let spacing = settings.zoom_spacing_m(l);
     let zoom =
@@ -699,108 +699,122 @@ pub fn localize<O: ContactOperator>(
     }
     // 5. detection against the contact-free fit (residual variance scaled)
     stage("detection test and intervals");
-    if let Some(best) = refined.first() {
-        let best_cost = best.fit.cost;
-        let (s2, statistic) = detection_statistic(no_contact_cost, best_cost, m_total);
-        let threshold = settings.detection_threshold();
-        let detected = statistic > threshold;
-        report.detection = Some(Detection {
-            no_contact_cost,
-            best_cost,
-            residual_variance: s2,
-            statistic,
-            threshold,
-            detected,
-        });
-        if detected && !best.fit.status.is_converged() && profile_minimum {
-            issues.push(LocalizationIssue::DenseProfileMinimum {
-                status: best.fit.status.clone(),
-                position_m: best.fit.estimate[0],
-                spacing_m: spacing,
-                points: report.zoom.len(),
-            });
-        } else if detected && !best.fit.status.is_converged() {
-            issues.push(LocalizationIssue::BestNotConverged {
-                status: best.fit.status.clone(),
-                position_m: best.fit.estimate[0],
-                level_n_m: best.fit.estimate[1],
-                cost: best.fit.cost,
-                iterations: best.fit.iteration_count(),
-            });
-        }
-        if detected {
-            let z = normal_quantile(settings.confidence_level);
-            for (rank, &i) in minima.iter().enumerate() {
-                let fit = &refined[i].fit;
-                if fit.cost > best_cost + settings.misfit_margin * s2 {
-                    continue;
-                }
-                // the zoom decision's solve, if it was at this refinement's estimate
-                let at = best_at
-                    .take_if(|at| at.estimate == fit.estimate)
-                    .map_or_else(
-                        || at_estimate(&base, &contact_op, &refined[i], settings),
-                        Ok,
-                    );
-                match contact_interval(
-                    at,
-                    &refined[i],
-                    reference_without_contact.as_ref(),
-                    &considered,
-                    settings,
-                    z,
-                ) {
-                    Ok((mut position, level, mut note)) => {
-                        if rank == 0 && !report.zoom.is_empty() {
-                            let p_min = report
-                                .zoom
-                                .iter()
-                                .map(|p| p.fit.cost)
-                                .fold(best_cost, f64::min);
-                            let reference_shift =
-                                reference_minimum_m.map(|x| x - refined[i].fit.estimate[0]);
-                            let (interval, words) = profile_interval(
-                                &report.zoom,
-                                refined[i].fit.estimate[0],
-                                p_min,
-                                s2,
-                                &position,
-                                reference_shift,
-                                settings,
-                            );
-                            position = interval;
-                            note += &words;
-                        }
-                        report.interval_notes.push(note);
-                        report.contacts.push(ContactEstimate {
-                            rank: rank + 1,
-                            position_m: fit.estimate[0],
-                            position,
-                            level_n_m: fit.estimate[1],
-                            level,
-                            misfit: fit.cost,
-                            refinement: i,
-                        });
-                        if rank > 0 {
-                            issues.push(LocalizationIssue::Ambiguous {
-                                position_m: fit.estimate[0],
-                                cost: fit.cost,
-                                best_cost,
-                            });
-                        }
-                    }
-                    Err(reason) => issues.push(LocalizationIssue::StageFailed {
-                        stage: "contact interval",
-                        reason,
-                    }),
-                }
-            }
-        }
+    // the best refinement's predicted signals (for the recording), beside the intervals
+    let best_problem = refined.first().map(|best| {
         let problem = base
             .with_operator(contact_op.clone())
             .with_unknowns(best.unknowns.clone());
-        report.best_prediction = problem.predict_plain(&best.fit.estimate).ok();
-    }
+        (problem, best.fit.estimate.clone())
+    });
+    let predict_best = || {
+        best_problem
+            .as_ref()
+            .and_then(|(problem, estimate)| problem.predict_plain(estimate).ok())
+    };
+    let intervals = || {
+        if let Some(best) = refined.first() {
+            let best_cost = best.fit.cost;
+            let (s2, statistic) = detection_statistic(no_contact_cost, best_cost, m_total);
+            let threshold = settings.detection_threshold();
+            let detected = statistic > threshold;
+            report.detection = Some(Detection {
+                no_contact_cost,
+                best_cost,
+                residual_variance: s2,
+                statistic,
+                threshold,
+                detected,
+            });
+            if detected && !best.fit.status.is_converged() && profile_minimum {
+                issues.push(LocalizationIssue::DenseProfileMinimum {
+                    status: best.fit.status.clone(),
+                    position_m: best.fit.estimate[0],
+                    spacing_m: spacing,
+                    points: report.zoom.len(),
+                });
+            } else if detected && !best.fit.status.is_converged() {
+                issues.push(LocalizationIssue::BestNotConverged {
+                    status: best.fit.status.clone(),
+                    position_m: best.fit.estimate[0],
+                    level_n_m: best.fit.estimate[1],
+                    cost: best.fit.cost,
+                    iterations: best.fit.iteration_count(),
+                });
+            }
+            if detected {
+                let z = normal_quantile(settings.confidence_level);
+                for (rank, &i) in minima.iter().enumerate() {
+                    let fit = &refined[i].fit;
+                    if fit.cost > best_cost + settings.misfit_margin * s2 {
+                        continue;
+                    }
+                    // the zoom decision's solve, if it was at this refinement's estimate
+                    let kept = best_at.take_if(|at| at.estimate == fit.estimate);
+                    let at = || {
+                        kept.map_or_else(
+                            || at_estimate(&base, &contact_op, &refined[i], settings),
+                            Ok,
+                        )
+                    };
+                    match contact_interval(
+                        at,
+                        &base,
+                        &contact_op,
+                        &refined[i],
+                        reference_without_contact.as_ref(),
+                        &considered,
+                        settings,
+                        z,
+                    ) {
+                        Ok((mut position, level, mut note)) => {
+                            if rank == 0 && !report.zoom.is_empty() {
+                                let p_min = report
+                                    .zoom
+                                    .iter()
+                                    .map(|p| p.fit.cost)
+                                    .fold(best_cost, f64::min);
+                                let reference_shift =
+                                    reference_minimum_m.map(|x| x - refined[i].fit.estimate[0]);
+                                let (interval, words) = profile_interval(
+                                    &report.zoom,
+                                    refined[i].fit.estimate[0],
+                                    p_min,
+                                    s2,
+                                    &position,
+                                    reference_shift,
+                                    settings,
+                                );
+                                position = interval;
+                                note += &words;
+                            }
+                            report.interval_notes.push(note);
+                            report.contacts.push(ContactEstimate {
+                                rank: rank + 1,
+                                position_m: fit.estimate[0],
+                                position,
+                                level_n_m: fit.estimate[1],
+                                level,
+                                misfit: fit.cost,
+                                refinement: i,
+                            });
+                            if rank > 0 {
+                                issues.push(LocalizationIssue::Ambiguous {
+                                    position_m: fit.estimate[0],
+                                    cost: fit.cost,
+                                    best_cost,
+                                });
+                            }
+                        }
+                        Err(reason) => issues.push(LocalizationIssue::StageFailed {
+                            stage: "contact interval",
+                            reason,
+                        }),
+                    }
+                }
+            }
+        }
+    };
+    report.best_prediction = rayon::join(intervals, predict_best).1;
     report.seconds.uncertainty = started.elapsed().as_secs_f64() - t_profile;
     report.screening = screening;
     report.shortlist = shortlist;
@@ -960,13 +974,11 @@ fn dense_profile<O: ContactOperator>(
     (points, lowest)
 }
 
-/// A refinement's problem at its estimate: θ, the whitened residuals, ∂r/∂θ and the HAC
+/// A refinement at its estimate: the whitened residuals, ∂r/∂θ and the HAC
 /// sandwich (the start of its interval).
-struct AtEstimate<O: ContactOperator> {
+struct AtEstimate {
     /// The refinement's estimate (SI) it was computed at.
     estimate: Vec<f64>,
-    problem: OutputErrorProblem<O>,
-    theta: Vec<f64>,
     r: Vec<f64>,
     jac: Vec<Vec<f64>>,
     unc: super::uncertainty::Uncertainty,
@@ -978,7 +990,7 @@ fn at_estimate<O: ContactOperator>(
     contact_op: &O,
     refinement: &Refinement<O::Parameter>,
     settings: &LocalizationSettings,
-) -> Result<AtEstimate<O>, String> {
+) -> Result<AtEstimate, String> {
     let problem = base
         .with_operator(contact_op.clone())
         .with_unknowns(refinement.unknowns.clone());
@@ -995,8 +1007,6 @@ fn at_estimate<O: ContactOperator>(
     .map_err(|e| e.to_string())?;
     Ok(AtEstimate {
         estimate: refinement.fit.estimate.clone(),
-        problem,
-        theta,
         r,
         jac,
         unc,
@@ -1145,28 +1155,60 @@ fn profile_interval(
 type ContactInterval = (Interval, Interval, String);
 
 /// The intervals of x_c and T_c0 at a refinement: HAC ⊕ model discrepancy ⊕ consider terms.
+#[allow(clippy::too_many_arguments)]
 fn contact_interval<O: ContactOperator>(
-    at: Result<AtEstimate<O>, String>,
+    at: impl FnOnce() -> Result<AtEstimate, String> + Send,
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
     refinement: &Refinement<O::Parameter>,
     reference_without_contact: Option<&O>,
     considered: &[(O::Parameter, f64)],
     settings: &LocalizationSettings,
     z: f64,
 ) -> Result<ContactInterval, String> {
-    let AtEstimate {
-        problem,
-        theta,
-        r,
-        jac,
-        unc,
-        ..
-    } = at?;
     let fit = &refinement.fit;
-    let shift = match reference_without_contact {
-        Some(reference) => {
+    // the three solves of the interval, side by side: the estimator's sensitivities at the
+    // estimate (`at`, unless it is kept from the zoom decision), the finer reference there
+    // (its residuals) and the estimator's sensitivities to the calibrated values (the consider
+    // covariance)
+    let problem = base
+        .with_operator(contact_op.clone())
+        .with_unknowns(refinement.unknowns.clone());
+    let theta = problem.encode(&fit.estimate);
+    let consider_jacobian = || -> Result<Option<Vec<Vec<f64>>>, String> {
+        if considered.is_empty() {
+            return Ok(None);
+        }
+        let mut u = problem.unknowns.clone();
+        let mut p = fit.estimate.clone();
+        for (param, _) in considered {
+            let v = problem.operator.value(*param);
+            u.push(Unknown {
+                parameter: *param,
+                initial: v,
+                lower: v * 1e-3,
+                upper: v * 1e3,
+            });
+            p.push(v);
+        }
+        let ext = problem.with_unknowns(u);
+        let (_, jac_ext) = ext
+            .residuals_and_jacobian(&ext.encode(&p))
+            .map_err(|e| e.to_string())?;
+        Ok(Some(jac_ext))
+    };
+    let reference_residuals = || {
+        reference_without_contact.map(|reference| {
             let mut reference = reference.clone();
             reference.add_contact(fit.estimate[0], fit.estimate[1]);
-            let r_ref = problem.with_operator(reference).residuals(&theta);
+            problem.with_operator(reference).residuals(&theta)
+        })
+    };
+    let ((at, r_ref), jac_ext) =
+        rayon::join(|| rayon::join(at, reference_residuals), consider_jacobian);
+    let AtEstimate { r, jac, unc, .. } = at?;
+    let shift = match r_ref {
+        Some(r_ref) => {
             let delta: Vec<f64> = r_ref.iter().zip(&r).map(|(a, b)| a - b).collect();
             if !delta.iter().all(|d| d.is_finite()) {
                 return Err("the model-discrepancy reference failed to solve".into());
@@ -1188,23 +1230,7 @@ fn contact_interval<O: ContactOperator>(
     let mut consider_t = Vec::new();
     // consider covariance: each calibrated value off by its standard deviation moves the
     // estimate by the Gauss–Newton response to that residual change
-    if !considered.is_empty() {
-        let mut u = problem.unknowns.clone();
-        let mut p = fit.estimate.clone();
-        for (param, _) in considered {
-            let v = problem.operator.value(*param);
-            u.push(Unknown {
-                parameter: *param,
-                initial: v,
-                lower: v * 1e-3,
-                upper: v * 1e3,
-            });
-            p.push(v);
-        }
-        let ext = problem.with_unknowns(u);
-        let (_, jac_ext) = ext
-            .residuals_and_jacobian(&ext.encode(&p))
-            .map_err(|e| e.to_string())?;
+    if let Some(jac_ext) = jac_ext? {
         let na = fit.estimate.len();
         for (k, (param, rel)) in considered.iter().enumerate() {
             let delta: Vec<f64> = jac_ext.iter().map(|row| row[na + k] * rel).collect();
