@@ -340,8 +340,9 @@ where
             let predicted = cost - 0.5 * linear;
             // after a rejection, a damped step that would gain less than the noise floor even
             // if the model were exact is not worth a solve: no step decreases the cost by what
-            // the data can tell (on a misfit made rough by the solver's tolerance, 30 and more
-            // ever smaller steps were rejected, each a forward solve)
+            // the data can tell (on a misfit made rough by the solver's tolerance, ever smaller
+            // steps were rejected until the damping overflowed: up to about 45 trials, each a
+            // forward solve)
             if attempt > 0
                 && self
                     .settings
