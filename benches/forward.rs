@@ -221,20 +221,22 @@ fn estimation(c: &mut Criterion) {
 fn localization(c: &mut Criterion) {
     use drillprobe::coupled::parameters::BenchParameter as P;
     use drillprobe::forward::bench::BenchOperator;
-    use drillprobe::forward::build::{OperatorChoice, OperatorKind};
     use drillprobe::forward::Channel;
-    use drillprobe::inverse::localization::{localize, Calibration, LocalizationSettings};
+    use drillprobe::inverse::localization::{localize, Calibration};
     use drillprobe::measurement::{MeasuredData, Measurement};
-    // inverse problem II as the library function, on the shipped data of both segments: the
-    // 12-node contact chain, the three bearings calibrated on a contact-free run and held, its
-    // 20-node discrepancy reference (the settings of studies/contact_localization*.toml)
-    let (lumped, _, calibration_data, unknowns) = estimation_inputs();
-    let choice = OperatorChoice {
-        operator: OperatorKind::ContactChain,
-        n_dof: 12,
-        rtol: 1e-6,
-        ..Default::default()
+    // inverse problem II as the library function, on the shipped data of both segments, with
+    // the estimator and the settings of studies/contact_localization.toml (the 12-node contact
+    // chain and its 20-node discrepancy reference; the three bearings calibrated on a
+    // contact-free run and held)
+    let shipped = drillprobe::study::Study::load(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("studies/contact_localization.toml"),
+    )
+    .unwrap();
+    let drillprobe::study::spec::StudySpec::ContactLocalization(shipped) = shipped.spec else {
+        panic!("studies/contact_localization.toml is a contact_localization study")
     };
+    let (lumped, _, calibration_data, unknowns) = estimation_inputs();
+    let choice = shipped.estimator;
     let sel = BenchSelection {
         variant: Some("table3_l1".into()),
         overrides: Default::default(),
@@ -256,20 +258,7 @@ fn localization(c: &mut Criterion) {
         lumped.experiment.clone(),
         rc.settings(),
     );
-    let settings = LocalizationSettings {
-        candidates: 16,
-        shortlist: 2,
-        profile_points: 16,
-        profile_iterations: 4,
-        free_iterations: 20,
-        zoom_points: 9,
-        zoom_half_width: 0.03,
-        zoom_iterations: 2,
-        zoom_when: drillprobe::inverse::localization::ZoomWhen::Resolvable,
-        zoom_extent: drillprobe::inverse::localization::ZoomExtent::Threshold,
-        noise_floor_gain: 0.1,
-        ..Default::default()
-    };
+    let settings = shipped.localization;
     let mut group = c.benchmark_group("localization");
     group.sample_size(10);
     group.measurement_time(std::time::Duration::from_secs(60));

@@ -355,13 +355,12 @@ where
             // with sensitive trials `apply` finds the residuals the Jacobian's solve left, and
             // a failed solve is a rejected step (as NaN residuals are); only the first trial
             // of an iteration: after a rejection the next, more damped, ones are often
-            // rejected too (a rough misfit took 60 in a row), and those are plain solves
-            let r_new = if !self.settings.sensitive_trials || attempt > 0 {
-                problem.apply(&trial)?
-            } else if problem.jacobian(&trial).is_ok() {
-                problem.apply(&trial)?
-            } else {
+            // rejected too, and those are plain solves
+            let sensitive = self.settings.sensitive_trials && attempt == 0;
+            let r_new = if sensitive && problem.jacobian(&trial).is_err() {
                 vec![f64::NAN; m]
+            } else {
+                problem.apply(&trial)?
             };
             let c_new = half_norm2(&r_new);
             if nielsen {

@@ -96,9 +96,7 @@ fn refine<O: ContactOperator>(
 ) -> Refinement<O::Parameter> {
     let mut u = unknowns.to_vec();
     u[0].initial = position_m.clamp(u[0].lower, u[0].upper);
-    for (k, v) in held.iter().enumerate() {
-        u[k + 1].initial = v.clamp(u[k + 1].lower, u[k + 1].upper);
-    }
+    start_held_fit_from(&mut u, held);
     let problem = base
         .with_operator(contact_op.clone())
         .with_unknowns(u.clone());
@@ -145,8 +143,8 @@ fn detection_statistic(no_contact_cost: f64, cost: f64, residuals: f64) -> (f64,
     (s2, 2.0 * (no_contact_cost - cost) / s2)
 }
 
-/// Sets the starts of a held fit's unknowns (`unknowns[1..]`: x_c, `unknowns[0]`, is held) to
-/// another held fit's `estimate`, within their bounds.
+/// Sets the starts of the unknowns after x_c (`unknowns[1..]`) to a held fit's `estimate`,
+/// within their bounds.
 fn start_held_fit_from<P>(unknowns: &mut [Unknown<P>], estimate: &[f64]) {
     for (u, v) in unknowns[1..].iter_mut().zip(estimate) {
         u.initial = v.clamp(u.lower, u.upper);
@@ -701,10 +699,10 @@ pub fn localize<O: ContactOperator>(
     stage("detection test and intervals");
     // the best refinement's predicted signals (for the recording), beside the intervals
     let best_problem = refined.first().map(|best| {
-        let problem = base
-            .with_operator(contact_op.clone())
-            .with_unknowns(best.unknowns.clone());
-        (problem, best.fit.estimate.clone())
+        (
+            refinement_problem(&base, &contact_op, best),
+            best.fit.estimate.clone(),
+        )
     });
     let predict_best = || {
         best_problem
@@ -750,14 +748,8 @@ pub fn localize<O: ContactOperator>(
                     }
                     // the zoom decision's solve, if it was at this refinement's estimate
                     let kept = best_at.take_if(|at| at.estimate == fit.estimate);
-                    let at = || {
-                        kept.map_or_else(
-                            || at_estimate(&base, &contact_op, &refined[i], settings),
-                            Ok,
-                        )
-                    };
                     match contact_interval(
-                        at,
+                        kept,
                         &base,
                         &contact_op,
                         &refined[i],
@@ -984,6 +976,16 @@ struct AtEstimate {
     unc: super::uncertainty::Uncertainty,
 }
 
+/// The problem of `refinement` on `contact_op`: its unknowns, `base`'s data.
+fn refinement_problem<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    refinement: &Refinement<O::Parameter>,
+) -> OutputErrorProblem<O> {
+    base.with_operator(contact_op.clone())
+        .with_unknowns(refinement.unknowns.clone())
+}
+
 /// [`AtEstimate`] of `refinement` (one sensitivity solve), or why it failed.
 fn at_estimate<O: ContactOperator>(
     base: &OutputErrorProblem<O>,
@@ -991,9 +993,19 @@ fn at_estimate<O: ContactOperator>(
     refinement: &Refinement<O::Parameter>,
     settings: &LocalizationSettings,
 ) -> Result<AtEstimate, String> {
-    let problem = base
-        .with_operator(contact_op.clone())
-        .with_unknowns(refinement.unknowns.clone());
+    at_estimate_of(
+        &refinement_problem(base, contact_op, refinement),
+        refinement,
+        settings,
+    )
+}
+
+/// [`at_estimate`] on the refinement's problem.
+fn at_estimate_of<O: ContactOperator>(
+    problem: &OutputErrorProblem<O>,
+    refinement: &Refinement<O::Parameter>,
+    settings: &LocalizationSettings,
+) -> Result<AtEstimate, String> {
     let theta = problem.encode(&refinement.fit.estimate);
     let (r, jac) = problem
         .residuals_and_jacobian(&theta)
@@ -1155,9 +1167,10 @@ fn profile_interval(
 type ContactInterval = (Interval, Interval, String);
 
 /// The intervals of x_c and T_c0 at a refinement: HAC ⊕ model discrepancy ⊕ consider terms.
+/// `kept`: its [`AtEstimate`] if one was computed already.
 #[allow(clippy::too_many_arguments)]
 fn contact_interval<O: ContactOperator>(
-    at: impl FnOnce() -> Result<AtEstimate, String> + Send,
+    kept: Option<AtEstimate>,
     base: &OutputErrorProblem<O>,
     contact_op: &O,
     refinement: &Refinement<O::Parameter>,
@@ -1168,13 +1181,11 @@ fn contact_interval<O: ContactOperator>(
 ) -> Result<ContactInterval, String> {
     let fit = &refinement.fit;
     // the three solves of the interval, side by side: the estimator's sensitivities at the
-    // estimate (`at`, unless it is kept from the zoom decision), the finer reference there
-    // (its residuals) and the estimator's sensitivities to the calibrated values (the consider
-    // covariance)
-    let problem = base
-        .with_operator(contact_op.clone())
-        .with_unknowns(refinement.unknowns.clone());
+    // estimate (unless `kept`), the finer reference there (its residuals) and the estimator's
+    // sensitivities to the calibrated values (the consider covariance)
+    let problem = refinement_problem(base, contact_op, refinement);
     let theta = problem.encode(&fit.estimate);
+    let at = || kept.map_or_else(|| at_estimate_of(&problem, refinement, settings), Ok);
     let consider_jacobian = || -> Result<Option<Vec<Vec<f64>>>, String> {
         if considered.is_empty() {
             return Ok(None);
