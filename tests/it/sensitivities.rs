@@ -346,3 +346,49 @@ fn a_node_at_the_contact_converges_faster_than_a_fine_uniform_chain() {
         }
     }
 }
+
+#[test]
+fn contact_chain_signals_converge_with_the_mesh_away_from_j2() {
+    // predicted current and drive speed (4 V clamp test) of a contact chain with n fixed
+    // nodes against 160, in noise units (σ = 5 mA, 0.01 rad/s): in the first segment, mid
+    // shaft and between J2 and J1 it falls by more than 8 per doubling of n (second order in
+    // the signals is 16; measured about 20: 0.52 / 0.026 / 0.0011 at 0.3 m) and is below
+    // 0.005 at 80 nodes.
+    // (Within about 4 cm of J2 at 0.05 N·m and above it does not converge: the contact node
+    // chatters on Ψ2's falling branch by an amount that depends on the mesh, README, inverse
+    // problems: at 1.76 m, 0.075 N·m ½χ² of 80 against 160 nodes is about 100.)
+    let bench = paper_bench(Some("table3_l1"));
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let settings = IntegratorSettings {
+        rtol: 1e-7,
+        atol: 1e-10,
+        ..Default::default()
+    };
+    let signals = |n: usize, x_c: f64| -> Vec<(f64, f64)> {
+        let m = contact_chain(&bench, n, x_c);
+        let traj = simulate(&m, &experiment, settings);
+        assert_eq!(traj.times_s.len(), 3001, "{}", m.label);
+        traj.states
+            .iter()
+            .map(|y| (y[m.current_index()], m.speeds(y).0))
+            .collect()
+    };
+    for x_c in [0.3, 1.0, 2.1] {
+        let finest = signals(160, x_c);
+        let half_chi2: Vec<f64> = [20, 40, 80]
+            .iter()
+            .map(|&n| {
+                0.5 * signals(n, x_c)
+                    .iter()
+                    .zip(&finest)
+                    .map(|(a, b)| ((a.0 - b.0) / 0.005).powi(2) + ((a.1 - b.1) / 0.01).powi(2))
+                    .sum::<f64>()
+            })
+            .collect();
+        assert!(
+            half_chi2.windows(2).all(|w| w[1] < w[0] / 8.0) && half_chi2[2] < 0.005,
+            "x_c = {x_c} m: ½χ² of 20 / 40 / 80 against 160 nodes {half_chi2:?}"
+        );
+    }
+}
