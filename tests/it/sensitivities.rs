@@ -262,14 +262,33 @@ fn contact_chain_sensitivities_to_the_contact_match_finite_differences_across_th
     }
 }
 
+/// Predicted current and drive speed of `m` on the 4 V clamp test (3 s, 1 ms samples).
+fn clamp_test_signals(m: &CoupledBench, settings: IntegratorSettings) -> Vec<(f64, f64)> {
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let traj = simulate(m, &experiment, settings);
+    assert_eq!(traj.times_s.len(), 3001, "{}", m.label);
+    traj.states
+        .iter()
+        .map(|y| (y[m.current_index()], m.speeds(y).0))
+        .collect()
+}
+
+/// ½χ² between two sets of (current, drive speed) in noise units (σ = 5 mA, 0.01 rad/s).
+fn half_chi2_between(a: &[(f64, f64)], b: &[(f64, f64)]) -> f64 {
+    0.5 * a
+        .iter()
+        .zip(b)
+        .map(|(a, b)| ((a.0 - b.0) / 0.005).powi(2) + ((a.1 - b.1) / 0.01).powi(2))
+        .sum::<f64>()
+}
+
 #[test]
 fn a_node_at_the_contact_converges_faster_than_a_fine_uniform_chain() {
     // predicted current and drive speed (4 V clamp test) of a contact 4 cm left of J2, against
     // a 160-node uniform chain, in noise units (σ = 5 mA, 0.01 rad/s): the contact chain with
     // 12 fixed nodes beats a uniform chain of 40; without contacts it is the uniform chain
     let bench = paper_bench(Some("table3_l1"));
-    let experiment =
-        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let settings = IntegratorSettings {
         rtol: 1e-8,
         atol: 1e-11,
@@ -288,25 +307,12 @@ fn a_node_at_the_contact_converges_faster_than_a_fine_uniform_chain() {
         );
         m
     };
-    let signals = |m: &CoupledBench| -> Vec<(f64, f64)> {
-        let traj = simulate(m, &experiment, settings);
-        assert_eq!(traj.times_s.len(), 3001, "{}", m.label);
-        traj.states
-            .iter()
-            .map(|y| (y[m.current_index()], m.speeds(y).0))
-            .collect()
-    };
+    let signals = |m: &CoupledBench| clamp_test_signals(m, settings);
     let uniform = |n| {
         CoupledBench::lumped_distributed(&bench, &LumpedChain::uniform(&bench, n).unwrap()).unwrap()
     };
     let reference = signals(&with_contact(uniform(160)));
-    let half_chi2 = |s: &[(f64, f64)]| {
-        0.5 * s
-            .iter()
-            .zip(&reference)
-            .map(|(a, b)| ((a.0 - b.0) / 0.005).powi(2) + ((a.1 - b.1) / 0.01).powi(2))
-            .sum::<f64>()
-    };
+    let half_chi2 = |s: &[(f64, f64)]| half_chi2_between(s, &reference);
     let uniform40 = half_chi2(&signals(&with_contact(uniform(40))));
     let contact12 = half_chi2(&signals(&contact_chain(&bench, 12, x_c)));
     let contact24 = half_chi2(&signals(&contact_chain(&bench, 24, x_c)));
@@ -358,33 +364,17 @@ fn contact_chain_signals_converge_with_the_mesh_away_from_j2() {
     // chatters on Ψ2's falling branch by an amount that depends on the mesh, README, inverse
     // problems: at 1.76 m, 0.075 N·m ½χ² of 80 against 160 nodes is about 100.)
     let bench = paper_bench(Some("table3_l1"));
-    let experiment =
-        Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let settings = IntegratorSettings {
         rtol: 1e-7,
         atol: 1e-10,
         ..Default::default()
     };
-    let signals = |n: usize, x_c: f64| -> Vec<(f64, f64)> {
-        let m = contact_chain(&bench, n, x_c);
-        let traj = simulate(&m, &experiment, settings);
-        assert_eq!(traj.times_s.len(), 3001, "{}", m.label);
-        traj.states
-            .iter()
-            .map(|y| (y[m.current_index()], m.speeds(y).0))
-            .collect()
-    };
+    let signals = |n: usize, x_c: f64| clamp_test_signals(&contact_chain(&bench, n, x_c), settings);
     for x_c in [0.3, 1.0, 2.1] {
         let finest = signals(160, x_c);
         let half_chi2: Vec<f64> = [20, 40, 80]
             .iter()
-            .map(|&n| {
-                0.5 * signals(n, x_c)
-                    .iter()
-                    .zip(&finest)
-                    .map(|(a, b)| ((a.0 - b.0) / 0.005).powi(2) + ((a.1 - b.1) / 0.01).powi(2))
-                    .sum::<f64>()
-            })
+            .map(|&n| half_chi2_between(&signals(n, x_c), &finest))
             .collect();
         assert!(
             half_chi2.windows(2).all(|w| w[1] < w[0] / 8.0) && half_chi2[2] < 0.005,
