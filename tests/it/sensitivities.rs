@@ -360,9 +360,9 @@ fn contact_chain_signals_converge_with_the_mesh_away_from_j2() {
     // shaft and between J2 and J1 it falls by more than 8 per doubling of n (second order in
     // the signals is 16; measured about 20: 0.52 / 0.026 / 0.0011 at 0.3 m) and is below
     // 0.005 at 80 nodes.
-    // (Within about 4 cm of J2 at 0.05 N·m and above it does not converge: the contact node
-    // chatters on Ψ2's falling branch by an amount that depends on the mesh, README, inverse
-    // problems: at 1.76 m, 0.075 N·m ½χ² of 80 against 160 nodes is about 100.)
+    // (Next to J2 at the higher levels it does not converge: whether the contact node
+    // chatters on Ψ2's falling branch depends on the mesh, README, inverse problems: at
+    // 1.70 m, 0.078 N·m 20, 40 and 80 nodes agree and 80 against 160 is ½χ² 56.)
     let bench = paper_bench(Some("table3_l1"));
     let settings = IntegratorSettings {
         rtol: 1e-7,
