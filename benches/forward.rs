@@ -456,12 +456,7 @@ fn contact_chain_solve(c: &mut Criterion) {
     let mut model = CoupledBench::contact_chain(&bench, 12).unwrap();
     model.add_contact(
         "contact",
-        ContactFriction {
-            position_m: 1.0,
-            law: bench.bearing_friction(0.05),
-            active_from_s: None,
-            active_until_s: None,
-        },
+        ContactFriction::always_active(1.0, bench.bearing_friction(0.05)),
     );
     let experiment =
         Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));

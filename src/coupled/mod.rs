@@ -61,6 +61,16 @@ pub struct ContactFriction {
 }
 
 impl ContactFriction {
+    /// A contact at `position_m` with `law`, active over the whole record.
+    pub fn always_active(position_m: f64, law: FrictionTorque) -> Self {
+        Self {
+            position_m,
+            law,
+            active_from_s: None,
+            active_until_s: None,
+        }
+    }
+
     fn active(&self, t: f64) -> bool {
         self.active_from_s.is_none_or(|a| t >= a) && self.active_until_s.is_none_or(|b| t < b)
     }

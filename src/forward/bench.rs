@@ -219,12 +219,7 @@ impl ContactOperator for BenchOperator {
 
     fn add_contact(&mut self, position_m: f64, level_n_m: f64) {
         let k = self.contact_count();
-        let contact = ContactFriction {
-            position_m,
-            law: self.contact_law(level_n_m),
-            active_from_s: None,
-            active_until_s: None,
-        };
+        let contact = ContactFriction::always_active(position_m, self.contact_law(level_n_m));
         self.model.add_contact(format!("contact{}", k + 1), contact);
     }
 

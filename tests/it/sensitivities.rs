@@ -107,18 +107,25 @@ fn forward_sensitivities_match_finite_differences_across_the_clamp() {
     }
 }
 
-fn contact_chain(bench: &drillprobe::bench::Bench, n_fixed: usize, x_c: f64) -> CoupledBench {
-    let mut model = CoupledBench::contact_chain(bench, n_fixed).unwrap();
+/// `model` with a contact of 0.05 N·m at `x_c`.
+fn with_contact(
+    bench: &drillprobe::bench::Bench,
+    mut model: CoupledBench,
+    x_c: f64,
+) -> CoupledBench {
     model.add_contact(
         "contact",
-        drillprobe::coupled::ContactFriction {
-            position_m: x_c,
-            law: bench.bearing_friction(0.05),
-            active_from_s: None,
-            active_until_s: None,
-        },
+        drillprobe::coupled::ContactFriction::always_active(x_c, bench.bearing_friction(0.05)),
     );
     model
+}
+
+fn contact_chain(bench: &drillprobe::bench::Bench, n_fixed: usize, x_c: f64) -> CoupledBench {
+    with_contact(
+        bench,
+        CoupledBench::contact_chain(bench, n_fixed).unwrap(),
+        x_c,
+    )
 }
 
 #[test]
@@ -295,18 +302,7 @@ fn a_node_at_the_contact_converges_faster_than_a_fine_uniform_chain() {
         ..Default::default()
     };
     let x_c = 1.70;
-    let with_contact = |mut m: CoupledBench| {
-        m.add_contact(
-            "contact",
-            drillprobe::coupled::ContactFriction {
-                position_m: x_c,
-                law: bench.bearing_friction(0.05),
-                active_from_s: None,
-                active_until_s: None,
-            },
-        );
-        m
-    };
+    let with_contact = |m: CoupledBench| with_contact(&bench, m, x_c);
     let signals = |m: &CoupledBench| clamp_test_signals(m, settings);
     let uniform = |n| {
         CoupledBench::lumped_distributed(&bench, &LumpedChain::uniform(&bench, n).unwrap()).unwrap()
