@@ -151,7 +151,7 @@ impl OperatorChoice {
     /// The converged operator that measures this estimator's model discrepancy: the modal model
     /// with at least 24 modes (twice the estimator's if it is modal, at most 60), with the
     /// estimator's modal damping (absolute for a lumped estimator); for a contact chain the
-    /// contact chain with three times its fixed nodes (at least 40).
+    /// contact chain with 8 more fixed nodes.
     pub fn discrepancy_reference(&self) -> OperatorChoice {
         if self.operator == OperatorKind::ContactChain {
             // 8 more fixed nodes: a finer mesh is not a better reference next to J2, where a

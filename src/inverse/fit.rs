@@ -175,6 +175,42 @@ pub struct FitReport {
     pub status: FitStatus,
     /// The forward solves of this fit.
     pub counts: SolveCounts,
+    /// The residuals and Jacobian at the estimate (None where the fit failed), kept so that
+    /// the estimate's interval needs no second sensitivity solve.
+    pub final_point: Option<Arc<FinalPoint>>,
+}
+
+/// A fit's whitened residuals r and ∂r/∂θ at its estimate, and the integrator tolerance of
+/// the operator they were solved with (its interval may be taken on the same problem at other
+/// tolerances, whose residuals differ).
+#[derive(Debug)]
+pub struct FinalPoint {
+    /// The estimate (SI; θ's round trip through the parameters is not exact, so the point is
+    /// matched by the estimate).
+    pub estimate: Vec<f64>,
+    /// r(θ).
+    pub residuals: Vec<f64>,
+    /// ∂r/∂θ (rows: residuals).
+    pub jacobian: Vec<Vec<f64>>,
+    /// The operator's relative tolerance (None: it has no adaptive integrator).
+    pub relative_tolerance: Option<f64>,
+}
+
+impl FinalPoint {
+    /// r and ∂r/∂θ if they belong to `problem` at `estimate`: the same point, as many unknowns
+    /// and the same integrator tolerance (a problem built from the fit's operator and unknowns).
+    pub fn on<O: ForwardOperator>(
+        &self,
+        problem: &OutputErrorProblem<O>,
+        estimate: &[f64],
+    ) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
+        let columns = self.jacobian.first().map_or(0, |row| row.len());
+        (self.estimate == estimate
+            && columns == problem.unknowns.len()
+            && self.residuals.len() == problem.data.residual_count()
+            && self.relative_tolerance == problem.operator.relative_tolerance())
+        .then(|| (self.residuals.clone(), self.jacobian.clone()))
+    }
 }
 
 impl FitReport {
@@ -294,6 +330,7 @@ pub fn fit_output_error<O: ForwardOperator>(
         iterations,
         status: FitStatus::NumericalFailure { reason },
         counts: problem.counts(),
+        final_point: None,
     };
     let (r0, j0) = match problem.residuals_and_jacobian(&theta0) {
         Ok(x) => x,
@@ -329,6 +366,7 @@ pub fn fit_output_error<O: ForwardOperator>(
         }
         Err(e) => return failed(e.to_string(), iterations()),
     };
+    // (the problem's cache: the sensitivity solve at the last accepted point)
     let (r, jac) = match problem.residuals_and_jacobian(&theta) {
         Ok(x) => x,
         Err(e) => return failed(format!("at the estimate: {e}"), iterations()),
@@ -363,11 +401,18 @@ pub fn fit_output_error<O: ForwardOperator>(
             reason: "the optimizer stopped without a reason".into(),
         },
     };
+    let estimate = problem.decode(&theta);
     FitReport {
-        estimate: problem.decode(&theta),
+        estimate: estimate.clone(),
         cost: half_norm2(&r),
         iterations: iterations(),
         status,
         counts: problem.counts(),
+        final_point: Some(Arc::new(FinalPoint {
+            estimate,
+            residuals: r,
+            jacobian: jac,
+            relative_tolerance: problem.operator.relative_tolerance(),
+        })),
     }
 }

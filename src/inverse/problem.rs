@@ -98,6 +98,11 @@ impl SolveCounters {
 
 type Cached = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
 
+/// How many sensitivity solves the cache keeps (the most recent first): two, so that an
+/// optimizer's accepted point survives the sensitivity solve of a rejected trial step after it
+/// (the estimate's residuals and Jacobian are then found, not solved again).
+const CACHED_POINTS: usize = 2;
+
 /// The output-error problem (see the module docs).
 #[derive(Clone)]
 pub struct OutputErrorProblem<O: ForwardOperator> {
@@ -109,7 +114,7 @@ pub struct OutputErrorProblem<O: ForwardOperator> {
     pub unknowns: Vec<Unknown<O::Parameter>>,
     own: Arc<SolveCounters>,
     shared: Arc<SolveCounters>,
-    cache: Arc<Mutex<Option<Cached>>>,
+    cache: Arc<Mutex<Vec<Cached>>>,
 }
 
 impl<O: ForwardOperator> OutputErrorProblem<O> {
@@ -244,10 +249,8 @@ impl<O: ForwardOperator> OutputErrorProblem<O> {
     /// Whitened residuals r(θ) (channels concatenated); NaN everywhere if the solve failed.
     pub fn residuals(&self, theta: &[f64]) -> Vec<f64> {
         if let Ok(g) = self.cache.lock() {
-            if let Some((t, r, _)) = g.as_ref() {
-                if t == theta {
-                    return r.clone();
-                }
+            if let Some((_, r, _)) = g.iter().find(|(t, _, _)| t == theta) {
+                return r.clone();
             }
         }
         match self.predict_plain(&self.decode(theta)) {
@@ -262,10 +265,8 @@ impl<O: ForwardOperator> OutputErrorProblem<O> {
         theta: &[f64],
     ) -> Result<(Vec<f64>, Vec<Vec<f64>>), ForwardFailure> {
         if let Ok(g) = self.cache.lock() {
-            if let Some((t, r, j)) = g.as_ref() {
-                if t == theta {
-                    return Ok((r.clone(), j.clone()));
-                }
+            if let Some((_, r, j)) = g.iter().find(|(t, _, _)| t == theta) {
+                return Ok((r.clone(), j.clone()));
             }
         }
         let p = self.decode(theta);
@@ -291,7 +292,8 @@ impl<O: ForwardOperator> OutputErrorProblem<O> {
             }
         }
         if let Ok(mut g) = self.cache.lock() {
-            *g = Some((theta.to_vec(), r.clone(), jac.clone()));
+            g.insert(0, (theta.to_vec(), r.clone(), jac.clone()));
+            g.truncate(CACHED_POINTS);
         }
         Ok((r, jac))
     }

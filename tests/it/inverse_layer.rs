@@ -627,3 +627,70 @@ fn rejected_steps_stop_at_the_noise_floor_of_their_predicted_gain() {
         without.counts
     );
 }
+
+/// A fit whose last trial step was rejected ends at the point it had accepted before: the
+/// problem's cache keeps that point's sensitivity solve beside the rejected trial's, so neither
+/// the iterate observer nor the final gain test solves it again, and the fit hands it on
+/// (`FitReport::final_point`) to whoever takes the estimate's interval on the same problem.
+#[test]
+fn the_estimate_s_sensitivities_are_solved_once_and_kept_with_the_fit() {
+    let d = data(2);
+    let (p_ls, _) = least_squares(&d);
+    let start = [p_ls[0] * 1.5, p_ls[1] * 0.7, p_ls[2] * 1.2];
+    // every step uphill: the one iteration's trials are all rejected, the estimate is the start
+    let op = LinearOperator {
+        negated_sensitivities: true,
+        ..operator()
+    };
+    let problem = OutputErrorProblem::new(op.clone(), d.clone(), unknowns(start));
+    let settings = FitSettings {
+        noise_floor_gain: 0.1,
+        ..FitSettings::iterations(10)
+    };
+    let fit = fit_output_error(&problem, &start, &settings);
+    assert_eq!(fit.estimate, start.to_vec());
+    assert!(fit.counts.plain_solves >= 2, "{:?}", fit.counts);
+    // the start's sensitivity solve and the first trial's: none more at the estimate
+    assert_eq!(fit.counts.sensitivity_solves, 2, "{:?}", fit.counts);
+    let kept = fit
+        .final_point
+        .as_ref()
+        .expect("the fit keeps its final point");
+    // on a problem built like the fit's: what a solve there gives
+    let again = OutputErrorProblem::new(op.clone(), d.clone(), unknowns(start));
+    let solved = again
+        .residuals_and_jacobian(&again.encode(&fit.estimate))
+        .unwrap();
+    assert_eq!(kept.on(&again, &fit.estimate), Some(solved));
+    assert!(
+        0.5 * kept.residuals.iter().map(|r| r * r).sum::<f64>() == fit.cost,
+        "the kept residuals are the fit's cost"
+    );
+    // not at another point, nor for other unknowns
+    let mut elsewhere = fit.estimate.clone();
+    elsewhere[1] *= 1.0 + 1e-12;
+    assert_eq!(kept.on(&again, &elsewhere), None);
+    let fewer = OutputErrorProblem::new(op, d, unknowns(start)[..2].to_vec());
+    assert_eq!(kept.on(&fewer, &fit.estimate[..2]), None);
+}
+
+/// The cache holds the last two sensitivity solves: a third point evicts the oldest.
+#[test]
+fn the_problem_caches_its_last_two_sensitivity_solves() {
+    let problem = OutputErrorProblem::new(operator(), data(1), unknowns([1.0, 1.0, 1.0]));
+    let theta = |k: f64| vec![0.1 * k, 0.0, -0.1 * k];
+    let solve = |k: f64| problem.residuals_and_jacobian(&theta(k)).unwrap();
+    let first = solve(1.0);
+    solve(2.0);
+    assert_eq!(solve(1.0), first, "a cached point is its solve");
+    assert_eq!(problem.residuals(&theta(2.0)), solve(2.0).0);
+    assert_eq!(problem.counts().sensitivity_solves, 2);
+    assert_eq!(problem.counts().plain_solves, 0);
+    solve(3.0);
+    solve(1.0);
+    assert_eq!(
+        problem.counts().sensitivity_solves,
+        4,
+        "point 1 was evicted by 3"
+    );
+}

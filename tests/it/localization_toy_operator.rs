@@ -24,6 +24,7 @@ use drillprobe::inverse::LocalizationSettings;
 use drillprobe::measurement::{MeasuredChannel, MeasuredData};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
+use std::sync::{Arc, Mutex};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum BumpParameter {
@@ -73,6 +74,8 @@ struct BumpOperator {
     offset: f64,
     contacts: Vec<(f64, f64)>,
     rtol: f64,
+    /// The contacts of every plain solve (`predict`), shared by its clones.
+    plain_solves: Arc<Mutex<Vec<Vec<(f64, f64)>>>>,
 }
 
 impl BumpOperator {
@@ -147,6 +150,9 @@ impl ForwardOperator for BumpOperator {
         self.rtol *= factor;
     }
     fn predict(&self, channels: &[Channel]) -> Result<Prediction, ForwardFailure> {
+        if let Ok(mut solves) = self.plain_solves.lock() {
+            solves.push(self.contacts.clone());
+        }
         Ok(Prediction {
             signals: channels.iter().map(|_| self.signal()).collect(),
         })
@@ -196,6 +202,7 @@ fn operator(rtol: f64) -> BumpOperator {
         offset: 0.4,
         contacts: vec![],
         rtol,
+        plain_solves: Arc::default(),
     }
 }
 
@@ -352,4 +359,58 @@ fn the_dense_profile_walked_to_the_threshold_gives_the_window_s_interval_in_fewe
             ca.position.low <= TRUE_POSITION_M + 0.02 && TRUE_POSITION_M - 0.02 <= ca.position.high
         );
     }
+}
+
+/// The retry of a stalled best runs beside the misfit profile and, once taken, solves its
+/// interval there: the finer reference is solved once, at the retried estimate, and the
+/// estimate's sensitivities are the retried fit's own (at the tighter tolerance), not solved
+/// again.
+#[test]
+fn a_taken_retry_solves_the_finer_reference_once_at_its_estimate() {
+    let settings = LocalizationSettings {
+        level_max_n_m: 1.0,
+        stalled_rtol_factor: 0.01,
+        ..LocalizationSettings::default()
+    };
+    let nuisance = vec![Unknown {
+        parameter: BumpParameter::Offset,
+        initial: 0.3,
+        lower: 1e-3,
+        upper: 10.0,
+    }];
+    let mut retried = 0;
+    for seed in 1..=8 {
+        let reference = operator(0.0);
+        let report = localize(
+            &operator(1e-6),
+            Some(&reference),
+            data(seed),
+            nuisance.clone(),
+            None,
+            &settings,
+            &|_| {},
+        );
+        let Some(retry) = &report.tolerance_retry else {
+            continue;
+        };
+        retried += 1;
+        assert!(retry.accepted, "seed {seed}: {retry:?}");
+        let best = &report.refinements[0];
+        let c = report.best().expect("a contact is reported");
+        assert_eq!(c.position_m, best.fit.estimate[0]);
+        let solved = reference.plain_solves.lock().unwrap().clone();
+        assert_eq!(
+            solved,
+            vec![vec![(best.fit.estimate[0], best.fit.estimate[1])]],
+            "seed {seed}: the reference's solves"
+        );
+        let kept = best
+            .fit
+            .final_point
+            .as_ref()
+            .expect("the retry keeps its point");
+        assert_eq!(kept.relative_tolerance, Some(1e-8));
+        assert!(c.position.parts.sandwich > 0.0);
+    }
+    assert!(retried >= 2, "{retried} of 8 seeds retried");
 }

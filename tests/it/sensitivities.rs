@@ -378,3 +378,50 @@ fn contact_chain_signals_converge_with_the_mesh_away_from_j2() {
         );
     }
 }
+
+#[test]
+fn a_sensitivity_does_not_depend_on_which_others_are_solved_with_it() {
+    // the localization's consider covariance solves the sensitivities to the calibrated values
+    // alone (the estimated parameters' columns are the fit's): they must be those of the full
+    // set, to the integrator's tolerance (contact chain, contact at 1.0 m, 4 V clamp test,
+    // rtol 1e-6 as the estimator runs; measured: at most 1.5e-4 of the column's largest value)
+    use BenchParameter as P;
+    let bench = paper_bench(Some("table3_l1"));
+    let model = contact_chain(&bench, 12, 1.0);
+    let experiment =
+        Experiment::clamp_test(4.0, 3.0, 1e-2, Some(Clamp::from(1.2, ClampMode::ExactLock)));
+    let settings = IntegratorSettings {
+        rtol: 1e-6,
+        atol: 1e-9,
+        ..Default::default()
+    };
+    let considered = [P::DriveFrictionNm, P::Rotor1FrictionNm];
+    let mut full = vec![
+        P::ContactPositionM(0),
+        P::ContactLevelNm(0),
+        P::ArmatureResistanceOhm,
+    ];
+    full.extend(considered);
+    let all = simulate_with_sensitivities(&model, &experiment, &full, settings);
+    let alone = simulate_with_sensitivities(&model, &experiment, &considered, settings);
+    let (ic, n) = (model.current_index(), model.n_coordinates());
+    for (q, p) in considered.iter().enumerate() {
+        for state in [ic, n] {
+            let column = |s: &drillprobe::simulate::SensitivityTrajectory, q: usize| -> Vec<f64> {
+                s.sensitivities.iter().map(|at| at[q][state]).collect()
+            };
+            let (a, b) = (column(&all, 3 + q), column(&alone, q));
+            let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let worst = a
+                .iter()
+                .zip(&b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(scale > 0.0);
+            assert!(
+                worst <= 1e-3 * scale,
+                "∂y[{state}]/∂{}: differs by {worst:e} (scale {scale:e})",
+                p.name()
+            );
+        }
+    }
+}

@@ -24,7 +24,10 @@
 //!    converged point below the best refinement becomes the estimate, and it gives the
 //!    position interval (profile likelihood); then a best refinement still short of
 //!    convergence is refined once more at tighter tolerances (`stalled_rtol_factor`), which
-//!    the rest of the run keeps (the dense profile is computed again with them);
+//!    the rest of the run keeps (the dense profile is computed again with them). That retry
+//!    runs beside the profile, from the best refinement of step 3, and once taken is followed
+//!    there by its interval's solves (the finer reference, the consider sensitivities; step 5);
+//!    both are used where that refinement is still the best when 4b and step 5 come;
 //! 5. a likelihood-ratio test against the contact-free fit (χ²(2) at the false-alarm
 //!    probability, residual variance scaled), and intervals = HAC sandwich ⊕ model
 //!    discrepancy (a finer reference operator) ⊕ consider terms of the calibrated values.
@@ -128,6 +131,126 @@ fn refine_again<O: ContactOperator>(
     again.start_position_m = best.start_position_m;
     again.start_level_n_m = best.start_level_n_m;
     again
+}
+
+/// A refinement retried at tighter tolerances (4b): the record, the new refinement and the
+/// operator at those tolerances.
+struct Retried<O: ContactOperator> {
+    record: ToleranceRetry,
+    again: Refinement<O::Parameter>,
+    tight: O,
+}
+
+/// `best` refined once more from where it stopped, on `contact_op` with its tolerances scaled
+/// by `stalled_rtol_factor`; None where there is no such retry (factor 1, or an operator
+/// without an adaptive integrator). Taken if it converged or ended lower.
+fn retry_at_tighter_tolerances<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    best: &Refinement<O::Parameter>,
+    settings: &LocalizationSettings,
+) -> Option<Retried<O>> {
+    let factor = settings.stalled_rtol_factor;
+    let rtol = contact_op.relative_tolerance().filter(|_| factor < 1.0)?;
+    let mut tight = contact_op.clone();
+    tight.scale_tolerances(factor);
+    let again = refine_again(base, &tight, best, settings);
+    let accepted = again.fit.cost.is_finite()
+        && (again.fit.status.is_converged() || again.fit.cost <= best.fit.cost);
+    Some(Retried {
+        record: ToleranceRetry {
+            rtol: [rtol, rtol * factor],
+            stalled_status: best.fit.status.clone(),
+            stalled_position_m: best.fit.estimate[0],
+            stalled_cost: best.fit.cost,
+            accepted,
+        },
+        again,
+        tight,
+    })
+}
+
+/// The retry of a stalled best refinement run beside the profile (step 4), with the solves of
+/// its interval where it was taken, and the refinement it retried.
+struct Speculative<O: ContactOperator> {
+    stalled_estimate: Vec<f64>,
+    stalled_cost: f64,
+    retried: Retried<O>,
+    solves: Option<IntervalSolves>,
+}
+
+/// The solves of a refinement's interval besides its own sensitivities (which its fit kept):
+/// the finer reference's residuals at the estimate (the model discrepancy), the estimator's
+/// sensitivities to the calibrated values alone (the consider covariance) and, if asked, the
+/// predicted signals (the recording's).
+struct IntervalSolves {
+    /// The refinement's estimate (SI) they were solved at.
+    estimate: Vec<f64>,
+    reference_residuals: Option<Vec<f64>>,
+    consider_jacobian: Result<Option<Vec<Vec<f64>>>, String>,
+    prediction: Option<Vec<Vec<f64>>>,
+}
+
+/// [`IntervalSolves`] of `refinement` on `contact_op` (the three solves side by side).
+fn interval_solves<O: ContactOperator>(
+    base: &OutputErrorProblem<O>,
+    contact_op: &O,
+    refinement: &Refinement<O::Parameter>,
+    reference_without_contact: Option<&O>,
+    considered: &[(O::Parameter, f64)],
+    with_prediction: bool,
+) -> IntervalSolves {
+    let fit = &refinement.fit;
+    let problem = refinement_problem(base, contact_op, refinement);
+    let theta = problem.encode(&fit.estimate);
+    // (at the estimate, with only the calibrated values as the unknowns: the estimated ones'
+    // columns are the fit's)
+    let consider_jacobian = || -> Result<Option<Vec<Vec<f64>>>, String> {
+        if considered.is_empty() {
+            return Ok(None);
+        }
+        let at = problem.operator_at(&fit.estimate);
+        let (u, p): (Vec<Unknown<O::Parameter>>, Vec<f64>) = considered
+            .iter()
+            .map(|(param, _)| {
+                let v = at.value(*param);
+                let u = Unknown {
+                    parameter: *param,
+                    initial: v,
+                    lower: v * 1e-3,
+                    upper: v * 1e3,
+                };
+                (u, v)
+            })
+            .unzip();
+        let ext = problem.with_operator(at).with_unknowns(u);
+        let (_, jac_ext) = ext
+            .residuals_and_jacobian(&ext.encode(&p))
+            .map_err(|e| e.to_string())?;
+        Ok(Some(jac_ext))
+    };
+    let reference_residuals = || {
+        reference_without_contact.map(|reference| {
+            let mut reference = reference.clone();
+            reference.add_contact(fit.estimate[0], fit.estimate[1]);
+            problem.with_operator(reference).residuals(&theta)
+        })
+    };
+    let prediction = || {
+        with_prediction
+            .then(|| problem.predict_plain(&fit.estimate).ok())
+            .flatten()
+    };
+    let (reference_residuals, (consider_jacobian, prediction)) =
+        rayon::join(reference_residuals, || {
+            rayon::join(consider_jacobian, prediction)
+        });
+    IntervalSolves {
+        estimate: fit.estimate.clone(),
+        reference_residuals,
+        consider_jacobian,
+        prediction,
+    }
 }
 
 /// The residual variance s² = max(2·½χ²/m, 1) of a fit of cost ½χ² to m residuals (1 at the
@@ -492,10 +615,33 @@ pub fn localize<O: ContactOperator>(
     let t_refine = started.elapsed().as_secs_f64();
     report.seconds.refinement = t_refine - t_screen;
     refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
-    // 4. the misfit profile, from the best solution
+    // 4. the misfit profile, from the best solution. Beside it, a best refinement that stopped
+    // short of convergence gets its retry at tighter tolerances (4b) and, where the retry is
+    // taken, the solves of its interval (step 5); 4b and step 5 use them if the best is still
+    // that refinement when they come (the profile and the dense profile seldom replace it, and
+    // the retry's solves follow one another, so they would otherwise leave a core idle)
     stage("misfit profile");
     let m_total = data.residual_count() as f64;
-    if let Some(best) = refined.first().cloned() {
+    // 4a and 4b refine the position of a detected contact: on data the best refinement does not
+    // tell from the contact-free fit (the likelihood-ratio test of step 5) they are skipped
+    let passes_detection = |r: &Refinement<O::Parameter>| {
+        detection_statistic(no_contact_cost, r.fit.cost, m_total).1 > settings.detection_threshold()
+    };
+    let stalled =
+        |r: &Refinement<O::Parameter>| !r.fit.status.is_converged() && passes_detection(r);
+    // the finer reference with the calibrated values (the model discrepancy of every interval);
+    // it keeps its tolerances when the estimator's are tightened (4b): its residuals at rtol
+    // 1e-6 and 1e-8 differ by ½χ² 0.009 where its contact node chatters (contact at 1.758 m,
+    // 20 fixed nodes, 4 V clamp test), against 47 between it and the 12-node estimator there
+    let reference_without_contact = reference.map(|r| {
+        let mut r = r.clone();
+        for (param, _) in &considered {
+            r.set_value(*param, op.value(*param));
+        }
+        r
+    });
+    let profile = || {
+        let best = refined.first()?;
         let px: Vec<f64> = if held_screening {
             report.held.iter().map(|h| h.position_m).collect()
         } else {
@@ -543,30 +689,45 @@ pub fn localize<O: ContactOperator>(
                 restarts.push((px[k], points[k].fit.estimate.clone()));
             }
         }
-        if !restarts.is_empty() {
-            report.restarts_m = restarts.iter().map(|r| r.0).collect();
-            let more: Vec<Refinement<O::Parameter>> = restarts
-                .par_iter()
-                .map(|(x, held)| refine(&base, &contact_op, &unknowns, *x, held, settings))
-                .collect();
+        let more: Vec<Refinement<O::Parameter>> = restarts
+            .par_iter()
+            .map(|(x, held)| refine(&base, &contact_op, &unknowns, *x, held, settings))
+            .collect();
+        Some((
+            points,
+            restarts.iter().map(|r| r.0).collect::<Vec<f64>>(),
+            more,
+        ))
+    };
+    let speculate = || {
+        let best = refined.first().filter(|b| stalled(b))?;
+        let retried = retry_at_tighter_tolerances(&base, &contact_op, best, settings)?;
+        let solves = retried.record.accepted.then(|| {
+            interval_solves(
+                &base,
+                &retried.tight,
+                &retried.again,
+                reference_without_contact.as_ref(),
+                &considered,
+                true,
+            )
+        });
+        Some(Speculative {
+            stalled_estimate: best.fit.estimate.clone(),
+            stalled_cost: best.fit.cost,
+            retried,
+            solves,
+        })
+    };
+    let (profiled, mut speculative) = rayon::join(profile, speculate);
+    if let Some((points, restarts_m, more)) = profiled {
+        if !more.is_empty() {
+            report.restarts_m = restarts_m;
             refined.extend(more);
             refined.sort_by(|a, b| a.fit.cost.total_cmp(&b.fit.cost));
         }
         report.profile = points;
     }
-    // 4a and 4b refine the position of a detected contact: on data the best refinement does not
-    // tell from the contact-free fit (the likelihood-ratio test of step 5) they are skipped
-    let passes_detection = |r: &Refinement<O::Parameter>| {
-        detection_statistic(no_contact_cost, r.fit.cost, m_total).1 > settings.detection_threshold()
-    };
-    // the finer reference with the calibrated values (the model discrepancy of every interval)
-    let mut reference_without_contact = reference.map(|r| {
-        let mut r = r.clone();
-        for (param, _) in &considered {
-            r.set_value(*param, op.value(*param));
-        }
-        r
-    });
     // 4a. the dense profile about the best refinement, and beside it the finer reference's
     // profile minimum there; a best free refinement still short of convergence (stalled
     // between kinks) gets one more round from where it stopped. The zoom decision's
@@ -620,33 +781,33 @@ pub fn localize<O: ContactOperator>(
     // 4b. a best refinement still short of convergence: once more from where it stopped at
     // tighter tolerances, which the rest of the run keeps if it is taken (the dense profile,
     // if there was one, is computed again with them, so that its misfits and the estimate's
-    // are alike)
-    let factor = settings.stalled_rtol_factor;
-    if let (true, Some(rtol)) = (factor < 1.0, contact_op.relative_tolerance()) {
-        if let Some(best) = refined
-            .first()
-            .filter(|b| !b.fit.status.is_converged() && passes_detection(b))
-            .cloned()
+    // are alike); the retry beside the profile (step 4) if it was of this refinement
+    let mut kept_solves: Option<IntervalSolves> = None;
+    if let Some(best) = refined.first().filter(|b| stalled(b)).cloned() {
+        let ahead = speculative
+            .take()
+            .filter(|s| s.stalled_estimate == best.fit.estimate && s.stalled_cost == best.fit.cost);
+        let retried = match ahead {
+            Some(s) => {
+                kept_solves = s.solves;
+                Some(s.retried)
+            }
+            None => {
+                stage("refinement at tighter tolerances");
+                retry_at_tighter_tolerances(&base, &contact_op, &best, settings)
+            }
+        };
+        if let Some(Retried {
+            record,
+            again,
+            tight,
+        }) = retried
         {
-            stage("refinement at tighter tolerances");
-            let mut tight = contact_op.clone();
-            tight.scale_tolerances(factor);
-            let again = refine_again(&base, &tight, &best, settings);
-            let accepted = again.fit.cost.is_finite()
-                && (again.fit.status.is_converged() || again.fit.cost <= best.fit.cost);
-            report.tolerance_retry = Some(ToleranceRetry {
-                rtol: [rtol, rtol * factor],
-                stalled_status: best.fit.status.clone(),
-                stalled_position_m: best.fit.estimate[0],
-                stalled_cost: best.fit.cost,
-                accepted,
-            });
+            let accepted = record.accepted;
+            report.tolerance_retry = Some(record);
             if accepted {
                 replace_best(&mut refined, again);
                 contact_op = tight;
-                if let Some(r) = reference_without_contact.as_mut() {
-                    r.scale_tolerances(factor);
-                }
                 best_at = None;
                 if !report.zoom.is_empty() {
                     let best = refined[0].clone();
@@ -657,6 +818,8 @@ pub fn localize<O: ContactOperator>(
                         &mut reference_minimum_m,
                     );
                 }
+            } else {
+                kept_solves = None;
             }
         }
     }
@@ -704,10 +867,24 @@ pub fn localize<O: ContactOperator>(
             best.fit.estimate.clone(),
         )
     });
+    // (the retry's solves beside the profile, if they are at the best's estimate)
+    let (mut ahead_solves, ahead_prediction) = match kept_solves {
+        Some(mut s)
+            if refined
+                .first()
+                .is_some_and(|b| b.fit.estimate == s.estimate) =>
+        {
+            let prediction = s.prediction.take();
+            (Some(s), prediction)
+        }
+        _ => (None, None),
+    };
     let predict_best = || {
-        best_problem
-            .as_ref()
-            .and_then(|(problem, estimate)| problem.predict_plain(estimate).ok())
+        ahead_prediction.or_else(|| {
+            best_problem
+                .as_ref()
+                .and_then(|(problem, estimate)| problem.predict_plain(estimate).ok())
+        })
     };
     let intervals = || {
         if let Some(best) = refined.first() {
@@ -748,8 +925,10 @@ pub fn localize<O: ContactOperator>(
                     }
                     // the zoom decision's solve, if it was at this refinement's estimate
                     let kept = best_at.take_if(|at| at.estimate == fit.estimate);
+                    let solved = ahead_solves.take_if(|s| s.estimate == fit.estimate);
                     match contact_interval(
                         kept,
+                        solved,
                         &base,
                         &contact_op,
                         &refined[i],
@@ -883,6 +1062,7 @@ fn dense_profile<O: ContactOperator>(
             let s2 = residual_variance(best.fit.cost, base.data.residual_count() as f64);
             // x̂ itself: the best refinement, as a held fit there would find it
             let mut centre = best.fit.clone();
+            centre.final_point = None;
             centre.estimate.remove(0);
             for it in &mut centre.iterations {
                 it.parameters.remove(0);
@@ -952,6 +1132,8 @@ fn dense_profile<O: ContactOperator>(
                 unknowns[k + 1].initial = *v;
             }
             let mut fit = p.fit.clone();
+            // (a held fit's residuals and Jacobian: no column for x_c)
+            fit.final_point = None;
             fit.estimate.insert(0, x);
             for it in &mut fit.iterations {
                 it.parameters.insert(0, x);
@@ -1007,9 +1189,19 @@ fn at_estimate_of<O: ContactOperator>(
     settings: &LocalizationSettings,
 ) -> Result<AtEstimate, String> {
     let theta = problem.encode(&refinement.fit.estimate);
-    let (r, jac) = problem
-        .residuals_and_jacobian(&theta)
-        .map_err(|e| e.to_string())?;
+    // the fit's own residuals and Jacobian where they belong to this problem (its operator at
+    // the same tolerance), else one sensitivity solve
+    let kept = refinement
+        .fit
+        .final_point
+        .as_ref()
+        .and_then(|f| f.on(problem, &refinement.fit.estimate));
+    let (r, jac) = match kept {
+        Some(x) => x,
+        None => problem
+            .residuals_and_jacobian(&theta)
+            .map_err(|e| e.to_string())?,
+    };
     let unc = gauss_newton_uncertainty(
         &r,
         &jac,
@@ -1167,10 +1359,12 @@ fn profile_interval(
 type ContactInterval = (Interval, Interval, String);
 
 /// The intervals of x_c and T_c0 at a refinement: HAC ⊕ model discrepancy ⊕ consider terms.
-/// `kept`: its [`AtEstimate`] if one was computed already.
+/// `kept`: its [`AtEstimate`] if one was computed already; `solved`: its other solves, if
+/// they were (used where their estimate is the refinement's).
 #[allow(clippy::too_many_arguments)]
 fn contact_interval<O: ContactOperator>(
     kept: Option<AtEstimate>,
+    solved: Option<IntervalSolves>,
     base: &OutputErrorProblem<O>,
     contact_op: &O,
     refinement: &Refinement<O::Parameter>,
@@ -1180,43 +1374,26 @@ fn contact_interval<O: ContactOperator>(
     z: f64,
 ) -> Result<ContactInterval, String> {
     let fit = &refinement.fit;
-    // the three solves of the interval, side by side: the estimator's sensitivities at the
-    // estimate (unless `kept`), the finer reference there (its residuals) and the estimator's
-    // sensitivities to the calibrated values (the consider covariance)
+    // the estimator's sensitivities at the estimate (unless `kept`, or kept by its fit) beside
+    // the other solves of the interval (unless `solved` at this estimate)
     let problem = refinement_problem(base, contact_op, refinement);
-    let theta = problem.encode(&fit.estimate);
     let at = || kept.map_or_else(|| at_estimate_of(&problem, refinement, settings), Ok);
-    let consider_jacobian = || -> Result<Option<Vec<Vec<f64>>>, String> {
-        if considered.is_empty() {
-            return Ok(None);
-        }
-        let mut u = problem.unknowns.clone();
-        let mut p = fit.estimate.clone();
-        for (param, _) in considered {
-            let v = problem.operator.value(*param);
-            u.push(Unknown {
-                parameter: *param,
-                initial: v,
-                lower: v * 1e-3,
-                upper: v * 1e3,
-            });
-            p.push(v);
-        }
-        let ext = problem.with_unknowns(u);
-        let (_, jac_ext) = ext
-            .residuals_and_jacobian(&ext.encode(&p))
-            .map_err(|e| e.to_string())?;
-        Ok(Some(jac_ext))
+    let solves = || {
+        solved
+            .filter(|s| s.estimate == fit.estimate)
+            .unwrap_or_else(|| {
+                interval_solves(
+                    base,
+                    contact_op,
+                    refinement,
+                    reference_without_contact,
+                    considered,
+                    false,
+                )
+            })
     };
-    let reference_residuals = || {
-        reference_without_contact.map(|reference| {
-            let mut reference = reference.clone();
-            reference.add_contact(fit.estimate[0], fit.estimate[1]);
-            problem.with_operator(reference).residuals(&theta)
-        })
-    };
-    let ((at, r_ref), jac_ext) =
-        rayon::join(|| rayon::join(at, reference_residuals), consider_jacobian);
+    let (at, solves) = rayon::join(at, solves);
+    let (r_ref, jac_ext) = (solves.reference_residuals, solves.consider_jacobian);
     let AtEstimate { r, jac, unc, .. } = at?;
     let shift = match r_ref {
         Some(r_ref) => {
@@ -1242,9 +1419,8 @@ fn contact_interval<O: ContactOperator>(
     // consider covariance: each calibrated value off by its standard deviation moves the
     // estimate by the Gauss–Newton response to that residual change
     if let Some(jac_ext) = jac_ext? {
-        let na = fit.estimate.len();
         for (k, (param, rel)) in considered.iter().enumerate() {
-            let delta: Vec<f64> = jac_ext.iter().map(|row| row[na + k] * rel).collect();
+            let delta: Vec<f64> = jac_ext.iter().map(|row| row[k] * rel).collect();
             let c = first_order_shift(&jac, &delta, settings.eigenvalue_cut)
                 .map_err(|e| e.to_string())?;
             rel_x.push(c[0]);
@@ -1295,6 +1471,7 @@ mod tests {
                             stopped_by: StopCause::IterationLimit,
                         },
                         counts: SolveCounts::default(),
+                        final_point: None,
                     },
                 }
             })
