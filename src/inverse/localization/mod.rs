@@ -719,7 +719,8 @@ pub fn localize<O: ContactOperator>(
             solves,
         })
     };
-    let (profiled, mut speculative) = rayon::join(profile, speculate);
+    // (the retry first: its solves follow one another, and the profile's run on the other core)
+    let (mut speculative, profiled) = rayon::join(speculate, profile);
     if let Some((points, restarts_m, more)) = profiled {
         if !more.is_empty() {
             report.restarts_m = restarts_m;
