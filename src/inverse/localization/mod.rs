@@ -177,6 +177,8 @@ struct Speculative<O: ContactOperator> {
     stalled_cost: f64,
     retried: Retried<O>,
     solves: Option<IntervalSolves>,
+    /// Its wall time [s].
+    seconds: f64,
 }
 
 /// The solves of a refinement's interval besides its own sensitivities (which its fit kept):
@@ -701,6 +703,7 @@ pub fn localize<O: ContactOperator>(
     };
     let speculate = || {
         let best = refined.first().filter(|b| stalled(b))?;
+        let began = std::time::Instant::now();
         let retried = retry_at_tighter_tolerances(&base, &contact_op, best, settings)?;
         let solves = retried.record.accepted.then(|| {
             interval_solves(
@@ -717,10 +720,12 @@ pub fn localize<O: ContactOperator>(
             stalled_cost: best.fit.cost,
             retried,
             solves,
+            seconds: began.elapsed().as_secs_f64(),
         })
     };
     // (the retry first: its solves follow one another, and the profile's run on the other core)
     let (mut speculative, profiled) = rayon::join(speculate, profile);
+    report.seconds.retry_beside_profile = speculative.as_ref().map_or(0.0, |s| s.seconds);
     if let Some((points, restarts_m, more)) = profiled {
         if !more.is_empty() {
             report.restarts_m = restarts_m;

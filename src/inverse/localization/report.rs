@@ -216,8 +216,11 @@ pub struct StageSeconds {
     pub screening: f64,
     /// Held and free refinements.
     pub refinement: f64,
-    /// Misfit profile, restarts and the dense profile.
+    /// Misfit profile, restarts and the dense profile (and the retry beside the profile).
     pub profile: f64,
+    /// Of `profile`: the wall time of the retry at tighter tolerances that ran beside the
+    /// misfit profile, with its interval's solves (0 without one).
+    pub retry_beside_profile: f64,
     /// Detection and intervals.
     pub uncertainty: f64,
 }

@@ -353,6 +353,10 @@ pub(crate) fn result_table<P: ModelParameter>(
         .with("screening_s", ColumnData::F64(vec![s.screening]))
         .with("refinement_s", ColumnData::F64(vec![s.refinement]))
         .with("profile_s", ColumnData::F64(vec![s.profile]))
+        .with(
+            "retry_beside_profile_s",
+            ColumnData::F64(vec![s.retry_beside_profile]),
+        )
         .with("uncertainty_s", ColumnData::F64(vec![s.uncertainty]))
         .with(
             "sensitivity_solves",
@@ -660,7 +664,7 @@ pub(crate) fn write_report<P: ModelParameter>(
         .insert("forward_solves".into(), report.counts.total_solves());
     let s = &report.seconds;
     out.notes.push(format!(
-        "localization in {:.2} s with {} forward solves ({} with sensitivities, {:.3} s each; {} plain, {:.3} s each): contact-free fit {:.2} s, screening {:.2} s, refinement {:.2} s, profile {:.2} s, uncertainty {:.2} s",
+        "localization in {:.2} s with {} forward solves ({} with sensitivities, {:.3} s each; {} plain, {:.3} s each): contact-free fit {:.2} s, screening {:.2} s, refinement {:.2} s, profile {:.2} s{}, uncertainty {:.2} s",
         s.null + s.screening + s.refinement + s.profile + s.uncertainty,
         report.counts.total_solves(),
         report.counts.sensitivity_solves,
@@ -671,6 +675,14 @@ pub(crate) fn write_report<P: ModelParameter>(
         s.screening,
         s.refinement,
         s.profile,
+        if s.retry_beside_profile > 0.0 {
+            format!(
+                " (beside it, {:.2} s of the retry at tighter tolerances and its interval's solves)",
+                s.retry_beside_profile
+            )
+        } else {
+            String::new()
+        },
         s.uncertainty
     ));
 }
