@@ -586,12 +586,9 @@ fn sensitive_trials_take_the_same_steps_with_fewer_solves() {
     }
 }
 
-/// With a noise floor, the damping loop of an iteration whose steps are all rejected stops once
-/// the damped step's predicted gain falls below it (no step could then gain what the data tell
-/// apart) instead of trying ever smaller steps, each a forward solve: a Jacobian that points
-/// every step uphill, from a start whose Gauss–Newton gain is large.
-#[test]
-fn rejected_steps_stop_at_the_noise_floor_of_their_predicted_gain() {
+/// Data, a start away from the least-squares solution and an operator whose Jacobian points
+/// every step uphill (so that every trial step is rejected).
+fn uphill() -> (MeasuredData, [f64; 3], LinearOperator) {
     let d = data(2);
     let (p_ls, _) = least_squares(&d);
     let start = [p_ls[0] * 1.5, p_ls[1] * 0.7, p_ls[2] * 1.2];
@@ -599,6 +596,16 @@ fn rejected_steps_stop_at_the_noise_floor_of_their_predicted_gain() {
         negated_sensitivities: true,
         ..operator()
     };
+    (d, start, op)
+}
+
+/// With a noise floor, the damping loop of an iteration whose steps are all rejected stops once
+/// the damped step's predicted gain falls below it (no step could then gain what the data tell
+/// apart) instead of trying ever smaller steps, each a forward solve: a Jacobian that points
+/// every step uphill, from a start whose Gauss–Newton gain is large.
+#[test]
+fn rejected_steps_stop_at_the_noise_floor_of_their_predicted_gain() {
+    let (d, start, op) = uphill();
     let fit_with = |noise_floor_gain: f64| {
         let problem = OutputErrorProblem::new(op.clone(), d.clone(), unknowns(start));
         let settings = FitSettings {
@@ -634,14 +641,8 @@ fn rejected_steps_stop_at_the_noise_floor_of_their_predicted_gain() {
 /// (`FitReport::final_point`) to whoever takes the estimate's interval on the same problem.
 #[test]
 fn the_estimate_s_sensitivities_are_solved_once_and_kept_with_the_fit() {
-    let d = data(2);
-    let (p_ls, _) = least_squares(&d);
-    let start = [p_ls[0] * 1.5, p_ls[1] * 0.7, p_ls[2] * 1.2];
-    // every step uphill: the one iteration's trials are all rejected, the estimate is the start
-    let op = LinearOperator {
-        negated_sensitivities: true,
-        ..operator()
-    };
+    // the one iteration's trials are all rejected, the estimate is the start
+    let (d, start, op) = uphill();
     let problem = OutputErrorProblem::new(op.clone(), d.clone(), unknowns(start));
     let settings = FitSettings {
         noise_floor_gain: 0.1,
