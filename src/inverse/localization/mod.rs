@@ -171,10 +171,10 @@ fn retry_at_tighter_tolerances<O: ContactOperator>(
 }
 
 /// The retry of a stalled best refinement run beside the profile (step 4), with the solves of
-/// its interval where it was taken, and the refinement it retried.
+/// its interval where it was taken (None otherwise), and the estimate it retried (its cost is
+/// the record's).
 struct Speculative<O: ContactOperator> {
     stalled_estimate: Vec<f64>,
-    stalled_cost: f64,
     retried: Retried<O>,
     solves: Option<IntervalSolves>,
     /// Its wall time [s].
@@ -193,25 +193,23 @@ struct IntervalSolves {
     prediction: Option<Vec<Vec<f64>>>,
 }
 
-/// [`IntervalSolves`] of `refinement` on `contact_op` (the three solves side by side).
+/// [`IntervalSolves`] at `estimate` on `problem` (a refinement's, [`refinement_problem`]): the
+/// three solves side by side.
 fn interval_solves<O: ContactOperator>(
-    base: &OutputErrorProblem<O>,
-    contact_op: &O,
-    refinement: &Refinement<O::Parameter>,
+    problem: &OutputErrorProblem<O>,
+    estimate: &[f64],
     reference_without_contact: Option<&O>,
     considered: &[(O::Parameter, f64)],
     with_prediction: bool,
 ) -> IntervalSolves {
-    let fit = &refinement.fit;
-    let problem = refinement_problem(base, contact_op, refinement);
-    let theta = problem.encode(&fit.estimate);
+    let theta = problem.encode(estimate);
     // (at the estimate, with only the calibrated values as the unknowns: the estimated ones'
     // columns are the fit's)
     let consider_jacobian = || -> Result<Option<Vec<Vec<f64>>>, String> {
         if considered.is_empty() {
             return Ok(None);
         }
-        let at = problem.operator_at(&fit.estimate);
+        let at = problem.operator_at(estimate);
         let (u, p): (Vec<Unknown<O::Parameter>>, Vec<f64>) = considered
             .iter()
             .map(|(param, _)| {
@@ -234,13 +232,13 @@ fn interval_solves<O: ContactOperator>(
     let reference_residuals = || {
         reference_without_contact.map(|reference| {
             let mut reference = reference.clone();
-            reference.add_contact(fit.estimate[0], fit.estimate[1]);
+            reference.add_contact(estimate[0], estimate[1]);
             problem.with_operator(reference).residuals(&theta)
         })
     };
     let prediction = || {
         with_prediction
-            .then(|| problem.predict_plain(&fit.estimate).ok())
+            .then(|| problem.predict_plain(estimate).ok())
             .flatten()
     };
     let (reference_residuals, (consider_jacobian, prediction)) =
@@ -248,7 +246,7 @@ fn interval_solves<O: ContactOperator>(
             rayon::join(consider_jacobian, prediction)
         });
     IntervalSolves {
-        estimate: fit.estimate.clone(),
+        estimate: estimate.to_vec(),
         reference_residuals,
         consider_jacobian,
         prediction,
@@ -707,9 +705,8 @@ pub fn localize<O: ContactOperator>(
         let retried = retry_at_tighter_tolerances(&base, &contact_op, best, settings)?;
         let solves = retried.record.accepted.then(|| {
             interval_solves(
-                &base,
-                &retried.tight,
-                &retried.again,
+                &refinement_problem(&base, &retried.tight, &retried.again),
+                &retried.again.fit.estimate,
                 reference_without_contact.as_ref(),
                 &considered,
                 true,
@@ -717,7 +714,6 @@ pub fn localize<O: ContactOperator>(
         });
         Some(Speculative {
             stalled_estimate: best.fit.estimate.clone(),
-            stalled_cost: best.fit.cost,
             retried,
             solves,
             seconds: began.elapsed().as_secs_f64(),
@@ -790,9 +786,10 @@ pub fn localize<O: ContactOperator>(
     // are alike); the retry beside the profile (step 4) if it was of this refinement
     let mut kept_solves: Option<IntervalSolves> = None;
     if let Some(best) = refined.first().filter(|b| stalled(b)).cloned() {
-        let ahead = speculative
-            .take()
-            .filter(|s| s.stalled_estimate == best.fit.estimate && s.stalled_cost == best.fit.cost);
+        let ahead = speculative.take().filter(|s| {
+            s.stalled_estimate == best.fit.estimate
+                && s.retried.record.stalled_cost == best.fit.cost
+        });
         let retried = match ahead {
             Some(s) => {
                 kept_solves = s.solves;
@@ -824,8 +821,6 @@ pub fn localize<O: ContactOperator>(
                         &mut reference_minimum_m,
                     );
                 }
-            } else {
-                kept_solves = None;
             }
         }
     }
@@ -1389,9 +1384,8 @@ fn contact_interval<O: ContactOperator>(
             .filter(|s| s.estimate == fit.estimate)
             .unwrap_or_else(|| {
                 interval_solves(
-                    base,
-                    contact_op,
-                    refinement,
+                    &problem,
+                    &fit.estimate,
                     reference_without_contact,
                     considered,
                     false,
