@@ -437,10 +437,11 @@ fn field_string(c: &mut Criterion) {
     group.finish();
 }
 
-/// One forward solve of the localization's estimator, the 12-node contact chain (25 states;
-/// contact at 1.0 m, 0.05 N·m; 4 V clamp test, 3 s, rtol 1e-6), plain and with the three
-/// sensitivities of a free refinement (x_c, T_c0, R): the dense LU (nalgebra, the default at
-/// this size) against faer's sparse LU (the default above 48 states).
+/// One forward solve of the localization's estimator, the 12-node contact chain (25 states),
+/// and of its finer reference, the 20-node chain (43 states); contact at 1.0 m, 0.05 N·m; 4 V
+/// clamp test, 3 s, rtol 1e-6; plain and with the three sensitivities of a free refinement
+/// (x_c, T_c0, R): the banded LU (the default at these sizes), nalgebra's dense LU and faer's
+/// sparse LU (the default above 48 states).
 fn contact_chain_solve(c: &mut Criterion) {
     use drillprobe::coupled::parameters::BenchParameter as P;
     use drillprobe::coupled::{ContactFriction, CoupledBench};
@@ -453,11 +454,6 @@ fn contact_chain_solve(c: &mut Criterion) {
         overrides: Default::default(),
     };
     let bench = Bench::load(&path, &sel, None).unwrap();
-    let mut model = CoupledBench::contact_chain(&bench, 12).unwrap();
-    model.add_contact(
-        "contact",
-        ContactFriction::always_active(1.0, bench.bearing_friction(0.05)),
-    );
     let experiment =
         Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let params = [
@@ -465,30 +461,43 @@ fn contact_chain_solve(c: &mut Criterion) {
         P::ContactLevelNm(0),
         P::ArmatureResistanceOhm,
     ];
-    let mut group = c.benchmark_group("contact_chain_n12_clamp_test_3s_rtol1e-6");
-    group.sample_size(20);
-    for (name, sparse_above_states) in [("dense", Some(48)), ("sparse", Some(1))] {
-        let settings = IntegratorSettings {
-            rtol: 1e-6,
-            atol: 1e-9,
-            sparse_above_states,
-            ..Default::default()
-        };
-        group.bench_function(format!("plain_{name}"), |b| {
-            b.iter(|| black_box(simulate(&model, &experiment, settings)))
-        });
-        group.bench_function(format!("3_sensitivities_{name}"), |b| {
-            b.iter(|| {
-                black_box(simulate_with_sensitivities(
-                    &model,
-                    &experiment,
-                    &params,
-                    settings,
-                ))
-            })
-        });
+    for n_fixed in [12, 20] {
+        let mut model = CoupledBench::contact_chain(&bench, n_fixed).unwrap();
+        model.add_contact(
+            "contact",
+            ContactFriction::always_active(1.0, bench.bearing_friction(0.05)),
+        );
+        let mut group =
+            c.benchmark_group(format!("contact_chain_n{n_fixed}_clamp_test_3s_rtol1e-6"));
+        group.sample_size(20);
+        for (name, sparse_above_states, banded_lu) in [
+            ("banded", Some(48), true),
+            ("dense", Some(48), false),
+            ("sparse", Some(1), true),
+        ] {
+            let settings = IntegratorSettings {
+                rtol: 1e-6,
+                atol: 1e-9,
+                sparse_above_states,
+                banded_lu,
+                ..Default::default()
+            };
+            group.bench_function(format!("plain_{name}"), |b| {
+                b.iter(|| black_box(simulate(&model, &experiment, settings)))
+            });
+            group.bench_function(format!("3_sensitivities_{name}"), |b| {
+                b.iter(|| {
+                    black_box(simulate_with_sensitivities(
+                        &model,
+                        &experiment,
+                        &params,
+                        settings,
+                    ))
+                })
+            });
+        }
+        group.finish();
     }
-    group.finish();
 }
 
 criterion_group!(

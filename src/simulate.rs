@@ -19,6 +19,7 @@ use diffsol::{
 use crate::coupled::parameters::BenchParameter;
 use crate::coupled::voltage::VoltageProgram;
 use crate::coupled::{CoupledBench, RotorConstraint};
+use crate::numerics::banded_lu::BandedLu;
 
 /// How J1 is clamped (ERRATA 10: K_clamp is never defined in the paper).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -163,6 +164,10 @@ pub struct IntegratorSettings {
     /// 41 / 58 / 95 / 254 ms dense against 36 / 46 / 52 / 66 / 107 ms sparse at 25 / 35 / 43 /
     /// 57 / 83 states.
     pub sparse_above_states: Option<usize>,
+    /// Whether the dense path factors the Newton matrix as a band ([`BandedLu`]: the states
+    /// reordered by reverse Cuthill–McKee, a lumped chain's matrix then has bandwidths ≈ 3)
+    /// instead of nalgebra's dense LU. On by default; off for comparisons.
+    pub banded_lu: bool,
     /// The method: diffsol's BDF (stiff; the default) or its explicit Tsitouras 4(5) (non-stiff,
     /// no linear solves; [`integrate_ode`] only, not the sensitivity runs).
     pub method: OdeMethod,
@@ -192,6 +197,7 @@ impl Default for IntegratorSettings {
             max_steps: 2_000_000,
             sensitivity_error_control: false,
             sparse_above_states: Some(48),
+            banded_lu: true,
             method: OdeMethod::Bdf,
         }
     }
@@ -452,6 +458,8 @@ where
         .is_some_and(|limit| nstates > limit)
     {
         integrate!(FaerSparseMat<f64>, FaerSparseLU<f64>)
+    } else if settings.banded_lu {
+        integrate!(NalgebraMat<f64>, BandedLu)
     } else {
         integrate!(NalgebraMat<f64>, NalgebraLU<f64>)
     }
@@ -573,6 +581,8 @@ fn integrate_phase_sensitivities(
         .is_some_and(|limit| nstates > limit)
     {
         integrate!(FaerSparseMat<f64>, FaerSparseLU<f64>)
+    } else if settings.banded_lu {
+        integrate!(NalgebraMat<f64>, BandedLu)
     } else {
         integrate!(NalgebraMat<f64>, NalgebraLU<f64>)
     }

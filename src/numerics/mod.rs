@@ -6,11 +6,14 @@
 //!   solver status checked before a solution is used;
 //! - [`lm`]: the minimum-norm Levenberg–Marquardt solver (an argmin `Solver`) with a typed exit,
 //!   used by the frequency fit of the lumped chain and by the output-error estimators;
+//! - [`banded_lu`]: a banded LU for the integrators' Newton matrices, in a bandwidth-reducing
+//!   order found from the matrix (a lumped chain's Jacobian is banded in the interleaved order);
 //! - [`imex`]: an additive Runge–Kutta integrator whose implicit part is local (a string's tight
 //!   spots), for stiffness that lives on a few components.
 //!
 //! Nothing here knows about the bench: these are plain matrices and vectors.
 
+pub mod banded_lu;
 pub mod imex;
 pub mod linalg;
 pub mod lm;

@@ -6,7 +6,9 @@ use drillprobe::bench::{Bench, BenchSelection};
 use drillprobe::continuous::modal::{FrictionAt, TimeTorque};
 use drillprobe::coupled::{CoupledBench, ModalDamping, RotorConstraint};
 use drillprobe::lumped::LumpedChain;
-use drillprobe::simulate::{simulate, Clamp, ClampMode, Experiment, IntegratorSettings};
+use drillprobe::simulate::{
+    simulate, Clamp, ClampMode, Experiment, IntegrationStatus, IntegratorSettings,
+};
 
 use crate::common::{assert_jacobian_matches_fd, paper_bench, repo};
 
@@ -699,6 +701,87 @@ fn starting_free_running_stays_at_the_steady_state() {
                 "{}: {wd} {w1} vs {w}",
                 model.label
             );
+        }
+    }
+}
+
+/// The banded LU (the default) and nalgebra's dense LU factor the same Newton matrices, so the
+/// clamp test and its sensitivities agree to the integrator's tolerance on the contact chain
+/// (banded, bandwidths ≈ 2) and on the modal operator (dense coupling: the band is the whole
+/// matrix), and the BDF takes about the same steps. The sensitivities are the derivatives of
+/// the steps taken (no error control of their own), and rounding changes the steps: they agree
+/// to 1e-4 of their largest value (measured: 1.2e-5 on the modal operator's ∂ω/∂R).
+#[test]
+fn the_banded_and_the_dense_lu_give_the_same_clamp_test() {
+    use drillprobe::coupled::parameters::BenchParameter as P;
+    use drillprobe::coupled::ContactFriction;
+    use drillprobe::simulate::simulate_with_sensitivities;
+    let bench = paper_bench(Some("table3_l1"));
+    let mut chain = CoupledBench::contact_chain(&bench, 20).unwrap();
+    chain.add_contact(
+        "contact",
+        ContactFriction::always_active(1.0, bench.bearing_friction(0.05)),
+    );
+    let modal = CoupledBench::modal(&bench, 8, ModalDamping::Absolute).unwrap();
+    let experiment = Experiment::clamp_test(4.0, 3.0, 1e-3, lock_at(1.2));
+    let settings = |banded_lu| IntegratorSettings {
+        rtol: 1e-9,
+        atol: 1e-12,
+        banded_lu,
+        ..Default::default()
+    };
+    for (model, params) in [
+        (
+            &chain,
+            vec![P::ContactPositionM(0), P::ArmatureResistanceOhm],
+        ),
+        (&modal, vec![P::DriveFrictionNm, P::ArmatureResistanceOhm]),
+    ] {
+        let banded = simulate_with_sensitivities(model, &experiment, &params, settings(true));
+        let dense = simulate_with_sensitivities(model, &experiment, &params, settings(false));
+        let (b, d) = (&banded.trajectory, &dense.trajectory);
+        assert!(
+            matches!(b.status, IntegrationStatus::Completed)
+                && matches!(d.status, IntegrationStatus::Completed),
+            "{}",
+            model.label
+        );
+        assert_eq!(b.states.len(), d.states.len());
+        let steps = (b.counters.steps as f64, d.counters.steps as f64);
+        assert!(
+            (steps.0 / steps.1 - 1.0).abs() < 0.1,
+            "{}: steps {steps:?}",
+            model.label
+        );
+        let drive = |y: &[f64]| model.speeds(y).0;
+        let speed_scale = b.states.iter().map(|y| drive(y).abs()).fold(0.0, f64::max);
+        let current = model.current_index();
+        for (yb, yd) in b.states.iter().zip(&d.states) {
+            assert!(
+                (drive(yb) - drive(yd)).abs() < 1e-6 * speed_scale,
+                "{}",
+                model.label
+            );
+            assert!((yb[current] - yd[current]).abs() < 1e-6, "{}", model.label);
+        }
+        for k in 0..params.len() {
+            let column = |s: &drillprobe::simulate::SensitivityTrajectory, i: usize| {
+                model
+                    .drive
+                    .dot(&s.sensitivities[i][k][model.n_coordinates()..2 * model.n_coordinates()])
+            };
+            let scale = (0..b.states.len())
+                .map(|i| column(&banded, i).abs())
+                .fold(0.0, f64::max);
+            assert!(scale > 0.0, "{}: parameter {k} has no effect", model.label);
+            for i in 0..b.states.len() {
+                let (u, v) = (column(&banded, i), column(&dense, i));
+                assert!(
+                    (u - v).abs() < 1e-4 * scale,
+                    "{}: ∂ω_drive/∂p{k} at sample {i}: {u} vs {v}",
+                    model.label
+                );
+            }
         }
     }
 }
