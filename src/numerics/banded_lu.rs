@@ -172,8 +172,68 @@ impl BandedFactors {
         }
     }
 
-    /// Solves A x = b (or Aᵀ x = b) in place; false if the matrix is singular.
+    /// Solves A X = B in place for W columns at once (`b` column-major, n × W), in lockstep:
+    /// a triangular solve is a chain of dependent rows, and W independent chains fill the
+    /// pipeline (diffsol hands a step's sensitivities over as the columns of one vector).
+    /// False if the matrix is singular.
+    pub fn solve_lanes<const W: usize>(&self, b: &mut [f64]) -> bool {
+        let n = self.n;
+        if self.singular || b.len() != n * W {
+            return false;
+        }
+        let mut on_stack = [[0.0; W]; 64];
+        let mut on_heap = Vec::new();
+        let x: &mut [[f64; W]] = if n <= on_stack.len() {
+            &mut on_stack[..n]
+        } else {
+            on_heap.resize(n, [0.0; W]);
+            &mut on_heap
+        };
+        for (xk, &i) in x.iter_mut().zip(&self.order) {
+            for (w, v) in xk.iter_mut().enumerate() {
+                *v = b[w * n + i];
+            }
+        }
+        let (p, q) = (self.lower, self.upper);
+        for k in 0..n {
+            x.swap(k, self.pivots[k]);
+            let xk = x[k];
+            let last = (k + p).min(n - 1);
+            let m = &self.multipliers[k * p..k * p + (last - k)];
+            for (xr, l) in x[k + 1..=last].iter_mut().zip(m) {
+                for w in 0..W {
+                    xr[w] -= l * xk[w];
+                }
+            }
+        }
+        for k in (0..n).rev() {
+            let last = (k + p + q).min(n - 1);
+            let row = &self.lu[k * n + k + 1..k * n + last + 1];
+            let mut s = x[k];
+            for (u, xc) in row.iter().zip(&x[k + 1..=last]) {
+                for w in 0..W {
+                    s[w] -= u * xc[w];
+                }
+            }
+            let inverse = self.inverse_diagonal[k];
+            for w in 0..W {
+                x[k][w] = s[w] * inverse;
+            }
+        }
+        for (xk, &i) in x.iter().zip(&self.order) {
+            for (w, v) in xk.iter().enumerate() {
+                b[w * n + i] = *v;
+            }
+        }
+        true
+    }
+
+    /// Solves A x = b ([`Self::solve_lanes`] with one lane) or Aᵀ x = b in place; false if the
+    /// matrix is singular.
     pub fn solve(&self, b: &mut [f64], transpose: bool) -> bool {
+        if !transpose {
+            return self.solve_lanes::<1>(b);
+        }
         let n = self.n;
         if self.singular || b.len() != n {
             return false;
@@ -191,46 +251,22 @@ impl BandedFactors {
         }
         let (p, q) = (self.lower, self.upper);
         let lu = &self.lu;
-        if !transpose {
-            for k in 0..n {
-                x.swap(k, self.pivots[k]);
-                let xk = x[k];
-                let last = (k + p).min(n - 1);
-                if xk != 0.0 && last > k {
-                    let m = &self.multipliers[k * p..k * p + (last - k)];
-                    for (xr, l) in x[k + 1..=last].iter_mut().zip(m) {
-                        *xr -= l * xk;
-                    }
-                }
+        // Uᵀ z = b, then the steps' transposes in reverse
+        for k in 0..n {
+            let mut s = x[k];
+            for r in k.saturating_sub(p + q)..k {
+                s -= lu[r * n + k] * x[r];
             }
-            for k in (0..n).rev() {
-                let last = (k + p + q).min(n - 1);
-                let row = &lu[k * n + k..k * n + last + 1];
-                let s: f64 = row[1..]
-                    .iter()
-                    .zip(&x[k + 1..=last])
-                    .map(|(u, v)| u * v)
-                    .sum();
-                x[k] = (x[k] - s) * self.inverse_diagonal[k];
+            x[k] = s * self.inverse_diagonal[k];
+        }
+        for k in (0..n).rev() {
+            let last = (k + p).min(n - 1);
+            if last > k {
+                let m = &self.multipliers[k * p..k * p + (last - k)];
+                let s: f64 = m.iter().zip(&x[k + 1..=last]).map(|(l, v)| l * v).sum();
+                x[k] -= s;
             }
-        } else {
-            // Uᵀ z = b, then the steps' transposes in reverse
-            for k in 0..n {
-                let mut s = x[k];
-                for r in k.saturating_sub(p + q)..k {
-                    s -= lu[r * n + k] * x[r];
-                }
-                x[k] = s / lu[k * n + k];
-            }
-            for k in (0..n).rev() {
-                let last = (k + p).min(n - 1);
-                if last > k {
-                    let m = &self.multipliers[k * p..k * p + (last - k)];
-                    let s: f64 = m.iter().zip(&x[k + 1..=last]).map(|(l, v)| l * v).sum();
-                    x[k] -= s;
-                }
-                x.swap(k, self.pivots[k]);
-            }
+            x.swap(k, self.pivots[k]);
         }
         for (xk, &i) in x.iter().zip(&self.order) {
             b[i] = *xk;
@@ -347,12 +383,23 @@ impl BandedLu {
                 LinearSolverError::LinearSolverMatrixVectorNotCompatible,
             ));
         }
-        for column in values.chunks_exact_mut(n) {
-            if !self.factors.solve(column, transpose) {
-                return Err(LaError::from(LinearSolverError::LuSolveFailed));
-            }
+        let solved = if transpose {
+            values
+                .chunks_exact_mut(n)
+                .all(|column| self.factors.solve(column, true))
+        } else {
+            values.chunks_mut(4 * n).all(|group| match group.len() / n {
+                4 => self.factors.solve_lanes::<4>(group),
+                3 => self.factors.solve_lanes::<3>(group),
+                2 => self.factors.solve_lanes::<2>(group),
+                _ => self.factors.solve_lanes::<1>(group),
+            })
+        };
+        if solved {
+            Ok(())
+        } else {
+            Err(LaError::from(LinearSolverError::LuSolveFailed))
         }
-        Ok(())
     }
 }
 
@@ -522,6 +569,31 @@ mod tests {
             "{narrow:?} → {wide:?}"
         );
         assert_solves(&f, n, &a);
+    }
+
+    #[test]
+    fn columns_solved_together_equal_columns_solved_one_by_one() {
+        let n = 25;
+        let (a, _) = scrambled_chain(n);
+        let mut f = BandedFactors::default();
+        let mut pattern = vec![false; n * n];
+        factor_column_major(&mut f, &mut pattern, n, &column_major(n, &a));
+        let b: Vec<f64> = (0..4 * n)
+            .map(|k| ((k * 13 % 17) as f64 - 8.0) / 3.0)
+            .collect();
+        let mut one_by_one = b.clone();
+        for column in one_by_one.chunks_exact_mut(n) {
+            assert!(f.solve(column, false));
+        }
+        let mut together = b.clone();
+        assert!(f.solve_lanes::<4>(&mut together));
+        assert_eq!(
+            together, one_by_one,
+            "the same operations in the same order"
+        );
+        let mut three = b[..3 * n].to_vec();
+        assert!(f.solve_lanes::<3>(&mut three));
+        assert_eq!(three[..], one_by_one[..3 * n]);
     }
 
     #[test]
