@@ -10,10 +10,10 @@
 //! A lumped chain's Jacobian couples each node to its neighbours only (positions, speeds, the
 //! motor current beside the drive), so in the interleaved order the order finds it is banded
 //! with p, q ≈ 2 whatever the state layout; a modal model's matrix is dense (p, q ≈ n), and
-//! nalgebra's dense LU takes it over ([`BandedFactors::pays`]). The pattern is checked at every factorization
-//! and the order recomputed when a nonzero falls outside the band, so a matrix that gains
-//! couplings (a friction slope that becomes nonzero) is never factored wrongly. Built for
-//! [`crate::simulate`]'s BDF runs; nbatch = 1 only.
+//! nalgebra's dense LU takes it over ([`BandedFactors::pays`]). The pattern is checked at
+//! every factorization and the order recomputed when a nonzero falls outside the band, so a
+//! matrix that gains couplings (a friction slope that becomes nonzero) is never factored
+//! wrongly. Built for [`crate::simulate`]'s BDF runs; nbatch = 1 only.
 
 use diffsol::{
     Context, Matrix, MatrixCommon, NalgebraContext, NalgebraLU, NalgebraMat, NalgebraVec, Vector,
@@ -67,9 +67,11 @@ impl BandedFactors {
     }
 
     /// Whether the band is narrow enough to beat a dense LU: 3 (p + q) < n. Measured on the
-    /// 3 s clamp test: a 12- / 20-node contact chain (25 / 43 states, p = q = 2) 1.04 / 1.4
-    /// times faster than nalgebra's dense LU; a modal model (p, q ≈ n, the same arithmetic in
-    /// less tuned loops) 1.2–1.3 times slower.
+    /// 3 s clamp test at rtol 1e-6 against nalgebra's dense LU (criterion medians): a 20-node
+    /// contact chain (43 states, p = q = 2) 1.7 times faster plain and 2.0 times with three
+    /// sensitivities; a 12-node one (25 states) 1.08 times faster with three sensitivities and
+    /// 1.13 times slower plain (one right-hand side: a chain of dependent rows); a modal model
+    /// (p, q ≈ n, the same arithmetic in less tuned loops) 1.2–1.3 times slower.
     pub fn pays(&self) -> bool {
         3 * (self.lower + self.upper) < self.n
     }
