@@ -157,15 +157,18 @@ pub struct IntegratorSettings {
     /// also accurate as solutions of the continuous sensitivity equations (to rtol/atol).
     pub sensitivity_error_control: bool,
     /// Above this many states the linear solves use a sparse LU (faer, the Jacobian's sparsity
-    /// detected from J·v): a long chain's Jacobian is nearly tridiagonal. At or below it, a
-    /// dense LU (nalgebra: for the bench's 25-state contact chain 3.6 times faster per solve than
-    /// faer's dense LU, whose per-call overhead dominates at that size). None: always dense.
-    /// The default, 48, is the measured crossover: a 3 s clamp test at rtol 1e-9 took 24.6 /
-    /// 41 / 58 / 95 / 254 ms dense against 36 / 46 / 52 / 66 / 107 ms sparse at 25 / 35 / 43 /
-    /// 57 / 83 states.
+    /// detected from J·v): a long chain's Jacobian is nearly tridiagonal. At or below it, the
+    /// matrix is dense and factored by [`BandedLu`] (`banded_lu`) or nalgebra's dense LU (for
+    /// the bench's 25-state contact chain 3.6 times faster per solve than faer's dense LU,
+    /// whose per-call overhead dominates at that size). None: always dense.
+    /// The default, 48, is the measured crossover against nalgebra's dense LU: a 3 s clamp
+    /// test at rtol 1e-9 took 24.6 / 41 / 58 / 95 / 254 ms dense against 36 / 46 / 52 / 66 /
+    /// 107 ms sparse at 25 / 35 / 43 / 57 / 83 states. With the banded LU the dense path is
+    /// 1.2 times faster than the sparse one at 49 and 81 states too (24 / 40 nodes, rtol 1e-8)
+    /// and slower at 161 (0.86); the default was not moved.
     pub sparse_above_states: Option<usize>,
     /// Whether the dense path factors the Newton matrix as a band ([`BandedLu`]: the states
-    /// reordered by reverse Cuthill–McKee, a lumped chain's matrix then has bandwidths ≈ 3)
+    /// reordered by reverse Cuthill–McKee, a lumped chain's matrix then has bandwidths 2 and 2)
     /// instead of nalgebra's dense LU. On by default; off for comparisons.
     pub banded_lu: bool,
     /// The method: diffsol's BDF (stiff; the default) or its explicit Tsitouras 4(5) (non-stiff,

@@ -47,7 +47,8 @@ pub struct BandedFactors {
     lower: usize,
     /// Upper bandwidth q of the reordered matrix (U's is p + q after pivoting).
     upper: usize,
-    /// L's multipliers (below the diagonal, at the rows of their step) and U, row-major.
+    /// U (row k: columns k ..= k + p + q), row-major; below the diagonal the eliminated
+    /// entries, which are not read again (L is `multipliers`).
     lu: Vec<f64>,
     /// The row swapped with row k at step k.
     pivots: Vec<usize>,
@@ -86,18 +87,20 @@ impl BandedFactors {
     pub fn reorder(&mut self, n: usize, pattern: &[bool]) {
         let rcm = reverse_cuthill_mckee(n, pattern);
         let identity: Vec<usize> = (0..n).collect();
-        let (lo_rcm, up_rcm) = bandwidths(n, pattern, &rcm);
-        let (lo_id, up_id) = bandwidths(n, pattern, &identity);
-        let order = if lo_rcm + up_rcm < lo_id + up_id {
-            rcm
+        let (band_rcm, band_identity) = (
+            bandwidths(n, pattern, &rcm),
+            bandwidths(n, pattern, &identity),
+        );
+        let (order, (lower, upper)) = if band_rcm.0 + band_rcm.1 < band_identity.0 + band_identity.1
+        {
+            (rcm, band_rcm)
         } else {
-            identity
+            (identity, band_identity)
         };
         self.position = vec![0; n];
         for (k, &i) in order.iter().enumerate() {
             self.position[i] = k;
         }
-        let (lower, upper) = bandwidths(n, pattern, &order);
         self.n = n;
         self.order = order;
         self.lower = lower;
@@ -163,7 +166,6 @@ impl BandedFactors {
             for (d, r) in (k + 1..=last_row).enumerate() {
                 let row = &mut below[(r - k - 1) * n..(r - k) * n];
                 let multiplier = row[k] / diagonal;
-                row[k] = multiplier;
                 self.multipliers[k * p + d] = multiplier;
                 if multiplier != 0.0 {
                     for (a, u) in row[k + 1..=last_col].iter_mut().zip(&pivot_row[1..]) {
@@ -365,16 +367,6 @@ pub fn factor_column_major(
 }
 
 impl BandedLu {
-    /// The current factorization (its order and bandwidths), if one was made.
-    pub fn factors(&self) -> &BandedFactors {
-        &self.factors
-    }
-
-    /// Whether a dense LU has taken over (the band did not pay).
-    pub fn is_dense(&self) -> bool {
-        self.dense.is_some()
-    }
-
     /// Solves for every column of `b` (diffsol batches right-hand sides, e.g. the
     /// sensitivities of one step, as the columns of one vector).
     fn solve_columns(&self, b: &mut NalgebraVec<f64>, transpose: bool) -> Result<(), LaError> {
