@@ -62,10 +62,11 @@ fn lumped(c: &mut Criterion) {
 }
 
 fn clamp_test(c: &mut Criterion) {
+    use drillprobe::coupled::experiment::{simulate, Clamp, ClampMode, Experiment};
     use drillprobe::coupled::{CoupledBench, ModalDamping};
     use drillprobe::forward::build::{lumped_bench, ChainLayout, LumpedDamping};
     use drillprobe::lumped::fit::FrequencyFitSettings;
-    use drillprobe::simulate::{simulate, Clamp, ClampMode, Experiment, IntegratorSettings};
+    use drillprobe::numerics::ode::IntegratorSettings;
     let experiment =
         Experiment::clamp_test(4.0, 3.0, 1e-3, Some(Clamp::from(1.2, ClampMode::ExactLock)));
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
@@ -128,12 +129,12 @@ fn estimation_inputs() -> (
     drillprobe::measurement::MeasuredData,
     Vec<drillprobe::forward::Unknown<drillprobe::coupled::parameters::BenchParameter>>,
 ) {
+    use drillprobe::coupled::experiment::{Clamp, ClampMode, Experiment};
     use drillprobe::coupled::parameters::BenchParameter as P;
     use drillprobe::forward::bench::BenchOperator;
     use drillprobe::forward::build::{ChainLayout, LumpedDamping, OperatorChoice, OperatorKind};
     use drillprobe::forward::{Channel, Unknown};
     use drillprobe::measurement::{MeasuredData, Measurement};
-    use drillprobe::simulate::{Clamp, ClampMode, Experiment};
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let sel = BenchSelection {
         variant: Some("table3_l1".into()),
@@ -308,10 +309,11 @@ fn localization(c: &mut Criterion) {
 /// 160 elements, Tsitouras 4(5) against BDF at the shipped tolerances (rtol 1e-9, atol 1e-8).
 fn field_string(c: &mut Criterion) {
     use drillprobe::drillstring::chain::StringChain;
-    use drillprobe::drillstring::dynamics::{SetpointProgram, StringDynamics};
+    use drillprobe::drillstring::dynamics::StringDynamics;
     use drillprobe::drillstring::exact::{ExactString, TopCondition};
     use drillprobe::drillstring::record::{BhaConvention, StringRecord};
-    use drillprobe::simulate::{IntegratorSettings, OdeMethod};
+    use drillprobe::drillstring::setpoint::SetpointProgram;
+    use drillprobe::numerics::ode::{IntegratorSettings, OdeMethod};
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/strings/well_b.toml");
     let (record, doc) = StringRecord::load(&path).unwrap();
     let well = record.build(&doc, BhaConvention::Sections, None).unwrap();
@@ -347,7 +349,7 @@ fn field_string(c: &mut Criterion) {
     // the localization's forward operator: a 10 s start-up to 100 rpm with a tight spot at
     // 1200 m, surface torque and speed with sensitivities to its depth and level, on the
     // 120-element chain and on the modal operator (24 and 48 modes, quadrature on 120)
-    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::drillstring::parameters::StringParameter as P;
     use drillprobe::drillstring::TightSpot;
     use drillprobe::forward::string::{StringBasis, StringOperator};
     use drillprobe::forward::{Channel, ForwardOperator};
@@ -443,11 +445,12 @@ fn field_string(c: &mut Criterion) {
 /// (x_c, T_c0, R): the banded LU (the default at these sizes), nalgebra's dense LU and faer's
 /// sparse LU (the default above 48 states).
 fn contact_chain_solve(c: &mut Criterion) {
+    use drillprobe::coupled::experiment::{
+        simulate, simulate_with_sensitivities, Clamp, ClampMode, Experiment,
+    };
     use drillprobe::coupled::parameters::BenchParameter as P;
     use drillprobe::coupled::{ContactFriction, CoupledBench};
-    use drillprobe::simulate::{
-        simulate, simulate_with_sensitivities, Clamp, ClampMode, Experiment, IntegratorSettings,
-    };
+    use drillprobe::numerics::ode::IntegratorSettings;
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/bench/paper_bench.toml");
     let sel = BenchSelection {
         variant: Some("table3_l1".into()),

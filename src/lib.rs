@@ -24,8 +24,6 @@
 //!   ([`coupled::structure`]: lumped chain or modal model) with voltage programs, the clamp,
 //!   site torques and rubbing contacts, the energy ledger, the dimensionless form and the
 //!   parameter derivatives ∂f/∂p.
-//! - [`simulate`]: diffsol BDF integration in phases between events (voltage steps, clamp),
-//!   with forward sensitivities.
 //! - [`numerics`]: the numerical pieces every solver shares, each written once: Gram matrices,
 //!   the symmetric pseudo-inverse and the truncated-SVD solve ([`numerics::linalg`], faer),
 //!   convex QPs with their status checked ([`numerics::qp`], clarabel), and the minimum-norm
@@ -103,7 +101,6 @@ pub mod progress;
 pub mod record;
 pub mod reference;
 pub mod signal;
-pub mod simulate;
 pub mod study;
 pub mod synthetic;
 

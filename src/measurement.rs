@@ -493,7 +493,7 @@ impl FieldMeasurement {
 
     /// The set point as a program: the samples with the points that lie on the line through
     /// their neighbours (within 1e-9 rad/s) dropped, so ramps and holds are one phase each.
-    pub fn setpoint_program(&self) -> crate::drillstring::dynamics::SetpointProgram {
+    pub fn setpoint_program(&self) -> crate::drillstring::setpoint::SetpointProgram {
         let (t, w) = (&self.time_s, &self.setpoint_rad_s);
         let mut points = vec![(t[0], w[0])];
         for k in 1..t.len() {
@@ -507,6 +507,6 @@ impl FieldMeasurement {
             }
             points.push((t[k], w[k]));
         }
-        crate::drillstring::dynamics::SetpointProgram { points }
+        crate::drillstring::setpoint::SetpointProgram { points }
     }
 }

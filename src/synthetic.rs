@@ -13,14 +13,13 @@ use std::path::PathBuf;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
+use crate::coupled::experiment::{simulate, Experiment};
 use crate::coupled::parameters::BenchParameter;
 use crate::coupled::CoupledBench;
 use crate::error::NumericalError;
 use crate::forward::Channel;
 use crate::measurement::Measurement;
-use crate::simulate::{
-    simulate, Experiment, IntegrationStatus, IntegratorCounters, IntegratorSettings,
-};
+use crate::numerics::ode::{IntegrationStatus, IntegratorCounters, IntegratorSettings};
 
 /// The sensors: noise levels, seed, an optional encoder, the channels written.
 #[derive(Debug, Clone, PartialEq)]

@@ -26,8 +26,7 @@ use modes::gauss_legendre_12;
 pub use modes::{ModeSet, ModeShape};
 
 use crate::error::ModelError;
-use argmin::core::{CostFunction, Executor, State, TerminationReason, TerminationStatus};
-use argmin::solver::brent::BrentRoot;
+use crate::numerics::roots::{every_root_below, CountedEigenproblem};
 use serde::{Deserialize, Serialize};
 
 /// Boundary condition at a shaft end.
@@ -101,16 +100,7 @@ pub struct ContinuousModel {
     node_gamma: Vec<f64>,
 }
 
-/// Work counters of a root search.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RootCounters {
-    /// Wittrick–Williams count evaluations.
-    pub count_evaluations: u64,
-    /// Boundary-residual evaluations (Brent).
-    pub residual_evaluations: u64,
-    /// Roots polished by Brent (the others by bisection of the count alone).
-    pub brent_roots: u64,
-}
+pub use crate::numerics::roots::RootCounters;
 
 /// How a root search ended.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -357,125 +347,17 @@ impl ContinuousModel {
                 "must be finite and > 0",
             ));
         }
-        let mut counters = RootCounters::default();
-        let count = |l: f64, c: &mut RootCounters| {
-            c.count_evaluations += 1;
-            self.count_below(l)
-        };
-        let total = count(lambda_max, &mut counters);
-        let mut lambdas = Vec::with_capacity(total);
-        let mut widths = Vec::with_capacity(total);
-        let mut problems = Vec::new();
-        // samples (λ, count) seen so far, to start each bracket as tight as possible
-        let mut samples: Vec<(f64, usize)> = vec![(lambda_max, total)];
-        // the rigid mode (both ends free) is λ = 0 exactly; the residual is scaled by 1/λ² and
-        // does not vanish there, so brackets may start at 0
-        let first = usize::from(self.has_rigid_mode() && total > 0);
-        if first == 1 {
-            lambdas.push(0.0);
-            widths.push(0.0);
-        }
-        for k in first..total {
-            // tightest known bracket: count(lo) <= k < count(hi); count(0) is the rigid-mode count
-            let (mut lo, mut count_lo) =
-                samples
-                    .iter()
-                    .filter(|s| s.1 <= k)
-                    .fold(
-                        (0.0, first),
-                        |acc, s| if s.0 > acc.0 { (s.0, s.1) } else { acc },
-                    );
-            let (mut hi, mut count_hi) =
-                samples
-                    .iter()
-                    .filter(|s| s.1 > k)
-                    .fold((lambda_max, total), |acc, s| {
-                        if s.0 < acc.0 {
-                            (s.0, s.1)
-                        } else {
-                            acc
-                        }
-                    });
-            // isolate: exactly one eigenvalue in (lo, hi)
-            let mut isolated = count_lo == k && count_hi == k + 1;
-            while !isolated && hi - lo > rel_tol * hi {
-                let mid = 0.5 * (lo + hi);
-                let c = count(mid, &mut counters);
-                samples.push((mid, c));
-                if c <= k {
-                    lo = mid;
-                    count_lo = c;
-                } else {
-                    hi = mid;
-                    count_hi = c;
-                }
-                isolated = count_lo == k && count_hi == k + 1;
-            }
-            // polish with Brent on the residual where it changes sign
-            let (flo, fhi) = (self.boundary_residual(lo), self.boundary_residual(hi));
-            counters.residual_evaluations += 2;
-            let mut root = None;
-            if isolated && flo * fhi < 0.0 {
-                let problem = Residual { model: self };
-                let solver = BrentRoot::new(lo, hi, rel_tol * hi);
-                if let Ok(res) = Executor::new(problem, solver)
-                    .configure(|s| s.param(0.5 * (lo + hi)).max_iters(200).counting(true))
-                    .run()
-                {
-                    let st = res.state();
-                    counters.residual_evaluations +=
-                        st.get_func_counts().get("cost_count").copied().unwrap_or(0);
-                    if matches!(
-                        st.get_termination_status(),
-                        TerminationStatus::Terminated(TerminationReason::SolverConverged)
-                    ) {
-                        if let Some(&b) = st.get_best_param().or(st.get_param()) {
-                            if b > lo && b < hi {
-                                root = Some(b);
-                                counters.brent_roots += 1;
-                            }
-                        }
-                    }
-                }
-            }
-            let brent_polished = root.is_some();
-            let root = match root {
-                Some(r) => r,
-                None => {
-                    // bisection on the count alone, to the tolerance
-                    while hi - lo > rel_tol * hi {
-                        let mid = 0.5 * (lo + hi);
-                        if mid <= lo || mid >= hi {
-                            break;
-                        }
-                        let c = count(mid, &mut counters);
-                        if c <= k {
-                            lo = mid;
-                            count_lo = c;
-                        } else {
-                            hi = mid;
-                            count_hi = c;
-                        }
-                    }
-                    if hi - lo > 4.0 * rel_tol * hi {
-                        problems.push(format!(
-                            "root {k} bracket [{lo}, {hi}] wider than tolerance"
-                        ));
-                    }
-                    0.5 * (lo + hi)
-                }
-            };
-            lambdas.push(root);
-            // Brent stops when its bracket is below 2ε|b| + tol/2 (argmin's BrentRoot); bisection
-            // leaves [lo, hi]
-            widths.push(if brent_polished {
-                2.0 * f64::EPSILON * root.abs() + 0.5 * rel_tol * hi
-            } else {
-                0.5 * (hi - lo)
-            });
-            samples.push((hi, count_hi));
-            samples.push((lo, count_lo));
-        }
+        let search = every_root_below(self, lambda_max, self.has_rigid_mode(), rel_tol);
+        let problems: Vec<String> = search
+            .wide
+            .iter()
+            .map(|w| {
+                format!(
+                    "root {} bracket [{}, {}] wider than tolerance",
+                    w.index, w.lo, w.hi
+                )
+            })
+            .collect();
         let status = if problems.is_empty() {
             RootStatus::Converged
         } else {
@@ -483,9 +365,9 @@ impl ContinuousModel {
         };
         Ok(Spectrum {
             lambda_max,
-            lambdas,
-            bracket_half_widths: widths,
-            counters,
+            lambdas: search.roots,
+            bracket_half_widths: search.half_widths,
+            counters: search.counters,
             status,
         })
     }
@@ -671,14 +553,11 @@ impl ContinuousModel {
     }
 }
 
-struct Residual<'a> {
-    model: &'a ContinuousModel,
-}
-
-impl CostFunction for Residual<'_> {
-    type Param = f64;
-    type Output = f64;
-    fn cost(&self, lambda: &f64) -> Result<f64, argmin::core::Error> {
-        Ok(self.model.boundary_residual(*lambda))
+impl CountedEigenproblem for ContinuousModel {
+    fn count_below(&self, lambda: f64) -> usize {
+        ContinuousModel::count_below(self, lambda)
+    }
+    fn residual(&self, lambda: f64) -> f64 {
+        self.boundary_residual(lambda)
     }
 }

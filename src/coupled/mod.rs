@@ -19,6 +19,7 @@
 
 pub mod contact_chain;
 pub mod dimensionless;
+pub mod experiment;
 pub mod parameters;
 pub mod structure;
 pub mod voltage;
@@ -823,25 +824,9 @@ impl CoupledBench {
     }
 }
 
-/// The root of a continuous f with a sign change on [lo, hi] (argmin's Brent, to 1e-15
-/// relative).
+/// The root of a continuous f with a sign change on [lo, hi] (Brent, to 1e-15 relative).
 fn brent_root(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> Option<f64> {
-    use argmin::core::{CostFunction, Executor, State};
-    struct Balance<'a>(&'a dyn Fn(f64) -> f64);
-    impl CostFunction for Balance<'_> {
-        type Param = f64;
-        type Output = f64;
-        fn cost(&self, w: &f64) -> Result<f64, argmin::core::Error> {
-            Ok((self.0)(*w))
-        }
-    }
-    let solver = argmin::solver::brent::BrentRoot::new(lo, hi, 1e-15 * hi);
-    let res = Executor::new(Balance(f), solver)
-        .configure(|s| s.param(0.5 * (lo + hi)).max_iters(200))
-        .run()
-        .ok()?;
-    let st = res.state();
-    st.get_best_param().or(st.get_param()).copied()
+    crate::numerics::roots::brent(f, lo, hi, 1e-15 * hi).root
 }
 
 /// Largest real part of the eigenvalues of the coupled linearized bench (J1 free) on a chain

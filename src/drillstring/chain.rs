@@ -17,7 +17,9 @@
 //! The lumped-mass frequencies converge to the exact ones from below, error O(h²)
 //! (tests/it/field_string.rs measures the order).
 
-use faer::{Mat, Side};
+use faer::Mat;
+
+use crate::numerics::chain::chain_eigenpairs;
 
 use super::exact::TopCondition;
 use super::DrillString;
@@ -220,35 +222,15 @@ impl StringChain {
     /// clamped.
     pub fn eigen(&self, top: TopCondition) -> Result<ChainEigen, NumericalError> {
         let first = usize::from(top == TopCondition::Clamped);
-        let mass = self.mass_with_top_drive();
-        let n = self.n_nodes() - first;
-        let k = &self.element_stiffness_n_m;
-        let s: Vec<f64> = (0..n).map(|i| 1.0 / mass[i + first].sqrt()).collect();
-        let a = Mat::from_fn(n, n, |i, j| {
-            let (gi, gj) = (i + first, j + first);
-            if i == j {
-                let mut d = 0.0;
-                if gi > 0 {
-                    d += k[gi - 1];
-                }
-                if gi + 1 < self.n_nodes() {
-                    d += k[gi];
-                }
-                d * s[i] * s[i]
-            } else if gi.abs_diff(gj) == 1 {
-                -k[gi.min(gj)] * s[i] * s[j]
-            } else {
-                0.0
-            }
-        });
-        let evd = a.self_adjoint_eigen(Side::Lower).map_err(|e| {
-            NumericalError::new("string chain eigen-decomposition", format!("faer: {e:?}"))
-        })?;
-        let mu: Vec<f64> = evd.S().column_vector().iter().copied().collect();
-        let u = evd.U();
+        let pairs = chain_eigenpairs(
+            &self.element_stiffness_n_m,
+            &self.mass_with_top_drive(),
+            first,
+            "string chain eigen-decomposition",
+        )?;
         Ok(ChainEigen {
-            omegas_rad_s: mu.iter().map(|m| m.max(0.0).sqrt()).collect(),
-            modes: Mat::from_fn(n, n, |i, j| u[(i, j)] * s[i]),
+            omegas_rad_s: pairs.mu.iter().map(|m| m.max(0.0).sqrt()).collect(),
+            modes: pairs.modes,
             first_node: first,
         })
     }

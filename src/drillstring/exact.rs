@@ -16,8 +16,7 @@
 //! D(ω) = tridiag(−k/sin βL; k cot βL + k cot βL − ω²I) (Wittrick & Williams 1971); bisection on
 //! this integer isolates every root however close, Brent polishes it on the residual.
 
-use argmin::core::{CostFunction, Executor, State, TerminationReason, TerminationStatus};
-use argmin::solver::brent::BrentRoot;
+use crate::numerics::roots::{every_root_below, CountedEigenproblem};
 
 use super::DrillString;
 use crate::error::ModelError;
@@ -56,15 +55,7 @@ pub struct ExactString {
 }
 
 /// Work counters of a root search.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct SearchCounters {
-    /// Wittrick–Williams count evaluations.
-    pub count_evaluations: u64,
-    /// Residual evaluations.
-    pub residual_evaluations: u64,
-    /// Roots polished by Brent.
-    pub brent_roots: u64,
-}
+pub type SearchCounters = crate::numerics::roots::RootCounters;
 
 /// Every natural frequency below ω_max.
 #[derive(Debug, Clone, PartialEq)]
@@ -226,97 +217,16 @@ impl ExactString {
                 "must be finite and > 0",
             ));
         }
-        let mut counters = SearchCounters::default();
-        let total = self.count_below(omega_max_rad_s);
-        counters.count_evaluations += 1;
-        let first = usize::from(self.has_rigid_mode() && total > 0);
-        let mut omegas = Vec::with_capacity(total);
-        if first == 1 {
-            omegas.push(0.0);
-        }
-        let mut problems = Vec::new();
-        let mut samples: Vec<(f64, usize)> = vec![(0.0, first), (omega_max_rad_s, total)];
-        for k in first..total {
-            let (mut lo, mut c_lo) = samples
-                .iter()
-                .filter(|s| s.1 <= k)
-                .fold((0.0, first), |a, s| if s.0 > a.0 { *s } else { a });
-            let (mut hi, mut c_hi) =
-                samples
-                    .iter()
-                    .filter(|s| s.1 > k)
-                    .fold(
-                        (omega_max_rad_s, total),
-                        |a, s| if s.0 < a.0 { *s } else { a },
-                    );
-            while !(c_lo == k && c_hi == k + 1) && hi - lo > rel_tol * hi {
-                let mid = 0.5 * (lo + hi);
-                let c = self.count_below(mid);
-                counters.count_evaluations += 1;
-                samples.push((mid, c));
-                if c <= k {
-                    (lo, c_lo) = (mid, c);
-                } else {
-                    (hi, c_hi) = (mid, c);
-                }
-            }
-            let isolated = c_lo == k && c_hi == k + 1;
-            let (flo, fhi) = (self.boundary_residual(lo), self.boundary_residual(hi));
-            counters.residual_evaluations += 2;
-            let mut root = None;
-            if isolated && flo * fhi < 0.0 {
-                let solver = BrentRoot::new(lo, hi, rel_tol * hi);
-                if let Ok(res) = Executor::new(Residual { model: self }, solver)
-                    .configure(|s| s.param(0.5 * (lo + hi)).max_iters(200).counting(true))
-                    .run()
-                {
-                    let st = res.state();
-                    counters.residual_evaluations +=
-                        st.get_func_counts().get("cost_count").copied().unwrap_or(0);
-                    if matches!(
-                        st.get_termination_status(),
-                        TerminationStatus::Terminated(TerminationReason::SolverConverged)
-                    ) {
-                        if let Some(&b) = st.get_best_param().or(st.get_param()) {
-                            if b > lo && b < hi {
-                                root = Some(b);
-                                counters.brent_roots += 1;
-                            }
-                        }
-                    }
-                }
-            }
-            let root = match root {
-                Some(r) => r,
-                None => {
-                    while hi - lo > rel_tol * hi {
-                        let mid = 0.5 * (lo + hi);
-                        if mid <= lo || mid >= hi {
-                            break;
-                        }
-                        let c = self.count_below(mid);
-                        counters.count_evaluations += 1;
-                        if c <= k {
-                            (lo, c_lo) = (mid, c);
-                        } else {
-                            (hi, c_hi) = (mid, c);
-                        }
-                    }
-                    if hi - lo > 4.0 * rel_tol * hi {
-                        problems.push(format!("root {k}: bracket [{lo}, {hi}] rad/s"));
-                    }
-                    0.5 * (lo + hi)
-                }
-            };
-            omegas.push(root);
-            samples.push((lo, c_lo));
-            samples.push((hi, c_hi));
-        }
+        let search = every_root_below(self, omega_max_rad_s, self.has_rigid_mode(), rel_tol);
         Ok(StringSpectrum {
             omega_max_rad_s,
-            omegas_rad_s: omegas,
-            counters,
-            problems,
+            omegas_rad_s: search.roots,
+            counters: search.counters,
+            problems: search
+                .wide
+                .iter()
+                .map(|w| format!("root {}: bracket [{}, {}] rad/s", w.index, w.lo, w.hi))
+                .collect(),
         })
     }
 
@@ -430,14 +340,11 @@ fn segment_integrals(seg: &Segment, omega: f64, th0: f64, t0: f64) -> (f64, f64)
     (theta2, strain)
 }
 
-struct Residual<'a> {
-    model: &'a ExactString,
-}
-
-impl CostFunction for Residual<'_> {
-    type Param = f64;
-    type Output = f64;
-    fn cost(&self, w: &f64) -> Result<f64, argmin::core::Error> {
-        Ok(self.model.boundary_residual(*w))
+impl CountedEigenproblem for ExactString {
+    fn count_below(&self, omega: f64) -> usize {
+        ExactString::count_below(self, omega)
+    }
+    fn residual(&self, omega: f64) -> f64 {
+        self.boundary_residual(omega)
     }
 }

@@ -12,16 +12,23 @@
 //! - [`chain`]: the finite-element chain per section (mesh rule, lumped mass) and its
 //!   frequencies and frequency sensitivities.
 //! - [`wall_friction`]: the smooth Coulomb–Stribeck law, one interface with Ψ2.
+//! - [`parameters`]: the string's estimable parameters.
+//! - [`setpoint`]: the set-point program and the PI speed controller of the top drive.
 //! - [`dynamics`]: the closed loop (string + top drive + PI), its right-hand side, Jacobian,
 //!   energy ledger, linearized eigenvalues and time integration.
+//! - [`surface_loop`]: a closed loop seen from the surface (the FE chain and the modal operator)
+//!   and its integration with forward sensitivities.
 //! - [`stick_slip`]: stick-slip metrics of a run.
 
 pub mod chain;
 pub mod dynamics;
 pub mod exact;
 pub mod modal;
+pub mod parameters;
 pub mod record;
+pub mod setpoint;
 pub mod stick_slip;
+pub mod surface_loop;
 pub mod wall_friction;
 
 use crate::error::ModelError;

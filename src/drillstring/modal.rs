@@ -17,8 +17,10 @@
 //! and ω(0).
 
 use super::chain::StringChain;
-use super::dynamics::{pi_controller, SetpointProgram, StringParameter, SurfaceLoop};
 use super::exact::{ExactString, TopCondition};
+use super::parameters::StringParameter;
+use super::setpoint::{pi_controller, SetpointProgram};
+use super::surface_loop::SurfaceLoop;
 use super::wall_friction::{CoulombStribeck, SpeedFrictionLaw};
 use super::{DrillString, TopDrive};
 use crate::error::ModelError;

@@ -11,7 +11,7 @@ use crate::error::Error;
 use crate::lumped::damping::convex_modal_damping_fit;
 use crate::lumped::fit::{FrequencyFit, FrequencyFitSettings};
 use crate::lumped::LumpedChain;
-use crate::simulate::IntegratorSettings;
+use crate::numerics::ode::IntegratorSettings;
 
 /// How the chain of a lumped model is laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -13,7 +13,6 @@
 
 pub mod bench;
 pub mod build;
-pub mod equation_error;
 pub mod string;
 
 use std::fmt::Debug;

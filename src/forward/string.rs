@@ -4,15 +4,43 @@
 //! and level ([`StringParameter`]).
 
 use crate::drillstring::chain::StringChain;
-use crate::drillstring::dynamics::{
-    simulate_loop_with_sensitivities, SetpointProgram, StringDynamics, StringParameter, SurfaceLoop,
-};
+use crate::drillstring::dynamics::StringDynamics;
 use crate::drillstring::modal::ModalStringDynamics;
+use crate::drillstring::parameters::StringParameter;
+use crate::drillstring::setpoint::SetpointProgram;
+use crate::drillstring::surface_loop::{simulate_loop_with_sensitivities, SurfaceLoop};
 use crate::drillstring::{DrillString, TightSpot};
 use crate::forward::{
-    Channel, ContactOperator, ForwardFailure, ForwardOperator, Prediction, SensitivePrediction,
+    Channel, ContactOperator, ForwardFailure, ForwardOperator, ModelParameter, Prediction,
+    SensitivePrediction,
 };
-use crate::simulate::IntegratorSettings;
+use crate::numerics::ode::IntegratorSettings;
+
+impl ModelParameter for StringParameter {
+    fn name(&self) -> &'static str {
+        match self {
+            Self::WallFrictionCoefficient => "wall_friction_coefficient",
+            Self::DynamicRatio => "dynamic_ratio",
+            Self::TightSpotDepth => "tight_spot_depth_m",
+            Self::TightSpotLevel => "tight_spot_level_n_m",
+        }
+    }
+    fn symbol(&self) -> &'static str {
+        match self {
+            Self::WallFrictionCoefficient => "μ_s",
+            Self::DynamicRatio => "μ_d/μ_s",
+            Self::TightSpotDepth => "d_t",
+            Self::TightSpotLevel => "T_t",
+        }
+    }
+    fn unit(&self) -> &'static str {
+        match self {
+            Self::WallFrictionCoefficient | Self::DynamicRatio => "1",
+            Self::TightSpotDepth => "m",
+            Self::TightSpotLevel => "N·m",
+        }
+    }
+}
 
 /// Where a run starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -175,14 +203,18 @@ impl StringOperator {
     ) -> Result<SensitivePrediction, ForwardFailure> {
         // the samples after t = 0 (the state at 0 is the start)
         let first = usize::from(self.times_s.first().is_some_and(|&t| t <= 0.0));
-        let (states, sens, _) = simulate_loop_with_sensitivities(
+        let run = simulate_loop_with_sensitivities(
             d,
             wrt,
             &self.times_s[first..],
             self.settings,
             Some((&y0, &s0)),
         )
-        .map_err(|(time_s, reason)| ForwardFailure { time_s, reason })?;
+        .map_err(|f| ForwardFailure {
+            time_s: f.time_s,
+            reason: f.reason,
+        })?;
+        let (states, sens) = (run.states, run.sensitivities);
         let rest = y0.clone();
         let zero_sens = s0.clone();
         let all_states: Vec<&Vec<f64>> = std::iter::repeat_n(&rest, first)

@@ -15,7 +15,9 @@
 pub mod damping;
 pub mod fit;
 
-use faer::{Mat, Side};
+use faer::Mat;
+
+use crate::numerics::chain::{chain_eigenpairs, chain_matrix};
 
 use crate::bench::Bench;
 use crate::continuous::UniformShaft;
@@ -257,35 +259,16 @@ impl LumpedChain {
                 "non-finite or unordered chain (an optimizer left the admissible layouts)",
             ));
         }
-        let n = self.n_dof();
-        let k = self.segment_stiffness();
-        let s: Vec<f64> = self.gamma.iter().map(|g| 1.0 / g.sqrt()).collect();
-        let a = Mat::from_fn(n, n, |i, j| {
-            if i == j {
-                let mut d = 0.0;
-                if i > 0 {
-                    d += k[i - 1];
-                }
-                if i + 1 < n {
-                    d += k[i];
-                }
-                d * s[i] * s[i]
-            } else if i.abs_diff(j) == 1 {
-                -k[i.min(j)] * s[i] * s[j]
-            } else {
-                0.0
-            }
-        });
-        let evd = a.self_adjoint_eigen(Side::Lower).map_err(|e| {
-            NumericalError::new("chain eigen-decomposition", format!("faer: {e:?}"))
-        })?;
-        let mu: Vec<f64> = evd.S().column_vector().iter().copied().collect();
-        let u = evd.U();
-        let modes = Mat::from_fn(n, n, |i, j| u[(i, j)] * s[i]);
+        let pairs = chain_eigenpairs(
+            &self.segment_stiffness(),
+            &self.gamma,
+            0,
+            "chain eigen-decomposition",
+        )?;
         Ok(LumpedEigen {
-            lambdas: mu.iter().map(|m| m.max(0.0).sqrt()).collect(),
-            lambda_squared: mu,
-            modes,
+            lambdas: pairs.mu.iter().map(|m| m.max(0.0).sqrt()).collect(),
+            lambda_squared: pairs.mu,
+            modes: pairs.modes,
         })
     }
 }
@@ -319,25 +302,4 @@ impl LumpedEigen {
             .map(|i| -mu * self.modes[(i, j)].powi(2))
             .collect()
     }
-}
-
-/// Symmetric chain matrix of element values e_i between nodes i and i+1, plus `first` on (0,0).
-fn chain_matrix(elements: &[f64], first: f64) -> Mat<f64> {
-    let n = elements.len() + 1;
-    Mat::from_fn(n, n, |i, j| {
-        if i == j {
-            let mut d = if i == 0 { first } else { 0.0 };
-            if i > 0 {
-                d += elements[i - 1];
-            }
-            if i + 1 < n {
-                d += elements[i];
-            }
-            d
-        } else if i.abs_diff(j) == 1 {
-            -elements[i.min(j)]
-        } else {
-            0.0
-        }
-    })
 }

@@ -21,7 +21,7 @@
 //! ([`SplitSystem::filter_error`]), in an RMS norm over the first `controlled` components. Steps end exactly on the output times (no interpolation), so an
 //! augmented system's sensitivities are the exact derivatives of the steps taken.
 
-use crate::simulate::IntegratorCounters;
+use super::ode::{IntegratorCounters, OdeFailure, OdeSolution};
 
 /// y' = f_E + f_I with a local implicit part.
 pub trait SplitSystem {
@@ -155,14 +155,13 @@ pub struct ImexSettings {
 
 /// Integrates from (t0, y0) and returns y at each time of `t_eval` (> t0, increasing), the work
 /// counters, and on failure the time and reason (with the samples reached so far).
-#[allow(clippy::type_complexity)]
 pub fn integrate_imex<S: SplitSystem + ?Sized>(
     system: &S,
     t0: f64,
     y0: &[f64],
     t_eval: &[f64],
     settings: ImexSettings,
-) -> (Vec<Vec<f64>>, IntegratorCounters, Option<(f64, String)>) {
+) -> OdeSolution {
     const STAGES: usize = 6;
     let tab = ark436l2sa();
     let gamma = tab.implicit[1][1];
@@ -174,7 +173,11 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
     };
     let mut out = Vec::with_capacity(t_eval.len());
     let Some(&t_end) = t_eval.last() else {
-        return (out, counters, None);
+        return OdeSolution {
+            states: out,
+            counters,
+            failure: None,
+        };
     };
     let mut fe = vec![vec![0.0; n]; STAGES];
     let mut fi = vec![vec![0.0; n]; STAGES];
@@ -199,7 +202,11 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
             .map(|k| c.newton_iterations += k)
     };
     if let Err(e) = start_stage(t, &y, &mut fe[0], &mut fi[0], &mut stage, &mut counters) {
-        return (out, counters, Some((t, e)));
+        return OdeSolution {
+            states: out,
+            counters,
+            failure: Some(OdeFailure::new(t, e)),
+        };
     }
     let span = (t_end - t0).abs().max(1e-300);
     let mut h = 1e-6 * span;
@@ -207,11 +214,14 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
     let mut rejected_last = false;
     while k < t_eval.len() {
         if counters.steps + counters.rejected_steps >= settings.max_steps {
-            return (
-                out,
+            return OdeSolution {
+                states: out,
                 counters,
-                Some((t, format!("step limit {} reached", settings.max_steps))),
-            );
+                failure: Some(OdeFailure::new(
+                    t,
+                    format!("step limit {} reached", settings.max_steps),
+                )),
+            };
         }
         let target = t_eval[k];
         if target <= t {
@@ -227,11 +237,14 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
             (h, false)
         };
         if !(h_step > 1e-14 * t.abs().max(span)) {
-            return (
-                out,
+            return OdeSolution {
+                states: out,
                 counters,
-                Some((t, format!("step size collapsed to {h_step:e} s"))),
-            );
+                failure: Some(OdeFailure::new(
+                    t,
+                    format!("step size collapsed to {h_step:e} s"),
+                )),
+            };
         }
         let mut failure = None;
         for i in 1..STAGES {
@@ -283,7 +296,11 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
             t = if clipped { target } else { t + h_step };
             std::mem::swap(&mut y, &mut y_new);
             if let Err(e) = start_stage(t, &y, &mut fe[0], &mut fi[0], &mut stage, &mut counters) {
-                return (out, counters, Some((t, e)));
+                return OdeSolution {
+                    states: out,
+                    counters,
+                    failure: Some(OdeFailure::new(t, e)),
+                };
             }
             let grow = if rejected_last { 1.0 } else { 5.0 };
             let factor = if err_norm == 0.0 {
@@ -312,5 +329,9 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
             rejected_last = true;
         }
     }
-    (out, counters, None)
+    OdeSolution {
+        states: out,
+        counters,
+        failure: None,
+    }
 }

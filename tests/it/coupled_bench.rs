@@ -4,11 +4,10 @@ use std::sync::Arc;
 
 use drillprobe::bench::{Bench, BenchSelection};
 use drillprobe::continuous::modal::{FrictionAt, TimeTorque};
+use drillprobe::coupled::experiment::{simulate, Clamp, ClampMode, Experiment};
 use drillprobe::coupled::{CoupledBench, ModalDamping, RotorConstraint};
 use drillprobe::lumped::LumpedChain;
-use drillprobe::simulate::{
-    simulate, Clamp, ClampMode, Experiment, IntegrationStatus, IntegratorSettings,
-};
+use drillprobe::numerics::ode::{IntegrationStatus, IntegratorSettings};
 
 use crate::common::{assert_jacobian_matches_fd, paper_bench, repo};
 
@@ -474,7 +473,7 @@ fn friction_power_is_never_negative() {
 #[test]
 fn dimensionless_form_gives_the_same_trajectory_as_the_si_model() {
     use drillprobe::coupled::dimensionless::DimensionlessLumpedBench;
-    use drillprobe::simulate::integrate_ode;
+    use drillprobe::numerics::ode::integrate_ode;
     let bench = paper_bench(Some("table3_l1"));
     let chain = LumpedChain::uniform(&bench, 4).unwrap();
     let dampers = vec![0.003; 3];
@@ -490,7 +489,7 @@ fn dimensionless_form_gives_the_same_trajectory_as_the_si_model() {
     let t_eval: Vec<f64> = traj.times_s[1..].iter().map(|s| s / t).collect();
     let (s1, s2) = (star.clone(), star.clone());
     let z0 = vec![0.0; 2 * 4 + 1];
-    let (zs, _, failure) = integrate_ode(
+    let solution = integrate_ode(
         0.0,
         &z0,
         &t_eval,
@@ -502,9 +501,9 @@ fn dimensionless_form_gives_the_same_trajectory_as_the_si_model() {
             ..Default::default()
         },
     );
-    assert!(failure.is_none(), "{failure:?}");
+    assert!(solution.failure.is_none(), "{:?}", solution.failure);
     let mut worst = 0.0f64;
-    for (z, y) in zs.iter().zip(&traj.states[1..]) {
+    for (z, y) in solution.states.iter().zip(&traj.states[1..]) {
         let back = star.to_si(z);
         for k in 4..9 {
             let scale = if k == 8 { 4.0 } else { 5.0 };
@@ -604,7 +603,7 @@ fn a_failed_integration_is_a_status_with_the_samples_kept() {
         },
     );
     match &traj.status {
-        drillprobe::simulate::IntegrationStatus::Failed { time_s, reason } => {
+        drillprobe::numerics::ode::IntegrationStatus::Failed { time_s, reason } => {
             assert!(*time_s < 3.0 && !reason.is_empty());
         }
         other => panic!("expected a failure, got {other:?}"),
@@ -683,7 +682,7 @@ fn lumped_and_modal_models_converge_on_the_clamp_test() {
 
 #[test]
 fn starting_free_running_stays_at_the_steady_state() {
-    use drillprobe::simulate::InitialState;
+    use drillprobe::coupled::experiment::InitialState;
     let bench = paper_bench(Some("table3_l1"));
     for model in [
         bench_on_chain(5, 0.002),
@@ -713,9 +712,9 @@ fn starting_free_running_stays_at_the_steady_state() {
 /// to 1e-4 of their largest value (measured: 1.2e-5 on the modal operator's ∂ω/∂R).
 #[test]
 fn the_banded_and_the_dense_lu_give_the_same_clamp_test() {
+    use drillprobe::coupled::experiment::simulate_with_sensitivities;
     use drillprobe::coupled::parameters::BenchParameter as P;
     use drillprobe::coupled::ContactFriction;
-    use drillprobe::simulate::simulate_with_sensitivities;
     let bench = paper_bench(Some("table3_l1"));
     let mut chain = CoupledBench::contact_chain(&bench, 20).unwrap();
     chain.add_contact(
@@ -765,7 +764,7 @@ fn the_banded_and_the_dense_lu_give_the_same_clamp_test() {
             assert!((yb[current] - yd[current]).abs() < 1e-6, "{}", model.label);
         }
         for k in 0..params.len() {
-            let column = |s: &drillprobe::simulate::SensitivityTrajectory, i: usize| {
+            let column = |s: &drillprobe::coupled::experiment::SensitivityTrajectory, i: usize| {
                 model
                     .drive
                     .dot(&s.sensitivities[i][k][model.n_coordinates()..2 * model.n_coordinates()])

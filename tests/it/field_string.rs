@@ -4,12 +4,13 @@
 //! Jacobian; frequency sensitivities against finite differences.
 
 use drillprobe::drillstring::chain::StringChain;
-use drillprobe::drillstring::dynamics::{SetpointProgram, StringDynamics};
+use drillprobe::drillstring::dynamics::StringDynamics;
 use drillprobe::drillstring::exact::{ExactString, TopCondition};
 use drillprobe::drillstring::record::{BhaConvention, StringRecord};
+use drillprobe::drillstring::setpoint::SetpointProgram;
 use drillprobe::drillstring::wall_friction::{CoulombStribeck, SpeedFrictionLaw};
 use drillprobe::drillstring::{DrillString, Section};
-use drillprobe::simulate::IntegratorSettings;
+use drillprobe::numerics::ode::IntegratorSettings;
 
 use crate::common::{paper_bench, repo};
 
@@ -301,7 +302,7 @@ fn closed_loop_energy_balance_holds() {
     let run = dynamics.simulate(None, 30.0, 0.5, settings);
     assert_eq!(
         run.status,
-        drillprobe::simulate::IntegrationStatus::Completed
+        drillprobe::numerics::ode::IntegrationStatus::Completed
     );
     let last = dynamics.energy(run.states.last().unwrap());
     let scale = last.drive_work_j;
@@ -621,7 +622,7 @@ fn spotted_startup(elements: usize) -> drillprobe::forward::string::StringOperat
     let settings = IntegratorSettings {
         rtol: 1e-10,
         atol: 1e-10,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
+        method: drillprobe::numerics::ode::OdeMethod::Tsit45,
         ..Default::default()
     };
     drillprobe::forward::string::StringOperator::new(
@@ -639,7 +640,7 @@ fn spotted_startup(elements: usize) -> drillprobe::forward::string::StringOperat
 fn assert_string_sensitivities_match_finite_differences(
     op: &drillprobe::forward::string::StringOperator,
 ) {
-    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::drillstring::parameters::StringParameter as P;
     use drillprobe::forward::{Channel, ForwardOperator};
     let params = [
         P::WallFrictionCoefficient,
@@ -893,7 +894,7 @@ fn friction_is_estimated_from_a_field_measurement_file() {
     let settings = IntegratorSettings {
         rtol: 1e-9,
         atol: 1e-9,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
+        method: drillprobe::numerics::ode::OdeMethod::Tsit45,
         ..Default::default()
     };
     let mut truth = StringOperator::new(s, 240, program.clone(), settings, times.clone());
@@ -982,7 +983,7 @@ fn modal_operator_converges_to_the_fine_chain() {
     let settings = IntegratorSettings {
         rtol: 1e-8,
         atol: 1e-8,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
+        method: drillprobe::numerics::ode::OdeMethod::Tsit45,
         ..Default::default()
     };
     let program = SetpointProgram {
@@ -1061,8 +1062,8 @@ fn well_b_with_spot(depth_m: f64) -> DrillString {
 }
 
 /// The four string parameters the sensitivities are taken to.
-const ALL_STRING_PARAMETERS: [drillprobe::drillstring::dynamics::StringParameter; 4] = {
-    use drillprobe::drillstring::dynamics::StringParameter as P;
+const ALL_STRING_PARAMETERS: [drillprobe::drillstring::parameters::StringParameter; 4] = {
+    use drillprobe::drillstring::parameters::StringParameter as P;
     [
         P::WallFrictionCoefficient,
         P::DynamicRatio,
@@ -1075,7 +1076,7 @@ const ALL_STRING_PARAMETERS: [drillprobe::drillstring::dynamics::StringParameter
 /// mixed sign in [−0.5, 0.5) for all four parameters, and the loop's augmented right-hand
 /// side there: (y, sens, dy, dsens).
 fn augmented_at_mixed_state(dynamics: &StringDynamics) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-    use drillprobe::drillstring::dynamics::SurfaceLoop;
+    use drillprobe::drillstring::surface_loop::SurfaceLoop;
     let m = dynamics.n_states();
     let np = ALL_STRING_PARAMETERS.len();
     let y = sticking_and_sliding_state(dynamics);
@@ -1133,7 +1134,7 @@ fn the_fused_augmented_rhs_is_the_generic_one() {
 /// the sensitivities take part in the step-size control and the steps differ.
 #[test]
 fn sensitivities_ride_on_the_steps_of_the_plain_run() {
-    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::drillstring::parameters::StringParameter as P;
     let s = well_b_with_spot(1200.0);
     let dynamics = loop_of(
         &s,
@@ -1144,16 +1145,18 @@ fn sensitivities_ride_on_the_steps_of_the_plain_run() {
     let mut settings = IntegratorSettings {
         rtol: 1e-6,
         atol: 1e-8,
-        method: drillprobe::simulate::OdeMethod::Tsit45,
+        method: drillprobe::numerics::ode::OdeMethod::Tsit45,
         ..Default::default()
     };
     let params = [P::TightSpotDepth, P::TightSpotLevel];
-    let (plain, _, c_plain) = dynamics
+    let plain = dynamics
         .simulate_with_sensitivities(&[], &times, settings, None)
         .unwrap();
-    let (states, _, c_sens) = dynamics
+    let with_sens = dynamics
         .simulate_with_sensitivities(&params, &times, settings, None)
         .unwrap();
+    let (c_plain, c_sens) = (plain.counters, with_sens.counters);
+    let (states, plain) = (with_sens.states, plain.states);
     assert_eq!(c_sens.steps, c_plain.steps);
     assert_eq!(c_sens.rejected_steps, c_plain.rejected_steps);
     for (a, b) in states.iter().zip(&plain) {
@@ -1162,9 +1165,10 @@ fn sensitivities_ride_on_the_steps_of_the_plain_run() {
         }
     }
     settings.sensitivity_error_control = true;
-    let (_, _, c_controlled) = dynamics
+    let c_controlled = dynamics
         .simulate_with_sensitivities(&params, &times, settings, None)
-        .unwrap();
+        .unwrap()
+        .counters;
     assert_ne!(c_controlled.steps, c_plain.steps);
 }
 
@@ -1173,7 +1177,7 @@ fn sensitivities_ride_on_the_steps_of_the_plain_run() {
 /// all four parameters (the generic augmented rhs), at a state with sticking and sliding nodes.
 #[test]
 fn the_imex_split_adds_up_to_the_full_rhs() {
-    use drillprobe::drillstring::dynamics::StringParameter as P;
+    use drillprobe::drillstring::parameters::StringParameter as P;
     use drillprobe::numerics::imex::SplitSystem;
     let s = well_b_with_spot(1234.0);
     let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
@@ -1237,8 +1241,8 @@ fn the_imex_split_adds_up_to_the_full_rhs() {
 /// (2171 against 2734).
 #[test]
 fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
-    use drillprobe::drillstring::dynamics::StringParameter as P;
-    use drillprobe::simulate::OdeMethod;
+    use drillprobe::drillstring::parameters::StringParameter as P;
+    use drillprobe::numerics::ode::OdeMethod;
     let mut s = well_b_with_spot(1200.0);
     s.tight_spots[0].level_n_m = 3500.0;
     let dynamics = loop_of(
@@ -1257,9 +1261,10 @@ fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
         ..Default::default()
     };
     let run = |settings| {
-        dynamics
+        let r = dynamics
             .simulate_with_sensitivities(&params, &times, settings, None)
-            .unwrap()
+            .unwrap();
+        (r.states, r.sensitivities, r.counters)
     };
     let (reference, ref_sens, _) = run(at(OdeMethod::Tsit45, 1e-10, 1e-10, true));
     let torque_error = |states: &Vec<Vec<f64>>| {
@@ -1301,6 +1306,6 @@ fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
 #[test]
 fn imex_string_operator_sensitivities_match_finite_differences() {
     let mut op = spotted_startup(30);
-    op.settings.method = drillprobe::simulate::OdeMethod::Imex;
+    op.settings.method = drillprobe::numerics::ode::OdeMethod::Imex;
     assert_string_sensitivities_match_finite_differences(&op);
 }

@@ -123,7 +123,7 @@ fn relaxation_exact(k: f64, t: f64) -> f64 {
 fn imex_is_accurate_and_not_stability_limited_on_a_stiff_relaxation() {
     let t_eval: Vec<f64> = (1..=20).map(|i| 0.1 * i as f64).collect();
     let run = |k: f64, tol: f64| {
-        let (out, counters, failure) = integrate_imex(
+        let solution = integrate_imex(
             &StiffRelaxation { k },
             0.0,
             &[0.0],
@@ -135,6 +135,7 @@ fn imex_is_accurate_and_not_stability_limited_on_a_stiff_relaxation() {
                 controlled: 1,
             },
         );
+        let (out, counters, failure) = (solution.states, solution.counters, solution.failure);
         assert!(failure.is_none(), "{failure:?}");
         assert_eq!(out.len(), t_eval.len());
         let err = out

@@ -1,5 +1,6 @@
 //! drillprobe's test suite: one binary (see Cargo.toml), one module per concern.
 
+mod architecture;
 mod bad_input;
 mod cli;
 mod common;

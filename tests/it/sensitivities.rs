@@ -1,11 +1,12 @@
 //! Forward sensitivities of the coupled bench against finite differences, across the clamp.
 
+use drillprobe::coupled::experiment::{
+    simulate, simulate_with_sensitivities, Clamp, ClampMode, Experiment,
+};
 use drillprobe::coupled::parameters::BenchParameter;
 use drillprobe::coupled::{CoupledBench, ModalDamping, RotorConstraint};
 use drillprobe::lumped::LumpedChain;
-use drillprobe::simulate::{
-    simulate, simulate_with_sensitivities, Clamp, ClampMode, Experiment, IntegratorSettings,
-};
+use drillprobe::numerics::ode::IntegratorSettings;
 
 use crate::common::paper_bench;
 
@@ -407,7 +408,9 @@ fn a_sensitivity_does_not_depend_on_which_others_are_solved_with_it() {
     let (ic, n) = (model.current_index(), model.n_coordinates());
     for (q, p) in considered.iter().enumerate() {
         for state in [ic, n] {
-            let column = |s: &drillprobe::simulate::SensitivityTrajectory, q: usize| -> Vec<f64> {
+            let column = |s: &drillprobe::coupled::experiment::SensitivityTrajectory,
+                          q: usize|
+             -> Vec<f64> {
                 s.sensitivities.iter().map(|at| at[q][state]).collect()
             };
             let (a, b) = (column(&all, 3 + q), column(&alone, q));

@@ -3,11 +3,12 @@
 
 use std::f64::consts::PI;
 
+use crate::coupled::experiment::{simulate, Trajectory};
 use crate::coupled::CoupledBench;
 use crate::error::Error;
 use crate::forward::build::lumped_bench;
+use crate::numerics::ode::{IntegrationStatus, IntegratorSettings};
 use crate::record::{ColumnData, Table};
-use crate::simulate::{simulate, IntegrationStatus, IntegratorSettings, Trajectory};
 use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::forward_kinds::ClampTestSection;
 use crate::study::spec::ClampTestSpec;
@@ -71,7 +72,7 @@ pub fn clamp_test(study: &Study, spec: &ClampTestSpec) -> Result<StudyOutput, Er
                     model.label
                 ))
             })?;
-            experiment.initial = crate::simulate::InitialState::Given(y0);
+            experiment.initial = crate::coupled::experiment::InitialState::Given(y0);
         }
         let traj = simulate(model, &experiment, settings);
         let elapsed = started.elapsed().as_secs_f64();

@@ -7,14 +7,15 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
 use crate::drillstring::chain::StringChain;
-use crate::drillstring::dynamics::{frequency_and_damping, SetpointProgram, StringDynamics};
+use crate::drillstring::dynamics::{frequency_and_damping, StringDynamics};
 use crate::drillstring::exact::{ExactString, TopCondition};
 use crate::drillstring::record::BhaConvention;
+use crate::drillstring::setpoint::SetpointProgram;
 use crate::drillstring::stick_slip::{metrics, StickSlipMetrics};
 use crate::drillstring::DrillString;
 use crate::error::{Error, NumericalError};
+use crate::numerics::ode::{IntegrationStatus, IntegratorSettings, OdeMethod};
 use crate::record::{ColumnData, Table};
-use crate::simulate::{IntegrationStatus, IntegratorSettings, OdeMethod};
 use crate::study::output::{RecordItem, StudyOutput, XAxis};
 use crate::study::spec::{StickSlipSpec, StringDepthSweepSpec, StringFrequenciesSpec};
 use crate::study::{Study, Subject};
@@ -708,7 +709,7 @@ pub fn field_estimate(
     study: &Study,
     spec: &crate::study::spec::FieldEstimateSpec,
 ) -> Result<StudyOutput, Error> {
-    use crate::drillstring::dynamics::StringParameter;
+    use crate::drillstring::parameters::StringParameter;
     use crate::drillstring::TightSpot;
     use crate::forward::string::StringOperator;
     use crate::forward::{Channel, ForwardOperator, ModelParameter, Unknown};
@@ -895,7 +896,7 @@ pub fn field_information(
     study: &Study,
     spec: &crate::study::spec::FieldInformationSpec,
 ) -> Result<StudyOutput, Error> {
-    use crate::drillstring::dynamics::StringParameter as P;
+    use crate::drillstring::parameters::StringParameter as P;
     use crate::drillstring::TightSpot;
     use crate::forward::string::StringOperator;
     use crate::forward::{Channel, ForwardOperator};

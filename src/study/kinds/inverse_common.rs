@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::bench::Bench;
+use crate::coupled::experiment::Experiment;
 use crate::error::Error;
 use crate::forward::bench::BenchOperator;
 use crate::forward::build::OperatorChoice;
@@ -12,7 +13,6 @@ use crate::forward::ModelParameter;
 use crate::inverse::fit::FitReport;
 use crate::measurement::{MeasuredData, Measurement};
 use crate::record::{ColumnData, Table};
-use crate::simulate::Experiment;
 use crate::study::output::{RecordItem, StudyOutput};
 use crate::study::spec::common::NoiseSection;
 use crate::synthetic::TruthValue;

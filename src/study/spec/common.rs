@@ -9,13 +9,13 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::bench::Bench;
+use crate::coupled::experiment::{Clamp, ClampMode, Experiment, InitialState};
 use crate::coupled::parameters::{BenchParameter, MAX_CONTACTS};
 use crate::coupled::voltage::VoltageProgram;
 use crate::coupled::ContactFriction;
 use crate::forward::{Channel, Unknown};
 use crate::input::resolve_relative;
 use crate::measurement::Measurement;
-use crate::simulate::{Clamp, ClampMode, Experiment, InitialState};
 
 /// A check that failed: (dotted key, reason).
 pub type KeyError = (String, String);

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::common::{KeyError, StudyHeader};
 use crate::drillstring::record::BhaConvention;
-use crate::simulate::OdeMethod;
+use crate::numerics::ode::OdeMethod;
 use crate::study::sweep::SweepSection;
 
 /// `[string]`: which string file, which BHA convention, which measured depth.
@@ -432,8 +432,8 @@ pub struct FieldProtocolSection {
 
 impl FieldProtocolSection {
     /// The set point in rad/s.
-    pub fn program(&self) -> crate::drillstring::dynamics::SetpointProgram {
-        crate::drillstring::dynamics::SetpointProgram {
+    pub fn program(&self) -> crate::drillstring::setpoint::SetpointProgram {
+        crate::drillstring::setpoint::SetpointProgram {
             points: self
                 .setpoint_rpm
                 .iter()
@@ -517,7 +517,7 @@ fn default_atol_field() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct FieldUnknown {
     /// `wall_friction_coefficient`, `dynamic_ratio`, `tight_spot_depth_m`, `tight_spot_level_n_m`.
-    pub parameter: crate::drillstring::dynamics::StringParameter,
+    pub parameter: crate::drillstring::parameters::StringParameter,
     /// Start.
     pub initial: f64,
     /// Lower bound (> 0).
@@ -539,7 +539,7 @@ impl FieldUnknown {
     /// The estimators' unknown.
     pub fn unknown(
         &self,
-    ) -> crate::forward::Unknown<crate::drillstring::dynamics::StringParameter> {
+    ) -> crate::forward::Unknown<crate::drillstring::parameters::StringParameter> {
         crate::forward::Unknown {
             parameter: self.parameter,
             initial: self.initial,
@@ -887,7 +887,7 @@ impl FieldLocalizeSpec {
             estimator: self.estimator.clone(),
             unknowns: if self.unknowns.is_empty() {
                 vec![FieldUnknown {
-                    parameter: crate::drillstring::dynamics::StringParameter::TightSpotLevel,
+                    parameter: crate::drillstring::parameters::StringParameter::TightSpotLevel,
                     initial: 1.0,
                     lower: 0.5,
                     upper: 2.0,

@@ -6,13 +6,13 @@
 //! ŷ_current(t_k) = i(t_k),      ŷ_drive(t_k) = b_d · q̇(t_k)      (b_d: the drive's shape)
 //! ```
 
+pub mod equation_error;
+
+use crate::coupled::experiment::{simulate, simulate_with_sensitivities, Experiment, Trajectory};
 use crate::coupled::parameters::BenchParameter;
 use crate::coupled::{ContactFriction, CoupledBench};
 use crate::friction::FrictionTorque;
-use crate::simulate::{
-    simulate, simulate_with_sensitivities, Experiment, IntegrationStatus, IntegratorSettings,
-    Trajectory,
-};
+use crate::numerics::ode::{IntegrationStatus, IntegratorSettings};
 
 use super::{
     Channel, ContactOperator, ForwardFailure, ForwardOperator, ModelParameter, Prediction,
@@ -198,7 +198,7 @@ impl ForwardOperator for BenchOperator {
         unknowns: &[super::Unknown<BenchParameter>],
         current: &[f64],
     ) -> Option<Result<super::ConvexStart, crate::error::NumericalError>> {
-        Some(super::equation_error::equation_error_estimate(
+        Some(equation_error::equation_error_estimate(
             self, data, unknowns, current,
         ))
     }

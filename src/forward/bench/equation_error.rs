@@ -15,10 +15,10 @@
 
 use faer::Mat;
 
-use super::bench::BenchOperator;
-use super::{Channel, ConvexStart, Unknown};
+use super::BenchOperator;
 use crate::coupled::parameters::BenchParameter;
 use crate::error::NumericalError;
+use crate::forward::{Channel, ConvexStart, Unknown};
 use crate::measurement::MeasuredData;
 use crate::numerics::qp::{solve_qp, Constraint, QpTolerances};
 

@@ -1,0 +1,246 @@
+//! The closed loop's parameter sensitivities: ∂f/∂p, ∂τ/∂y, the augmented right-hand side
+//! with the friction laws evaluated once, and the loop as a [`SurfaceLoop`].
+
+use super::{FrictionSlopes, SpotSplit, StringDynamics, StringParameter};
+use crate::drillstring::chain::ChainSpot;
+use crate::drillstring::setpoint::SetpointProgram;
+use crate::drillstring::surface_loop::{
+    generic_augmented_rhs, simulate_loop_with_sensitivities, LoopSensitivities, SurfaceLoop,
+};
+use crate::drillstring::wall_friction::SpeedFrictionLaw;
+use crate::numerics::imex::SplitSystem;
+use crate::numerics::ode::{IntegratorSettings, OdeFailure};
+
+impl StringDynamics {
+    /// ∂f/∂p at (t, y): the explicit dependence of the right-hand side on a parameter
+    /// (the chain's wall friction is μ_s × its normal moment; a tight spot at depth d acts at
+    /// ω(d) = (1 − w)ω_e + wω_{e+1} and loads its nodes by (1 − w, w), w = (d − x_e)/h, so
+    /// ∂/∂d moves both the share and the speed it sees).
+    pub fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+        self.wall_parameter_derivative(p, y, out);
+        let n = self.n_nodes();
+        let omega = &y[n..2 * n];
+        for (k, spot) in self.chain.tight_spots.iter().enumerate() {
+            let (a, b) = self.spot_torque_derivative(p, k, spot, omega);
+            out[n + spot.element] += a / self.mass[spot.element];
+            out[n + spot.element + 1] += b / self.mass[spot.element + 1];
+        }
+    }
+
+    /// The wall-friction part of [`Self::parameter_derivative`] (0 for a spot's depth and level).
+    fn wall_parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        let n = self.n_nodes();
+        let omega = &y[n..2 * n];
+        match p {
+            StringParameter::WallFrictionCoefficient => {
+                for i in 0..n {
+                    let f = self.law.shape_and_slope(omega[i]).0;
+                    out[n + i] = -self.chain.node_normal_moment_n_m[i] * f / self.mass[i];
+                }
+            }
+            StringParameter::DynamicRatio => {
+                // ∂/∂r of tanh(u)[r + (1 − r)e^{−q²}] = tanh(u)(1 − e^{−q²})
+                for i in 0..n {
+                    let level = self.chain.node_static_friction_n_m[i];
+                    if level != 0.0 {
+                        out[n + i] =
+                            -level * self.law.shape_ratio_derivative(omega[i]) / self.mass[i];
+                    }
+                }
+            }
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {}
+        }
+    }
+
+    /// ∂/∂p of the friction torque tight spot `k` puts on its nodes (e, e+1), before the
+    /// masses, at node speeds ω: the ratio moves every spot's law; the depth and the level are
+    /// those of the first spot (∂w/∂d = 1/h, ∂ω(d)/∂d = (ω_{e+1} − ω_e)/h).
+    pub(super) fn spot_torque_derivative(
+        &self,
+        p: StringParameter,
+        k: usize,
+        spot: &ChainSpot,
+        omega: &[f64],
+    ) -> (f64, f64) {
+        let (e, w) = (spot.element, spot.weight);
+        match p {
+            StringParameter::WallFrictionCoefficient => (0.0, 0.0),
+            StringParameter::DynamicRatio => {
+                let d = -spot.level_n_m * self.law.shape_ratio_derivative(spot.speed(omega));
+                ((1.0 - w) * d, w * d)
+            }
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel if k == 0 => {
+                let (shape, shape_slope) = self.law.shape_and_slope(spot.speed(omega));
+                if p == StringParameter::TightSpotLevel {
+                    (-(1.0 - w) * shape, -w * shape)
+                } else {
+                    let (f, df) = (spot.level_n_m * shape, spot.level_n_m * shape_slope);
+                    let h = self.chain.node_depth_m[e + 1] - self.chain.node_depth_m[e];
+                    let dspeed = (omega[e + 1] - omega[e]) / h;
+                    (f / h - (1.0 - w) * df * dspeed, -f / h - w * df * dspeed)
+                }
+            }
+            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => (0.0, 0.0),
+        }
+    }
+
+    /// ∂τ/∂y·s: the surface torque's sensitivity from a state sensitivity s.
+    pub fn surface_torque_sensitivity(&self, t: f64, y: &[f64], s: &[f64]) -> f64 {
+        let n = self.n_nodes();
+        let (_, _, dw, dz) = self.controller(t, y);
+        dw * s[n] + dz * s[2 * n]
+    }
+
+    /// [`simulate_loop_with_sensitivities`] on the chain.
+    pub fn simulate_with_sensitivities(
+        &self,
+        params: &[StringParameter],
+        times_s: &[f64],
+        settings: IntegratorSettings,
+        start: Option<(&[f64], &[Vec<f64>])>,
+    ) -> Result<LoopSensitivities, OdeFailure> {
+        simulate_loop_with_sensitivities(self, params, times_s, settings, start)
+    }
+}
+
+impl SurfaceLoop for StringDynamics {
+    fn n_states(&self) -> usize {
+        StringDynamics::n_states(self)
+    }
+    fn setpoint(&self) -> &SetpointProgram {
+        &self.setpoint
+    }
+    fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        StringDynamics::rhs(self, t, y, dy)
+    }
+    fn jacobian_times(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
+        StringDynamics::jacobian_times(self, t, y, v, out)
+    }
+    fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+        StringDynamics::parameter_derivative(self, p, y, out)
+    }
+    fn surface_speed(&self, y: &[f64]) -> f64 {
+        y[self.n_nodes()]
+    }
+    fn surface_torque_n_m(&self, t: f64, y: &[f64]) -> f64 {
+        StringDynamics::surface_torque_n_m(self, t, y)
+    }
+    fn surface_torque_sensitivity(&self, t: f64, y: &[f64], s: &[f64]) -> f64 {
+        StringDynamics::surface_torque_sensitivity(self, t, y, s)
+    }
+    /// The chain's f and J s_q + ∂f/∂p_q with the controller's partials and every friction
+    /// law evaluated once for the state and all parameters (the rest is linear in s_q: the
+    /// elastic torques, the spot's speed). Same values as the default.
+    fn augmented_rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        params: &[StringParameter],
+        sens: &[f64],
+        dy: &mut [f64],
+        dsens: &mut [f64],
+    ) {
+        if self.track_work || params.is_empty() {
+            // the work integrals' rows need the friction values too: the generic path
+            return generic_augmented_rhs(self, t, y, params, sens, dy, dsens);
+        }
+        self.fused_augmented_rhs(t, y, params, sens, dy, dsens, true)
+    }
+    fn imex_split(&self, params: &[StringParameter]) -> Result<Box<dyn SplitSystem + '_>, String> {
+        Ok(Box::new(self.spot_split(params)?))
+    }
+}
+
+impl StringDynamics {
+    /// [`SurfaceLoop::augmented_rhs`] with the friction laws evaluated once (no work
+    /// integrals); without `spots` the tight spots are left out of f, J s_q and ∂f/∂p_q.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn fused_augmented_rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        params: &[StringParameter],
+        sens: &[f64],
+        dy: &mut [f64],
+        dsens: &mut [f64],
+        spots: bool,
+    ) {
+        let n = self.n_nodes();
+        let m = self.n_states();
+        let mut slopes = FrictionSlopes {
+            shape: vec![0.0; n],
+            slope: vec![0.0; n],
+            spot: vec![0.0; self.chain.tight_spots.len()],
+        };
+        let ((_, integrating, dtau_dw0, dtau_dz), _, _) =
+            self.state_rhs(t, y, dy, Some(&mut slopes), spots);
+        let mut elastic = vec![0.0; n];
+        let mut col = vec![0.0; m];
+        let active = if spots {
+            self.chain.tight_spots.len()
+        } else {
+            0
+        };
+        for (q, p) in params.iter().enumerate() {
+            let s = &sens[q * m..(q + 1) * m];
+            let o = &mut dsens[q * m..(q + 1) * m];
+            self.chain.elastic_torque(&s[..n], &mut elastic);
+            o[..n].copy_from_slice(&s[n..2 * n]);
+            for i in 0..n {
+                o[n + i] = (-elastic[i] - slopes.slope[i] * s[n + i]) / self.mass[i];
+            }
+            o[n] += (dtau_dw0 * s[n] + dtau_dz * s[2 * n]) / self.mass[0];
+            for (spot, df) in self.chain.tight_spots.iter().zip(&slopes.spot).take(active) {
+                let dw = spot.speed(&s[n..2 * n]);
+                let (e, share) = (spot.element, spot.weight);
+                o[n + e] -= (1.0 - share) * df * dw / self.mass[e];
+                o[n + e + 1] -= share * df * dw / self.mass[e + 1];
+            }
+            o[2 * n] = if integrating { -s[n] } else { 0.0 };
+            match (*p, spots) {
+                (StringParameter::WallFrictionCoefficient, _) => {
+                    for i in 0..n {
+                        o[n + i] -=
+                            self.chain.node_normal_moment_n_m[i] * slopes.shape[i] / self.mass[i];
+                    }
+                }
+                (StringParameter::TightSpotDepth | StringParameter::TightSpotLevel, false) => {}
+                (_, true) => {
+                    self.parameter_derivative(*p, y, &mut col);
+                    o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
+                }
+                (_, false) => {
+                    self.wall_parameter_derivative(*p, y, &mut col);
+                    o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
+                }
+            }
+        }
+    }
+
+    /// The chain split for the IMEX integrator ([`SpotSplit`]) with sensitivities to `params`.
+    /// Refused with the work integrals tracked, or when two tight spots share a node (their
+    /// stage equations would couple).
+    pub fn spot_split(&self, params: &[StringParameter]) -> Result<SpotSplit<'_>, String> {
+        if self.track_work {
+            return Err("the IMEX split does not carry the work integrals".into());
+        }
+        let mut nodes: Vec<usize> = self
+            .chain
+            .tight_spots
+            .iter()
+            .flat_map(|s| [s.element, s.element + 1])
+            .collect();
+        nodes.sort_unstable();
+        if nodes.windows(2).any(|w| w[0] == w[1]) {
+            return Err(
+                "two tight spots share a chain node: the IMEX split solves one spot at a time"
+                    .into(),
+            );
+        }
+        Ok(SpotSplit {
+            model: self,
+            params: params.to_vec(),
+        })
+    }
+}
