@@ -14,3 +14,13 @@ pub enum StringParameter {
     /// Static level of the (first) tight spot [N·m].
     TightSpotLevel,
 }
+
+impl StringParameter {
+    /// Every parameter.
+    pub const ALL: [StringParameter; 4] = [
+        Self::WallFrictionCoefficient,
+        Self::DynamicRatio,
+        Self::TightSpotDepth,
+        Self::TightSpotLevel,
+    ];
+}

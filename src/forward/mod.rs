@@ -21,6 +21,15 @@ use crate::error::NumericalError;
 pub use crate::measurement::Channel;
 use crate::measurement::MeasuredData;
 
+/// Which part of a contact a parameter is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContactPart {
+    /// Its coordinate (position along the shaft, measured depth) [m].
+    Coordinate,
+    /// Its static level [N·m].
+    Level,
+}
+
 /// A parameter an operator can set and differentiate by.
 pub trait ModelParameter: Copy + Eq + Debug + Send + Sync + 'static {
     /// Code name (study files, tables).
@@ -29,6 +38,10 @@ pub trait ModelParameter: Copy + Eq + Debug + Send + Sync + 'static {
     fn symbol(&self) -> &'static str;
     /// SI unit.
     fn unit(&self) -> &'static str;
+    /// Contact k's coordinate or level, if this parameter is one.
+    fn contact(&self) -> Option<(usize, ContactPart)> {
+        None
+    }
 }
 
 /// Predicted channels: `signals[c][k]` for the requested channels c at the operator's samples.

@@ -11,8 +11,8 @@ use crate::drillstring::setpoint::SetpointProgram;
 use crate::drillstring::surface_loop::{simulate_loop_with_sensitivities, SurfaceLoop};
 use crate::drillstring::{DrillString, TightSpot};
 use crate::forward::{
-    Channel, ContactOperator, ForwardFailure, ForwardOperator, ModelParameter, Prediction,
-    SensitivePrediction,
+    Channel, ContactOperator, ContactPart, ForwardFailure, ForwardOperator, ModelParameter,
+    Prediction, SensitivePrediction,
 };
 use crate::numerics::ode::IntegratorSettings;
 
@@ -38,6 +38,13 @@ impl ModelParameter for StringParameter {
             Self::WallFrictionCoefficient | Self::DynamicRatio => "1",
             Self::TightSpotDepth => "m",
             Self::TightSpotLevel => "N·m",
+        }
+    }
+    fn contact(&self) -> Option<(usize, ContactPart)> {
+        match self {
+            Self::TightSpotDepth => Some((0, ContactPart::Coordinate)),
+            Self::TightSpotLevel => Some((0, ContactPart::Level)),
+            _ => None,
         }
     }
 }

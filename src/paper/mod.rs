@@ -68,15 +68,21 @@ fn misfit_profile_figure(
 ) -> Result<Vec<PathBuf>, Error> {
     let mp = frame(run, "misfit_profile")?;
     let est = frame(run, "contact_estimate")?;
-    let (px, pm) = (f64s(&mp, "position_m")?, f64s(&mp, "misfit")?);
+    // the coordinate the plant's tables are written in
+    let c = if mp.column("depth_m").is_ok() {
+        "depth"
+    } else {
+        "position"
+    };
+    let (px, pm) = (f64s(&mp, &format!("{c}_m"))?, f64s(&mp, "misfit")?);
     let (ex, lo, hi, emis) = (
-        f64s(&est, "position_m")?,
-        f64s(&est, "ci95_low_m")?,
-        f64s(&est, "ci95_high_m")?,
+        f64s(&est, &format!("{c}_m"))?,
+        f64s(&est, &format!("{c}_ci95_low_m"))?,
+        f64s(&est, &format!("{c}_ci95_high_m"))?,
         f64s(&est, "misfit")?,
     );
     let truth = est
-        .column("truth_position_m")
+        .column(&format!("truth_{c}_m"))
         .ok()
         .and_then(|c| c.f64().ok().and_then(|c| c.get(0)));
     let best = emis
@@ -765,10 +771,10 @@ fn field_figures(
     ) {
         let res = frame(&folder, "localization_result")?;
         let (dt, d, md, crb, tt) = (
-            f64s(&res, "truth_position_m")?,
-            f64s(&res, "position_m")?,
-            f64s(&res, "shaft_length_m")?,
-            f64s(&res, "crb_position_std_m")?,
+            f64s(&res, "truth_depth_m")?,
+            f64s(&res, "depth_m")?,
+            f64s(&res, "measured_depth_m")?,
+            f64s(&res, "crb_depth_std_m")?,
             f64s(&res, "truth_level_n_m")?,
         );
         let det = res
@@ -814,7 +820,7 @@ fn field_figures(
         )?);
     }
     if let Some(r) = run_of.get("field/well_b_tight_spot_localization") {
-        let depth = f64s(&frame(r, "localization_result")?, "shaft_length_m")?
+        let depth = f64s(&frame(r, "localization_result")?, "measured_depth_m")?
             .first()
             .copied()
             .unwrap_or(f64::NAN);
@@ -910,12 +916,12 @@ fn field_figures(
         )?);
     }
     if let Some(r) = run_of.get("field/well_b_tight_spot_information") {
-        let df = frame(r, "depth_information")?;
+        let df = frame(r, "cramer_rao")?;
         let (proto, depth, nuis, sd) = (
             strs(&df, "protocol")?,
-            f64s(&df, "tight_spot_depth_m")?,
+            f64s(&df, "depth_m")?,
             strs(&df, "nuisance")?,
-            f64s(&df, "sigma_crb_depth_m")?,
+            f64s(&df, "sigma_depth_m")?,
         );
         let mut names: Vec<String> = proto.clone();
         names.dedup();
@@ -928,8 +934,8 @@ fn field_figures(
         let mut curves = Vec::new();
         for name in &names {
             for (n, label) in [
-                ("friction_held", "mu_s known"),
-                ("friction_free", "mu_s free"),
+                ("none", "mu_s known"),
+                ("wall_friction_coefficient", "mu_s free"),
             ] {
                 let keep: Vec<usize> = (0..depth.len())
                     .filter(|&i| &proto[i] == name && nuis[i] == n && !sd[i].is_nan())

@@ -8,6 +8,7 @@
 pub mod kinds;
 pub mod layout;
 pub mod output;
+pub mod plant;
 pub mod runner;
 pub mod spec;
 pub mod sweep;

@@ -307,44 +307,53 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
             Ok((0..c.len()).map(|i| c.get(i).unwrap_or(f64::NAN)).collect())
         };
         let k: Vec<i64> = f("case")?.iter().map(|v| *v as i64).collect();
+        let (c, length_column, length) = coordinate_of(&df);
         let (x, lo, hi, xt, l, crb, det) = (
-            f("position_m")?,
-            f("position_ci95_low_m")?,
-            f("position_ci95_high_m")?,
-            f("truth_position_m")?,
-            f("shaft_length_m")?,
-            f("crb_position_std_m")?,
+            f(&format!("{c}_m"))?,
+            f(&format!("{c}_ci95_low_m"))?,
+            f(&format!("{c}_ci95_high_m"))?,
+            f(&format!("truth_{c}_m"))?,
+            f(length_column)?,
+            f(&format!("crb_{c}_std_m"))?,
             f("detected")?,
         );
         let goal = goal_fractions(&df, k.len());
         let n = k.len();
-        let series: Vec<(&str, &str, Vec<f64>)> = vec![
-            ("position/truth_m", "truth [m]", xt.clone()),
-            ("position/estimate_m", "estimate [m]", x.clone()),
-            ("position/ci95_low_m", "95 % low [m]", lo.clone()),
-            ("position/ci95_high_m", "95 % high [m]", hi.clone()),
+        let series: Vec<(String, String, Vec<f64>)> = vec![
+            (format!("{c}/truth_m"), "truth [m]".into(), xt.clone()),
+            (format!("{c}/estimate_m"), "estimate [m]".into(), x.clone()),
+            (format!("{c}/ci95_low_m"), "95 % low [m]".into(), lo.clone()),
             (
-                "error/position_pct_l",
-                "|error| [% of l]",
+                format!("{c}/ci95_high_m"),
+                "95 % high [m]".into(),
+                hi.clone(),
+            ),
+            (
+                format!("error/{c}_pct_{length}"),
+                format!("|error| [% of {length}]"),
                 (0..n)
                     .map(|i| 100.0 * (x[i] - xt[i]).abs() / l[i])
                     .collect(),
             ),
             (
-                "error/goal_pct_l",
-                "goal max(goal fraction of l, 3 sigma_CRB) [% of l]",
+                format!("error/goal_pct_{length}"),
+                format!("goal max(goal fraction of {length}, 3 sigma_CRB) [% of {length}]"),
                 (0..n)
                     .map(|i| 100.0 * position_goal_m(l[i], crb[i], goal[i]) / l[i])
                     .collect(),
             ),
             (
-                "coverage/interval_covers",
-                "95 % interval covers the truth (1/0)",
+                "coverage/interval_covers".into(),
+                "95 % interval covers the truth (1/0)".into(),
                 (0..n)
                     .map(|i| f64::from(u8::from(lo[i] <= xt[i] && xt[i] <= hi[i])))
                     .collect(),
             ),
-            ("coverage/detected", "contact detected (1/0)", det.clone()),
+            (
+                "coverage/detected".into(),
+                "detected (1/0)".into(),
+                det.clone(),
+            ),
         ];
         for (entity, label, values) in &series {
             rec.name_series(entity, label).map_err(err)?;
@@ -353,11 +362,14 @@ pub fn write_sweep_recording(folder: &Path, notes: &[String]) -> Result<(), Erro
         }
         for (v, q) in [
             (
-                "truth vs estimate with the 95 % interval [m]",
-                "/position/**",
+                "truth vs estimate with the 95 % interval [m]".to_string(),
+                format!("/{c}/**"),
             ),
-            ("position error and goal [% of l]", "/error/**"),
-            ("coverage and detection", "/coverage/**"),
+            (
+                format!("{c} error and goal [% of {length}]"),
+                "/error/**".into(),
+            ),
+            ("coverage and detection".into(), "/coverage/**".into()),
         ] {
             views.push(ViewSpec {
                 name: v.into(),
@@ -409,6 +421,16 @@ fn position_goal_m(shaft_length_m: f64, crb_std_m: f64, fraction: f64) -> f64 {
     (fraction * shaft_length_m).max(information)
 }
 
+/// The coordinate of a localization result table, by the columns it has: (`position`,
+/// `shaft_length_m`, `l`) on the bench, (`depth`, `measured_depth_m`, `md`) on a string.
+fn coordinate_of(df: &polars::prelude::DataFrame) -> (&'static str, &'static str, &'static str) {
+    if df.column("depth_m").is_ok() {
+        ("depth", "measured_depth_m", "md")
+    } else {
+        ("position", "shaft_length_m", "l")
+    }
+}
+
 /// The `goal_fraction_of_length` column of a result table (0.005, issue 14's, in tables written
 /// before it existed).
 fn goal_fractions(df: &polars::prelude::DataFrame, n: usize) -> Vec<f64> {
@@ -452,18 +474,19 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
             .collect())
     };
     let detected = f("detected")?;
+    let (c, length_column, length) = coordinate_of(&df);
     let (x, lo, hi) = (
-        f("position_m")?,
-        f("position_ci95_low_m")?,
-        f("position_ci95_high_m")?,
+        f(&format!("{c}_m"))?,
+        f(&format!("{c}_ci95_low_m"))?,
+        f(&format!("{c}_ci95_high_m"))?,
     );
     let (t, tlo, thi) = (
         f("level_n_m")?,
         f("level_ci95_low_n_m")?,
         f("level_ci95_high_n_m")?,
     );
-    let (xt, tt) = (f("truth_position_m")?, f("truth_level_n_m")?);
-    let (crb, l) = (f("crb_position_std_m")?, f("shaft_length_m")?);
+    let (xt, tt) = (f(&format!("truth_{c}_m"))?, f("truth_level_n_m")?);
+    let (crb, l) = (f(&format!("crb_{c}_std_m"))?, f(length_column)?);
     let goal = goal_fractions(&df, x.len());
     let (wall, ts, tp) = (
         f("localization_s")?,
@@ -519,37 +542,41 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
             k as f64 / n as f64
         }
     };
-    let rows: Vec<(&str, f64)> = vec![
-        ("cases", cases.height() as f64),
-        ("failed_cases", failed as f64),
-        ("positive_cases", positives as f64),
-        ("located", located as f64),
-        ("negative_controls", negatives as f64),
-        ("false_alarms", false_alarms as f64),
-        ("position_error_median_pct_l", pct(&dx, 0.5)),
-        ("position_error_p95_pct_l", pct(&dx, 0.95)),
-        ("position_error_max_pct_l", pct(&dx, 1.0)),
-        ("within_goal_fraction", frac(within, positives)),
-        ("level_error_median_pct", pct(&dt, 0.5)),
-        ("level_error_p95_pct", pct(&dt, 0.95)),
+    let named = |s: &str| s.replace("{c}", c).replace("{l}", length);
+    let rows: Vec<(String, f64)> = vec![
+        ("cases".into(), cases.height() as f64),
+        ("failed_cases".into(), failed as f64),
+        ("positive_cases".into(), positives as f64),
+        ("located".into(), located as f64),
+        ("negative_controls".into(), negatives as f64),
+        ("false_alarms".into(), false_alarms as f64),
+        (named("{c}_error_median_pct_{l}"), pct(&dx, 0.5)),
+        (named("{c}_error_p95_pct_{l}"), pct(&dx, 0.95)),
+        (named("{c}_error_max_pct_{l}"), pct(&dx, 1.0)),
+        ("within_goal_fraction".into(), frac(within, positives)),
+        ("level_error_median_pct".into(), pct(&dt, 0.5)),
+        ("level_error_p95_pct".into(), pct(&dt, 0.95)),
         (
-            "position_interval_covers_fraction",
+            named("{c}_interval_covers_fraction"),
             frac(covers_x, positives),
         ),
-        ("level_interval_covers_fraction", frac(covers_t, positives)),
-        ("position_interval_width_median_m", pct(&wx, 0.5)),
-        ("level_interval_width_median_pct", pct(&wt, 0.5)),
-        ("localization_s_median", pct(&wall, 0.5)),
-        ("localization_s_p95", pct(&wall, 0.95)),
-        ("localization_s_max", pct(&wall, 1.0)),
-        ("seconds_per_sensitivity_solve_median", pct(&ts, 0.5)),
-        ("seconds_per_plain_solve_median", pct(&tp, 0.5)),
+        (
+            "level_interval_covers_fraction".into(),
+            frac(covers_t, positives),
+        ),
+        (named("{c}_interval_width_median_m"), pct(&wx, 0.5)),
+        ("level_interval_width_median_pct".into(), pct(&wt, 0.5)),
+        ("localization_s_median".into(), pct(&wall, 0.5)),
+        ("localization_s_p95".into(), pct(&wall, 0.95)),
+        ("localization_s_max".into(), pct(&wall, 1.0)),
+        ("seconds_per_sensitivity_solve_median".into(), pct(&ts, 0.5)),
+        ("seconds_per_plain_solve_median".into(), pct(&tp, 0.5)),
     ];
     Ok(Some(
         Table::new("localization_error_summary")
             .with(
                 "statistic",
-                ColumnData::Str(rows.iter().map(|r| r.0.to_string()).collect()),
+                ColumnData::Str(rows.iter().map(|r| r.0.clone()).collect()),
             )
             .with("value", ColumnData::F64(rows.iter().map(|r| r.1).collect())),
     ))

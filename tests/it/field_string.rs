@@ -743,12 +743,12 @@ fn tight_spot_depth_is_seen_only_where_the_friction_changes() {
     let out = crate::common::tempdir().unwrap();
     let outcome = drillprobe::study::runner::run(&study, out.path()).unwrap();
     assert_eq!(outcome.exit_code, 0, "{:?}", outcome.error);
-    let t = table(&outcome.folder, "depth_information");
+    let t = table(&outcome.folder, "cramer_rao");
     let (proto, depth, nuis, sd) = (
         str_column(&t, "protocol"),
-        f64_column(&t, "tight_spot_depth_m"),
+        f64_column(&t, "depth_m"),
         str_column(&t, "nuisance"),
-        f64_column(&t, "sigma_crb_depth_m"),
+        f64_column(&t, "sigma_depth_m"),
     );
     let identifiable = t
         .column("depth_identifiable")
@@ -774,9 +774,12 @@ fn tight_spot_depth_is_seen_only_where_the_friction_changes() {
                 sd[k]
             );
         }
-        if nuis[k] == "friction_free" {
+        if nuis[k] == "wall_friction_coefficient" {
+            let known = (0..proto.len())
+                .find(|&j| proto[j] == proto[k] && depth[j] == depth[k] && nuis[j] == "none")
+                .expect("the row with mu_s known");
             assert!(
-                sd[k] >= sd[k - 1] * (1.0 - 1e-9),
+                sd[k] >= sd[known] * (1.0 - 1e-9),
                 "a free nuisance shrinks the bound at {} m",
                 depth[k]
             );
@@ -858,9 +861,9 @@ fn tight_spot_is_located_from_surface_signals() {
     let detected = r.column("detected").unwrap().bool().unwrap().get(0);
     assert_eq!(detected, Some(true));
     let (x, lo, hi, level) = (
-        f64_column(&r, "position_m")[0],
-        f64_column(&r, "position_ci95_low_m")[0],
-        f64_column(&r, "position_ci95_high_m")[0],
+        f64_column(&r, "depth_m")[0],
+        f64_column(&r, "depth_ci95_low_m")[0],
+        f64_column(&r, "depth_ci95_high_m")[0],
         f64_column(&r, "level_n_m")[0],
     );
     assert!((x - 1200.0).abs() < 25.0, "depth {x} m");
@@ -934,7 +937,7 @@ fn friction_is_estimated_from_a_field_measurement_file() {
     };
     let text = cut(&text, "[truth]", "[noise]").replace(
         "[noise]",
-        "[measurement]\nfile = \"../../data/measurements/.test_field_measurement.csv\"\n\n[noise]",
+        "[measurement]\nfile = \"../../data/measurements/.test_field_measurement.csv\"\nstart = \"steady_rotation\"\n\n[noise]",
     );
     let study = drillprobe::study::Study::load_text(&study_path, text.clone()).unwrap();
     let out = crate::common::tempdir().unwrap();

@@ -65,13 +65,13 @@ fn check_located(folder: &std::path::Path, x_true: f64, t_true: f64, held_count:
     assert!(est.height() >= 1, "a contact must be reported");
     let (x, lo, hi) = (
         col(&est, "position_m"),
-        col(&est, "ci95_low_m"),
-        col(&est, "ci95_high_m"),
+        col(&est, "position_ci95_low_m"),
+        col(&est, "position_ci95_high_m"),
     );
     let (t, tlo, thi) = (
-        col(&est, "torque_nm"),
-        col(&est, "torque_ci95_low_nm"),
-        col(&est, "torque_ci95_high_nm"),
+        col(&est, "level_n_m"),
+        col(&est, "level_ci95_low_n_m"),
+        col(&est, "level_ci95_high_n_m"),
     );
     let l = 2.43;
     eprintln!(

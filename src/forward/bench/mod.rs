@@ -15,8 +15,8 @@ use crate::friction::FrictionTorque;
 use crate::numerics::ode::{IntegrationStatus, IntegratorSettings};
 
 use super::{
-    Channel, ContactOperator, ForwardFailure, ForwardOperator, ModelParameter, Prediction,
-    SensitivePrediction,
+    Channel, ContactOperator, ContactPart, ForwardFailure, ForwardOperator, ModelParameter,
+    Prediction, SensitivePrediction,
 };
 
 impl ModelParameter for BenchParameter {
@@ -28,6 +28,13 @@ impl ModelParameter for BenchParameter {
     }
     fn unit(&self) -> &'static str {
         BenchParameter::unit(self)
+    }
+    fn contact(&self) -> Option<(usize, ContactPart)> {
+        match *self {
+            BenchParameter::ContactPositionM(k) => Some((k, ContactPart::Coordinate)),
+            BenchParameter::ContactLevelNm(k) => Some((k, ContactPart::Level)),
+            _ => None,
+        }
     }
 }
 

@@ -1,50 +1,99 @@
-//! Study kind `estimate`: spec → [`crate::inverse::estimate`] → tables `estimates`,
-//! `iterations`, `residuals`, notes and the recording.
+//! The estimation task of every plant (`estimate`, `field_estimate`): a record (a file or
+//! synthetic data from the plant's truth) → [`crate::inverse::estimate`] on the plant's
+//! estimator → tables `estimates`, `iterations`, `residuals`, notes and the recording.
 
-use super::inverse_common::{
-    iterations_table, measured_data, operators, read_truth, residuals_table, solve_counters,
-};
+use super::inverse_common::{iterations_table, residuals_table, solve_counters};
 use crate::error::Error;
 use crate::forward::ModelParameter;
 use crate::inverse::estimation::{estimate, EstimationReport};
 use crate::record::{ColumnData, Table};
-use crate::study::output::StudyOutput;
-use crate::study::spec::common::unknowns_of;
-use crate::study::spec::EstimateSpec;
+use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::plant::{task_record, Estimators, Plant, Truth};
+use crate::study::spec::{EstimateSpec, PlantSections};
 use crate::study::Study;
 
-/// Runs `estimate`.
-pub fn run(study: &Study, spec: &EstimateSpec) -> Result<StudyOutput, Error> {
+/// Runs the estimation task on plant `P`.
+pub fn run<P: Plant>(
+    study: &Study,
+    spec: &EstimateSpec<P::Sections>,
+) -> Result<StudyOutput, Error> {
+    let plant = P::new(study, &spec.plant)?;
+    let mut out = StudyOutput::default();
+    let noise = spec
+        .plant
+        .noise(&mut spec.noise.clone(), true)
+        .map_err(|(k, r)| Error::Run(format!("noise.{k}: {r}")))?;
+    let record = task_record(&plant, spec.measurement.as_ref(), &noise, &mut out)?;
+    let unknowns = spec
+        .unknowns
+        .resolve(&P::Sections::estimable())
+        .map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
+    let Estimators {
+        estimator,
+        reference,
+    } = plant.estimators(&record, &unknowns)?;
     let spinner = crate::progress::spinner(&format!("{}: estimation", study.name));
-    let measurement = spec.measurement.read().map_err(Error::Run)?;
-    let truth = spec
-        .measurement
-        .truth
-        .as_deref()
-        .map(read_truth)
-        .transpose()?;
-    let data = measured_data(&measurement, &spec.noise)?;
-    let experiment = spec.experiment.experiment().map_err(Error::Run)?;
-    let (operator, reference) = operators(&spec.estimator, study.bench()?, &experiment)?;
-    let unknowns =
-        unknowns_of(&spec.unknowns).map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
     let report = estimate(
-        &operator,
+        &estimator,
         Some(&reference),
-        data.clone(),
+        record.data.clone(),
         unknowns,
         &spec.estimation,
     );
     spinner.finish_and_clear();
-    let mut out = StudyOutput::default();
-    write_report(&report, &data, truth.as_ref(), &mut out);
+    write_report(&report, &record.data, record.truth.as_ref(), &mut out);
+    if let Some(truth) = &record.truth {
+        truth_notes(&report, truth, &mut out);
+    }
+    if let Some(clean) = &record.noise_free {
+        for (c, sig) in record.data.channels.iter().zip(clean) {
+            out.record.push(RecordItem::SeriesByTime {
+                entity: format!("signals/{}/truth_noise_free", c.channel.name()),
+                timeline: "time".into(),
+                times_s: record.data.time_s.clone(),
+                values: sig.clone(),
+            });
+        }
+    }
+    if let (Some(table), true) = (&record.table, spec.measurement.is_none()) {
+        out.tables.push(table.clone());
+        if let Some(t) = &record.truth {
+            out.tables.push(t.table());
+        }
+    }
+    out.record.push(plant.schematic());
     Ok(out)
+}
+
+/// One note per estimate with a known truth: the error and whether the interval covers it.
+fn truth_notes<P: ModelParameter>(
+    report: &EstimationReport<P>,
+    truth: &Truth<P>,
+    out: &mut StudyOutput,
+) {
+    for e in &report.estimates {
+        if let Some(t) = truth.value(e.parameter) {
+            out.notes.push(format!(
+                "{} = {:.5} (95 % [{:.5}, {:.5}]), truth {t:.5}: error {:+.3} %, {}",
+                e.parameter.name(),
+                e.estimate,
+                e.interval.low,
+                e.interval.high,
+                100.0 * (e.estimate - t) / t,
+                if e.interval.low <= t && t <= e.interval.high {
+                    "covered"
+                } else {
+                    "NOT covered"
+                }
+            ));
+        }
+    }
 }
 
 pub(crate) fn write_report<P: ModelParameter>(
     report: &EstimationReport<P>,
     data: &crate::measurement::MeasuredData,
-    truth: Option<&std::collections::BTreeMap<String, f64>>,
+    truth: Option<&Truth<P>>,
     out: &mut StudyOutput,
 ) {
     let params: Vec<P> = report.estimates.iter().map(|e| e.parameter).collect();
@@ -114,7 +163,7 @@ pub(crate) fn write_report<P: ModelParameter>(
 /// The `estimates` table.
 fn estimates_table<P: ModelParameter>(
     report: &EstimationReport<P>,
-    truth: Option<&std::collections::BTreeMap<String, f64>>,
+    truth: Option<&Truth<P>>,
 ) -> Table {
     let e = &report.estimates;
     let col = |f: &dyn Fn(&crate::inverse::estimation::ParameterEstimate<P>) -> f64| {
@@ -153,7 +202,7 @@ fn estimates_table<P: ModelParameter>(
             "truth",
             ColumnData::OptF64(
                 e.iter()
-                    .map(|x| truth.and_then(|t| t.get(x.parameter.name()).copied()))
+                    .map(|x| truth.and_then(|t| t.value(x.parameter)))
                     .collect(),
             ),
         )

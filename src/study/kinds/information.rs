@@ -1,59 +1,92 @@
-//! Study kind `information_limit`: σ_CRB(x_c) along the shaft ([`crate::inverse::information`])
-//! from the truth model's Fisher information, per contact level and nuisance set.
+//! The information-limit task of every plant (`information_limit`, `field_information`):
+//! σ_CRB of a contact's coordinate along the plant ([`crate::inverse::information`]) from the
+//! truth's Fisher information, per protocol, nuisance set, level and coordinate; table
+//! `cramer_rao` with the coordinate named for what it is.
 
 use rayon::prelude::*;
 
-use crate::coupled::parameters::BenchParameter;
 use crate::error::Error;
-use crate::forward::bench::BenchOperator;
-use crate::forward::{Channel, ContactOperator};
+use crate::forward::{Channel, ContactOperator, ForwardOperator, ModelParameter};
 use crate::inverse::information::cramer_rao;
 use crate::record::{ColumnData, Table};
-use crate::study::output::{RecordItem, StudyOutput, XAxis};
-use crate::study::spec::InformationLimitSpec;
+use crate::study::output::{RecordItem, StudyOutput};
+use crate::study::plant::{Plant, PlantWords, TruthContact};
+use crate::study::spec::sections::{NoiseModel, Sigma};
+use crate::study::spec::{InformationSpec, PlantSections};
 use crate::study::Study;
 
 /// One row of the bound.
 struct Row {
+    protocol: String,
     set: String,
     level: f64,
     x: f64,
     sigma_x: f64,
-    sigma_level_rel: f64,
+    sigma_level: f64,
+    correlation_level: f64,
     worst_correlation: f64,
     worst_with: String,
+    condition_number: f64,
 }
 
 /// The name of a nuisance set in the table: its parameters joined by `+`, or `none`.
-fn set_name(set: &[String]) -> String {
+fn set_name<P: ModelParameter>(set: &[P]) -> String {
     if set.is_empty() {
         "none".into()
     } else {
-        set.join("+")
+        set.iter().map(|p| p.name()).collect::<Vec<_>>().join("+")
     }
 }
 
-/// Runs `information_limit`.
-pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Error> {
-    let experiment = spec.experiment.experiment().map_err(Error::Run)?;
-    let truth = BenchOperator::new(
-        spec.truth_model.build(study.bench()?)?,
-        experiment,
-        spec.truth_model.settings(),
-    );
-    let l = study.bench()?.shaft_length_m;
-    let positions = spec.information.positions_m(l);
-    let channels: Vec<(Channel, f64)> = spec
-        .noise
+/// The Fisher weights of `op`'s channels: σ from the sensors, a fraction of the mean signal
+/// predicted noise-free where the sensor gives one.
+fn weights<O: ForwardOperator>(op: &O, noise: &NoiseModel) -> Result<Vec<(Channel, f64)>, Error> {
+    let written = &noise.written;
+    let relative = noise
         .channels
         .iter()
-        .map(|&c| (c, spec.noise.sigma(c)))
-        .collect();
+        .any(|(c, s)| written.contains(c) && matches!(s, Sigma::FractionOfMeanAbs(_)));
+    let clean = if relative {
+        Some(
+            op.predict(written)
+                .map_err(|e| Error::Run(e.to_string()))?
+                .signals,
+        )
+    } else {
+        None
+    };
+    Ok(written
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let values = clean.as_ref().map_or(&[][..], |v| v[k].as_slice());
+            (*c, noise.sigma(*c, values).unwrap_or(f64::NAN))
+        })
+        .collect())
+}
+
+/// Runs the information-limit task on plant `P`.
+pub fn run<P: Plant>(
+    study: &Study,
+    spec: &InformationSpec<P::Sections>,
+) -> Result<StudyOutput, Error> {
+    let plant = P::new(study, &spec.plant)?;
+    let words = P::WORDS;
+    let length = plant.length_m();
+    let noise = spec
+        .plant
+        .noise(&mut spec.noise.clone(), true)
+        .map_err(|(k, r)| Error::Run(format!("noise.{k}: {r}")))?;
+    let plan = P::Sections::information_plan(&mut spec.information.clone(), length)
+        .map_err(|(k, r)| Error::Run(format!("information.{k}: {r}")))?;
+    let protocols = plant.protocols()?;
     let mut cases = Vec::new();
-    for set in &spec.information.nuisance_sets {
-        for &level in &spec.information.levels_n_m {
-            for &x in &positions {
-                cases.push((set.clone(), level, x));
+    for (name, protocol) in &protocols {
+        for set in &plan.nuisance_sets {
+            for &level in &plan.levels_n_m {
+                for &x in &plan.coordinates_m {
+                    cases.push((name.clone(), protocol, set.clone(), level, x));
+                }
             }
         }
     }
@@ -61,47 +94,57 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
     let started = std::time::Instant::now();
     let rows: Vec<Result<Row, Error>> = cases
         .par_iter()
-        .map(|(set, level, x)| {
-            let mut op = truth.clone();
-            op.add_contact(*x, *level);
+        .map(|(name, protocol, set, level, x)| {
+            let contact = TruthContact {
+                coordinate_m: *x,
+                level_n_m: *level,
+            };
+            let op = plant.truth_operator(protocol, &[contact])?;
+            let channels = weights(&op, &noise)?;
             let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
-            wrt.extend(set.iter().filter_map(|n| BenchParameter::from_name(n)));
+            wrt.extend(set.iter().copied());
             let crb = cramer_rao(&op, &channels, &wrt)?;
             let (worst_correlation, worst_with) = (2..wrt.len())
                 .map(|q| (crb.correlation[0][q], wrt[q].name().to_string()))
                 .max_by(|a, b| a.0.abs().total_cmp(&b.0.abs()))
                 .unwrap_or((f64::NAN, String::new()));
             Ok(Row {
+                protocol: name.clone(),
                 set: set_name(set),
                 level: *level,
                 x: *x,
                 sigma_x: crb.std[0],
-                sigma_level_rel: crb.std[1] / level,
+                sigma_level: crb.std[1],
+                correlation_level: crb.correlation[0][1],
                 worst_correlation,
                 worst_with,
+                condition_number: crb.condition_number,
             })
         })
         .collect();
     spinner.finish_and_clear();
-    // a position whose truth cannot be integrated (a chattering contact: the step limit) is a
-    // row without a bound and a warning; the other rows stand
+    // a coordinate whose truth cannot be integrated (a chattering contact: the step limit) is
+    // a row without a bound and a warning; the other rows stand
     let mut out = StudyOutput::default();
     let rows: Vec<Row> = rows
         .into_iter()
         .zip(&cases)
-        .map(|(r, (set, level, x))| {
+        .map(|(r, (name, _, set, level, x))| {
             r.unwrap_or_else(|e| {
-                out.warnings.push(format!(
-                    "no bound at x_c = {x:.4} m, level {level} N m: {e}"
-                ));
+                out.warnings.push(words.say(&format!(
+                    "no bound at x_c = {x:.4} m, level {level} N m ({name}): {e}"
+                )));
                 Row {
+                    protocol: name.clone(),
                     set: set_name(set),
                     level: *level,
                     x: *x,
                     sigma_x: f64::NAN,
-                    sigma_level_rel: f64::NAN,
+                    sigma_level: f64::NAN,
+                    correlation_level: f64::NAN,
                     worst_correlation: f64::NAN,
                     worst_with: String::new(),
+                    condition_number: f64::NAN,
                 }
             })
         })
@@ -109,70 +152,95 @@ pub fn run(study: &Study, spec: &InformationLimitSpec) -> Result<StudyOutput, Er
     out.counters
         .insert("sensitivity_solves".into(), rows.len() as u64);
     out.notes.push(format!(
-        "{} Fisher informations of {} ({} states) in {:.1} s; channels {:?}",
+        "{} Fisher informations in {:.1} s over {} protocol(s); channels {:?}",
         rows.len(),
-        truth.model.label,
-        truth.model.n_states(),
         started.elapsed().as_secs_f64(),
-        channels
+        protocols.len(),
+        noise.written
     ));
-    for set in &spec.information.nuisance_sets {
-        let name = set_name(set);
-        for &level in &spec.information.levels_n_m {
-            let sel: Vec<&Row> = rows
-                .iter()
-                .filter(|r| r.set == name && r.level == level)
-                .collect();
-            let worst = sel.iter().max_by(|a, b| a.sigma_x.total_cmp(&b.sigma_x));
-            if let Some(w) = worst {
-                out.notes.push(format!(
-                    "level {level} N m, nuisance {name}: sigma_CRB(x_c) from {:.2e} to {:.2e} m (worst at x_c = {:.3} m); 3 sigma_CRB exceeds 0.5 % of l at {} of {} positions",
-                    sel.iter().map(|r| r.sigma_x).fold(f64::INFINITY, f64::min),
-                    w.sigma_x,
-                    w.x,
-                    sel.iter().filter(|r| 3.0 * r.sigma_x > 0.005 * l).count(),
-                    sel.len()
-                ));
-            }
-            out.record.push(RecordItem::Curve {
-                entity: format!("cramer_rao/{name}/level_{level}"),
-                label: format!("sigma_CRB(x_c) [m], level {level} N m, nuisance {name}"),
-                x_axis: XAxis::POSITION_MM,
-                xs: sel.iter().map(|r| r.x).collect(),
-                ys: sel.iter().map(|r| r.sigma_x).collect(),
-            });
+    summarize(&words, length, protocols.len() > 1, &rows, &mut out);
+    out.tables.push(table(&words, length, &rows));
+    out.record.push(plant.schematic());
+    Ok(out)
+}
+
+/// Per protocol, set and level: the range of σ_CRB and where 3 σ_CRB exceeds the goal, and
+/// the curve along the coordinate.
+fn summarize(
+    words: &PlantWords,
+    length: f64,
+    by_protocol: bool,
+    rows: &[Row],
+    out: &mut StudyOutput,
+) {
+    let mut groups: Vec<(&str, &str, f64)> = Vec::new();
+    for r in rows {
+        let key = (r.protocol.as_str(), r.set.as_str(), r.level);
+        if !groups.contains(&key) {
+            groups.push(key);
         }
     }
-    out.tables.push(
-        Table::new("cramer_rao")
-            .with(
-                "nuisance",
-                ColumnData::Str(rows.iter().map(|r| r.set.clone()).collect()),
-            )
-            .with(
-                "level_n_m",
-                ColumnData::F64(rows.iter().map(|r| r.level).collect()),
-            )
-            .with(
-                "position_m",
-                ColumnData::F64(rows.iter().map(|r| r.x).collect()),
-            )
-            .with(
-                "sigma_position_m",
-                ColumnData::F64(rows.iter().map(|r| r.sigma_x).collect()),
-            )
-            .with(
-                "sigma_level_rel",
-                ColumnData::F64(rows.iter().map(|r| r.sigma_level_rel).collect()),
-            )
-            .with(
-                "strongest_position_correlation",
-                ColumnData::F64(rows.iter().map(|r| r.worst_correlation).collect()),
-            )
-            .with(
-                "correlated_with",
-                ColumnData::Str(rows.iter().map(|r| r.worst_with.clone()).collect()),
-            ),
-    );
-    Ok(out)
+    for (protocol, set, level) in groups {
+        let sel: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.protocol == protocol && r.set == set && r.level == level)
+            .collect();
+        if let Some(w) = sel.iter().max_by(|a, b| a.sigma_x.total_cmp(&b.sigma_x)) {
+            out.notes.push(words.say(&format!(
+                "{}level {level} N m, nuisance {set}: sigma_CRB(x_c) from {:.2e} to {:.2e} m (worst at x_c = {:.3} m); 3 sigma_CRB exceeds {} % of {} at {} of {} positions",
+                if by_protocol { format!("{protocol}: ") } else { String::new() },
+                sel.iter().map(|r| r.sigma_x).fold(f64::INFINITY, f64::min),
+                w.sigma_x,
+                w.x,
+                100.0 * words.goal_fraction,
+                words.length_symbol,
+                sel.iter().filter(|r| !(3.0 * r.sigma_x <= words.goal_fraction * length)).count(),
+                sel.len()
+            )));
+        }
+        let entity = if by_protocol {
+            format!("cramer_rao/{protocol}/{set}/level_{level}")
+        } else {
+            format!("cramer_rao/{set}/level_{level}")
+        };
+        out.record.push(RecordItem::Curve {
+            entity,
+            label: words.say(&format!(
+                "sigma_CRB(x_c) [m], level {level} N m, nuisance {set}{}",
+                if by_protocol {
+                    format!(", {protocol}")
+                } else {
+                    String::new()
+                }
+            )),
+            x_axis: words.axis,
+            xs: sel.iter().map(|r| r.x).collect(),
+            ys: sel.iter().map(|r| r.sigma_x).collect(),
+        });
+    }
+}
+
+/// The `cramer_rao` table. A coordinate whose σ_CRB exceeds the plant's length is not
+/// identifiable: the number is the pseudo-inverse of a near-singular Fisher matrix.
+fn table(words: &PlantWords, length: f64, rows: &[Row]) -> Table {
+    let f = |g: &dyn Fn(&Row) -> f64| ColumnData::F64(rows.iter().map(g).collect());
+    let s = |g: &dyn Fn(&Row) -> String| ColumnData::Str(rows.iter().map(g).collect());
+    let c = |prefix: &str, suffix: &str| words.column(prefix, suffix);
+    Table::new("cramer_rao")
+        .with("protocol", s(&|r| r.protocol.clone()))
+        .with("nuisance", s(&|r| r.set.clone()))
+        .with("level_n_m", f(&|r| r.level))
+        .with(c("", "_m"), f(&|r| r.x))
+        .with(c("sigma_", "_m"), f(&|r| r.sigma_x))
+        .with("sigma_level_rel", f(&|r| r.sigma_level / r.level))
+        .with("sigma_level_n_m", f(&|r| r.sigma_level))
+        .with(c("correlation_", "_level"), f(&|r| r.correlation_level))
+        .with(c("strongest_", "_correlation"), f(&|r| r.worst_correlation))
+        .with("correlated_with", s(&|r| r.worst_with.clone()))
+        .with("condition_number", f(&|r| r.condition_number))
+        .with(
+            c("", "_identifiable"),
+            ColumnData::Bool(rows.iter().map(|r| r.sigma_x < length).collect()),
+        )
+        .with(words.length_column, f(&|_| length))
 }

@@ -1,86 +1,11 @@
-//! Pieces shared by the inverse kinds' runs: the truth table reader, the measured data from a
-//! spec, the operators of an `[estimator]`, the tables of an estimation's residuals and trace.
+//! Pieces shared by the inverse tasks' outputs: the tables of a fit's trace and residuals, and
+//! the solve counters.
 
-use std::collections::BTreeMap;
-use std::path::Path;
-
-use crate::bench::Bench;
-use crate::coupled::experiment::Experiment;
-use crate::error::Error;
-use crate::forward::bench::BenchOperator;
-use crate::forward::build::OperatorChoice;
 use crate::forward::ModelParameter;
 use crate::inverse::fit::FitReport;
-use crate::measurement::{MeasuredData, Measurement};
+use crate::measurement::MeasuredData;
 use crate::record::{ColumnData, Table};
 use crate::study::output::{RecordItem, StudyOutput};
-use crate::study::spec::common::NoiseSection;
-use crate::synthetic::TruthValue;
-
-/// Reads a `truth` table (CSV or Parquet with columns `parameter, value`).
-pub fn read_truth(path: &Path) -> Result<BTreeMap<String, f64>, Error> {
-    use polars::prelude::*;
-    let frame = if path.extension().is_some_and(|e| e == "parquet") {
-        crate::record::table::read_parquet(path)
-    } else {
-        CsvReadOptions::default()
-            .with_has_header(true)
-            .try_into_reader_with_file_path(Some(path.to_path_buf()))
-            .and_then(|r| r.finish())
-    }
-    .map_err(|e| Error::Run(format!("{}: {e}", path.display())))?;
-    let names = frame
-        .column("parameter")
-        .and_then(|c| c.str().cloned())
-        .map_err(|e| Error::Run(format!("{}: {e}", path.display())))?;
-    let values = frame
-        .column("value")
-        .and_then(|c| c.cast(&DataType::Float64))
-        .map_err(|e| Error::Run(format!("{}: {e}", path.display())))?;
-    let values = values.f64().map_err(|e| Error::Run(e.to_string()))?.clone();
-    Ok((0..frame.height())
-        .filter_map(|i| Some((names.get(i)?.to_string(), values.get(i)?)))
-        .collect())
-}
-
-/// The truth table (`parameter, unit, value`).
-pub fn truth_table(truth: &[TruthValue]) -> Table {
-    Table::new("truth")
-        .with(
-            "parameter",
-            ColumnData::Str(truth.iter().map(|t| t.name.clone()).collect()),
-        )
-        .with(
-            "unit",
-            ColumnData::Str(truth.iter().map(|t| t.unit.clone()).collect()),
-        )
-        .with(
-            "value",
-            ColumnData::F64(truth.iter().map(|t| t.value).collect()),
-        )
-}
-
-/// The weighted data of a measurement (σ from `[noise]`).
-pub fn measured_data(m: &Measurement, noise: &NoiseSection) -> Result<MeasuredData, Error> {
-    MeasuredData::new(m, |c| noise.sigma(c))
-        .map_err(|e| Error::Run(format!("{}: {e}", m.file.display())))
-}
-
-/// The estimator's operator and its model-discrepancy reference on `bench`.
-pub fn operators(
-    choice: &OperatorChoice,
-    bench: &Bench,
-    experiment: &Experiment,
-) -> Result<(BenchOperator, BenchOperator), Error> {
-    let estimator = BenchOperator::new(choice.build(bench)?, experiment.clone(), choice.settings());
-    let reference_choice = choice.discrepancy_reference();
-    let reference = BenchOperator::new(
-        reference_choice.build(bench)?,
-        experiment.clone(),
-        reference_choice.settings(),
-    );
-    Ok((estimator, reference))
-}
 
 /// The `iterations` table of a fit and its series on the `iteration` timeline.
 pub fn iterations_table<P: ModelParameter>(

@@ -1,6 +1,8 @@
-//! One module per study kind: each turns its typed spec into the library's inputs and the
-//! library's result into tables, notes and recording items ([`StudyOutput`]). No files here:
-//! the runner writes them.
+//! One module per task: each turns its typed spec into the library's inputs and the library's
+//! result into tables, notes and recording items ([`StudyOutput`]). The inverse tasks
+//! (`estimate`, `localization`, `information`, `synthetic`) are written once over the plant
+//! seam ([`crate::study::plant::Plant`]) and run on the bench and on a string alike. No files
+//! here: the runner writes them.
 
 pub mod clamp;
 pub mod estimate;
@@ -14,6 +16,8 @@ pub mod synthetic;
 
 use crate::error::Error;
 use crate::study::output::StudyOutput;
+use crate::study::plant::bench::BenchPlant;
+use crate::study::plant::string::StringPlant;
 use crate::study::{Study, StudySpec};
 
 /// Computes a study's results without touching the file system.
@@ -24,15 +28,15 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::LumpedFrequencyFit(s) => lumped::lumped_frequency_fit(study, s),
         StudySpec::DampingFit(s) => lumped::damping_fit(study, s),
         StudySpec::ClampTest(s) => clamp::clamp_test(study, s),
-        StudySpec::SyntheticMeasurement(s) => synthetic::run(study, s),
-        StudySpec::Estimate(s) => estimate::run(study, s),
-        StudySpec::ContactLocalization(s) => localization::run(study, s),
-        StudySpec::InformationLimit(s) => information::run(study, s),
+        StudySpec::SyntheticMeasurement(s) => synthetic::run::<BenchPlant>(study, s),
+        StudySpec::Estimate(s) => estimate::run::<BenchPlant>(study, s),
+        StudySpec::ContactLocalization(s) => localization::run::<BenchPlant>(study, s),
+        StudySpec::InformationLimit(s) => information::run::<BenchPlant>(study, s),
         StudySpec::StringFrequencies(s) => field::string_frequencies(study, s),
         StudySpec::StringDepthSweep(s) => field::string_depth_sweep(study, s),
         StudySpec::StickSlip(s) => field::stick_slip(study, s),
-        StudySpec::FieldEstimate(s) => field::field_estimate(study, s),
-        StudySpec::FieldInformation(s) => field::field_information(study, s),
-        StudySpec::FieldLocalize(s) => field::field_localize(study, s),
+        StudySpec::FieldEstimate(s) => estimate::run::<StringPlant>(study, s),
+        StudySpec::FieldInformation(s) => information::run::<StringPlant>(study, s),
+        StudySpec::FieldLocalize(s) => localization::run::<StringPlant>(study, s),
     }
 }

@@ -2,27 +2,27 @@
 //! that kind's struct with unknown keys rejected. A section another kind uses is named as such;
 //! every error names the file, the key and the line.
 
+pub mod bench_sections;
 pub mod common;
 pub mod field_kinds;
 pub mod forward_kinds;
-pub mod inverse_kinds;
+pub mod sections;
+pub mod string_sections;
+pub mod tasks;
 
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+pub use bench_sections::BenchSections;
 use common::{BenchRef, KeyError};
 pub use common::{StudyHeader, StudyKind};
-pub use field_kinds::{
-    FieldEstimateSpec, FieldInformationSpec, FieldLocalizeSpec, StickSlipSpec,
-    StringDepthSweepSpec, StringFrequenciesSpec, StringRef,
-};
+pub use field_kinds::{StickSlipSpec, StringDepthSweepSpec, StringFrequenciesSpec, StringRef};
 pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
 };
-pub use inverse_kinds::{
-    ContactLocalizationSpec, EstimateSpec, InformationLimitSpec, SyntheticMeasurementSpec,
-};
+pub use string_sections::StringSections;
+pub use tasks::{EstimateSpec, InformationSpec, LocalizeSpec, PlantSections, SyntheticSpec};
 
 use crate::error::InputError;
 use crate::input::TomlDocument;
@@ -42,13 +42,13 @@ pub enum StudySpec {
     /// `clamp_test`.
     ClampTest(ClampTestSpec),
     /// `synthetic_measurement`.
-    SyntheticMeasurement(SyntheticMeasurementSpec),
+    SyntheticMeasurement(SyntheticSpec<BenchSections>),
     /// `estimate`.
-    Estimate(EstimateSpec),
+    Estimate(EstimateSpec<BenchSections>),
     /// `contact_localization`.
-    ContactLocalization(ContactLocalizationSpec),
+    ContactLocalization(LocalizeSpec<BenchSections>),
     /// `information_limit`.
-    InformationLimit(InformationLimitSpec),
+    InformationLimit(InformationSpec<BenchSections>),
     /// `string_frequencies`.
     StringFrequencies(StringFrequenciesSpec),
     /// `string_depth_sweep`.
@@ -56,11 +56,11 @@ pub enum StudySpec {
     /// `stick_slip`.
     StickSlip(StickSlipSpec),
     /// `field_estimate`.
-    FieldEstimate(FieldEstimateSpec),
+    FieldEstimate(EstimateSpec<StringSections>),
     /// `field_information`.
-    FieldInformation(FieldInformationSpec),
+    FieldInformation(InformationSpec<StringSections>),
     /// `field_localize`.
-    FieldLocalize(FieldLocalizeSpec),
+    FieldLocalize(LocalizeSpec<StringSections>),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -129,24 +129,24 @@ struct HeaderProbe {
 }
 
 impl StudyKind {
-    /// The sections this kind reads besides `[study]`, `[bench]`, `[sweep]`.
-    pub fn sections(self) -> &'static [&'static str] {
+    /// The sections this kind reads besides `[study]`, its subject and `[sweep]`.
+    pub fn sections(self) -> Vec<&'static str> {
         match self {
-            Self::NaturalFrequencies => NaturalFrequenciesSpec::SECTIONS,
-            Self::FrictionLaw => FrictionLawSpec::SECTIONS,
-            Self::LumpedFrequencyFit => LumpedFrequencyFitSpec::SECTIONS,
-            Self::DampingFit => DampingFitSpec::SECTIONS,
-            Self::ClampTest => ClampTestSpec::SECTIONS,
-            Self::SyntheticMeasurement => SyntheticMeasurementSpec::SECTIONS,
-            Self::Estimate => EstimateSpec::SECTIONS,
-            Self::ContactLocalization => ContactLocalizationSpec::SECTIONS,
-            Self::InformationLimit => InformationLimitSpec::SECTIONS,
-            Self::StringFrequencies => StringFrequenciesSpec::SECTIONS,
-            Self::StringDepthSweep => StringDepthSweepSpec::SECTIONS,
-            Self::StickSlip => StickSlipSpec::SECTIONS,
-            Self::FieldEstimate => FieldEstimateSpec::SECTIONS,
-            Self::FieldInformation => FieldInformationSpec::SECTIONS,
-            Self::FieldLocalize => FieldLocalizeSpec::SECTIONS,
+            Self::NaturalFrequencies => NaturalFrequenciesSpec::SECTIONS.to_vec(),
+            Self::FrictionLaw => FrictionLawSpec::SECTIONS.to_vec(),
+            Self::LumpedFrequencyFit => LumpedFrequencyFitSpec::SECTIONS.to_vec(),
+            Self::DampingFit => DampingFitSpec::SECTIONS.to_vec(),
+            Self::ClampTest => ClampTestSpec::SECTIONS.to_vec(),
+            Self::SyntheticMeasurement => SyntheticSpec::<BenchSections>::sections(),
+            Self::Estimate => EstimateSpec::<BenchSections>::sections(),
+            Self::ContactLocalization => LocalizeSpec::<BenchSections>::sections(),
+            Self::InformationLimit => InformationSpec::<BenchSections>::sections(),
+            Self::StringFrequencies => StringFrequenciesSpec::SECTIONS.to_vec(),
+            Self::StringDepthSweep => StringDepthSweepSpec::SECTIONS.to_vec(),
+            Self::StickSlip => StickSlipSpec::SECTIONS.to_vec(),
+            Self::FieldEstimate => EstimateSpec::<StringSections>::sections(),
+            Self::FieldInformation => InformationSpec::<StringSections>::sections(),
+            Self::FieldLocalize => LocalizeSpec::<StringSections>::sections(),
         }
     }
 }
@@ -221,10 +221,10 @@ impl StudySpec {
             Self::LumpedFrequencyFit(s) => &s.bench,
             Self::DampingFit(s) => &s.bench,
             Self::ClampTest(s) => &s.bench,
-            Self::SyntheticMeasurement(s) => &s.bench,
-            Self::Estimate(s) => &s.bench,
-            Self::ContactLocalization(s) => &s.bench,
-            Self::InformationLimit(s) => &s.bench,
+            Self::SyntheticMeasurement(s) => &s.plant.bench,
+            Self::Estimate(s) => &s.plant.bench,
+            Self::ContactLocalization(s) => &s.plant.bench,
+            Self::InformationLimit(s) => &s.plant.bench,
             Self::StringFrequencies(_)
             | Self::StringDepthSweep(_)
             | Self::StickSlip(_)
@@ -240,9 +240,9 @@ impl StudySpec {
             Self::StringFrequencies(s) => Some(&s.string),
             Self::StringDepthSweep(s) => Some(&s.string),
             Self::StickSlip(s) => Some(&s.string),
-            Self::FieldEstimate(s) => Some(&s.string),
-            Self::FieldInformation(s) => Some(&s.string),
-            Self::FieldLocalize(s) => Some(&s.string),
+            Self::FieldEstimate(s) => Some(&s.plant.string),
+            Self::FieldInformation(s) => Some(&s.plant.string),
+            Self::FieldLocalize(s) => Some(&s.plant.string),
             _ => None,
         }
     }
@@ -272,15 +272,15 @@ impl StudySpec {
             Self::DampingFit(s) => s.validate(study_file),
             Self::ClampTest(s) => s.validate(study_file).map(|_| None),
             Self::SyntheticMeasurement(s) => s.validate(study_file, shaft_length_m).map(|_| None),
-            Self::Estimate(s) => s.validate(study_file).map(|_| None),
+            Self::Estimate(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::ContactLocalization(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::InformationLimit(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::StringFrequencies(s) => s.validate().map(|_| None),
             Self::StringDepthSweep(s) => s.validate().map(|_| None),
             Self::StickSlip(s) => s.validate().map(|_| None),
             Self::FieldEstimate(s) => s.validate(study_file, shaft_length_m).map(|_| None),
-            Self::FieldInformation(s) => s.validate(shaft_length_m).map(|_| None),
-            Self::FieldLocalize(s) => s.validate(shaft_length_m).map(|_| None),
+            Self::FieldInformation(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+            Self::FieldLocalize(s) => s.validate(study_file, shaft_length_m).map(|_| None),
         }
     }
 }
