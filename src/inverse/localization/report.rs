@@ -110,6 +110,17 @@ pub struct ContactEstimate {
     pub misfit: f64,
     /// Index into the report's refinements.
     pub refinement: usize,
+    /// The nuisance estimated with it, in the order of the report's `nuisance`.
+    pub nuisance: Vec<NuisanceEstimate>,
+}
+
+/// A nuisance parameter as estimated with a contact, with its interval (the contact's parts).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NuisanceEstimate {
+    /// The value [SI].
+    pub value: f64,
+    /// Its interval.
+    pub interval: Interval,
 }
 
 /// Something the localization found that the caller must know about.

@@ -214,13 +214,17 @@ impl Plant for StringPlant {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let mut measured = Vec::new();
         for (c, sig) in channels.iter().zip(&clean) {
-            let sigma = noise.sigma(*c, sig).unwrap_or(0.0);
-            let normal = Normal::new(0.0, sigma)
+            // the sensor's noise is a fraction of the true signal; the misfit weight, as for a
+            // record file, a fraction of the record itself (so a synthetic record written out
+            // and read back is fitted alike)
+            let sensor = noise.sigma(*c, sig).unwrap_or(0.0);
+            let normal = Normal::new(0.0, sensor)
                 .map_err(|e| NumericalError::new("surface noise", e.to_string()))?;
+            let values: Vec<f64> = sig.iter().map(|v| v + normal.sample(&mut rng)).collect();
             measured.push(MeasuredChannel {
                 channel: *c,
-                values: sig.iter().map(|v| v + normal.sample(&mut rng)).collect(),
-                sigma,
+                sigma: noise.sigma(*c, &values).unwrap_or(0.0),
+                values,
             });
         }
         let spots: Vec<String> = truth
