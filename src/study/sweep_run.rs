@@ -572,6 +572,44 @@ pub fn localization_error_summary(dir: &Path) -> Result<Option<Table>, Error> {
         ("seconds_per_sensitivity_solve_median".into(), pct(&ts, 0.5)),
         ("seconds_per_plain_solve_median".into(), pct(&tp, 0.5)),
     ];
+    let mut rows = rows;
+    // the nuisance estimated with the contact (a string's wall friction): its error and
+    // coverage over the located cases
+    let names: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|n| n.to_string())
+        .filter(|n| {
+            n.starts_with("nuisance_") && !n.ends_with("_ci95_low") && !n.ends_with("_ci95_high")
+        })
+        .collect();
+    for column in names {
+        let name = column.trim_start_matches("nuisance_").to_string();
+        let (v, vlo, vhi, vt) = (
+            f(&column)?,
+            f(&format!("{column}_ci95_low"))?,
+            f(&format!("{column}_ci95_high"))?,
+            f(&format!("truth_{name}"))?,
+        );
+        let located: Vec<usize> = (0..v.len())
+            .filter(|&i| tt[i] > 0.0 && detected[i] > 0.5 && v[i].is_finite() && vt[i].is_finite())
+            .collect();
+        let err: Vec<f64> = located
+            .iter()
+            .map(|&i| 100.0 * ((v[i] - vt[i]) / vt[i]).abs())
+            .collect();
+        let covers = located
+            .iter()
+            .filter(|&&i| vlo[i] <= vt[i] && vt[i] <= vhi[i])
+            .count();
+        rows.push((format!("{name}_error_median_pct"), pct(&err, 0.5)));
+        rows.push((format!("{name}_error_p95_pct"), pct(&err, 0.95)));
+        rows.push((format!("{name}_error_max_pct"), pct(&err, 1.0)));
+        rows.push((
+            format!("{name}_interval_covers_fraction"),
+            frac(covers, located.len()),
+        ));
+    }
     Ok(Some(
         Table::new("localization_error_summary")
             .with(

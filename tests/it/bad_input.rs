@@ -385,3 +385,103 @@ fn a_numerical_failure_is_exit_code_1_with_the_manifest_kept() {
     // the partial results are kept
     assert!(runs[0].join("tables/estimates.parquet").is_file());
 }
+
+/// A string record that is not what its study says: time not increasing, neither surface
+/// channel, a record said to start at rest that rotates, one said to rotate steadily that is at
+/// rest, a window outside the record: exit code 2 naming the record (and its row or column) and
+/// the key.
+#[test]
+fn every_bad_string_record_is_exit_code_2_naming_file_row_and_key() {
+    let loc =
+        std::fs::read_to_string(repo().join("studies/field/well_b_tight_spot_localization.toml"))
+            .unwrap();
+    let from_record = |file: &str, extra: &str| {
+        let (a, b) = (loc.find("[truth]").unwrap(), loc.find("[noise]").unwrap());
+        format!(
+            "{}[measurement]\nfile = \"{file}\"\n{extra}\n\n{}",
+            &loc[..a],
+            &loc[b..]
+        )
+    };
+    // a start-up: 20 samples at rest then a ramp; and a steady rotation at 100 rpm
+    let header = "time_s,setpoint_rad_s,surface_torque_n_m,surface_speed_rad_s";
+    let rows = |rotating: bool| -> Vec<String> {
+        (0..40)
+            .map(|k| {
+                let t = 0.05 * k as f64;
+                let w = if rotating {
+                    10.472
+                } else {
+                    (t - 1.0).max(0.0) * 5.0
+                };
+                format!("{t},{w},{},{w}", 1000.0 + 10.0 * k as f64)
+            })
+            .collect()
+    };
+    let write = |tag: &str, lines: &[String]| {
+        let p = repo()
+            .join("studies/field")
+            .join(format!(".test_bad_{tag}.csv"));
+        std::fs::write(&p, format!("{header}\n{}\n", lines.join("\n"))).unwrap();
+        p
+    };
+    let mut swapped = rows(false);
+    swapped.swap(5, 6);
+    let no_channels: Vec<String> = rows(false)
+        .iter()
+        .map(|r| r.splitn(3, ',').take(2).collect::<Vec<_>>().join(","))
+        .collect();
+    let cases = [
+        (
+            "record_time_swapped",
+            swapped,
+            "",
+            vec!["row 7", "time_s", "increase"],
+        ),
+        (
+            "record_no_channels",
+            no_channels,
+            "",
+            vec!["surface_torque_n_m", "neither"],
+        ),
+        (
+            "record_not_at_rest",
+            rows(true),
+            "",
+            vec!["measurement.start", "does not start at rest"],
+        ),
+        (
+            "record_not_rotating",
+            rows(false),
+            "start = \"steady_rotation\"",
+            vec!["measurement.start", "does not start in steady rotation"],
+        ),
+        (
+            "record_window_outside",
+            rows(false),
+            "window_s = [50.0, 60.0]",
+            vec!["measurement.window_s", "0 samples"],
+        ),
+    ];
+    for (tag, lines, extra, needles) in cases {
+        let record = if tag == "record_no_channels" {
+            let p = repo()
+                .join("studies/field")
+                .join(format!(".test_bad_{tag}.csv"));
+            std::fs::write(&p, format!("time_s,setpoint_rad_s\n{}\n", lines.join("\n"))).unwrap();
+            p
+        } else {
+            write(tag, &lines)
+        };
+        let name = record.file_name().unwrap().to_string_lossy().into_owned();
+        let study = repo()
+            .join("studies/field")
+            .join(format!(".test_bad_{tag}.toml"));
+        std::fs::write(&study, from_record(&name, extra)).unwrap();
+        let mut n = needles.clone();
+        n.push(&name);
+        assert_rejected(tag, &study, &n);
+        std::fs::remove_file(&study).unwrap();
+        std::fs::remove_file(&record).unwrap();
+    }
+}

@@ -19,6 +19,7 @@ mod lumped_chain;
 mod lumped_damping;
 mod modal_operator;
 mod paper_figures;
+mod plant_seam;
 mod recording_layout;
 mod sensitivities;
 mod signal_spectra;

@@ -284,8 +284,9 @@ impl MeasurementSection {
             return Err((
                 "window_s".into(),
                 format!(
-                    "{} samples of the record ({} .. {} s) lie in the window",
+                    "{} samples of the record {} ({} .. {} s) lie in the window",
                     keep.len(),
+                    self.file.display(),
                     time_s.first().copied().unwrap_or(f64::NAN),
                     time_s.last().copied().unwrap_or(f64::NAN)
                 ),

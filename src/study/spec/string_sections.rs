@@ -407,17 +407,24 @@ pub fn read_string_record(
     })
 }
 
-/// Whether a record starts as stated: at rest, the set point and the surface speed over the
-/// first samples are zero (within the speed noise); in steady rotation, the set point is not
-/// zero and the surface speed follows it (within the noise and 5 % of it).
+/// Whether a record starts as stated, judged on its leading samples that share the first set
+/// point (up to 10): at rest, the set point is zero and the surface speed is too (within four
+/// standard errors of the speed noise); in steady rotation, the set point is not zero and the
+/// surface speed follows it (within the noise and 5 % of it).
 fn check_start(
     w: &FieldMeasurement,
     start: StartState,
     noise: &NoiseModel,
     offset_s: f64,
 ) -> Result<(), String> {
-    let n = w.time_s.len().min(10);
     let setpoint = w.setpoint_rad_s[0];
+    let n = w
+        .setpoint_rad_s
+        .iter()
+        .take(10)
+        .take_while(|v| (*v - setpoint).abs() <= 1e-9)
+        .count()
+        .max(1);
     let speed = w
         .surface_speed_rad_s
         .as_ref()

@@ -28,7 +28,7 @@ pub fn result_table<P: ModelParameter>(
     let best_fit = best.map(|b| &report.refinements[b.refinement].fit);
     let s = &report.seconds;
     let c = |prefix: &str, suffix: &str| words.column(prefix, suffix);
-    Table::new("localization_result")
+    let table = Table::new("localization_result")
         .with(words.length_column, ColumnData::F64(vec![report.length_m]))
         .with(
             "goal_fraction_of_length",
@@ -112,7 +112,42 @@ pub fn result_table<P: ModelParameter>(
         .with(
             "crb_level_std_rel",
             ColumnData::F64(vec![crb.map_or(nan, |c| c.1)]),
-        )
+        );
+    with_nuisance_columns(table, report, truth)
+}
+
+/// Per nuisance unknown: `nuisance_<name>` (the best contact's estimate), its 95 % interval
+/// and the truth (`truth_<name>`; NaN where unknown).
+fn with_nuisance_columns<P: ModelParameter>(
+    mut table: Table,
+    report: &LocalizationReport<P>,
+    truth: Option<&Truth<P>>,
+) -> Table {
+    let best = report.best();
+    for (k, u) in report.nuisance.iter().enumerate() {
+        let name = u.parameter.name();
+        let est = best.and_then(|b| b.nuisance.get(k));
+        let value = |f: &dyn Fn(&crate::inverse::localization::NuisanceEstimate) -> f64| {
+            ColumnData::F64(vec![est.map_or(f64::NAN, f)])
+        };
+        table = table
+            .with(format!("nuisance_{name}"), value(&|e| e.value))
+            .with(
+                format!("nuisance_{name}_ci95_low"),
+                value(&|e| e.interval.low),
+            )
+            .with(
+                format!("nuisance_{name}_ci95_high"),
+                value(&|e| e.interval.high),
+            )
+            .with(
+                format!("truth_{name}"),
+                ColumnData::F64(vec![truth
+                    .and_then(|t| t.value(u.parameter))
+                    .unwrap_or(f64::NAN)]),
+            );
+    }
+    table
 }
 
 /// The report's notes, warnings and failures, tables and recording items.
@@ -137,6 +172,9 @@ pub fn write_report<P: ModelParameter>(
         }
     }
     out.tables.push(estimate_table(words, report, truth));
+    if !report.nuisance.is_empty() {
+        out.tables.push(nuisance_table(report, truth));
+    }
     screening_output(words, report, out);
     profile_output(words, report, out);
     signal_series(words, report, data, out);
@@ -314,6 +352,48 @@ fn estimate_table<P: ModelParameter>(
         .with(
             "truth_level_n_m",
             ColumnData::OptF64(vec![contact.map(|t| t.1); c.len()]),
+        )
+}
+
+/// The `nuisance_estimate` table: each nuisance unknown without a contact (the contact-free
+/// fit) and with the best contact, its interval there, and the truth.
+fn nuisance_table<P: ModelParameter>(
+    report: &LocalizationReport<P>,
+    truth: Option<&Truth<P>>,
+) -> Table {
+    let best = report.best();
+    let n = &report.nuisance;
+    let with = |f: &dyn Fn(&crate::inverse::localization::NuisanceEstimate) -> f64| {
+        ColumnData::F64(
+            (0..n.len())
+                .map(|k| best.and_then(|b| b.nuisance.get(k)).map_or(f64::NAN, f))
+                .collect(),
+        )
+    };
+    Table::new("nuisance_estimate")
+        .with(
+            "parameter",
+            ColumnData::Str(n.iter().map(|u| u.parameter.name().to_string()).collect()),
+        )
+        .with(
+            "unit",
+            ColumnData::Str(n.iter().map(|u| u.parameter.unit().to_string()).collect()),
+        )
+        .with(
+            "contact_free_fit",
+            ColumnData::F64(n.iter().map(|u| u.initial).collect()),
+        )
+        .with("estimate", with(&|e| e.value))
+        .with("std", with(&|e| e.interval.std))
+        .with("ci95_low", with(&|e| e.interval.low))
+        .with("ci95_high", with(&|e| e.interval.high))
+        .with(
+            "truth",
+            ColumnData::OptF64(
+                n.iter()
+                    .map(|u| truth.and_then(|t| t.value(u.parameter)))
+                    .collect(),
+            ),
         )
 }
 
