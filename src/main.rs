@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{ArgAction, Parser, Subcommand};
-use drillprobe::study::{collect_study_files, runner, sweep_run, Study};
+use drillprobe::study::{collect_study_files, runner, sweep_merge, sweep_run, Study};
 
 #[derive(Parser)]
 #[command(
@@ -327,7 +327,7 @@ fn view(run: &Path) -> i32 {
 }
 
 fn merge(shards: &[PathBuf], out: &Path) -> i32 {
-    match sweep_run::merge_shards(shards, out) {
+    match sweep_merge::merge_shards(shards, out) {
         Ok(folder) => {
             println!("merged {} shards -> {}", shards.len(), folder.display());
             print_counters(&folder);

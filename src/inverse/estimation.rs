@@ -334,6 +334,60 @@ impl<P: ModelParameter> EstimationReport<P> {
     }
 }
 
+/// Which estimates the data cannot identify: a parameter in an unidentifiable direction of the
+/// Fisher information (singular), or a pair correlated beyond `correlation_limit`
+/// (confounded); the issues say which.
+fn identifiability<P: ModelParameter>(
+    uncertainty: Option<&crate::inverse::uncertainty::Uncertainty>,
+    unknowns: &[Unknown<P>],
+    settings: &EstimationSettings,
+    issues: &mut Vec<EstimationIssue<P>>,
+) -> (Vec<bool>, Vec<bool>) {
+    let p = unknowns.len();
+    let mut singular = vec![false; p];
+    let mut confounded = vec![false; p];
+    if let Some(unc) = uncertainty {
+        for dir in &unc.unidentifiable_directions {
+            for (q, w) in dir.iter().enumerate() {
+                if w.abs() > 0.05 {
+                    singular[q] = true;
+                }
+            }
+            issues.push(EstimationIssue::Unidentifiable {
+                direction: unknowns
+                    .iter()
+                    .zip(dir)
+                    .filter(|(_, w)| w.abs() > 0.05)
+                    .map(|(u, w)| (u.parameter, *w))
+                    .collect(),
+                condition_number: unc.condition_number,
+            });
+        }
+        for a in 0..p {
+            for b in a + 1..p {
+                let c = unc.correlation[a][b];
+                let (pa, pb) = (unknowns[a].parameter, unknowns[b].parameter);
+                if c.abs() > settings.correlation_limit {
+                    confounded[a] = true;
+                    confounded[b] = true;
+                    issues.push(EstimationIssue::Confounded {
+                        a: pa,
+                        b: pb,
+                        correlation: c,
+                    });
+                } else if c.abs() > settings.correlation_warning {
+                    issues.push(EstimationIssue::NearlyConfounded {
+                        a: pa,
+                        b: pb,
+                        correlation: c,
+                    });
+                }
+            }
+        }
+    }
+    (singular, confounded)
+}
+
 /// Runs the estimation (see the module docs). `reference` is the finer operator of the
 /// model-discrepancy term (None: no such term).
 pub fn estimate<O: ForwardOperator>(
@@ -410,47 +464,8 @@ pub fn estimate<O: ForwardOperator>(
         Err(e) => issues.push(EstimationIssue::UncertaintyFailed(e.to_string())),
     }
     // 4. identifiability
-    let mut singular = vec![false; p];
-    let mut confounded = vec![false; p];
-    if let Some(unc) = &uncertainty {
-        for dir in &unc.unidentifiable_directions {
-            for (q, w) in dir.iter().enumerate() {
-                if w.abs() > 0.05 {
-                    singular[q] = true;
-                }
-            }
-            issues.push(EstimationIssue::Unidentifiable {
-                direction: unknowns
-                    .iter()
-                    .zip(dir)
-                    .filter(|(_, w)| w.abs() > 0.05)
-                    .map(|(u, w)| (u.parameter, *w))
-                    .collect(),
-                condition_number: unc.condition_number,
-            });
-        }
-        for a in 0..p {
-            for b in a + 1..p {
-                let c = unc.correlation[a][b];
-                let (pa, pb) = (unknowns[a].parameter, unknowns[b].parameter);
-                if c.abs() > settings.correlation_limit {
-                    confounded[a] = true;
-                    confounded[b] = true;
-                    issues.push(EstimationIssue::Confounded {
-                        a: pa,
-                        b: pb,
-                        correlation: c,
-                    });
-                } else if c.abs() > settings.correlation_warning {
-                    issues.push(EstimationIssue::NearlyConfounded {
-                        a: pa,
-                        b: pb,
-                        correlation: c,
-                    });
-                }
-            }
-        }
-    }
+    let (singular, confounded) =
+        identifiability(uncertainty.as_ref(), &unknowns, settings, &mut issues);
     let estimates = unknowns
         .iter()
         .enumerate()

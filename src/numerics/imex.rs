@@ -153,8 +153,92 @@ pub struct ImexSettings {
     pub controlled: usize,
 }
 
+/// The stages of ARK4(3)6L[2]SA.
+const STAGES: usize = 6;
+
+/// The work of one IMEX integration: the system, the tableau, the stage derivatives of the
+/// current step, the state, the counters.
+struct ImexRun<'a, S: SplitSystem + ?Sized> {
+    system: &'a S,
+    tab: ArkTableau,
+    gamma: f64,
+    settings: ImexSettings,
+    controlled: usize,
+    fe: Vec<Vec<f64>>,
+    fi: Vec<Vec<f64>>,
+    y: Vec<f64>,
+    y_new: Vec<f64>,
+    stage: Vec<f64>,
+    error: Vec<f64>,
+    counters: IntegratorCounters,
+}
+
+impl<S: SplitSystem + ?Sized> ImexRun<'_, S> {
+    /// f at the start of a step (stage 1 is explicit: Y_1 = y_n; the stage buffer takes the
+    /// stage that g = 0 leaves as it is).
+    fn start_stage(&mut self, t: f64) -> Result<(), String> {
+        self.system.explicit_rhs(t, &self.y, &mut self.fe[0]);
+        self.counters.rhs_evaluations += 1;
+        self.stage.copy_from_slice(&self.y);
+        self.system
+            .solve_implicit(t, 0.0, &mut self.stage, &mut self.fi[0])
+            .map(|k| self.counters.newton_iterations += k)
+    }
+
+    /// Stages 2–6 of a step of size h from (t, y), the candidate y_new and its error norm
+    /// (RMS over the controlled components, the error filtered by the implicit part); an
+    /// implicit stage that fails gives an infinite norm.
+    fn attempt(&mut self, t: f64, h: f64) -> f64 {
+        let (tab, gamma) = (&self.tab, self.gamma);
+        for i in 1..STAGES {
+            self.stage.copy_from_slice(&self.y);
+            for j in 0..i {
+                let (ae, ai) = (h * tab.explicit[i][j], h * tab.implicit[i][j]);
+                let (fej, fij) = (&self.fe[j], &self.fi[j]);
+                for ((s, a), b) in self.stage.iter_mut().zip(fej).zip(fij) {
+                    *s += ae * a + ai * b;
+                }
+            }
+            let ti = t + tab.c[i] * h;
+            match self
+                .system
+                .solve_implicit(ti, gamma * h, &mut self.stage, &mut self.fi[i])
+            {
+                Ok(it) => self.counters.newton_iterations += it,
+                Err(_) => return f64::INFINITY,
+            }
+            self.system.explicit_rhs(ti, &self.stage, &mut self.fe[i]);
+            self.counters.rhs_evaluations += 1;
+        }
+        self.y_new.copy_from_slice(&self.y);
+        for j in 0..STAGES {
+            let w = h * tab.b[j];
+            for ((s, a), b) in self.y_new.iter_mut().zip(&self.fe[j]).zip(&self.fi[j]) {
+                *s += w * (a + b);
+            }
+        }
+        for (c, e) in self.error.iter_mut().enumerate() {
+            *e = h
+                * (0..STAGES)
+                    .map(|j| (tab.b[j] - tab.b_embedded[j]) * (self.fe[j][c] + self.fi[j][c]))
+                    .sum::<f64>();
+        }
+        self.system
+            .filter_error(gamma * h, &self.y_new, &mut self.error);
+        let mut sum = 0.0;
+        for (c, e) in self.error.iter().enumerate() {
+            let scale =
+                self.settings.atol + self.settings.rtol * self.y[c].abs().max(self.y_new[c].abs());
+            let r = e / scale;
+            sum += r * r;
+        }
+        (sum / self.controlled as f64).sqrt()
+    }
+}
+
 /// Integrates from (t0, y0) and returns y at each time of `t_eval` (> t0, increasing), the work
-/// counters, and on failure the time and reason (with the samples reached so far).
+/// counters, and on failure the time and reason (with the samples reached so far). Steps end
+/// exactly on the output times; a step cut short to land on one does not shrink the next.
 pub fn integrate_imex<S: SplitSystem + ?Sized>(
     system: &S,
     t0: f64,
@@ -162,71 +246,57 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
     t_eval: &[f64],
     settings: ImexSettings,
 ) -> OdeSolution {
-    const STAGES: usize = 6;
     let tab = ark436l2sa();
     let gamma = tab.implicit[1][1];
     let n = system.len();
     let controlled = settings.controlled.clamp(1, n.max(1)).min(n);
-    let mut counters = IntegratorCounters {
-        phases: 1,
-        ..Default::default()
+    let mut run = ImexRun {
+        system,
+        tab,
+        gamma,
+        settings,
+        controlled,
+        fe: vec![vec![0.0; n]; STAGES],
+        fi: vec![vec![0.0; n]; STAGES],
+        y: y0.to_vec(),
+        y_new: vec![0.0; n],
+        stage: vec![0.0; n],
+        error: vec![0.0; controlled],
+        counters: IntegratorCounters {
+            phases: 1,
+            ..Default::default()
+        },
     };
     let mut out = Vec::with_capacity(t_eval.len());
     let Some(&t_end) = t_eval.last() else {
         return OdeSolution {
             states: out,
-            counters,
+            counters: run.counters,
             failure: None,
         };
     };
-    let mut fe = vec![vec![0.0; n]; STAGES];
-    let mut fi = vec![vec![0.0; n]; STAGES];
-    let mut y = y0.to_vec();
-    let mut stage = vec![0.0; n];
-    let mut y_new = vec![0.0; n];
-    let mut error = vec![0.0; controlled];
     let mut t = t0;
-    // f at the start of a step (stage 1 is explicit: Y_1 = y_n; `scratch` takes the stage
-    // that g = 0 leaves as it is)
-    let start_stage = |t: f64,
-                       y: &[f64],
-                       fe0: &mut [f64],
-                       fi0: &mut [f64],
-                       scratch: &mut [f64],
-                       c: &mut IntegratorCounters| {
-        system.explicit_rhs(t, y, fe0);
-        c.rhs_evaluations += 1;
-        scratch.copy_from_slice(y);
-        system
-            .solve_implicit(t, 0.0, scratch, fi0)
-            .map(|k| c.newton_iterations += k)
+    let stop = |out: Vec<Vec<f64>>, counters, t: f64, reason: String| OdeSolution {
+        states: out,
+        counters,
+        failure: Some(OdeFailure::new(t, reason)),
     };
-    if let Err(e) = start_stage(t, &y, &mut fe[0], &mut fi[0], &mut stage, &mut counters) {
-        return OdeSolution {
-            states: out,
-            counters,
-            failure: Some(OdeFailure::new(t, e)),
-        };
+    if let Err(e) = run.start_stage(t) {
+        return stop(out, run.counters, t, e);
     }
     let span = (t_end - t0).abs().max(1e-300);
     let mut h = 1e-6 * span;
     let mut k = 0;
     let mut rejected_last = false;
     while k < t_eval.len() {
-        if counters.steps + counters.rejected_steps >= settings.max_steps {
-            return OdeSolution {
-                states: out,
-                counters,
-                failure: Some(OdeFailure::new(
-                    t,
-                    format!("step limit {} reached", settings.max_steps),
-                )),
-            };
+        if run.counters.steps + run.counters.rejected_steps >= settings.max_steps {
+            let reason = format!("step limit {} reached", settings.max_steps);
+            return stop(out, run.counters, t, reason);
         }
         let target = t_eval[k];
         if target <= t {
             // an output time at (or before) the start of the phase: the state itself
-            out.push(y.clone());
+            out.push(run.y.clone());
             k += 1;
             continue;
         }
@@ -237,70 +307,16 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
             (h, false)
         };
         if !(h_step > 1e-14 * t.abs().max(span)) {
-            return OdeSolution {
-                states: out,
-                counters,
-                failure: Some(OdeFailure::new(
-                    t,
-                    format!("step size collapsed to {h_step:e} s"),
-                )),
-            };
+            let reason = format!("step size collapsed to {h_step:e} s");
+            return stop(out, run.counters, t, reason);
         }
-        let mut failure = None;
-        for i in 1..STAGES {
-            stage.copy_from_slice(&y);
-            for j in 0..i {
-                let (ae, ai) = (h_step * tab.explicit[i][j], h_step * tab.implicit[i][j]);
-                let (fej, fij) = (&fe[j], &fi[j]);
-                for ((s, a), b) in stage.iter_mut().zip(fej).zip(fij) {
-                    *s += ae * a + ai * b;
-                }
-            }
-            let ti = t + tab.c[i] * h_step;
-            match system.solve_implicit(ti, gamma * h_step, &mut stage, &mut fi[i]) {
-                Ok(it) => counters.newton_iterations += it,
-                Err(e) => {
-                    failure = Some(e);
-                    break;
-                }
-            }
-            system.explicit_rhs(ti, &stage, &mut fe[i]);
-            counters.rhs_evaluations += 1;
-        }
-        let mut err_norm = f64::INFINITY;
-        if failure.is_none() {
-            y_new.copy_from_slice(&y);
-            for j in 0..STAGES {
-                let w = h_step * tab.b[j];
-                for ((s, a), b) in y_new.iter_mut().zip(&fe[j]).zip(&fi[j]) {
-                    *s += w * (a + b);
-                }
-            }
-            for (c, e) in error.iter_mut().enumerate() {
-                *e = h_step
-                    * (0..STAGES)
-                        .map(|j| (tab.b[j] - tab.b_embedded[j]) * (fe[j][c] + fi[j][c]))
-                        .sum::<f64>();
-            }
-            system.filter_error(gamma * h_step, &y_new, &mut error);
-            let mut sum = 0.0;
-            for (c, e) in error.iter().enumerate() {
-                let scale = settings.atol + settings.rtol * y[c].abs().max(y_new[c].abs());
-                let r = e / scale;
-                sum += r * r;
-            }
-            err_norm = (sum / controlled as f64).sqrt();
-        }
+        let err_norm = run.attempt(t, h_step);
         if err_norm.is_finite() && err_norm <= 1.0 {
-            counters.steps += 1;
+            run.counters.steps += 1;
             t = if clipped { target } else { t + h_step };
-            std::mem::swap(&mut y, &mut y_new);
-            if let Err(e) = start_stage(t, &y, &mut fe[0], &mut fi[0], &mut stage, &mut counters) {
-                return OdeSolution {
-                    states: out,
-                    counters,
-                    failure: Some(OdeFailure::new(t, e)),
-                };
+            std::mem::swap(&mut run.y, &mut run.y_new);
+            if let Err(e) = run.start_stage(t) {
+                return stop(out, run.counters, t, e);
             }
             let grow = if rejected_last { 1.0 } else { 5.0 };
             let factor = if err_norm == 0.0 {
@@ -308,19 +324,18 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
             } else {
                 (0.9 * err_norm.powf(-0.25)).clamp(0.2, grow)
             };
-            // a step cut short to land on an output time does not shrink the next one
             h = if clipped && factor >= 1.0 {
                 h.max(h_step * factor)
             } else {
                 h_step * factor
             };
             if clipped {
-                out.push(y.clone());
+                out.push(run.y.clone());
                 k += 1;
             }
             rejected_last = false;
         } else {
-            counters.rejected_steps += 1;
+            run.counters.rejected_steps += 1;
             h = if err_norm.is_finite() {
                 h_step * (0.9 * err_norm.powf(-0.25)).clamp(0.2, 0.9)
             } else {
@@ -331,7 +346,7 @@ pub fn integrate_imex<S: SplitSystem + ?Sized>(
     }
     OdeSolution {
         states: out,
-        counters,
+        counters: run.counters,
         failure: None,
     }
 }

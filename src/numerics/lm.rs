@@ -229,6 +229,59 @@ impl MinNormLevenbergMarquardt {
     }
 }
 
+/// The first-order optimality ‖Jᵀr‖ / (‖J‖ ‖r‖) at a point of cost ½‖r‖² = `cost`.
+fn first_order_optimality(jac: &[Vec<f64>], r: &[f64], cost: f64, n: usize) -> f64 {
+    let m = r.len();
+    let g: Vec<f64> = (0..n)
+        .map(|q| (0..m).map(|i| jac[i][q] * r[i]).sum())
+        .collect();
+    let g_norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let j_norm = jac.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+    let r_norm = (2.0 * cost).sqrt();
+    g_norm / (j_norm * r_norm).max(1e-300)
+}
+
+impl MinNormLevenbergMarquardt {
+    /// The minimum-norm step of the damped least squares [J; √μ I] h = [−r; 0], kept inside
+    /// the trust region (at most a factor e² per parameter: the parameters are logarithms),
+    /// and its predicted decrease of the linear model ½‖r‖² − ½‖r + J h‖².
+    fn damped_step(
+        &self,
+        jac: &[Vec<f64>],
+        r: &[f64],
+        cost: f64,
+        mu: f64,
+        n: usize,
+    ) -> Result<(Vec<f64>, f64), ArgminError> {
+        let m = r.len();
+        let a = Mat::from_fn(m + n, n, |i, q| {
+            if i < m {
+                jac[i][q]
+            } else if i - m == q {
+                mu.sqrt()
+            } else {
+                0.0
+            }
+        });
+        let rhs: Vec<f64> = (0..m + n)
+            .map(|i| if i < m { -r[i] } else { 0.0 })
+            .collect();
+        let mut step = min_norm_solve(&a, &rhs, self.settings.svd_cut)
+            .map_err(|e| ArgminError::msg(e.to_string()))?;
+        let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if largest > 2.0 {
+            step.iter_mut().for_each(|v| *v *= 2.0 / largest);
+        }
+        let linear: f64 = (0..m)
+            .map(|i| {
+                let v = r[i] + (0..n).map(|q| jac[i][q] * step[q]).sum::<f64>();
+                v * v
+            })
+            .sum();
+        Ok((step, cost - 0.5 * linear))
+    }
+}
+
 fn half_norm2(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
 }
@@ -311,33 +364,7 @@ where
         let mut accepted = None;
         for attempt in 0..60 {
             let mu = self.damping;
-            let a = Mat::from_fn(m + n, n, |i, q| {
-                if i < m {
-                    jac[i][q]
-                } else if i - m == q {
-                    mu.sqrt()
-                } else {
-                    0.0
-                }
-            });
-            let rhs: Vec<f64> = (0..m + n)
-                .map(|i| if i < m { -r[i] } else { 0.0 })
-                .collect();
-            let mut step = min_norm_solve(&a, &rhs, self.settings.svd_cut)
-                .map_err(|e| ArgminError::msg(e.to_string()))?;
-            // trust region in parameter space (logarithms): at most a factor e² per step
-            let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            if largest > 2.0 {
-                step.iter_mut().for_each(|v| *v *= 2.0 / largest);
-            }
-            // predicted decrease of the linear model: ½‖r‖² − ½‖r + J h‖²
-            let linear: f64 = (0..m)
-                .map(|i| {
-                    let v = r[i] + (0..n).map(|q| jac[i][q] * step[q]).sum::<f64>();
-                    v * v
-                })
-                .sum();
-            let predicted = cost - 0.5 * linear;
+            let (step, predicted) = self.damped_step(&jac, &r, cost, mu, n)?;
             // after a rejection, a damped step that would gain less than the noise floor even
             // if the model were exact is not worth a solve: no step decreases the cost by what
             // the data can tell (on a misfit made rough by the solver's tolerance, ever smaller
@@ -415,13 +442,7 @@ where
                 Ok((st, None))
             }
             None => {
-                let g: Vec<f64> = (0..n)
-                    .map(|q| (0..m).map(|i| jac[i][q] * r[i]).sum())
-                    .collect();
-                let g_norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let j_norm = jac.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
-                let r_norm = (2.0 * cost).sqrt();
-                let optimality = g_norm / (j_norm * r_norm).max(1e-300);
+                let optimality = first_order_optimality(&jac, &r, cost, n);
                 self.current = Some((r, jac, cost));
                 let at_minimum = optimality <= self.settings.optimality_tolerance;
                 let exit = LmExit::NoDecrease {

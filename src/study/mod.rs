@@ -12,7 +12,10 @@ pub mod plant;
 pub mod runner;
 pub mod spec;
 pub mod sweep;
+pub mod sweep_merge;
+pub mod sweep_recording;
 pub mod sweep_run;
+pub mod sweep_summary;
 
 use std::path::{Path, PathBuf};
 

@@ -449,7 +449,6 @@ fn the_circle_check_finds_a_planted_circle() {
 }
 
 #[test]
-#[ignore = "on until the long files and functions are split (issue 31, next commits)"]
 fn no_source_file_over_800_lines_and_no_function_over_150() {
     let root = repo();
     let mut long_files = Vec::new();

@@ -108,34 +108,48 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
     }
 }
 
-/// Field studies and string files: an unknown key, a [bench] in a field study, a missing
-/// [string], a missing string file, and unphysical strings (ID above OD, mud denser than
-/// steel, a depth above the BHA, a dynamic ratio above one, a survey with one inclination too
-/// few), a field measurement file that is missing or has no set point, a modal estimator on a
-/// protocol from steady rotation: exit code 2 naming the file, the key and the reason.
-#[test]
-fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
+/// Runs field cases: each study text (with a string file of its own, if any) is rejected with
+/// exit code 2 naming the key and the reason.
+fn assert_field_cases_rejected(cases: Vec<(&str, (String, Option<PathBuf>), Vec<&str>)>) {
+    for (tag, (text, string_file), needles) in cases {
+        let p = repo()
+            .join("studies/field")
+            .join(format!(".test_bad_{tag}.toml"));
+        std::fs::write(&p, &text).unwrap();
+        let mut n = needles.clone();
+        n.push(".test_bad_");
+        assert_rejected(tag, &p, &n);
+        std::fs::remove_file(&p).unwrap();
+        if let Some(f) = string_file {
+            std::fs::remove_file(f).unwrap();
+        }
+    }
+}
+
+/// The texts of the field cases: the frequency study, the Well B string file, the friction
+/// estimate.
+fn field_texts() -> (String, String, String) {
     let freq =
         std::fs::read_to_string(repo().join("studies/field/well_b_frequencies.toml")).unwrap();
     let well = std::fs::read_to_string(repo().join("data/strings/well_b.toml")).unwrap();
     let est = std::fs::read_to_string(repo().join("studies/field/well_b_friction_estimate.toml"))
         .unwrap();
+    (freq, well, est)
+}
+
+/// Field studies: an unknown key, a [bench] in a field study, a missing [string], a missing
+/// string file, a modal estimator on a protocol from steady rotation, an IMEX modal estimator,
+/// a field measurement file that is missing or has no set point: exit code 2 naming the file,
+/// the key and the reason.
+#[test]
+fn every_bad_field_study_is_exit_code_2_naming_file_key_and_reason() {
+    let (freq, _, est) = field_texts();
     let est_from_file = |file: &str| {
         let (a, b) = (est.find("[truth]").unwrap(), est.find("[noise]").unwrap());
         format!(
             "{}[measurement]\nfile = \"{file}\"\n\n{}",
             &est[..a],
             &est[b..]
-        )
-    };
-    let with_string = |tag: &str, text: String| {
-        let p = repo()
-            .join("data/strings")
-            .join(format!(".test_bad_{tag}.toml"));
-        std::fs::write(&p, text).unwrap();
-        (
-            freq.replace("well_b.toml", &format!(".test_bad_{tag}.toml")),
-            Some(p),
         )
     };
     // a field measurement file without its set point (written beside the study)
@@ -217,6 +231,28 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
             ),
             vec!["string.measured_depth_m", "BHA"],
         ),
+    ];
+    assert_field_cases_rejected(cases);
+    std::fs::remove_file(&no_setpoint).unwrap();
+}
+
+/// Unphysical string files: ID above OD, mud denser than steel, a dynamic ratio above one, a
+/// survey with one inclination too few, an unknown key: exit code 2 naming the file, the key
+/// and the reason.
+#[test]
+fn every_bad_string_file_is_exit_code_2_naming_file_key_and_reason() {
+    let (freq, well, _) = field_texts();
+    let with_string = |tag: &str, text: String| {
+        let p = repo()
+            .join("data/strings")
+            .join(format!(".test_bad_{tag}.toml"));
+        std::fs::write(&p, text).unwrap();
+        (
+            freq.replace("well_b.toml", &format!(".test_bad_{tag}.toml")),
+            Some(p),
+        )
+    };
+    let cases: Vec<(&str, (String, Option<PathBuf>), Vec<&str>)> = vec![
         (
             "string_id_above_od",
             with_string(
@@ -270,20 +306,7 @@ fn every_bad_field_input_is_exit_code_2_naming_file_key_and_reason() {
             vec!["viscosity_pa_s"],
         ),
     ];
-    for (tag, (text, string_file), needles) in cases {
-        let p = repo()
-            .join("studies/field")
-            .join(format!(".test_bad_{tag}.toml"));
-        std::fs::write(&p, &text).unwrap();
-        let mut n = needles.clone();
-        n.push(".test_bad_");
-        assert_rejected(tag, &p, &n);
-        std::fs::remove_file(&p).unwrap();
-        if let Some(f) = string_file {
-            std::fs::remove_file(f).unwrap();
-        }
-    }
-    std::fs::remove_file(&no_setpoint).unwrap();
+    assert_field_cases_rejected(cases);
 }
 
 #[test]

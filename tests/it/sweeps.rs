@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use drillprobe::record::table::read_parquet;
 use drillprobe::study::sweep::{case_document, parse_shard, shard_cases, SweepSection};
-use drillprobe::study::sweep_run::{merge_shards, run_sweep, SweepOptions};
+use drillprobe::study::sweep_merge::merge_shards;
+use drillprobe::study::sweep_run::{run_sweep, SweepOptions};
 use drillprobe::study::Study;
 
 use crate::common::{repo, rerun_cli, rrd_print};

@@ -91,48 +91,7 @@ pub fn lumped_frequency_fit(
                 Some((best.lambdas[j] - targets[j]) / targets[j])
             });
         }
-        // rerun: objective per iteration, layout, lumped vs continuous modes
-        out.record.push(RecordItem::SeriesByIndex {
-            entity: format!("fit/n{n:02}/log10_cost"),
-            timeline: "iteration".into(),
-            index: (0..best.history.len() as i64).collect(),
-            values: best.history.iter().map(|c| c.max(1e-300).log10()).collect(),
-        });
-        out.record.push(RecordItem::Curve {
-            entity: format!("fit/n{n:02}/layout_log10_gamma"),
-            label: format!("N = {n}: log10 gamma at x*"),
-            x_axis: XAxis::RELATIVE_POSITION_MILLI,
-            xs: best.chain.x_star.clone(),
-            ys: best.chain.gamma.iter().map(|g| g.log10()).collect(),
-        });
-        if let Ok(eig) = best.chain.eigen() {
-            for j in 1..n {
-                let sign = if (0..n)
-                    .map(|i| eig.modes[(i, j)] * modes.value(j, best.chain.x_star[i]))
-                    .sum::<f64>()
-                    < 0.0
-                {
-                    -1.0
-                } else {
-                    1.0
-                };
-                out.record.push(RecordItem::Curve {
-                    entity: format!("fit/n{n:02}/mode_{:02}/lumped", j + 1),
-                    label: format!("lumped mode {} (N = {n})", j + 1),
-                    x_axis: XAxis::RELATIVE_POSITION_MILLI,
-                    xs: best.chain.x_star.clone(),
-                    ys: (0..n).map(|i| sign * eig.modes[(i, j)]).collect(),
-                });
-                let xs: Vec<f64> = (0..=200).map(|k| k as f64 / 200.0).collect();
-                out.record.push(RecordItem::Curve {
-                    entity: format!("fit/n{n:02}/mode_{:02}/continuous", j + 1),
-                    label: format!("continuous mode {}", j + 1),
-                    x_axis: XAxis::RELATIVE_POSITION_MILLI,
-                    ys: xs.iter().map(|&x| modes.value(j, x)).collect(),
-                    xs,
-                });
-            }
-        }
+        fit_recording(n, best, &modes, &mut out);
     }
     out.counters.insert("fit_iterations".into(), total_iters);
     out.counters
@@ -163,6 +122,58 @@ pub fn lumped_frequency_fit(
             .with("max_position_distance_to_best", ColumnData::F64(st_dist)),
     );
     Ok(out)
+}
+
+/// The fit in the recording: the objective per iteration, the layout, and per mode the lumped
+/// and the continuous shape overlaid.
+fn fit_recording(
+    n: usize,
+    best: &crate::lumped::fit::FrequencyFitResult,
+    modes: &crate::continuous::modes::ModeSet,
+    out: &mut StudyOutput,
+) {
+    // rerun: objective per iteration, layout, lumped vs continuous modes
+    out.record.push(RecordItem::SeriesByIndex {
+        entity: format!("fit/n{n:02}/log10_cost"),
+        timeline: "iteration".into(),
+        index: (0..best.history.len() as i64).collect(),
+        values: best.history.iter().map(|c| c.max(1e-300).log10()).collect(),
+    });
+    out.record.push(RecordItem::Curve {
+        entity: format!("fit/n{n:02}/layout_log10_gamma"),
+        label: format!("N = {n}: log10 gamma at x*"),
+        x_axis: XAxis::RELATIVE_POSITION_MILLI,
+        xs: best.chain.x_star.clone(),
+        ys: best.chain.gamma.iter().map(|g| g.log10()).collect(),
+    });
+    if let Ok(eig) = best.chain.eigen() {
+        for j in 1..n {
+            let sign = if (0..n)
+                .map(|i| eig.modes[(i, j)] * modes.value(j, best.chain.x_star[i]))
+                .sum::<f64>()
+                < 0.0
+            {
+                -1.0
+            } else {
+                1.0
+            };
+            out.record.push(RecordItem::Curve {
+                entity: format!("fit/n{n:02}/mode_{:02}/lumped", j + 1),
+                label: format!("lumped mode {} (N = {n})", j + 1),
+                x_axis: XAxis::RELATIVE_POSITION_MILLI,
+                xs: best.chain.x_star.clone(),
+                ys: (0..n).map(|i| sign * eig.modes[(i, j)]).collect(),
+            });
+            let xs: Vec<f64> = (0..=200).map(|k| k as f64 / 200.0).collect();
+            out.record.push(RecordItem::Curve {
+                entity: format!("fit/n{n:02}/mode_{:02}/continuous", j + 1),
+                label: format!("continuous mode {}", j + 1),
+                x_axis: XAxis::RELATIVE_POSITION_MILLI,
+                ys: xs.iter().map(|&x| modes.value(j, x)).collect(),
+                xs,
+            });
+        }
+    }
 }
 
 #[derive(Default)]
@@ -228,11 +239,7 @@ impl FitRows {
 
 /// Table 5: fit the dampers of frequency-fitted chains to the continuous impulse response.
 pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, Error> {
-    use crate::coupled::lumped_max_real_part;
-    use crate::lumped::damping::{
-        continuous_system, convex_modal_damping_fit, damping_min_eigenvalue, DamperBounds,
-        DampingFit, ImpulseExperiment,
-    };
+    use crate::lumped::damping::{continuous_system, ImpulseExperiment};
     let fit_section = spec.fit.clone();
     let section = spec.damping.clone();
     let bench = study.bench()?;
@@ -275,8 +282,7 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
         bench.distributed_damping_n_s,
         motor
     ));
-    let rotor_names = ["drive", "rotor2", "rotor1"];
-    for (o, name) in rotor_names.iter().enumerate() {
+    for (o, name) in ROTOR_NAMES.iter().enumerate() {
         out.record.push(RecordItem::SeriesByTime {
             entity: format!("impulse/{name}/continuous"),
             timeline: "time".into(),
@@ -285,32 +291,105 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
         });
     }
     let mut rows = DampingRows::default();
-    #[allow(clippy::type_complexity)]
-    let mut responses: (
-        Vec<i64>,
-        Vec<String>,
-        Vec<f64>,
-        Vec<f64>,
-        Vec<f64>,
-        Vec<f64>,
-    ) = Default::default();
+    let mut responses = Responses::default();
+    let ctx = DampingContext {
+        bench,
+        continuous: &continuous,
+        targets: &targets,
+        fit_section: &fit_section,
+        section: &section,
+        reference: reference.as_ref(),
+        experiment: exp,
+        target: &target,
+        motor,
+        times: &times,
+    };
     for &n in &section.n_dof {
-        let (ffit, chain) = fitted_chain(bench, n, &targets, &fit_section)?;
+        ctx.fit_chain(n, &mut rows, &mut responses, &mut out)?;
+    }
+    out.tables.push(rows.table());
+    out.tables.push(
+        Table::new("impulse_responses")
+            .with("n_dof", ColumnData::I64(responses.0))
+            .with("method", ColumnData::Str(responses.1))
+            .with("time_s", ColumnData::F64(responses.2))
+            .with("drive_theta_rad", ColumnData::F64(responses.3))
+            .with("rotor2_theta_rad", ColumnData::F64(responses.4))
+            .with("rotor1_theta_rad", ColumnData::F64(responses.5)),
+    );
+    out.tables.push(
+        Table::new("impulse_target")
+            .with("time_s", ColumnData::F64(times.clone()))
+            .with("drive_theta_rad", ColumnData::F64(target[0].clone()))
+            .with("rotor2_theta_rad", ColumnData::F64(target[1].clone()))
+            .with("rotor1_theta_rad", ColumnData::F64(target[2].clone())),
+    );
+    Ok(out)
+}
+
+/// The impulse response's output rotors.
+const ROTOR_NAMES: [&str; 3] = ["drive", "rotor2", "rotor1"];
+
+/// The impulse responses of every damper set: (N, method, t, θ at drive, J2, J1).
+#[derive(Default)]
+struct Responses(
+    Vec<i64>,
+    Vec<String>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+);
+
+/// What the damping fit of one chain needs.
+struct DampingContext<'a> {
+    bench: &'a crate::bench::Bench,
+    continuous: &'a ContinuousModel,
+    targets: &'a [f64],
+    fit_section: &'a crate::lumped::fit::FrequencyFitSettings,
+    section: &'a crate::study::spec::forward_kinds::DampingSection,
+    reference: Option<&'a crate::reference::PaperTables>,
+    experiment: crate::lumped::damping::ImpulseExperiment,
+    target: &'a Vec<Vec<f64>>,
+    motor: f64,
+    times: &'a [f64],
+}
+
+impl DampingContext<'_> {
+    /// The dampers of the frequency-fitted N-node chain: the printed ones, the convex modal
+    /// fit, the gradient fits free and nonnegative, each with its Φ_obj, definiteness,
+    /// stability and impulse response.
+    fn fit_chain(
+        &self,
+        n: usize,
+        rows: &mut DampingRows,
+        responses: &mut Responses,
+        out: &mut StudyOutput,
+    ) -> Result<(), Error> {
+        use crate::coupled::lumped_max_real_part;
+        use crate::lumped::damping::{
+            convex_modal_damping_fit, damping_min_eigenvalue, DamperBounds, DampingFit,
+        };
+        let (ffit, chain) = fitted_chain(self.bench, n, self.targets, self.fit_section)?;
         let problem = DampingFit {
             chain: chain.clone(),
-            motor_damping_n_m_s: motor,
+            motor_damping_n_m_s: self.motor,
             n1: ffit.n1,
-            experiment: exp,
-            target: target.clone(),
+            experiment: self.experiment,
+            target: self.target.clone(),
         };
-        let modes_n = continuous.modes(&targets[..n]);
-        let convex =
-            convex_modal_damping_fit(&chain, &modes_n, bench.distributed_damping_n_s, motor)?;
+        let modes_n = self.continuous.modes(&self.targets[..n]);
+        let convex = convex_modal_damping_fit(
+            &chain,
+            &modes_n,
+            self.bench.distributed_damping_n_s,
+            self.motor,
+        )?;
         let c_convex = convex.dampers_n_m_s.clone();
         let status = format!("{:?}", convex.status);
         let mut candidates: Vec<(String, Vec<f64>, u64, String)> = Vec::new();
-        if let Some(row) = reference
-            .as_ref()
+        if let Some(row) = self
+            .reference
             .and_then(|r| r.table5.rows.iter().find(|r| r.n_dof == n))
         {
             candidates.push((
@@ -326,15 +405,18 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
             0,
             format!("clarabel {status}"),
         ));
-        let free = problem.fit_gradient(&c_convex, DamperBounds::Free, section.max_iterations);
+        let free = problem.fit_gradient(&c_convex, DamperBounds::Free, self.section.max_iterations);
         candidates.push((
             "gradient_free".into(),
             free.c.clone(),
             free.iterations,
             free.termination.clone(),
         ));
-        let nonneg =
-            problem.fit_gradient(&c_convex, DamperBounds::Nonnegative, section.max_iterations);
+        let nonneg = problem.fit_gradient(
+            &c_convex,
+            DamperBounds::Nonnegative,
+            self.section.max_iterations,
+        );
         candidates.push((
             "gradient_nonnegative".into(),
             nonneg.c.clone(),
@@ -355,9 +437,9 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
         );
         for (method, c, iters, how) in candidates {
             let phi = problem.phi(&c);
-            let min_eig = damping_min_eigenvalue(&chain, &c, motor);
-            let max_re = lumped_max_real_part(&chain, &c, bench);
-            let psd = min_eig >= -1e-12 * motor.max(1e-12);
+            let min_eig = damping_min_eigenvalue(&chain, &c, self.motor);
+            let max_re = lumped_max_real_part(&chain, &c, self.bench);
+            let psd = min_eig >= -1e-12 * self.motor.max(1e-12);
             // the rigid rotation is a zero eigenvalue, computed to ~eps·‖A‖ (‖A‖ ~ ω² ~ 1e7 here);
             // 1e-6 1/s is far below the growth rates of the printed dampers (1e-2 1/s)
             let stable = max_re <= 1e-6;
@@ -367,7 +449,7 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
                 ));
             }
             let response = problem.response(&c);
-            for (k, t) in times.iter().enumerate() {
+            for (k, t) in self.times.iter().enumerate() {
                 responses.0.push(n as i64);
                 responses.1.push(method.to_string());
                 responses.2.push(*t);
@@ -375,11 +457,11 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
                 responses.4.push(response[1][k]);
                 responses.5.push(response[2][k]);
             }
-            for (o, name) in rotor_names.iter().enumerate() {
+            for (o, name) in ROTOR_NAMES.iter().enumerate() {
                 out.record.push(RecordItem::SeriesByTime {
                     entity: format!("impulse/{name}/n{n}_{method}"),
                     timeline: "time".into(),
-                    times_s: times.clone(),
+                    times_s: self.times.to_vec(),
                     values: response[o].clone(),
                 });
             }
@@ -399,25 +481,9 @@ pub fn damping_fit(study: &Study, spec: &DampingFitSpec) -> Result<StudyOutput, 
                 );
             }
         }
+
+        Ok(())
     }
-    out.tables.push(rows.table());
-    out.tables.push(
-        Table::new("impulse_responses")
-            .with("n_dof", ColumnData::I64(responses.0))
-            .with("method", ColumnData::Str(responses.1))
-            .with("time_s", ColumnData::F64(responses.2))
-            .with("drive_theta_rad", ColumnData::F64(responses.3))
-            .with("rotor2_theta_rad", ColumnData::F64(responses.4))
-            .with("rotor1_theta_rad", ColumnData::F64(responses.5)),
-    );
-    out.tables.push(
-        Table::new("impulse_target")
-            .with("time_s", ColumnData::F64(times.clone()))
-            .with("drive_theta_rad", ColumnData::F64(target[0].clone()))
-            .with("rotor2_theta_rad", ColumnData::F64(target[1].clone()))
-            .with("rotor1_theta_rad", ColumnData::F64(target[2].clone())),
-    );
-    Ok(out)
 }
 
 #[derive(Default)]

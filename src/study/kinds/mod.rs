@@ -12,6 +12,7 @@ pub mod information;
 pub mod inverse_common;
 pub mod localization;
 pub mod lumped;
+pub mod stick_slip;
 pub mod synthetic;
 
 use crate::error::Error;
@@ -34,7 +35,7 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::InformationLimit(s) => information::run::<BenchPlant>(study, s),
         StudySpec::StringFrequencies(s) => field::string_frequencies(study, s),
         StudySpec::StringDepthSweep(s) => field::string_depth_sweep(study, s),
-        StudySpec::StickSlip(s) => field::stick_slip(study, s),
+        StudySpec::StickSlip(s) => stick_slip::stick_slip(study, s),
         StudySpec::FieldEstimate(s) => estimate::run::<StringPlant>(study, s),
         StudySpec::FieldInformation(s) => information::run::<StringPlant>(study, s),
         StudySpec::FieldLocalize(s) => localization::run::<StringPlant>(study, s),
