@@ -237,7 +237,11 @@ fn localization(c: &mut Criterion) {
         panic!("studies/contact_localization.toml is a contact_localization study")
     };
     let (lumped, _, calibration_data, unknowns) = estimation_inputs();
-    let choice = shipped.estimator;
+    let choice = shipped
+        .plant
+        .estimator
+        .clone()
+        .expect("studies/contact_localization.toml has an [estimator]");
     let sel = BenchSelection {
         variant: Some("table3_l1".into()),
         overrides: Default::default(),
@@ -358,7 +362,7 @@ fn field_string(c: &mut Criterion) {
     group.sample_size(10);
     // 2 kN·m (the shipped localization) and 3.8 kN·m (the slowest Monte Carlo cases: a spot that
     // sticks for the first seconds); Tsit45 at atol 1e-8 against the IMEX method at 1e-6, as
-    // the field localization studies run them since 2026-12-19
+    // the field localization studies run them
     for (level, basis, method, atol, name) in [
         (
             2000.0,

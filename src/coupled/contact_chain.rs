@@ -41,8 +41,8 @@ pub struct ContactMesh {
     pub min_gap_fraction: f64,
     /// Closer than this to a rotor [m], a contact is interpolated between the rotor and an
     /// auxiliary node this far from it: a light contact node on a very short, stiff segment
-    /// chatters between stick and slip on the falling branch of Ψ2 (measured: 4.7k BDF steps
-    /// 4 cm from J2, 35k at 1.2 cm, 1.6M at 1.5 mm).
+    /// chatters between stick and slip on the falling branch of Ψ2: the BDF steps grow from
+    /// thousands to millions as the segment shrinks to millimetres (docs/inverse-problems.md).
     pub rotor_gap_m: f64,
 }
 

@@ -67,12 +67,10 @@ impl BandedFactors {
         (self.lower, self.upper)
     }
 
-    /// Whether the band is narrow enough to beat a dense LU: 3 (p + q) < n. Measured on the
-    /// 3 s clamp test at rtol 1e-6 against nalgebra's dense LU (criterion medians): a 20-node
-    /// contact chain (43 states, p = q = 2) 1.7 times faster plain and 2.0 times with three
-    /// sensitivities; a 12-node one (25 states) 1.08 times faster with three sensitivities and
-    /// 1.13 times slower plain (one right-hand side: a chain of dependent rows); a modal model
-    /// (p, q ≈ n, the same arithmetic in less tuned loops) 1.2–1.3 times slower.
+    /// Whether the band is narrow enough to beat a dense LU: 3 (p + q) < n. A contact chain's
+    /// band (p = q = 2) pays from about 25 states, most with several sensitivities; a modal
+    /// model's (p, q ≈ n) does not, the same arithmetic in less tuned loops (the ratios:
+    /// docs/benchmarks.md).
     pub fn pays(&self) -> bool {
         3 * (self.lower + self.upper) < self.n
     }

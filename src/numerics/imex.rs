@@ -3,10 +3,10 @@
 //!
 //! Why it is written here: a strong tight spot while it sticks has a friction slope T/ω_ε that
 //! is a large, local, real eigenvalue; it holds an explicit method at its stability limit
-//! (Tsit45 takes 10 087 steps for 10 s of Well B with a 3.8 kN·m spot against 2 845 without the
-//! spot), while diffsol's implicit methods pay a factorization of the whole chain for it (BDF
-//! 2.2×, ESDIRK3(4) 7.8×, TR-BDF2 10× Tsit45's time, measured 2026-12-19) and diffsol has no
-//! additive method. Here only the spot's scalar stage equation is implicit.
+//! (Tsit45 takes several times the steps of the run without the spot), while diffsol's
+//! implicit methods pay a factorization of the whole chain for it (each slower than Tsit45
+//! there: docs/benchmarks.md) and diffsol has no additive method. Here only the spot's scalar
+//! stage equation is implicit.
 //!
 //! The method is ARK4(3)6L[2]SA of Kennedy & Carpenter (2003, Appl. Numer. Math. 44, 139–181):
 //! six stages, order 4 with an embedded order 3 for the error estimate, an L-stable, stiffly

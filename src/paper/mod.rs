@@ -141,7 +141,7 @@ fn run_studies(opts: &PaperOptions, names: &[String], f: &mut Figures) -> Result
             f.shaft_length_m = Some(study.bench()?.shaft_length_m);
         }
         // the information limit (one sensitivity solve of the 80-node truth per position and
-        // level; 7 min on 2 cores on 2026-12-19, up to 15 min) is drawn from its newest
+        // level: several minutes on 2 cores) is drawn from its newest
         // succeeded run under the runs folder (`drillprobe run studies/information_limit.toml`),
         // never run here
         if name == "information_limit" {

@@ -35,19 +35,18 @@ pub enum ZoomWhen {
     /// Only when the best refinement was not stopped by the gain test (the full Gauss–Newton
     /// step would gain less than `noise_floor_gain`): a refinement that stopped because no
     /// damped step decreased the cost, because the decrease stalled or at the iteration limit
-    /// may sit on a kink of a rough misfit (on the bench: at its start candidate, 0.1 m off,
-    /// measured), while one the gain test stopped sits at a smooth minimum, where the dense
-    /// profile only costs time (next to J2 on the bench, 13 points cost 57 s in the
-    /// chattering region) and its spacing widens an interval the curvature already gives.
+    /// may sit on a kink of a rough misfit (on the bench, at its start candidate), while one
+    /// the gain test stopped sits at a smooth minimum, where the dense profile only costs time
+    /// (most of all next to J2, where the contact node chatters) and its spacing widens an
+    /// interval the curvature already gives (docs/inverse-problems.md).
     Stalled,
     /// When the best refinement's Gauss–Newton σ(x_c) (the sandwich of its interval) is at
     /// least a quarter of the dense profile's spacing, so the profile can resolve the
     /// interval, however the refinement stopped: one the gain test stopped can still sit in a
-    /// local minimum of a misfit that is rough on the model's element scale (on the bench: at
-    /// its start candidate 0.377 m, 2.6 % of l from a contact at 0.315 m whose σ_CRB is 15 mm,
-    /// measured), while next to J2 (σ ≈ 1 mm) the curvature is the interval, and a stalled
-    /// refinement there gained nothing from 13 profile points in the chattering region that
-    /// cost 88 s (measured at 1.76 m).
+    /// local minimum of a misfit that is rough on the model's element scale (on the bench, a
+    /// start candidate a few % of l from a contact whose σ_CRB is centimetres), while next to
+    /// J2 (σ ≈ 1 mm) the curvature is the interval, and the dense profile there only costs the
+    /// time of the chattering contact node (docs/inverse-problems.md).
     Resolvable,
 }
 
@@ -180,9 +179,8 @@ pub struct LocalizationSettings {
     /// scaled by this factor, and the rest of the run (dense profile, intervals, the finer
     /// reference) keeps them; 1: no retry. The misfit of a contact whose node chatters between
     /// stick and slip is rough at the estimator's tolerance, and the roughness, not the data,
-    /// stops the fit (bench, contact at 1.76 m, 0.075 N·m: at rtol 1e-6 no damped step
-    /// decreased the cost with a predicted gain of 9.8 in ½χ², at 1e-7 of 0.72; at 1e-8 the
-    /// gain test stopped it at 1.1e-3, measured).
+    /// stops the fit; at a tolerance a hundred times tighter the gain test stops it instead
+    /// (docs/inverse-problems.md).
     #[serde(default = "default_stalled_rtol_factor")]
     pub stalled_rtol_factor: f64,
     /// Local minima within this much of the best (½χ², residual variance scaled) are reported
