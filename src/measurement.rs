@@ -464,6 +464,8 @@ pub struct FieldMeasurement {
     pub surface_torque_n_m: Option<Vec<f64>>,
     /// Surface speed [rad/s], if measured.
     pub surface_speed_rad_s: Option<Vec<f64>>,
+    /// Bit speed [rad/s], if the record has a downhole channel (not used by the estimators).
+    pub bit_speed_rad_s: Option<Vec<f64>>,
 }
 
 impl FieldMeasurement {
@@ -474,6 +476,7 @@ impl FieldMeasurement {
         let setpoint_rad_s = file.required("setpoint_rad_s", REQUIRED)?;
         let surface_torque_n_m = file.optional("surface_torque_n_m")?;
         let surface_speed_rad_s = file.optional("surface_speed_rad_s")?;
+        let bit_speed_rad_s = file.optional("bit_speed_rad_s")?;
         if surface_torque_n_m.is_none() && surface_speed_rad_s.is_none() {
             return Err(file.error(
                 None,
@@ -488,6 +491,7 @@ impl FieldMeasurement {
             setpoint_rad_s,
             surface_torque_n_m,
             surface_speed_rad_s,
+            bit_speed_rad_s,
         })
     }
 

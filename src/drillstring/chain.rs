@@ -40,6 +40,9 @@ pub struct StringChain {
     pub node_depth_m: Vec<f64>,
     /// Element stiffness GJ/h [N·m/rad] (node k to k+1).
     pub element_stiffness_n_m: Vec<f64>,
+    /// Element internal (Kelvin–Voigt) damping η GJ/h [N·m·s/rad]: the element torque is
+    /// k_e Δθ + c_e Δω.
+    pub element_damping_n_m_s: Vec<f64>,
     /// Element section index.
     pub element_section: Vec<usize>,
     /// Node inertia from the string (ρJh/2 shares) plus concentrated inertias [kg·m²]; the top
@@ -50,12 +53,12 @@ pub struct StringChain {
     /// Distributed viscous damping per node, r × the string's share of the node inertia
     /// [N·m·s/rad].
     pub node_damping_n_m_s: Vec<f64>,
-    /// Static wall-friction torque per node, ∫ μ_s N'(x) r_o(x) dx over the node's half
-    /// elements [N·m].
+    /// Static wall-friction torque per node, ∫ φ_i(x) μ_s N'(x) r_o(x) dx with φ_i the node's
+    /// hat function (the consistent load) [N·m].
     pub node_static_friction_n_m: Vec<f64>,
     /// The tight spots on the chain (element, share, level).
     pub tight_spots: Vec<ChainSpot>,
-    /// ∫ N'(x) r_o(x) dx over the node's half elements [N·m]: the static wall friction per unit
+    /// ∫ φ_i(x) N'(x) r_o(x) dx [N·m]: the static wall friction per unit
     /// friction coefficient (`node_static_friction_n_m` = μ_s × this).
     pub node_normal_moment_n_m: Vec<f64>,
     /// Elements per section (the mesh rule's result).
@@ -137,24 +140,28 @@ impl StringChain {
             let half = 0.5 * s.inertia_per_length_kg_m() * h;
             inertia[e] += half;
             inertia[e + 1] += half;
-            // normal moment ∫N' r_o of each half element, 4-point Gauss on the survey
-            for (node, (lo, hi)) in [(e, (a, 0.5 * (a + b))), (e + 1, (0.5 * (a + b), b))] {
-                let (mid, rad) = (0.5 * (lo + hi), 0.5 * (hi - lo));
-                friction[node] += GAUSS4
-                    .iter()
-                    .map(|(x, w)| {
-                        let md = mid + rad * x;
-                        w * rad
-                            * string.normal_force_per_length_n_m(md)
-                            * 0.5
-                            * string.section_at(md).outer_diameter_m
-                    })
-                    .sum::<f64>();
+            // normal moment ∫φ N' r_o of the element's two hat functions φ (the consistent
+            // load of a distributed torque), 4-point Gauss on the survey
+            let (mid, rad) = (0.5 * (a + b), 0.5 * h);
+            for (x, w) in GAUSS4 {
+                let md = mid + rad * x;
+                let load = w
+                    * rad
+                    * string.normal_force_per_length_n_m(md)
+                    * 0.5
+                    * string.section_at(md).outer_diameter_m;
+                let upper = (b - md) / h;
+                friction[e] += upper * load;
+                friction[e + 1] += (1.0 - upper) * load;
             }
         }
         let damping: Vec<f64> = inertia
             .iter()
             .map(|m| string.damping_rate_per_s * m)
+            .collect();
+        let element_damping = stiffness
+            .iter()
+            .map(|k| string.internal_damping_s * k)
             .collect();
         let nearest = |md: f64| {
             node_depth
@@ -185,6 +192,7 @@ impl StringChain {
         Ok(Self {
             node_depth_m: node_depth,
             element_stiffness_n_m: stiffness,
+            element_damping_n_m_s: element_damping,
             element_section,
             node_inertia_kg_m2: inertia,
             top_drive_inertia_kg_m2: string.top_drive.inertia_kg_m2,
@@ -216,6 +224,30 @@ impl StringChain {
             out[e] += t;
             out[e + 1] -= t;
         }
+    }
+
+    /// (K θ + C_int ω)_i: the elastic and internal-damping torque on each node (positive
+    /// restoring) [N·m]; C_int = η K (Kelvin–Voigt). Returns the internal damping's power
+    /// Σ_e c_e (Δω_e)² [W].
+    pub fn internal_torque(&self, theta: &[f64], omega: &[f64], out: &mut [f64]) -> f64 {
+        self.elastic_torque(theta, out);
+        let mut power = 0.0;
+        for (e, c) in self.element_damping_n_m_s.iter().enumerate() {
+            if *c == 0.0 {
+                continue;
+            }
+            let dw = omega[e] - omega[e + 1];
+            let t = c * dw;
+            out[e] += t;
+            out[e + 1] -= t;
+            power += t * dw;
+        }
+        power
+    }
+
+    /// Whether the chain has internal damping.
+    pub fn has_internal_damping(&self) -> bool {
+        self.element_damping_n_m_s.iter().any(|c| *c != 0.0)
     }
 
     /// Eigenpairs of Kφ = ω²Mφ (faer, through M^{-1/2}), top free with the top drive or

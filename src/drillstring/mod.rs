@@ -270,8 +270,12 @@ pub struct DrillString {
     pub mud_density_kg_m3: f64,
     /// g [m/s²].
     pub gravity_m_s2: f64,
-    /// Distributed viscous damping rate r: torque ρJ r ω per metre [1/s].
+    /// External viscous damping rate r: a torque ρJ r ω per metre on the absolute speed
+    /// (mud drag) [1/s].
     pub damping_rate_per_s: f64,
+    /// Internal (Kelvin–Voigt) damping time η: the section torque is GJ(θ' + η θ̇') [s]
+    /// (material damping; it acts on the twist rate only, so a rigid rotation is undamped).
+    pub internal_damping_s: f64,
     /// Wall friction law (its coefficient multiplies the normal force).
     pub wall_friction: CoulombStribeck,
     /// Tight spots.
@@ -331,6 +335,7 @@ impl DrillString {
             ("mud.density_kg_m3", self.mud_density_kg_m3),
             ("gravity_m_s2", self.gravity_m_s2),
             ("damping.rate_per_s", self.damping_rate_per_s),
+            ("damping.kelvin_voigt_s", self.internal_damping_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ModelError::invalid(k, v, "must be finite and >= 0"));
@@ -485,10 +490,70 @@ impl DrillString {
             mud_density_kg_m3: 0.0,
             gravity_m_s2: STANDARD_GRAVITY_M_S2,
             damping_rate_per_s: 0.0,
+            internal_damping_s: 0.0,
             wall_friction: CoulombStribeck::frictionless(),
             tight_spots: vec![],
         };
         s.validate()?;
         Ok(s)
+    }
+}
+
+/// Overrides of a string's model-form choices (the damping forms and the friction's
+/// regularization), from a study's `[string.model_form]` or `[truth.model_form]`; an absent key
+/// keeps the string file's value.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelForm {
+    /// External viscous damping rate on the absolute speed [1/s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external_damping_rate_per_s: Option<f64>,
+    /// Kelvin–Voigt internal damping time η [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kelvin_voigt_s: Option<f64>,
+    /// The friction law's regularization speed ω_ε [rad/s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regularization_speed_rad_s: Option<f64>,
+}
+
+impl ModelForm {
+    /// Whether it changes anything.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// The string with these choices over its own, validated; the error's parameter is the
+    /// override's key.
+    pub fn apply(&self, string: &DrillString) -> Result<DrillString, ModelError> {
+        let mut s = string.clone();
+        if let Some(r) = self.external_damping_rate_per_s {
+            s.damping_rate_per_s = r;
+        }
+        if let Some(eta) = self.kelvin_voigt_s {
+            s.internal_damping_s = eta;
+        }
+        if let Some(e) = self.regularization_speed_rad_s {
+            s.wall_friction.regularization_speed_rad_s = e;
+        }
+        s.validate().map_err(|mut e| {
+            e.parameter = match e.parameter.as_str() {
+                "damping.rate_per_s" => "external_damping_rate_per_s".into(),
+                "damping.kelvin_voigt_s" => "kelvin_voigt_s".into(),
+                "wall_friction.regularization_speed_rad_s" => "regularization_speed_rad_s".into(),
+                other => other.into(),
+            };
+            e
+        })?;
+        Ok(s)
+    }
+
+    /// A one-line description of a string's model form, for tables and notes.
+    pub fn describe(string: &DrillString) -> String {
+        format!(
+            "external viscous {} 1/s, Kelvin-Voigt {} s, regularization {} rad/s",
+            string.damping_rate_per_s,
+            string.internal_damping_s,
+            string.wall_friction.regularization_speed_rad_s
+        )
     }
 }

@@ -8,10 +8,10 @@
 //! States y = [q_0 … q_{K−1}, q̇_0 … q̇_{K−1}, z] (modal coordinates of the inertia-normalised
 //! modes φ_k, Σ I φ² + ∫ρJφ² dx = 1, the rigid mode first; z = ∫e dt):
 //! ```text
-//! q̈_k = −ω_k² q_k + φ_k(0) τ − Σ_j φ_k(x_j) [c_j ω(x_j) + F_j f(ω(x_j))] − Σ_s φ_k(d_s) T_s f(ω(d_s))
+//! q̈_k = −ω_k² (q_k + η q̇_k) + φ_k(0) τ − Σ_j φ_k(x_j) [c_j ω(x_j) + F_j f(ω(x_j))] − Σ_s φ_k(d_s) T_s f(ω(d_s))
 //! ω(x) = Σ_k φ_k(x) q̇_k,  τ = sat(k_p (Ω_set − ω(0)) + k_i z)
 //! ```
-//! with c_j, F_j the quadrature chain's node damping and static wall friction (the same
+//! with η the Kelvin–Voigt time (C_int = ηK is diagonal in the modes), c_j, F_j the quadrature chain's node damping and static wall friction (the same
 //! integrals as the FE chain's) and f the Coulomb–Stribeck shape. The damping and friction
 //! couple the modes; their stiffness is ω_K², not the chain's highest mode. Surface signals: τ
 //! and ω(0).
@@ -49,6 +49,8 @@ pub struct ModalStringDynamics {
     pub point_modes: Vec<f64>,
     /// c_j [N·m·s/rad].
     pub point_damping_n_m_s: Vec<f64>,
+    /// η, Kelvin–Voigt internal damping time [s].
+    pub internal_damping_s: f64,
     /// F_j = μ_s × the normal moment [N·m].
     pub point_static_friction_n_m: Vec<f64>,
     /// The normal moment ∫N' r_o per point [N·m] (F_j per unit μ_s).
@@ -126,6 +128,7 @@ impl ModalStringDynamics {
             points_m,
             point_modes,
             point_damping_n_m_s: chain.node_damping_n_m_s.clone(),
+            internal_damping_s: string.internal_damping_s,
             point_static_friction_n_m: chain.node_static_friction_n_m.clone(),
             point_normal_moment_n_m: chain.node_normal_moment_n_m.clone(),
             spots,
@@ -176,8 +179,10 @@ impl SurfaceLoop for ModalStringDynamics {
         let (tau, integrating, _, _) = self.controller(t, y);
         dy[..k].copy_from_slice(&y[k..2 * k]);
         for m in 0..k {
-            dy[k + m] =
-                -self.omegas_rad_s[m] * self.omegas_rad_s[m] * y[m] + self.top_modes[m] * tau;
+            dy[k + m] = -self.omegas_rad_s[m]
+                * self.omegas_rad_s[m]
+                * (y[m] + self.internal_damping_s * y[k + m])
+                + self.top_modes[m] * tau;
         }
         for j in 0..self.points_m.len() {
             let phi = self.point(j);
@@ -209,8 +214,10 @@ impl SurfaceLoop for ModalStringDynamics {
         let dtau = dtau_dw0 * dw0 + dtau_dz * v[2 * k];
         out[..k].copy_from_slice(&v[k..2 * k]);
         for m in 0..k {
-            out[k + m] =
-                -self.omegas_rad_s[m] * self.omegas_rad_s[m] * v[m] + self.top_modes[m] * dtau;
+            out[k + m] = -self.omegas_rad_s[m]
+                * self.omegas_rad_s[m]
+                * (v[m] + self.internal_damping_s * v[k + m])
+                + self.top_modes[m] * dtau;
         }
         for j in 0..self.points_m.len() {
             let phi = self.point(j);

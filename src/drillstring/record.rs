@@ -125,12 +125,16 @@ pub struct MudRecord {
     pub density_kg_m3: Quantity,
 }
 
-/// `[damping]`.
+/// `[damping]`: either or both of the two damping forms (an absent one is 0).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DampingRecord {
-    /// r [1/s].
-    pub rate_per_s: Quantity,
+    /// External viscous damping rate r on the absolute speed, torque ρJ r ω per metre [1/s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_per_s: Option<Quantity>,
+    /// Internal Kelvin–Voigt damping time η, section torque GJ(θ' + η θ̇') [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kelvin_voigt_s: Option<Quantity>,
 }
 
 /// A string file.
@@ -261,7 +265,12 @@ impl StringRecord {
             },
             mud_density_kg_m3: self.mud.density_kg_m3.value,
             gravity_m_s2: self.gravity_m_s2.value,
-            damping_rate_per_s: self.damping.rate_per_s.value,
+            damping_rate_per_s: self.damping.rate_per_s.as_ref().map_or(0.0, |q| q.value),
+            internal_damping_s: self
+                .damping
+                .kelvin_voigt_s
+                .as_ref()
+                .map_or(0.0, |q| q.value),
             wall_friction: CoulombStribeck {
                 static_coefficient: wf.static_coefficient.value,
                 dynamic_ratio: wf.dynamic_ratio.value,

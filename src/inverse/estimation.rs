@@ -11,12 +11,16 @@
 //! 3. the intervals: a Newey–West (HAC) sandwich on the actual residuals ⊕ the model
 //!    discrepancy −H⁺Jᵀδ against a finer reference operator (if one is given), in θ = ln p,
 //!    at the stated confidence level;
-//! 4. identifiability: a singular Fisher information (eigenvalue below `eigenvalue_cut` λ_max)
+//! 4. adequacy ([`super::adequacy`]): χ²/n above `chi2_threshold` is *model inadequate* (its
+//!    own status, not a failure and not a success), and then every part of the intervals is
+//!    multiplied by √(χ²/n), so that an interval admits the misfit it cannot explain;
+//! 5. identifiability: a singular Fisher information (eigenvalue below `eigenvalue_cut` λ_max)
 //!    is a failure, a correlation above `correlation_limit` a warning that only a combination is
 //!    determined.
 
 use serde::{Deserialize, Serialize};
 
+use super::adequacy::{assess, Adequacy};
 use super::fit::{fit_output_error, FitReport, FitSettings, FitStatus};
 use super::problem::{OutputErrorProblem, SolveCounts};
 use super::uncertainty::{first_order_shift, gauss_newton_uncertainty, Uncertainty};
@@ -55,6 +59,13 @@ pub struct EstimationSettings {
     /// |correlation| above this: a warning that the two are nearly not separable.
     #[serde(default = "default_correlation_warning")]
     pub correlation_warning: f64,
+    /// χ²/n (whitened residuals) above this: the model does not explain the data.
+    #[serde(default = "default_chi2_threshold")]
+    pub chi2_threshold: f64,
+}
+
+fn default_chi2_threshold() -> f64 {
+    super::adequacy::DEFAULT_CHI2_THRESHOLD
 }
 
 fn default_iterations() -> u64 {
@@ -89,6 +100,7 @@ impl Default for EstimationSettings {
             eigenvalue_cut: default_eigenvalue_cut(),
             correlation_limit: default_correlation_limit(),
             correlation_warning: default_correlation_warning(),
+            chi2_threshold: default_chi2_threshold(),
         }
     }
 }
@@ -111,6 +123,15 @@ impl EstimationSettings {
         check_open_unit("correlation_warning", self.correlation_warning)?;
         if !(self.noise_floor_gain.is_finite() && self.noise_floor_gain > 0.0) {
             return Err(("noise_floor_gain".into(), "must be finite and > 0".into()));
+        }
+        if !(self.chi2_threshold.is_finite() && self.chi2_threshold >= 1.0) {
+            return Err((
+                "chi2_threshold".into(),
+                format!(
+                    "{} must be finite and >= 1 (chi2/n of an adequate model is about 1)",
+                    self.chi2_threshold
+                ),
+            ));
         }
         Ok(())
     }
@@ -253,9 +274,23 @@ pub enum EstimationIssue<P> {
     },
     /// The uncertainty or the model-discrepancy reference could not be computed (a failure).
     UncertaintyFailed(String),
+    /// The model does not explain the data (χ²/n above the threshold): a status of its own;
+    /// the intervals are widened by √(χ²/n).
+    ModelInadequate {
+        /// The assessment.
+        adequacy: Adequacy,
+        /// Whether the fit had also stopped short of convergence (the misfit, not the
+        /// optimizer, is the finding).
+        fit_converged: bool,
+    },
 }
 
 impl<P: ModelParameter> EstimationIssue<P> {
+    /// Whether the run is model inadequate (neither failed nor succeeded).
+    pub fn is_inadequacy(&self) -> bool {
+        matches!(self, Self::ModelInadequate { .. })
+    }
+
     /// Whether the run must be marked failed.
     pub fn is_failure(&self) -> bool {
         matches!(
@@ -300,6 +335,27 @@ impl<P: ModelParameter> EstimationIssue<P> {
             Self::UncertaintyFailed(reason) => {
                 format!("the intervals could not be computed: {reason}")
             }
+            Self::ModelInadequate {
+                adequacy,
+                fit_converged,
+            } => format!(
+                "model inadequate: chi2/n = {:.3} over {} residuals, above the threshold {} (the residual variance is {:.1} times the noise model's); the intervals are widened by sqrt(chi2/n) = {:.2}{}",
+                adequacy.chi2_per_residual,
+                adequacy.residual_count,
+                adequacy.threshold,
+                adequacy.chi2_per_residual,
+                adequacy.interval_factor(),
+                if *fit_converged {
+                    String::new()
+                } else {
+                    format!(
+                        "; the fit also stopped short of convergence ({} after {} iterations, cost {:.6e})",
+                        fit.status,
+                        fit.iteration_count(),
+                        fit.cost
+                    )
+                }
+            ),
         }
     }
 }
@@ -315,6 +371,8 @@ pub struct EstimationReport<P> {
     pub convex_rounds: Vec<ConvexRound>,
     /// Covariances and identifiability (None if they could not be computed).
     pub uncertainty: Option<Uncertainty>,
+    /// χ²/n and residual whiteness at the estimate (None if the residuals failed).
+    pub adequacy: Option<Adequacy>,
     /// The label of the model-discrepancy reference, if one was used.
     pub discrepancy_reference: Option<String>,
     /// The predicted channels at the estimate (None if that solve failed).
@@ -432,10 +490,12 @@ pub fn estimate<O: ForwardOperator>(
     let z = normal_quantile(settings.confidence_level);
     let p = unknowns.len();
     let mut uncertainty = None;
+    let mut adequacy = None;
     let mut shift = vec![f64::NAN; p];
     match problem.residuals_and_jacobian(&theta) {
         Ok((r, jac)) => {
             let lengths = problem.data.channel_lengths();
+            adequacy = Some(assess(&r, &lengths, settings.chi2_threshold));
             match gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut) {
                 Ok(u) => uncertainty = Some(u),
                 Err(e) => issues.push(EstimationIssue::UncertaintyFailed(e.to_string())),
@@ -463,7 +523,17 @@ pub fn estimate<O: ForwardOperator>(
         }
         Err(e) => issues.push(EstimationIssue::UncertaintyFailed(e.to_string())),
     }
-    // 4. identifiability
+    // 4. adequacy: an inadequate model is the finding, not the optimizer's stop
+    let factor = adequacy.as_ref().map_or(1.0, |a| a.interval_factor());
+    if let Some(a) = adequacy.as_ref().filter(|a| !a.adequate()) {
+        let fit_converged = fit.status.is_converged();
+        issues.retain(|i| !matches!(i, EstimationIssue::FitNotConverged(_)));
+        issues.push(EstimationIssue::ModelInadequate {
+            adequacy: a.clone(),
+            fit_converged,
+        });
+    }
+    // 5. identifiability
     let (singular, confounded) =
         identifiability(uncertainty.as_ref(), &unknowns, settings, &mut issues);
     let estimates = unknowns
@@ -483,7 +553,8 @@ pub fn estimate<O: ForwardOperator>(
                 discrepancy: e * shift[q],
                 consider: Vec::new(),
             };
-            let mut interval = Interval::from_relative(e, &[hac, shift[q]], z, parts);
+            let mut interval =
+                Interval::from_relative(e, &[factor * hac, factor * shift[q]], z, parts);
             if singular[q] {
                 interval.std = f64::NAN;
                 interval.low = f64::NAN;
@@ -505,6 +576,7 @@ pub fn estimate<O: ForwardOperator>(
         fit,
         convex_rounds,
         uncertainty,
+        adequacy,
         discrepancy_reference: reference.map(|r| r.label()),
         prediction,
         issues,

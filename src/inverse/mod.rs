@@ -7,12 +7,14 @@
 //!   noise floor, not converged, numerical failure);
 //! - [`uncertainty`]: Gauss–Newton, white-residual and HAC covariances, first-order shifts
 //!   (model discrepancy, consider terms);
+//! - [`adequacy`]: χ²/n and residual whiteness against the noise model (model inadequate);
 //! - [`estimation`]: inverse problem I — `(operator, data, unknowns, settings) → report`;
 //! - [`localization`]: inverse problem II — where a rubbing contact sits.
 //!
 //! Nothing here writes files or prints: reports are data; the study layer turns them into
 //! tables and recordings.
 
+pub mod adequacy;
 pub mod estimation;
 pub mod fit;
 pub mod information;

@@ -80,6 +80,9 @@ pub enum RunStatus {
     Succeeded,
     /// Finished with a numerical status worth knowing (e.g. a degraded root); outputs written.
     SucceededWithWarnings,
+    /// Finished, but the model does not explain the data (χ²/n of a fit above its threshold);
+    /// outputs written, intervals widened, `message` says by how much.
+    ModelInadequate,
     /// Failed; `error` says why. Outputs written before the failure are kept.
     Failed,
     /// Stopped by the user (Ctrl-C); outputs written before are kept.

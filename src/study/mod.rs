@@ -138,6 +138,9 @@ impl Study {
                                 e
                             }
                         })?;
+                    let string = string_ref.model_form.apply(&string).map_err(|e| {
+                        document.error(&format!("string.model_form.{}", e.parameter), e.to_string())
+                    })?;
                     let md = string.measured_depth_m();
                     (
                         Subject::String {

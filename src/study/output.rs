@@ -127,6 +127,9 @@ pub struct StudyOutput {
     /// an integration that stopped): the results so far are written, the run is `failed` with
     /// these reasons and exits with code 1.
     pub failures: Vec<String>,
+    /// The model does not explain the data (a fit's χ²/n above its threshold): the run is
+    /// `model_inadequate` with these reasons (exit code 3), its intervals widened.
+    pub inadequacies: Vec<String>,
     /// Findings that are not problems.
     pub notes: Vec<String>,
     /// The layout the recording opens on; `None`: [`crate::study::layout::default_layout`]

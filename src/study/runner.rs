@@ -168,6 +168,11 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
                     "numerical failure (results so far are kept): {}",
                     reasons.join("; ")
                 ));
+            } else if !output.inadequacies.is_empty() {
+                let mut reasons = output.inadequacies.clone();
+                reasons.extend(output.warnings.iter().cloned());
+                manifest.status = RunStatus::ModelInadequate;
+                manifest.message = Some(reasons.join("; "));
             } else if output.warnings.is_empty() {
                 manifest.status = RunStatus::Succeeded;
             } else {
@@ -183,7 +188,13 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
                 } else {
                     None
                 },
-                exit_code: if failed { 1 } else { 0 },
+                exit_code: if failed {
+                    1
+                } else if manifest.status == RunStatus::ModelInadequate {
+                    3
+                } else {
+                    0
+                },
             }
         }
         Err(e) => failed_outcome(&mut manifest, &folder, e.to_string()),

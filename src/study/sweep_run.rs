@@ -250,6 +250,7 @@ pub fn recollect(study: &Study, folder: &Path) -> Result<(Vec<String>, Vec<Strin
         let status = match doc.get("status").and_then(|v| v.as_str()) {
             Some("succeeded") => RunStatus::Succeeded,
             Some("succeeded_with_warnings") => RunStatus::SucceededWithWarnings,
+            Some("model_inadequate") => RunStatus::ModelInadequate,
             _ => RunStatus::Failed,
         };
         let failed = status == RunStatus::Failed;

@@ -231,6 +231,48 @@ fn every_bad_field_study_is_exit_code_2_naming_file_key_and_reason() {
             ),
             vec!["string.measured_depth_m", "BHA"],
         ),
+        (
+            "field_negative_kelvin_voigt",
+            (
+                freq.replace(
+                    "bha = \"sections\"",
+                    "bha = \"sections\"\nmodel_form = { kelvin_voigt_s = -0.002 }",
+                ),
+                None,
+            ),
+            vec!["string.model_form.kelvin_voigt_s", "-0.002", ">= 0"],
+        ),
+        (
+            "field_model_form_unknown_key",
+            (
+                freq.replace(
+                    "bha = \"sections\"",
+                    "bha = \"sections\"\nmodel_form = { kelvin_voigt = 0.002 }",
+                ),
+                None,
+            ),
+            vec!["kelvin_voigt"],
+        ),
+        (
+            "field_reference_missing",
+            (
+                std::fs::read_to_string(
+                    repo().join("studies/field/well_b_stick_slip_reference.toml"),
+                )
+                .unwrap()
+                .replace("well_b_stick_slip_reference.csv", "no_such_reference.csv"),
+                None,
+            ),
+            vec!["reference.file", "does not exist"],
+        ),
+        (
+            "field_model_forms_twice",
+            (
+                format!("{est}\n[[model_forms]]\nname = \"a\"\n\n[[model_forms]]\nname = \"a\"\n"),
+                None,
+            ),
+            vec!["model_forms[1].name", "twice"],
+        ),
     ];
     assert_field_cases_rejected(cases);
     std::fs::remove_file(&no_setpoint).unwrap();

@@ -69,7 +69,7 @@ pub(crate) fn str_column(df: &polars::prelude::DataFrame, name: &str) -> Vec<Str
 /// run (the speed goal) is only asserted to complete and stick-slip: with the 10 s ramp it ends
 /// on another cycle (period 7.3 s; see the note of issue 16).
 #[test]
-fn well_b_stick_slip_study_develops_stick_slip_and_is_mesh_converged() {
+fn well_b_stick_slip_study_develops_stick_slip_and_reports_its_mesh_check() {
     let out = crate::common::tempdir().unwrap();
     let folder = run_field("well_b_stick_slip.toml", out.path());
     let df = table(&folder, "stick_slip_metrics");
@@ -98,19 +98,25 @@ fn well_b_stick_slip_study_develops_stick_slip_and_is_mesh_converged() {
         bmax[0] > 2.0 * 40.0 * std::f64::consts::PI / 30.0,
         "the bit overshoots the set point"
     );
-    for k in [1, 3, 4] {
-        let rel = |v: &[f64]| (v[k] - v[0]).abs() / v[0].abs();
-        assert!(rel(&bmax) < 0.08, "{}: bit max {:?}", runs[k], bmax);
-        assert!(rel(&tmean) < 0.02, "{}: torque mean {:?}", runs[k], tmean);
-        assert!(rel(&tp2p) < 0.05, "{}: torque p2p {:?}", runs[k], tp2p);
-        assert!(
-            (frac[k] - frac[0]).abs() < 0.03,
-            "{}: stick fraction {:?}",
-            runs[k],
-            frac
-        );
-        assert!(rel(&period) < 0.02, "{}: period {:?}", runs[k], period);
+    // the mesh check (320 -> 640): every metric but the stick fraction within 1 %, the stick
+    // fraction within 0.05 (it is the smooth law's slowest to converge)
+    let rel = |v: &[f64], a: usize, b: usize| (v[b] - v[a]).abs() / v[a].abs();
+    // Tsitouras 4(5) against BDF on 160 elements: the same limit cycle within bit max 8 %,
+    // torque mean 2 %, peak-to-peak 5 %, period 2 %, stick fraction 0.03 (the two integrators'
+    // errors, at rtol 1e-9, move the cycle's details by about 1.6 % of the torque mean)
+    for (name, v, integrators) in [
+        ("bit max", &bmax, 0.08),
+        ("torque mean", &tmean, 0.02),
+        ("torque p2p", &tp2p, 0.05),
+        ("period", &period, 0.02),
+    ] {
+        assert!(rel(v, 0, 1) < 0.01, "mesh check {name}: {v:?}");
+        assert!(rel(v, 3, 4) < integrators, "integrators {name}: {v:?}");
     }
+    assert!((frac[1] - frac[0]).abs() < 0.05, "stick fraction {frac:?}");
+    assert!((frac[4] - frac[3]).abs() < 0.03, "stick fraction {frac:?}");
+    let converged = table(&folder, "mesh_check");
+    assert_eq!(converged.height(), 5);
     assert_recording_has(
         &folder,
         &[

@@ -8,6 +8,7 @@ mod continuous_analytic;
 mod continuous_paper;
 mod coupled_bench;
 mod estimation;
+mod field_model_form;
 mod field_operators;
 mod field_string;
 mod field_studies;

@@ -5,10 +5,11 @@
 //! integral z = ∫e dt), optionally followed by three work integrals (drive work, friction
 //! dissipation, damping dissipation) for the energy ledger.
 //! ```text
-//! M_i ω̇_i = −(Kθ)_i − c_i ω_i − F_i f(ω_i) − Σ_s φ_{s,i} T_s f(ω(d_s)) + δ_{i0} τ
+//! M_i ω̇_i = −(Kθ)_i − (ηKω)_i − c_i ω_i − F_i f(ω_i) − Σ_s φ_{s,i} T_s f(ω(d_s)) + δ_{i0} τ
 //! τ = sat_{±τmax}(k_p e + k_i z),  e = Ω_set(t) − ω_0,  ż = e (0 while saturated outward)
 //! ```
-//! with M_0 including the top drive, F_i the node's static wall friction (μ_s N' r_o
+//! with M_0 including the top drive, ηK the Kelvin–Voigt internal damping, c_i the external
+//! viscous damping, F_i the node's static wall friction (μ_s N' r_o
 //! integrated), T_s a tight spot's static level at depth d_s, φ_{s,i} the linear shape
 //! functions of its element (ω(d_s) = Σ_i φ_{s,i} ω_i, see [`super::chain`]) and f the
 //! Coulomb–Stribeck shape ([`super::wall_friction`]). Surface signals: τ (the drive torque)
@@ -181,9 +182,9 @@ impl StringDynamics {
         let controller = self.controller(t, y);
         let (tau, integrating, _, _) = controller;
         let mut elastic = vec![0.0; n];
-        self.chain.elastic_torque(theta, &mut elastic);
+        let p_internal = self.chain.internal_torque(theta, omega, &mut elastic);
         dy[..n].copy_from_slice(omega);
-        let (mut p_fric, mut p_damp) = (0.0, 0.0);
+        let (mut p_fric, mut p_damp) = (0.0, p_internal);
         for i in 0..n {
             let level = self.chain.node_static_friction_n_m[i];
             let damping = self.chain.node_damping_n_m_s[i];
@@ -248,10 +249,19 @@ impl StringDynamics {
         let omega = &y[n..2 * n];
         let (tau, integrating, dtau_dw0, dtau_dz) = self.controller(t, y);
         let mut elastic = vec![0.0; n];
-        self.chain.elastic_torque(&v[..n], &mut elastic);
+        self.chain
+            .internal_torque(&v[..n], &v[n..2 * n], &mut elastic);
         out[..n].copy_from_slice(&v[n..2 * n]);
         let dtau = dtau_dw0 * v[n] + dtau_dz * v[2 * n];
-        let (mut dp_fric, mut dp_damp) = (0.0, 0.0);
+        // d/dv of Σ c_e (Δω_e)²
+        let dp_internal: f64 = self
+            .chain
+            .element_damping_n_m_s
+            .iter()
+            .enumerate()
+            .map(|(e, c)| 2.0 * c * (omega[e] - omega[e + 1]) * (v[n + e] - v[n + e + 1]))
+            .sum();
+        let (mut dp_fric, mut dp_damp) = (0.0, dp_internal);
         for i in 0..n {
             let (f, df) = self.node_friction(i, omega[i]);
             let c = self.chain.node_damping_n_m_s[i];

@@ -185,7 +185,8 @@ impl StringDynamics {
         for (q, p) in params.iter().enumerate() {
             let s = &sens[q * m..(q + 1) * m];
             let o = &mut dsens[q * m..(q + 1) * m];
-            self.chain.elastic_torque(&s[..n], &mut elastic);
+            self.chain
+                .internal_torque(&s[..n], &s[n..2 * n], &mut elastic);
             o[..n].copy_from_slice(&s[n..2 * n]);
             for i in 0..n {
                 o[n + i] = (-elastic[i] - slopes.slope[i] * s[n + i]) / self.mass[i];

@@ -13,7 +13,7 @@ use crate::study::spec::{EstimateSpec, PlantSections};
 use crate::study::Study;
 
 /// Runs the estimation task on plant `P`.
-pub fn run<P: Plant>(
+pub fn run<P: Plant + Send>(
     study: &Study,
     spec: &EstimateSpec<P::Sections>,
 ) -> Result<StudyOutput, Error> {
@@ -28,18 +28,23 @@ pub fn run<P: Plant>(
         .unknowns
         .resolve(&P::Sections::estimable())
         .map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
-    let Estimators {
-        estimator,
-        reference,
-    } = plant.estimators(&record, &unknowns)?;
+    let variants = plant.model_variants()?;
     let spinner = crate::progress::spinner(&format!("{}: estimation", study.name));
-    let report = estimate(
-        &estimator,
-        Some(&reference),
-        record.data.clone(),
-        unknowns,
-        &spec.estimation,
-    );
+    let report = if variants.is_empty() {
+        let Estimators {
+            estimator,
+            reference,
+        } = plant.estimators(&record, &unknowns)?;
+        estimate(
+            &estimator,
+            Some(&reference),
+            record.data.clone(),
+            unknowns,
+            &spec.estimation,
+        )
+    } else {
+        super::model_selection::select(&variants, &record, &unknowns, &spec.estimation, &mut out)?
+    };
     spinner.finish_and_clear();
     write_report(&report, &record.data, record.truth.as_ref(), &mut out);
     if let Some(truth) = &record.truth {
@@ -136,9 +141,41 @@ pub(crate) fn write_report<P: ModelParameter>(
         unc.map_or(f64::NAN, |u| u.condition_number),
         report.discrepancy_reference.as_deref().unwrap_or("none"),
     ));
+    // the mesh check of an estimate: its shift against the finer reference (the
+    // model-discrepancy part of its interval), relative to the estimate
+    if let Some(reference) = &report.discrepancy_reference {
+        let shifts: Vec<String> = report
+            .estimates
+            .iter()
+            .map(|e| {
+                let rel = (e.interval.parts.discrepancy / e.estimate).abs();
+                format!(
+                    "{} {:.3} % ({})",
+                    e.parameter.name(),
+                    100.0 * rel,
+                    if rel < 0.01 {
+                        "< 1 %: converged"
+                    } else {
+                        "NOT converged"
+                    }
+                )
+            })
+            .collect();
+        out.notes.push(format!(
+            "mesh check: the estimate's first-order shift on the finer reference {reference}: {}",
+            shifts.join(", ")
+        ));
+    }
+    if let Some(a) = &report.adequacy {
+        let names: Vec<&str> = data.channels.iter().map(|c| c.channel.name()).collect();
+        out.notes.push(format!("adequacy: {}", a.describe(&names)));
+        out.tables.push(adequacy_table(a, &names));
+    }
     for issue in &report.issues {
         let msg = issue.message(fit);
-        if issue.is_failure() {
+        if issue.is_inadequacy() {
+            out.inadequacies.push(msg);
+        } else if issue.is_failure() {
             out.failures.push(msg);
         } else {
             out.warnings.push(msg);
@@ -210,4 +247,54 @@ fn estimates_table<P: ModelParameter>(
             "identifiable",
             ColumnData::Bool(e.iter().map(|x| x.identifiable).collect()),
         )
+}
+
+/// The `adequacy` table: per channel and over all, χ²/n, ρ_1, Ljung–Box Q, its lags and
+/// p-value, the threshold and the verdict.
+pub(crate) fn adequacy_table(a: &crate::inverse::adequacy::Adequacy, names: &[&str]) -> Table {
+    let mut channel: Vec<String> = names.iter().map(|n| n.to_string()).collect();
+    channel.push("all".into());
+    let c = &a.channels;
+    let with_all = |v: Vec<f64>, all: f64| {
+        let mut v = v;
+        v.push(all);
+        ColumnData::F64(v)
+    };
+    let n = channel.len();
+    Table::new("adequacy")
+        .with("channel", ColumnData::Str(channel))
+        .with(
+            "samples",
+            ColumnData::I64(
+                c.iter()
+                    .map(|x| x.samples as i64)
+                    .chain([a.residual_count as i64])
+                    .collect(),
+            ),
+        )
+        .with(
+            "chi2_per_sample",
+            with_all(
+                c.iter().map(|x| x.chi2_per_sample).collect(),
+                a.chi2_per_residual,
+            ),
+        )
+        .with(
+            "lag1_autocorrelation",
+            with_all(c.iter().map(|x| x.lag1_autocorrelation).collect(), f64::NAN),
+        )
+        .with(
+            "ljung_box_q",
+            with_all(c.iter().map(|x| x.ljung_box_q).collect(), f64::NAN),
+        )
+        .with(
+            "ljung_box_lags",
+            ColumnData::I64(c.iter().map(|x| x.lags as i64).chain([0]).collect()),
+        )
+        .with(
+            "ljung_box_p_value",
+            with_all(c.iter().map(|x| x.p_value).collect(), f64::NAN),
+        )
+        .with("chi2_threshold", ColumnData::F64(vec![a.threshold; n]))
+        .with("adequate", ColumnData::Bool(vec![a.adequate(); n]))
 }

@@ -12,7 +12,9 @@ pub mod information;
 pub mod inverse_common;
 pub mod localization;
 pub mod lumped;
+pub mod model_selection;
 pub mod stick_slip;
+pub mod stick_slip_reference;
 pub mod synthetic;
 
 use crate::error::Error;

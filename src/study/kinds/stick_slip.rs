@@ -8,6 +8,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
 use super::field::exact_elastic_hz;
+use super::stick_slip_reference;
 use crate::drillstring::chain::StringChain;
 use crate::drillstring::dynamics::StringDynamics;
 use crate::drillstring::exact::TopCondition;
@@ -87,8 +88,11 @@ pub fn stick_slip(study: &Study, spec: &StickSlipSpec) -> Result<StudyOutput, Er
     let mut out = StudyOutput::default();
     let (main, traj) = run_stick_slip(string, spec, sim.elements, sim.method, sim.rtol, "main")?;
     let mut runs = vec![main];
+    let mut doubled_traj = None;
     if let Some(n) = sim.convergence_elements.filter(|&n| n > 0) {
-        runs.push(run_stick_slip(string, spec, n, sim.method, sim.rtol, "convergence")?.0);
+        let (run, t) = run_stick_slip(string, spec, n, sim.method, sim.rtol, "convergence")?;
+        runs.push(run);
+        doubled_traj = Some(t);
     }
     for (k, c) in sim.compare.iter().enumerate() {
         runs.push(
@@ -116,6 +120,28 @@ pub fn stick_slip(study: &Study, spec: &StickSlipSpec) -> Result<StudyOutput, Er
     let (free, _) = exact_elastic_hz(string, TopCondition::FreeWithTopDrive, 1, 1e-12)?;
     out.tables.push(metrics_table(&runs, clamped[0], free[0]));
     metric_notes(&runs, clamped[0], free[0], &mut out);
+    if let (Some(a), Some(b)) = (runs[0].metrics, runs.get(1).and_then(|r| r.metrics)) {
+        stick_slip_reference::mesh_check((runs[0].elements, &a), (runs[1].elements, &b), &mut out);
+    }
+    if let Some(reference) = &spec.reference {
+        // the finest completed run of the main integrator
+        let finest = match (&doubled_traj, runs.get(1)) {
+            (Some(t), Some(r))
+                if r.status == IntegrationStatus::Completed && r.elements > runs[0].elements =>
+            {
+                ("convergence", r.elements, t)
+            }
+            _ => ("main", runs[0].elements, &traj),
+        };
+        stick_slip_reference::reference_comparison(
+            &study.path,
+            reference,
+            finest,
+            sim.window_start_s,
+            sim.stick_speed_rad_s,
+            &mut out,
+        )?;
+    }
     surface_output(&runs, &traj, &mut out)?;
     out.record.push(string_schematic(string));
     out.counters.insert("steps".into(), runs[0].steps as u64);

@@ -217,6 +217,11 @@ pub trait Plant: Sized + Sync {
     ) -> Result<Estimators<Self::Operator>, Error>;
     /// The plant drawn to scale along its coordinate (a [`RecordItem::Shapes2D`]; y across).
     fn schematic(&self) -> RecordItem;
+    /// The model-form variants the estimator selects among from the record, each as
+    /// (name, description, the plant with that form); empty: the plant's one model.
+    fn model_variants(&self) -> Result<Vec<(String, String, Self)>, Error> {
+        Ok(Vec::new())
+    }
 }
 
 /// The data of a task: `[measurement]` or synthetic data from the truth, with the noise seed

@@ -87,7 +87,10 @@ impl StringPlant {
     /// above 0 as tight spots.
     fn truth_string(&self, contacts: &[TruthContact]) -> Result<DrillString, Error> {
         let t = self.truth()?;
-        let mut s = self.string.clone();
+        let mut s = t
+            .model_form
+            .apply(&self.string)
+            .map_err(|e| Error::Run(format!("truth.model_form: {e}")))?;
         if let Some(mu) = t.wall_friction_coefficient {
             s.wall_friction.static_coefficient = mu;
         }
@@ -139,6 +142,27 @@ impl Plant for StringPlant {
         goal_fraction: 0.01,
     };
 
+    fn model_variants(&self) -> Result<Vec<(String, String, Self)>, Error> {
+        self.sections
+            .model_forms
+            .iter()
+            .map(|f| {
+                let string = f
+                    .form()
+                    .apply(&self.string)
+                    .map_err(|e| Error::Run(format!("model_forms `{}`: {e}", f.name)))?;
+                Ok((
+                    f.name.clone(),
+                    crate::drillstring::ModelForm::describe(&string),
+                    Self {
+                        string,
+                        sections: self.sections.clone(),
+                    },
+                ))
+            })
+            .collect()
+    }
+
     fn new(study: &Study, sections: &StringSections) -> Result<Self, Error> {
         Ok(Self {
             string: study.drill_string()?.clone(),
@@ -188,7 +212,10 @@ impl Plant for StringPlant {
             self.truth_string(contacts)?,
             t.elements,
             protocol.program.clone(),
-            tsit45(t.rtol, 1e-9),
+            IntegratorSettings {
+                method: t.method,
+                ..tsit45(t.rtol, 1e-9)
+            },
             protocol.times_s.clone(),
         );
         op.start = protocol.start;

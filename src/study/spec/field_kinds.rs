@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::common::{KeyError, StudyHeader};
 use crate::drillstring::record::BhaConvention;
+use crate::drillstring::ModelForm;
 use crate::numerics::ode::OdeMethod;
 use crate::study::sweep::SweepSection;
 
@@ -23,6 +24,10 @@ pub struct StringRef {
     /// Measured depth of the bit [m] (default: the file's); the drill pipe takes the change.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub measured_depth_m: Option<f64>,
+    /// `[string.model_form]`: the damping forms and the friction regularization over the
+    /// file's (the estimator's and, unless `[truth.model_form]` says otherwise, the truth's).
+    #[serde(default, skip_serializing_if = "ModelForm::is_empty")]
+    pub model_form: ModelForm,
 }
 
 /// `[frequencies]` of a `string_frequencies` study.
@@ -292,6 +297,88 @@ pub(crate) fn default_atol() -> f64 {
     1e-6
 }
 
+/// `[reference]` of a `stick_slip` study: another implementation's run of the same
+/// conventions, its signals and the metrics it reports, and the tolerances they are held to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StickSlipReference {
+    /// Its signals (`time_s, setpoint_rad_s, surface_torque_n_m, surface_speed_rad_s` and
+    /// optionally `bit_speed_rad_s`), CSV or Parquet, relative to the study file.
+    pub file: String,
+    /// Who made it and how.
+    pub source: String,
+    /// The metrics it reports over the same window.
+    pub metrics: ReferenceMetrics,
+    /// Tolerances of the finest run against them.
+    #[serde(default)]
+    pub tolerance: ReferenceTolerance,
+    /// Windows `[[t0, t1], …]` over which the time series are compared (rms differences).
+    #[serde(default = "default_series_windows")]
+    pub series_windows_s: Vec<[f64; 2]>,
+}
+
+/// The metrics a reference reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceMetrics {
+    /// Stick-slip period [s].
+    pub period_s: f64,
+    /// Bit speed maximum [rad/s].
+    pub bit_speed_max_rad_s: f64,
+    /// Surface torque mean [N·m].
+    pub surface_torque_mean_n_m: f64,
+    /// Surface torque peak-to-peak [N·m].
+    pub surface_torque_peak_to_peak_n_m: f64,
+    /// Bit stick fraction.
+    pub stick_fraction: f64,
+}
+
+/// Relative tolerances (and an absolute one for the stick fraction).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceTolerance {
+    /// Period, relative.
+    #[serde(default = "tol_2pc")]
+    pub period: f64,
+    /// Surface torque mean, relative.
+    #[serde(default = "tol_2pc")]
+    pub surface_torque_mean: f64,
+    /// Surface torque peak-to-peak, relative.
+    #[serde(default = "tol_5pc")]
+    pub surface_torque_peak_to_peak: f64,
+    /// Bit speed maximum, relative.
+    #[serde(default = "tol_3pc")]
+    pub bit_speed_max: f64,
+    /// Stick fraction, absolute.
+    #[serde(default = "tol_3pc")]
+    pub stick_fraction_absolute: f64,
+}
+
+fn tol_2pc() -> f64 {
+    0.02
+}
+fn tol_3pc() -> f64 {
+    0.03
+}
+fn tol_5pc() -> f64 {
+    0.05
+}
+fn default_series_windows() -> Vec<[f64; 2]> {
+    vec![[0.0, 10.0], [0.0, 15.0], [60.0, 120.0]]
+}
+
+impl Default for ReferenceTolerance {
+    fn default() -> Self {
+        Self {
+            period: tol_2pc(),
+            surface_torque_mean: tol_2pc(),
+            surface_torque_peak_to_peak: tol_5pc(),
+            bit_speed_max: tol_3pc(),
+            stick_fraction_absolute: tol_3pc(),
+        }
+    }
+}
+
 /// `stick_slip`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -302,6 +389,9 @@ pub struct StickSlipSpec {
     pub string: StringRef,
     /// `[simulation]`.
     pub simulation: StickSlipSection,
+    /// `[reference]`: another implementation's run to compare with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<StickSlipReference>,
     /// `[sweep]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sweep: Option<SweepSection>,
@@ -309,10 +399,69 @@ pub struct StickSlipSpec {
 
 impl StickSlipSpec {
     /// The sections besides `[study]`, `[string]`, `[sweep]`.
-    pub const SECTIONS: &'static [&'static str] = &["simulation"];
+    pub const SECTIONS: &'static [&'static str] = &["simulation", "reference"];
 
-    /// Checks the values.
-    pub fn validate(&mut self) -> Result<(), KeyError> {
+    /// Checks the values; the reference file must exist.
+    pub fn validate(&mut self, study_file: &Path) -> Result<(), KeyError> {
+        if let Some(r) = &self.reference {
+            let p = crate::input::resolve_relative(study_file, &r.file);
+            if !p.is_file() {
+                return Err((
+                    "reference.file".into(),
+                    format!("{} does not exist", p.display()),
+                ));
+            }
+            let m = &r.metrics;
+            for (k, v) in [
+                ("reference.metrics.period_s", m.period_s),
+                (
+                    "reference.metrics.bit_speed_max_rad_s",
+                    m.bit_speed_max_rad_s,
+                ),
+                (
+                    "reference.metrics.surface_torque_mean_n_m",
+                    m.surface_torque_mean_n_m,
+                ),
+                (
+                    "reference.metrics.surface_torque_peak_to_peak_n_m",
+                    m.surface_torque_peak_to_peak_n_m,
+                ),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err((k.into(), format!("{v}: must be finite and > 0")));
+                }
+            }
+            if !(0.0..=1.0).contains(&m.stick_fraction) {
+                return Err((
+                    "reference.metrics.stick_fraction".into(),
+                    format!("{}: must lie in [0, 1]", m.stick_fraction),
+                ));
+            }
+            let t = &r.tolerance;
+            for v in [
+                t.period,
+                t.surface_torque_mean,
+                t.surface_torque_peak_to_peak,
+                t.bit_speed_max,
+                t.stick_fraction_absolute,
+            ] {
+                if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                    return Err((
+                        "reference.tolerance".into(),
+                        format!("{v}: must lie in (0, 1)"),
+                    ));
+                }
+            }
+            if r.series_windows_s
+                .iter()
+                .any(|w| !(w[0] >= 0.0 && w[1] > w[0]))
+            {
+                return Err((
+                    "reference.series_windows_s".into(),
+                    "each window [t0, t1] needs 0 <= t0 < t1".into(),
+                ));
+            }
+        }
         let s = &mut self.simulation;
         check_elements(s.elements, "simulation.elements")?;
         if s.convergence_elements.is_none() {

@@ -277,7 +277,7 @@ impl StudySpec {
             Self::InformationLimit(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::StringFrequencies(s) => s.validate().map(|_| None),
             Self::StringDepthSweep(s) => s.validate().map(|_| None),
-            Self::StickSlip(s) => s.validate().map(|_| None),
+            Self::StickSlip(s) => s.validate(study_file).map(|_| None),
             Self::FieldEstimate(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::FieldInformation(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::FieldLocalize(s) => s.validate(study_file, shaft_length_m).map(|_| None),

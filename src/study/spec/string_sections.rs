@@ -16,6 +16,7 @@ use super::sections::{
 };
 use super::tasks::{DataSource, PlantSections, Task};
 use crate::drillstring::parameters::StringParameter;
+use crate::drillstring::ModelForm;
 use crate::forward::string::StartState;
 use crate::forward::Channel;
 use crate::measurement::{FieldMeasurement, MeasurementError};
@@ -39,6 +40,14 @@ pub struct FieldTruthSection {
     /// Relative tolerance of the truth run.
     #[serde(default = "default_truth_rtol")]
     pub rtol: f64,
+    /// Integrator of the truth run: `tsit45` (the default) or `bdf` (stiff friction: a small
+    /// regularization speed in `model_form`).
+    #[serde(default = "default_method")]
+    pub method: OdeMethod,
+    /// The truth's damping forms and friction regularization over the estimator's (a record
+    /// from another model form: the cross-model studies).
+    #[serde(default, skip_serializing_if = "ModelForm::is_empty")]
+    pub model_form: ModelForm,
 }
 
 fn default_truth_rtol() -> f64 {
@@ -89,7 +98,8 @@ pub struct FieldEstimatorSection {
     /// rest only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub modes: Option<usize>,
-    /// Integrator: `tsit45` (the default) or `imex` (the tight spots implicit: FE chain only).
+    /// Integrator: `tsit45` (the default), `imex` (the tight spots implicit: FE chain only) or
+    /// `bdf` (stiff friction: a small regularization speed).
     #[serde(default = "default_method")]
     pub method: OdeMethod,
     /// Relative tolerance.
@@ -131,6 +141,36 @@ pub struct StringSections {
     pub estimator: Option<FieldEstimatorSection>,
     /// `[truth]`: the finer model of synthetic data.
     pub truth: Option<FieldTruthSection>,
+    /// `[[model_forms]]`: the estimator's model-form variants to select among from the record.
+    pub model_forms: Vec<NamedModelForm>,
+}
+
+/// One `[[model_forms]]` entry: a named set of model-form choices over `[string]`'s.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NamedModelForm {
+    /// Name in tables.
+    pub name: String,
+    /// External viscous damping rate [1/s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub external_damping_rate_per_s: Option<f64>,
+    /// Kelvin–Voigt time η [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kelvin_voigt_s: Option<f64>,
+    /// Friction regularization speed [rad/s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regularization_speed_rad_s: Option<f64>,
+}
+
+impl NamedModelForm {
+    /// The choices as a [`ModelForm`].
+    pub fn form(&self) -> ModelForm {
+        ModelForm {
+            external_damping_rate_per_s: self.external_damping_rate_per_s,
+            kelvin_voigt_s: self.kelvin_voigt_s,
+            regularization_speed_rad_s: self.regularization_speed_rad_s,
+        }
+    }
 }
 
 /// [`StringSections`] while a file is read.
@@ -141,6 +181,7 @@ pub struct StringSectionsBuilder {
     protocols: Option<Vec<NamedProtocol>>,
     estimator: Option<FieldEstimatorSection>,
     truth: Option<FieldTruthSection>,
+    model_forms: Option<Vec<NamedModelForm>>,
 }
 
 /// The string's sensors: σ_τ = fraction × mean |τ| (default 1 %), σ_ω (default 0.05 rad/s).
@@ -162,8 +203,14 @@ const STRING_NOISE: [NoiseKey; 2] = [
 impl PlantSections for StringSections {
     type Parameter = StringParameter;
     type Builder = StringSectionsBuilder;
-    const SECTIONS: &'static [&'static str] =
-        &["string", "protocol", "protocols", "estimator", "truth"];
+    const SECTIONS: &'static [&'static str] = &[
+        "string",
+        "protocol",
+        "protocols",
+        "estimator",
+        "truth",
+        "model_forms",
+    ];
     const SUBJECT: &'static str = "string";
 
     fn accept<'de, A: MapAccess<'de>>(
@@ -177,6 +224,7 @@ impl PlantSections for StringSections {
             "protocols" => b.protocols = Some(map.next_value()?),
             "estimator" => b.estimator = Some(map.next_value()?),
             "truth" => b.truth = Some(map.next_value()?),
+            "model_forms" => b.model_forms = Some(map.next_value()?),
             other => return Err(de::Error::unknown_field(other, Self::SECTIONS)),
         }
         Ok(())
@@ -189,6 +237,7 @@ impl PlantSections for StringSections {
             protocols: b.protocols.unwrap_or_default(),
             estimator: b.estimator,
             truth: b.truth,
+            model_forms: b.model_forms.unwrap_or_default(),
         })
     }
 
@@ -206,6 +255,9 @@ impl PlantSections for StringSections {
         if let Some(t) = &self.truth {
             map.serialize_entry("truth", t)?;
         }
+        if !self.model_forms.is_empty() {
+            map.serialize_entry("model_forms", &self.model_forms)?;
+        }
         Ok(())
     }
 
@@ -221,6 +273,47 @@ impl PlantSections for StringSections {
         length_m: f64,
     ) -> Result<(), KeyError> {
         let uses_estimator = matches!(task, Task::Estimate | Task::Localize);
+        if !self.model_forms.is_empty() && task != Task::Estimate {
+            return Err((
+                "model_forms".into(),
+                "model-form selection is implemented for the estimation task (field_estimate)"
+                    .into(),
+            ));
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for (k, f) in self.model_forms.iter().enumerate() {
+            if !names.insert(f.name.as_str()) {
+                return Err((
+                    format!("model_forms[{k}].name"),
+                    format!("`{}` is listed twice", f.name),
+                ));
+            }
+            for (key, v, zero_ok) in [
+                (
+                    "external_damping_rate_per_s",
+                    f.external_damping_rate_per_s,
+                    true,
+                ),
+                ("kelvin_voigt_s", f.kelvin_voigt_s, true),
+                (
+                    "regularization_speed_rad_s",
+                    f.regularization_speed_rad_s,
+                    false,
+                ),
+            ] {
+                if let Some(v) =
+                    v.filter(|v| !(v.is_finite() && (*v > 0.0 || (zero_ok && *v == 0.0))))
+                {
+                    return Err((
+                        format!("model_forms[{k}].{key}"),
+                        format!(
+                            "{v} must be finite and {}",
+                            if zero_ok { ">= 0" } else { "> 0" }
+                        ),
+                    ));
+                }
+            }
+        }
         match (&self.estimator, uses_estimator) {
             (Some(e), true) => e.validate().map_err(in_section("estimator"))?,
             (None, true) => return Err(("estimator".into(), "missing section [estimator]".into())),
@@ -389,6 +482,7 @@ pub fn read_string_record(
             .as_deref()
             .filter(|_| wanted(Channel::SurfaceSpeed))
             .map(pick),
+        bit_speed_rad_s: file.bit_speed_rad_s.as_deref().map(pick),
     };
     if window.surface_torque_n_m.is_none() && window.surface_speed_rad_s.is_none() {
         return Err((
@@ -480,6 +574,27 @@ impl FieldTruthSection {
                 return Err((k.into(), format!("{v} must be finite and >= 0")));
             }
         }
+        let m = &self.model_form;
+        for (k, v) in [
+            (
+                "model_form.external_damping_rate_per_s",
+                m.external_damping_rate_per_s,
+            ),
+            ("model_form.kelvin_voigt_s", m.kelvin_voigt_s),
+        ] {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+                return Err((k.into(), format!("{v} must be finite and >= 0")));
+            }
+        }
+        if let Some(v) = m
+            .regularization_speed_rad_s
+            .filter(|v| !(v.is_finite() && *v > 0.0))
+        {
+            return Err((
+                "model_form.regularization_speed_rad_s".into(),
+                format!("{v} must be finite and > 0"),
+            ));
+        }
         Ok(())
     }
 }
@@ -508,15 +623,6 @@ impl FieldEstimatorSection {
     pub fn validate(&self) -> Result<(), KeyError> {
         check_elements(self.elements, "elements")?;
         check_tolerance(self.rtol, "rtol")?;
-        if !matches!(self.method, OdeMethod::Tsit45 | OdeMethod::Imex) {
-            return Err((
-                "method".into(),
-                format!(
-                    "{:?}: the field estimators integrate with tsit45 or imex",
-                    self.method
-                ),
-            ));
-        }
         if self.method == OdeMethod::Imex && self.modes.is_some() {
             return Err((
                 "method".into(),
