@@ -62,6 +62,11 @@ pub struct EstimationSettings {
     /// χ²/n (whitened residuals) above this: the model does not explain the data.
     #[serde(default = "default_chi2_threshold")]
     pub chi2_threshold: f64,
+    /// A global start: the misfit evaluated on this many log-spaced values per unknown
+    /// between its bounds (a grid; at most two unknowns), the least one starting the fit if it
+    /// beats the convex start. 0: no scan.
+    #[serde(default)]
+    pub scan_points: usize,
 }
 
 fn default_chi2_threshold() -> f64 {
@@ -101,6 +106,7 @@ impl Default for EstimationSettings {
             correlation_limit: default_correlation_limit(),
             correlation_warning: default_correlation_warning(),
             chi2_threshold: default_chi2_threshold(),
+            scan_points: 0,
         }
     }
 }
@@ -123,6 +129,15 @@ impl EstimationSettings {
         check_open_unit("correlation_warning", self.correlation_warning)?;
         if !(self.noise_floor_gain.is_finite() && self.noise_floor_gain > 0.0) {
             return Err(("noise_floor_gain".into(), "must be finite and > 0".into()));
+        }
+        if self.scan_points == 1 || self.scan_points > 50 {
+            return Err((
+                "scan_points".into(),
+                format!(
+                    "{}: 0 (no scan) or 2..=50 values per unknown",
+                    self.scan_points
+                ),
+            ));
         }
         if !(self.chi2_threshold.is_finite() && self.chi2_threshold >= 1.0) {
             return Err((
@@ -480,6 +495,10 @@ pub fn estimate<O: ForwardOperator>(
         });
     }
     let convex_start = start.clone();
+    // 1b. a global start: the least misfit on a log grid of the box
+    if settings.scan_points >= 2 && !unknowns.is_empty() && unknowns.len() <= 2 {
+        start = scan_start(&problem, &unknowns, &start, settings.scan_points);
+    }
     // 2. output-error fit
     let fit = fit_output_error(&problem, &start, &settings.fit());
     if !fit.status.is_converged() {
@@ -583,4 +602,49 @@ pub fn estimate<O: ForwardOperator>(
         counts: problem.pipeline_counts(),
         wall_seconds: started.elapsed().as_secs_f64(),
     }
+}
+
+/// The least-misfit point of a log-spaced grid of `points` values per unknown (and `start`
+/// itself); ½χ² of each point from a plain solve, a failed solve counting as +∞.
+fn scan_start<O: ForwardOperator>(
+    problem: &OutputErrorProblem<O>,
+    unknowns: &[Unknown<O::Parameter>],
+    start: &[f64],
+    points: usize,
+) -> Vec<f64> {
+    let axis = |u: &Unknown<O::Parameter>| -> Vec<f64> {
+        (0..points)
+            .map(|k| {
+                let w = k as f64 / (points - 1) as f64;
+                (u.lower.ln() + w * (u.upper.ln() - u.lower.ln())).exp()
+            })
+            .collect()
+    };
+    let axes: Vec<Vec<f64>> = unknowns.iter().map(axis).collect();
+    let mut candidates = vec![start.to_vec()];
+    match axes.len() {
+        1 => candidates.extend(axes[0].iter().map(|&a| vec![a])),
+        _ => {
+            for &a in &axes[0] {
+                for &b in &axes[1] {
+                    candidates.push(vec![a, b]);
+                }
+            }
+        }
+    }
+    let cost = |p: &Vec<f64>| -> f64 {
+        let r = problem.residuals(&problem.encode(p));
+        let c = 0.5 * r.iter().map(|x| x * x).sum::<f64>();
+        if c.is_finite() {
+            c
+        } else {
+            f64::INFINITY
+        }
+    };
+    candidates
+        .into_iter()
+        .map(|p| (cost(&p), p))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, p)| p)
+        .unwrap_or_else(|| start.to_vec())
 }

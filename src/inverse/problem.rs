@@ -236,7 +236,8 @@ impl<O: ForwardOperator> OutputErrorProblem<O> {
     }
 
     /// Whitened residuals from predicted signals.
-    fn whiten(&self, signals: &[Vec<f64>]) -> Vec<f64> {
+    /// Whitened residuals (data − signals)/σ, channel after channel.
+    pub fn whiten(&self, signals: &[Vec<f64>]) -> Vec<f64> {
         let mut r = Vec::with_capacity(self.data.residual_count());
         for (ch, sig) in self.data.channels.iter().zip(signals) {
             for (y, v) in ch.values.iter().zip(sig) {

@@ -133,13 +133,22 @@ pub(super) fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBu
 /// The newest run of a sweep under `runs_dir/<name>/` that ran every case (a full run or the
 /// merge of all shards), if any.
 pub(super) fn newest_complete_sweep(runs_dir: &Path, name: &str) -> Option<PathBuf> {
+    newest_complete_sweep_of(runs_dir, name, "localization_result")
+}
+
+/// The newest run of sweep `name` that ran every case and wrote `table`.
+pub(super) fn newest_complete_sweep_of(
+    runs_dir: &Path,
+    name: &str,
+    table: &str,
+) -> Option<PathBuf> {
     newest_run(runs_dir, name, |p, doc| {
         let counter = |k: &str| {
             doc.get("counters")
                 .and_then(|c| c.get(k))
                 .and_then(|v| v.as_integer())
         };
-        p.join("tables/localization_result.parquet").is_file()
+        p.join(format!("tables/{table}.parquet")).is_file()
             && counter("cases_total").is_some()
             && counter("cases_selected") == counter("cases_total")
     })

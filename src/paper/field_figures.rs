@@ -2,7 +2,9 @@
 //! stick-slip start-up, frequency against depth, the Cramér–Rao bound of the depth, the FE
 //! chain's convergence; each from its study's run when the study was run.
 
-use super::common::{f64s, frame, misfit_profile_figure, monte_carlo_source, strs};
+use super::common::{
+    f64s, frame, misfit_profile_figure, monte_carlo_source, newest_complete_sweep_of, strs,
+};
 use super::plot::{line_figure, plot_figure, Curve, Plot};
 use super::Figures;
 use crate::error::Error;
@@ -12,6 +14,7 @@ pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
     field_monte_carlo(f)?;
     field_misfit_profile(f)?;
     field_stick_slip(f)?;
+    field_regime_map(f)?;
     field_depth_sweep(f)?;
     field_information(f)?;
     field_chain_convergence(f)?;
@@ -128,7 +131,7 @@ fn field_stick_slip(f: &mut Figures) -> Result<(), Error> {
         f.report.figures.extend(line_figure(
             f.dir.as_path(),
             "field_stick_slip_speeds",
-            "Well B start-up to 40 rpm: surface and bit speed (160 elements, Tsit45)",
+            "Well B start-up to 40 rpm: surface and bit speed (320 elements, Tsit45)",
             "time [s]",
             "speed [rad/s]",
             &speeds,
@@ -289,6 +292,78 @@ fn field_chain_convergence(f: &mut Figures) -> Result<(), Error> {
                 log_y: true,
                 vertical: &[],
             },
+        )?);
+    }
+    Ok(())
+}
+
+/// The stick-slip regime map: period and stick fraction against μ_s, one curve per set point,
+/// from the newest complete run of `well_b_stick_slip_regime_map` (the paper job runs only its
+/// quick cases; the caption says which run the map comes from).
+fn field_regime_map(f: &mut Figures) -> Result<(), Error> {
+    let name = "well_b_stick_slip_regime_map";
+    let Some(folder) = newest_complete_sweep_of(&f.runs_dir, name, "stick_slip_metrics") else {
+        if f.run_of.contains_key(&format!("field/{name}")) {
+            f.report.skipped.push(format!(
+                "field_regime_map: no complete run of the sweep under {}; draw it after `drillprobe run studies/field/{name}.toml`",
+                f.runs_dir.display()
+            ));
+        }
+        return Ok(());
+    };
+    let df = frame(&folder, "stick_slip_metrics")?;
+    let (rpm, mu, period, stick) = (
+        f64s(&df, "simulation_setpoint_rpm")?,
+        f64s(&df, "string_wall_friction_coefficient")?,
+        f64s(&df, "period_s")?,
+        f64s(&df, "stick_fraction")?,
+    );
+    let mut speeds: Vec<f64> = rpm.clone();
+    speeds.sort_by(f64::total_cmp);
+    speeds.dedup();
+    let run_id = folder
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    for (stem, title, y_label, values) in [
+        (
+            "field_regime_map_period",
+            "stick-slip period",
+            "period [s]",
+            &period,
+        ),
+        (
+            "field_regime_map_stick_fraction",
+            "bit stick fraction",
+            "stick fraction",
+            &stick,
+        ),
+    ] {
+        let curves: Vec<Curve> = speeds
+            .iter()
+            .map(|&s| {
+                let mut pts: Vec<(f64, f64)> = (0..rpm.len())
+                    .filter(|&i| rpm[i] == s && values[i].is_finite())
+                    .map(|i| (mu[i], values[i]))
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Curve {
+                    label: format!("{s} rpm"),
+                    xs: pts.iter().map(|p| p.0).collect(),
+                    ys: pts.iter().map(|p| p.1).collect(),
+                }
+            })
+            .collect();
+        f.report.figures.extend(line_figure(
+            f.dir.as_path(),
+            stem,
+            &format!(
+                "Well B regime map: {title}, run {}",
+                run_id.rsplit('-').next().unwrap_or(&run_id)
+            ),
+            "static wall-friction coefficient mu_s",
+            y_label,
+            &curves,
         )?);
     }
     Ok(())

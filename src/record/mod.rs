@@ -89,6 +89,20 @@ pub enum RunStatus {
     Interrupted,
 }
 
+impl RunStatus {
+    /// The manifest's name of the status (`succeeded_with_warnings`, `model_inadequate`, …).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Running => "running",
+            Self::Succeeded => "succeeded",
+            Self::SucceededWithWarnings => "succeeded_with_warnings",
+            Self::ModelInadequate => "model_inadequate",
+            Self::Failed => "failed",
+            Self::Interrupted => "interrupted",
+        }
+    }
+}
+
 /// `manifest.toml`: everything needed to know what a run was and how it ended.
 #[derive(Debug, Clone, Serialize)]
 pub struct Manifest {

@@ -141,6 +141,17 @@ impl Study {
                     let string = string_ref.model_form.apply(&string).map_err(|e| {
                         document.error(&format!("string.model_form.{}", e.parameter), e.to_string())
                     })?;
+                    let string = match string_ref.wall_friction_coefficient {
+                        Some(mu) => {
+                            let mut s = string;
+                            s.wall_friction.static_coefficient = mu;
+                            s.validate().map_err(|e| {
+                                document.error("string.wall_friction_coefficient", e.to_string())
+                            })?;
+                            s
+                        }
+                        None => string,
+                    };
                     let md = string.measured_depth_m();
                     (
                         Subject::String {

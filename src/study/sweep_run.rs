@@ -89,12 +89,28 @@ pub fn run_sweep(
     progress.finish_and_clear();
     crate::progress::set_in_sweep(false);
     let collected = collect_case_tables(&folder.path, &results);
+    // a case whose model does not explain its data is a result of the sweep, not a failure
+    let inadequate = results
+        .iter()
+        .filter(|(_, r)| matches!(r, Ok(o) if o.status == RunStatus::ModelInadequate))
+        .count() as u64;
     let (ok, failed) = results.iter().fold((0u64, 0u64), |(a, b), (_, r)| match r {
-        Ok(o) if o.exit_code == 0 => (a + 1, b),
+        Ok(o) if o.exit_code == 0 || o.status == RunStatus::ModelInadequate => (a + 1, b),
         _ => (a, b + 1),
     });
-    manifest.counters.insert("cases_succeeded".into(), ok);
+    manifest
+        .counters
+        .insert("cases_succeeded".into(), ok - inadequate);
+    manifest
+        .counters
+        .insert("cases_model_inadequate".into(), inadequate);
     manifest.counters.insert("cases_failed".into(), failed);
+    if inadequate > 0 {
+        manifest.notes.push(format!(
+            "{inadequate} of {} cases model inadequate (their fits' chi2/n above the threshold; see the `cases` table)",
+            results.len()
+        ));
+    }
     manifest.finished_utc = Some(utc_stamp(std::time::SystemTime::now(), false));
     manifest.wall_time_s = Some(start.elapsed().as_secs_f64());
     let outcome = match collected {
@@ -154,7 +170,7 @@ fn collect_case_tables(
     let status: Vec<String> = results
         .iter()
         .map(|(_, r)| match r {
-            Ok(o) => format!("{:?}", o.status).to_lowercase(),
+            Ok(o) => o.status.name().to_string(),
             Err(_) => "invalid".into(),
         })
         .collect();

@@ -232,3 +232,74 @@ fn a_record_from_another_model_is_inadequate_and_selection_finds_its_form() {
         "{mu} [{lo}, {hi}]"
     );
 }
+
+/// A global start: from μ_s = 0.9, far above the reference's 0.3 (a start-up's misfit has local
+/// minima in μ_s: the breakaway time moves with it), the scan of 10 log-spaced values in
+/// [0.1, 1.0] starts the fit in the right valley: μ_s within 0.3 % of 0.3, interval covering.
+#[test]
+fn a_scan_of_the_box_starts_the_fit_in_the_right_valley() {
+    let path = repo().join("studies/field/well_b_model_selection.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text[..text.find("# The string file's form").unwrap()]
+        .replacen(
+            "bha = \"sections\"",
+            "bha = \"sections\"\nmodel_form = { kelvin_voigt_s = 0.002, external_damping_rate_per_s = 0.0, regularization_speed_rad_s = 0.003 }",
+            1,
+        )
+        .replacen("initial = 0.25\nlower = 0.02", "initial = 0.9\nlower = 0.1", 1)
+        .replacen("[[unknowns]]", "[estimation]\nscan_points = 10\n\n[[unknowns]]", 1);
+    let s = drillprobe::study::Study::load_text(&path, text).unwrap();
+    let StudySpec::FieldEstimate(spec) = &s.spec else {
+        panic!("a field estimate")
+    };
+    assert_eq!(spec.estimation.scan_points, 10);
+    let out = drillprobe::study::kinds::estimate::run::<StringPlant>(&s, spec).unwrap();
+    assert!(
+        out.failures.is_empty() && out.inadequacies.is_empty(),
+        "{:?}",
+        out.notes
+    );
+    let mu = column(&out, "estimates", "estimate")[0];
+    let (lo, hi) = (
+        column(&out, "estimates", "ci95_low")[0],
+        column(&out, "estimates", "ci95_high")[0],
+    );
+    assert!(
+        (mu - 0.3).abs() < 0.001 && lo <= 0.3 && 0.3 <= hi,
+        "{mu} [{lo}, {hi}]"
+    );
+}
+
+/// The tight-spot localization on a record from the reference's model form (a 320-element
+/// Kelvin–Voigt truth, 2 kN·m at 1200 m) with the string file's form: the run is model
+/// inadequate, not a success; χ²/n in the `adequacy` table above the threshold; the depth
+/// interval widened by √(χ²/n) about the estimate.
+#[test]
+fn a_tight_spot_record_from_another_model_is_model_inadequate() {
+    let s = study(
+        "studies/field/cross_model/well_b_tight_spot_cross_model.toml",
+        &[],
+    );
+    let StudySpec::FieldLocalize(spec) = &s.spec else {
+        panic!("a field localization")
+    };
+    let out = drillprobe::study::kinds::localization::run::<StringPlant>(&s, spec).unwrap();
+    assert_eq!(
+        out.inadequacies.len(),
+        1,
+        "{:?} {:?}",
+        out.notes,
+        out.failures
+    );
+    let chi2 = column(&out, "adequacy", "chi2_per_sample");
+    assert!(chi2[chi2.len() - 1] > 1.5, "{chi2:?}");
+    let d = column(&out, "localization_result", "depth_m")[0];
+    let (lo, hi) = (
+        column(&out, "localization_result", "depth_ci95_low_m")[0],
+        column(&out, "localization_result", "depth_ci95_high_m")[0],
+    );
+    assert!(
+        lo < d && d < hi && (d - 1200.0).abs() < 100.0,
+        "{d} [{lo}, {hi}]"
+    );
+}

@@ -161,6 +161,9 @@ pub enum LocalizationIssue {
         /// The best ½χ².
         best_cost: f64,
     },
+    /// The reported model (the best contact, or the contact-free fit) does not explain the
+    /// data: χ²/n above the threshold; every interval widened by √(χ²/n).
+    ModelInadequate(crate::inverse::adequacy::Adequacy),
     /// A stage could not be computed (a failure): the contact-free fit, the screening, the
     /// calibration, an interval.
     StageFailed {
@@ -211,6 +214,14 @@ impl LocalizationIssue {
                 "ambiguous: a second position x_c = {position_m:.3} m explains the data within the misfit margin (cost {cost:.1} vs best {best_cost:.1})"
             ),
             Self::StageFailed { stage, reason } => format!("{stage} failed: {reason}"),
+            Self::ModelInadequate(a) => format!(
+                "model inadequate: chi2/n = {:.3} over {} residuals, above the threshold {} (the residual variance is {:.1} times the noise model's); the intervals are widened by sqrt(chi2/n) = {:.2}",
+                a.chi2_per_residual,
+                a.residual_count,
+                a.threshold,
+                a.chi2_per_residual,
+                a.interval_factor()
+            ),
             Self::ScreeningProgramFailed(r) => format!(
                 "the convex screening program failed ({r}); the shortlist comes from the linearized profile"
             ),
@@ -296,6 +307,8 @@ pub struct LocalizationReport<P> {
     pub null_prediction: Option<Vec<Vec<f64>>>,
     /// Findings.
     pub issues: Vec<LocalizationIssue>,
+    /// χ²/n and whiteness of the reported model (the best contact, else the contact-free fit).
+    pub adequacy: Option<crate::inverse::adequacy::Adequacy>,
     /// Every forward solve.
     pub counts: SolveCounts,
     /// Wall time per stage.

@@ -133,6 +133,7 @@ impl<'a, O: ContactOperator> Run<'a, O> {
                 contacts: vec![],
                 interval_notes: vec![],
                 best_prediction: None,
+                adequacy: None,
                 null_prediction: None,
                 issues: vec![],
                 counts: SolveCounts::default(),
@@ -164,8 +165,43 @@ impl<'a, O: ContactOperator> Run<'a, O> {
         !r.fit.status.is_converged() && self.passes_detection(r)
     }
 
-    /// The report, with what the run holds moved in.
+    /// The report, with what the run holds moved in, and the adequacy of the reported model:
+    /// where χ²/n is above the threshold, an issue and every interval widened by √(χ²/n) about
+    /// its estimate.
     pub(super) fn finish(mut self) -> LocalizationReport<Param<O>> {
+        let prediction = self
+            .report
+            .best_prediction
+            .as_ref()
+            .or(self.report.null_prediction.as_ref());
+        if let Some(pred) = prediction {
+            let r = self.base.whiten(pred);
+            if r.iter().all(|x| x.is_finite()) {
+                let a = crate::inverse::adequacy::assess(
+                    &r,
+                    &self.data.channel_lengths(),
+                    self.settings.chi2_threshold,
+                );
+                if !a.adequate() {
+                    let f = a.interval_factor();
+                    let widen = |i: &mut crate::inverse::estimation::Interval, x: f64| {
+                        i.std *= f;
+                        i.low = x - f * (x - i.low);
+                        i.high = x + f * (i.high - x);
+                    };
+                    for c in &mut self.report.contacts {
+                        widen(&mut c.position, c.position_m);
+                        widen(&mut c.level, c.level_n_m);
+                        for n in &mut c.nuisance {
+                            widen(&mut n.interval, n.value);
+                        }
+                    }
+                    self.issues
+                        .push(LocalizationIssue::ModelInadequate(a.clone()));
+                }
+                self.report.adequacy = Some(a);
+            }
+        }
         self.report.screening = self.screening;
         self.report.shortlist = self.shortlist;
         self.report.refinements = self.refined;

@@ -144,6 +144,10 @@ pub struct LocalizationSettings {
     /// wrong valleys a shortlist from the linearized screening led into 2.2–2.4.
     #[serde(default = "default_lack_of_fit_ratio")]
     pub lack_of_fit_ratio: f64,
+    /// χ²/n of the reported model above this: model inadequate (its own status), every
+    /// interval widened by √(χ²/n).
+    #[serde(default = "default_chi2_threshold")]
+    pub chi2_threshold: f64,
     /// Steps of each refinement with everything free.
     #[serde(default = "default_free_iterations")]
     pub free_iterations: u64,
@@ -244,6 +248,9 @@ fn default_held_iterations() -> u64 {
 fn default_keep_fraction() -> f64 {
     0.1
 }
+fn default_chi2_threshold() -> f64 {
+    crate::inverse::adequacy::DEFAULT_CHI2_THRESHOLD
+}
 fn default_lack_of_fit_ratio() -> f64 {
     1.2
 }
@@ -292,6 +299,7 @@ impl Default for LocalizationSettings {
             held_iterations: default_held_iterations(),
             keep_fraction: default_keep_fraction(),
             lack_of_fit_ratio: default_lack_of_fit_ratio(),
+            chi2_threshold: default_chi2_threshold(),
             free_iterations: default_free_iterations(),
             profile_points: default_profile_points(),
             profile_iterations: default_profile_iterations(),

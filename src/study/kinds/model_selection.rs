@@ -54,12 +54,13 @@ pub fn select<P: Plant + Send>(
     let chi2: Vec<f64> = done.iter().map(|r| 2.0 * r.fit.cost).collect();
     let aic: Vec<f64> = chi2.iter().map(|c| c + 2.0 * k).collect();
     let bic: Vec<f64> = chi2.iter().map(|c| c + k * n.ln()).collect();
-    // the failed fits take no part in the choice
-    let usable: Vec<bool> = done.iter().map(|r| !r.failed()).collect();
+    // every fit with a finite cost takes part: a fit stopped short of convergence at the
+    // likelihood of another form's still ranks by it (its status stays its own)
+    let usable: Vec<bool> = done.iter().map(|r| r.fit.cost.is_finite()).collect();
     let best = (0..done.len())
         .filter(|&i| usable[i])
         .min_by(|&a, &b| aic[a].total_cmp(&aic[b]))
-        .ok_or_else(|| Error::Run("every model-form variant's estimation failed".into()))?;
+        .ok_or_else(|| Error::Run("no model-form variant's fit has a finite cost".into()))?;
     let delta: Vec<f64> = aic.iter().map(|a| a - aic[best]).collect();
     let raw: Vec<f64> = (0..done.len())
         .map(|i| {
@@ -134,25 +135,7 @@ pub fn select<P: Plant + Send>(
         .filter(|&i| i != best)
         .map(|i| weight[i])
         .collect();
-    let z = crate::inverse::estimation::normal_quantile(settings.confidence_level);
-    for (q, e) in selected.estimates.iter_mut().enumerate() {
-        let spread2: f64 = others
-            .iter()
-            .zip(&other_weights)
-            .map(|(r, w)| w * (r.estimates[q].estimate - e.estimate).powi(2))
-            .sum();
-        let spread = spread2.sqrt();
-        if spread > 0.0 && e.interval.std.is_finite() {
-            let rel = (e.interval.std / e.estimate).hypot(spread / e.estimate);
-            e.interval
-                .parts
-                .consider
-                .push(("model_form".into(), spread));
-            e.interval.std = e.estimate * rel;
-            e.interval.low = e.estimate * (-z * rel).exp();
-            e.interval.high = e.estimate * (z * rel).exp();
-        }
-    }
+    widen_by_spread(&mut selected, &others, &other_weights, settings);
     out.notes.push(format!(
         "model selection over {} model forms: `{}` selected (chi2/n {:.3}, {}); the next best is {} in AIC{}",
         variants.len(),
@@ -171,4 +154,33 @@ pub fn select<P: Plant + Send>(
         }
     ));
     Ok(selected)
+}
+
+/// The selected report's intervals widened in quadrature by the Akaike-weighted spread of the
+/// other forms' estimates about its own (a `consider` part named `model_form`).
+fn widen_by_spread<P: ModelParameter>(
+    selected: &mut EstimationReport<P>,
+    others: &[EstimationReport<P>],
+    other_weights: &[f64],
+    settings: &EstimationSettings,
+) {
+    let z = crate::inverse::estimation::normal_quantile(settings.confidence_level);
+    for (q, e) in selected.estimates.iter_mut().enumerate() {
+        let spread2: f64 = others
+            .iter()
+            .zip(other_weights)
+            .map(|(r, w)| w * (r.estimates[q].estimate - e.estimate).powi(2))
+            .sum();
+        let spread = spread2.sqrt();
+        if spread > 0.0 && e.interval.std.is_finite() {
+            let rel = (e.interval.std / e.estimate).hypot(spread / e.estimate);
+            e.interval
+                .parts
+                .consider
+                .push(("model_form".into(), spread));
+            e.interval.std = e.estimate * rel;
+            e.interval.low = e.estimate * (-z * rel).exp();
+            e.interval.high = e.estimate * (z * rel).exp();
+        }
+    }
 }

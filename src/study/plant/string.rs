@@ -70,6 +70,9 @@ pub fn tsit45(rtol: f64, atol: f64) -> IntegratorSettings {
 fn estimator_settings(e: &FieldEstimatorSection) -> IntegratorSettings {
     IntegratorSettings {
         method: e.method,
+        // BDF integrates the sensitivities in the augmented system with its Newton matrix
+        // block-diagonal: only under the error test are they the derivatives of the solution
+        sensitivity_error_control: e.method == OdeMethod::Bdf,
         ..tsit45(e.rtol, e.atol)
     }
 }

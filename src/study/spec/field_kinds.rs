@@ -28,6 +28,9 @@ pub struct StringRef {
     /// file's (the estimator's and, unless `[truth.model_form]` says otherwise, the truth's).
     #[serde(default, skip_serializing_if = "ModelForm::is_empty")]
     pub model_form: ModelForm,
+    /// μ_s over the string file's (a regime map sweeps it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_friction_coefficient: Option<f64>,
 }
 
 /// `[frequencies]` of a `string_frequencies` study.

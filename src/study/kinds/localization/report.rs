@@ -165,11 +165,22 @@ pub fn write_report<P: ModelParameter>(
     out.notes.extend(notes.iter().map(|n| words.say(n)));
     for issue in &report.issues {
         let message = words.say(&issue.message());
-        if issue.is_failure() {
+        if matches!(
+            issue,
+            crate::inverse::localization::LocalizationIssue::ModelInadequate(_)
+        ) {
+            out.inadequacies.push(message);
+        } else if issue.is_failure() {
             out.failures.push(message);
         } else {
             out.warnings.push(message);
         }
+    }
+    if let Some(a) = &report.adequacy {
+        let names: Vec<&str> = data.channels.iter().map(|c| c.channel.name()).collect();
+        out.notes.push(format!("adequacy: {}", a.describe(&names)));
+        out.tables
+            .push(crate::study::kinds::estimate::adequacy_table(a, &names));
     }
     out.tables.push(estimate_table(words, report, truth));
     if !report.nuisance.is_empty() {
