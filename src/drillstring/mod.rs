@@ -522,6 +522,36 @@ impl ModelForm {
         *self == Self::default()
     }
 
+    /// Checks the values given: the damping finite and ≥ 0, the regularization finite and
+    /// > 0; the error names the key.
+    pub fn check(&self) -> Result<(), (String, String)> {
+        for (key, v, zero_ok) in [
+            (
+                "external_damping_rate_per_s",
+                self.external_damping_rate_per_s,
+                true,
+            ),
+            ("kelvin_voigt_s", self.kelvin_voigt_s, true),
+            (
+                "regularization_speed_rad_s",
+                self.regularization_speed_rad_s,
+                false,
+            ),
+        ] {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && (*v > 0.0 || (zero_ok && *v == 0.0))))
+            {
+                return Err((
+                    key.into(),
+                    format!(
+                        "{v} must be finite and {}",
+                        if zero_ok { ">= 0" } else { "> 0" }
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The string with these choices over its own, validated; the error's parameter is the
     /// override's key.
     pub fn apply(&self, string: &DrillString) -> Result<DrillString, ModelError> {

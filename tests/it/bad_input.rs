@@ -273,6 +273,14 @@ fn every_bad_field_study_is_exit_code_2_naming_file_key_and_reason() {
             ),
             vec!["model_forms[1].name", "twice"],
         ),
+        (
+            "field_model_forms_unknown_key",
+            (
+                format!("{est}\n[[model_forms]]\nname = \"a\"\nkelvin_voight_s = 0.002\n"),
+                None,
+            ),
+            vec!["model_forms[0].kelvin_voight_s", "unknown field"],
+        ),
     ];
     assert_field_cases_rejected(cases);
     std::fs::remove_file(&no_setpoint).unwrap();

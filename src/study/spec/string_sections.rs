@@ -145,7 +145,8 @@ pub struct StringSections {
     pub model_forms: Vec<NamedModelForm>,
 }
 
-/// One `[[model_forms]]` entry: a named set of model-form choices over `[string]`'s.
+/// One `[[model_forms]]` entry: a named set of model-form choices over `[string]`'s (the keys
+/// of [`ModelForm`], listed here so that an unknown key is rejected with its line).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NamedModelForm {
@@ -288,31 +289,9 @@ impl PlantSections for StringSections {
                     format!("`{}` is listed twice", f.name),
                 ));
             }
-            for (key, v, zero_ok) in [
-                (
-                    "external_damping_rate_per_s",
-                    f.external_damping_rate_per_s,
-                    true,
-                ),
-                ("kelvin_voigt_s", f.kelvin_voigt_s, true),
-                (
-                    "regularization_speed_rad_s",
-                    f.regularization_speed_rad_s,
-                    false,
-                ),
-            ] {
-                if let Some(v) =
-                    v.filter(|v| !(v.is_finite() && (*v > 0.0 || (zero_ok && *v == 0.0))))
-                {
-                    return Err((
-                        format!("model_forms[{k}].{key}"),
-                        format!(
-                            "{v} must be finite and {}",
-                            if zero_ok { ">= 0" } else { "> 0" }
-                        ),
-                    ));
-                }
-            }
+            f.form()
+                .check()
+                .map_err(|(key, reason)| (format!("model_forms[{k}].{key}"), reason))?;
         }
         match (&self.estimator, uses_estimator) {
             (Some(e), true) => e.validate().map_err(in_section("estimator"))?,
@@ -574,27 +553,9 @@ impl FieldTruthSection {
                 return Err((k.into(), format!("{v} must be finite and >= 0")));
             }
         }
-        let m = &self.model_form;
-        for (k, v) in [
-            (
-                "model_form.external_damping_rate_per_s",
-                m.external_damping_rate_per_s,
-            ),
-            ("model_form.kelvin_voigt_s", m.kelvin_voigt_s),
-        ] {
-            if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
-                return Err((k.into(), format!("{v} must be finite and >= 0")));
-            }
-        }
-        if let Some(v) = m
-            .regularization_speed_rad_s
-            .filter(|v| !(v.is_finite() && *v > 0.0))
-        {
-            return Err((
-                "model_form.regularization_speed_rad_s".into(),
-                format!("{v} must be finite and > 0"),
-            ));
-        }
+        self.model_form
+            .check()
+            .map_err(|(key, reason)| (format!("model_form.{key}"), reason))?;
         Ok(())
     }
 }
