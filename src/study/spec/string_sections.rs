@@ -274,11 +274,10 @@ impl PlantSections for StringSections {
         length_m: f64,
     ) -> Result<(), KeyError> {
         let uses_estimator = matches!(task, Task::Estimate | Task::Localize);
-        if !self.model_forms.is_empty() && task != Task::Estimate {
+        if !self.model_forms.is_empty() && !matches!(task, Task::Estimate | Task::Localize) {
             return Err((
                 "model_forms".into(),
-                "model-form selection is implemented for the estimation task (field_estimate)"
-                    .into(),
+                "model-form selection is implemented for field_estimate and field_localize".into(),
             ));
         }
         let mut names = std::collections::BTreeSet::new();

@@ -7,6 +7,7 @@
 
 mod answer;
 mod report;
+mod selection;
 
 pub use report::{result_table, write_report};
 
@@ -47,21 +48,34 @@ pub fn run<P: Plant>(
         .resolve(&P::Sections::estimable())
         .map_err(|(k, r)| Error::Run(format!("unknowns.{k}: {r}")))?;
     let calibration = calibration(&plant, spec, &record, &noise, &mut out)?;
-    let Estimators {
-        estimator,
-        reference,
-    } = plant.estimators(&record, &nuisance)?;
+    let variants = plant.model_variants()?;
     let spinner = crate::progress::spinner(&format!("{}: localization", study.name));
     let stage = |s: &str| crate::progress::stage(&spinner, &format!("{}: {s}", study.name));
-    let report = localize(
-        &estimator,
-        Some(&reference),
-        record.data.clone(),
-        nuisance,
-        calibration,
-        &spec.localization,
-        &stage,
-    );
+    let report = if variants.is_empty() {
+        let Estimators {
+            estimator,
+            reference,
+        } = plant.estimators(&record, &nuisance)?;
+        localize(
+            &estimator,
+            Some(&reference),
+            record.data.clone(),
+            nuisance,
+            calibration,
+            &spec.localization,
+            &stage,
+        )
+    } else {
+        selection::select(
+            &variants,
+            spec,
+            &record,
+            &nuisance,
+            calibration,
+            &stage,
+            &mut out,
+        )?
+    };
     spinner.finish_and_clear();
     write_report(
         &words,
