@@ -59,6 +59,18 @@ impl Adequacy {
         }
     }
 
+    /// The sentence of an inadequate fit: χ²/n against the threshold and the widening.
+    pub fn inadequacy_message(&self) -> String {
+        format!(
+            "model inadequate: chi2/n = {:.3} over {} residuals, above the threshold {} (the residual variance is {:.1} times the noise model's); the intervals are widened by sqrt(chi2/n) = {:.2}",
+            self.chi2_per_residual,
+            self.residual_count,
+            self.threshold,
+            self.chi2_per_residual,
+            self.interval_factor()
+        )
+    }
+
     /// One sentence: χ²/n against the threshold, and each channel's whiteness.
     pub fn describe(&self, channel_names: &[&str]) -> String {
         let channels: Vec<String> = self

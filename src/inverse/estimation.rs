@@ -354,12 +354,8 @@ impl<P: ModelParameter> EstimationIssue<P> {
                 adequacy,
                 fit_converged,
             } => format!(
-                "model inadequate: chi2/n = {:.3} over {} residuals, above the threshold {} (the residual variance is {:.1} times the noise model's); the intervals are widened by sqrt(chi2/n) = {:.2}{}",
-                adequacy.chi2_per_residual,
-                adequacy.residual_count,
-                adequacy.threshold,
-                adequacy.chi2_per_residual,
-                adequacy.interval_factor(),
+                "{}{}",
+                adequacy.inadequacy_message(),
                 if *fit_converged {
                     String::new()
                 } else {

@@ -214,14 +214,7 @@ impl LocalizationIssue {
                 "ambiguous: a second position x_c = {position_m:.3} m explains the data within the misfit margin (cost {cost:.1} vs best {best_cost:.1})"
             ),
             Self::StageFailed { stage, reason } => format!("{stage} failed: {reason}"),
-            Self::ModelInadequate(a) => format!(
-                "model inadequate: chi2/n = {:.3} over {} residuals, above the threshold {} (the residual variance is {:.1} times the noise model's); the intervals are widened by sqrt(chi2/n) = {:.2}",
-                a.chi2_per_residual,
-                a.residual_count,
-                a.threshold,
-                a.chi2_per_residual,
-                a.interval_factor()
-            ),
+            Self::ModelInadequate(a) => a.inadequacy_message(),
             Self::ScreeningProgramFailed(r) => format!(
                 "the convex screening program failed ({r}); the shortlist comes from the linearized profile"
             ),

@@ -167,9 +167,7 @@ pub(crate) fn write_report<P: ModelParameter>(
         ));
     }
     if let Some(a) = &report.adequacy {
-        let names: Vec<&str> = data.channels.iter().map(|c| c.channel.name()).collect();
-        out.notes.push(format!("adequacy: {}", a.describe(&names)));
-        out.tables.push(adequacy_table(a, &names));
+        adequacy_output(a, data, out);
     }
     for issue in &report.issues {
         let msg = issue.message(fit);
@@ -249,9 +247,20 @@ fn estimates_table<P: ModelParameter>(
         )
 }
 
+/// A fit's adequacy as a note and the `adequacy` table (the channels named from `data`).
+pub(crate) fn adequacy_output(
+    a: &crate::inverse::adequacy::Adequacy,
+    data: &crate::measurement::MeasuredData,
+    out: &mut StudyOutput,
+) {
+    let names: Vec<&str> = data.channels.iter().map(|c| c.channel.name()).collect();
+    out.notes.push(format!("adequacy: {}", a.describe(&names)));
+    out.tables.push(adequacy_table(a, &names));
+}
+
 /// The `adequacy` table: per channel and over all, χ²/n, ρ_1, Ljung–Box Q, its lags and
 /// p-value, the threshold and the verdict.
-pub(crate) fn adequacy_table(a: &crate::inverse::adequacy::Adequacy, names: &[&str]) -> Table {
+fn adequacy_table(a: &crate::inverse::adequacy::Adequacy, names: &[&str]) -> Table {
     let mut channel: Vec<String> = names.iter().map(|n| n.to_string()).collect();
     channel.push("all".into());
     let c = &a.channels;

@@ -57,26 +57,10 @@ pub fn select<P: Plant + Send>(
     // every fit with a finite cost takes part: a fit stopped short of convergence at the
     // likelihood of another form's still ranks by it (its status stays its own)
     let usable: Vec<bool> = done.iter().map(|r| r.fit.cost.is_finite()).collect();
-    let best = (0..done.len())
-        .filter(|&i| usable[i])
-        .min_by(|&a, &b| aic[a].total_cmp(&aic[b]))
+    let ranking = akaike(&aic, &usable)
         .ok_or_else(|| Error::Run("no model-form variant's fit has a finite cost".into()))?;
-    let delta: Vec<f64> = aic.iter().map(|a| a - aic[best]).collect();
-    let raw: Vec<f64> = (0..done.len())
-        .map(|i| {
-            if usable[i] {
-                (-0.5 * delta[i]).exp()
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    let total: f64 = raw.iter().sum();
-    let weight: Vec<f64> = raw.iter().map(|w| w / total).collect();
-    let runner_up = (0..done.len())
-        .filter(|&i| i != best && usable[i])
-        .map(|i| delta[i])
-        .fold(f64::INFINITY, f64::min);
+    let (best, delta, weight) = (ranking.best, ranking.delta, ranking.weight);
+    let runner_up = ranking.runner_up;
     let status = |r: &EstimationReport<Param<P>>| {
         if r.failed() {
             "failed"
@@ -183,4 +167,45 @@ fn widen_by_spread<P: ModelParameter>(
             e.interval.high = e.estimate * (z * rel).exp();
         }
     }
+}
+
+/// The ranking of model forms by AIC: the least among the usable ones, every ΔAIC to it, the
+/// Akaike weights w_i ∝ exp(−ΔAIC_i/2) (0 for an unusable form), and the runner-up's ΔAIC.
+pub(crate) struct AkaikeRanking {
+    /// Index of the least AIC.
+    pub best: usize,
+    /// AIC_i − AIC_best.
+    pub delta: Vec<f64>,
+    /// Normalised weights.
+    pub weight: Vec<f64>,
+    /// The least ΔAIC of the others (∞ without one).
+    pub runner_up: f64,
+}
+
+/// Ranks `aic` among the entries marked `usable`; None if none is.
+pub(crate) fn akaike(aic: &[f64], usable: &[bool]) -> Option<AkaikeRanking> {
+    let best = (0..aic.len())
+        .filter(|&i| usable[i])
+        .min_by(|&a, &b| aic[a].total_cmp(&aic[b]))?;
+    let delta: Vec<f64> = aic.iter().map(|a| a - aic[best]).collect();
+    let raw: Vec<f64> = (0..aic.len())
+        .map(|i| {
+            if usable[i] {
+                (-0.5 * delta[i]).exp()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let total: f64 = raw.iter().sum();
+    let runner_up = (0..aic.len())
+        .filter(|&i| i != best && usable[i])
+        .map(|i| delta[i])
+        .fold(f64::INFINITY, f64::min);
+    Some(AkaikeRanking {
+        best,
+        weight: raw.iter().map(|w| w / total).collect(),
+        delta,
+        runner_up,
+    })
 }

@@ -219,8 +219,8 @@ fn metrics_table(runs: &[StickSlipRun], clamped_hz: f64, free_hz: f64) -> Table 
         )
 }
 
-/// The metrics of the main run, the change to the convergence run, and the runs that land on
-/// another limit cycle, in words.
+/// The metrics of the main run and the runs that land on another limit cycle, in words (the
+/// change to the convergence run is the mesh check's note).
 fn metric_notes(runs: &[StickSlipRun], clamped_hz: f64, free_hz: f64, out: &mut StudyOutput) {
     if let Some(x) = runs[0].metrics {
         out.notes.push(format!(
@@ -230,18 +230,6 @@ fn metric_notes(runs: &[StickSlipRun], clamped_hz: f64, free_hz: f64, out: &mut 
             x.bit_speed_min_rad_s, x.bit_speed_max_rad_s, x.surface_torque_mean_n_m,
             x.surface_torque_peak_to_peak_n_m, x.stick_fraction, x.period_s,
             1.0 / clamped_hz, 1.0 / free_hz
-        ));
-    }
-    if let (Some(a), Some(b)) = (runs[0].metrics, runs.get(1).and_then(|r| r.metrics)) {
-        let rel = |p: f64, q: f64| (q - p).abs() / p.abs().max(1e-12);
-        out.notes.push(format!(
-            "{} -> {} elements: bit speed max {:+.2} %, torque mean {:+.2} %, torque peak-to-peak {:+.2} %, stick fraction {:+.3} (absolute), period {:+.2} %",
-            runs[0].elements, runs[1].elements,
-            100.0 * rel(a.bit_speed_max_rad_s, b.bit_speed_max_rad_s),
-            100.0 * rel(a.surface_torque_mean_n_m, b.surface_torque_mean_n_m),
-            100.0 * rel(a.surface_torque_peak_to_peak_n_m, b.surface_torque_peak_to_peak_n_m),
-            b.stick_fraction - a.stick_fraction,
-            100.0 * rel(a.period_s, b.period_s),
         ));
     }
     // a run that lands on another stick-slip cycle (the coarse chain has more than one)

@@ -51,21 +51,26 @@ pub fn mesh_check(
         })
         .collect();
     let ok: Vec<bool> = rows.iter().map(|r| r.3.abs() < MESH_TOLERANCE).collect();
-    let worst = rows
+    let changes = rows
         .iter()
-        .zip(&ok)
-        .filter(|(_, ok)| !**ok)
-        .map(|(r, _)| format!("{} {:+.2} %", r.0, 100.0 * r.3))
-        .collect::<Vec<_>>();
-    out.notes.push(if worst.is_empty() {
+        .map(|r| {
+            if r.0 == "stick_fraction" {
+                format!("{} {:+.3} (absolute)", r.0, r.3)
+            } else {
+                format!("{} {:+.2} %", r.0, 100.0 * r.3)
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    out.notes.push(if ok.iter().all(|k| *k) {
         format!(
-            "mesh check: {} -> {} elements changes every metric by < {} % (stick fraction by < {} absolute): converged",
+            "mesh check: {} -> {} elements: {changes}; every metric within {} % (stick fraction {} absolute): converged",
             main.0, doubled.0, 100.0 * MESH_TOLERANCE, MESH_TOLERANCE
         )
     } else {
         format!(
-            "mesh check FAILED: {} -> {} elements changes {} (limit {} %): the main mesh is not converged",
-            main.0, doubled.0, worst.join(", "), 100.0 * MESH_TOLERANCE
+            "mesh check FAILED: {} -> {} elements: {changes}; limit {} % (stick fraction {} absolute): the main mesh is not converged",
+            main.0, doubled.0, 100.0 * MESH_TOLERANCE, MESH_TOLERANCE
         )
     });
     out.tables.push(

@@ -177,10 +177,7 @@ pub fn write_report<P: ModelParameter>(
         }
     }
     if let Some(a) = &report.adequacy {
-        let names: Vec<&str> = data.channels.iter().map(|c| c.channel.name()).collect();
-        out.notes.push(format!("adequacy: {}", a.describe(&names)));
-        out.tables
-            .push(crate::study::kinds::estimate::adequacy_table(a, &names));
+        crate::study::kinds::estimate::adequacy_output(a, data, out);
     }
     out.tables.push(estimate_table(words, report, truth));
     if !report.nuisance.is_empty() {

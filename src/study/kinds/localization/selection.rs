@@ -57,18 +57,11 @@ pub fn select<P: Plant>(
         .iter()
         .map(|(c, k)| 2.0 * c + 2.0 * *k as f64)
         .collect();
-    let best = (0..reports.len())
-        .filter(|&i| aic[i].is_finite())
-        .min_by(|&a, &b| aic[a].total_cmp(&aic[b]))
-        .ok_or_else(|| {
-            Error::Run("no model-form variant's localization has a finite cost".into())
-        })?;
-    let delta: Vec<f64> = aic.iter().map(|a| a - aic[best]).collect();
-    let raw: Vec<f64> = delta
-        .iter()
-        .map(|d| if d.is_finite() { (-0.5 * d).exp() } else { 0.0 })
-        .collect();
-    let total: f64 = raw.iter().sum();
+    let usable: Vec<bool> = aic.iter().map(|a| a.is_finite()).collect();
+    let ranking = crate::study::kinds::model_selection::akaike(&aic, &usable).ok_or_else(|| {
+        Error::Run("no model-form variant's localization has a finite cost".into())
+    })?;
+    let best = ranking.best;
     let words = P::WORDS;
     let status = |r: &LocalizationReport<Param<P>>| {
         if r.failed() {
@@ -104,11 +97,8 @@ pub fn select<P: Plant>(
                 ColumnData::I64(models.iter().map(|m| m.1 as i64).collect()),
             )
             .with("aic", ColumnData::F64(aic.clone()))
-            .with("delta_aic", ColumnData::F64(delta.clone()))
-            .with(
-                "akaike_weight",
-                ColumnData::F64(raw.iter().map(|w| w / total).collect()),
-            )
+            .with("delta_aic", ColumnData::F64(ranking.delta.clone()))
+            .with("akaike_weight", ColumnData::F64(ranking.weight.clone()))
             .with(
                 "detected",
                 ColumnData::Bool(reports.iter().map(|r| !r.contacts.is_empty()).collect()),
@@ -130,10 +120,7 @@ pub fn select<P: Plant>(
                 ColumnData::Bool((0..reports.len()).map(|i| i == best).collect()),
             ),
     );
-    let runner_up = (0..reports.len())
-        .filter(|&i| i != best)
-        .map(|i| delta[i])
-        .fold(f64::INFINITY, f64::min);
+    let runner_up = ranking.runner_up;
     let selected = reports.swap_remove(best);
     out.notes.push(format!(
         "model selection over {} model forms: `{}` selected (chi2/n {:.3}, {}); the next best is {:.4e} higher in AIC",
