@@ -309,8 +309,11 @@ fn localization(c: &mut Criterion) {
     group.finish();
 }
 
-/// Well B (issue 16): the exact frequencies, and 120 s of the stick-slip start-up with 80 and
-/// 160 elements, Tsitouras 4(5) against BDF at the shipped tolerances (rtol 1e-9, atol 1e-8).
+/// Well B (issue 16): the exact frequencies, and 120 s of the stick-slip start-up: the string
+/// file's model form with 80 and 160 elements, Tsitouras 4(5) against BDF at the shipped
+/// tolerances (rtol 1e-9, atol 1e-8); the reference's form (Kelvin–Voigt 2 ms, regularization
+/// 3 mrad/s: `studies/field/well_b_stick_slip_reference.toml`) on its converged 80-element mesh
+/// with all friction implicit (rtol 1e-4), the speed goal's case, and BDF at 1e-7.
 fn field_string(c: &mut Criterion) {
     use drillprobe::drillstring::chain::StringChain;
     use drillprobe::drillstring::dynamics::StringDynamics;
@@ -349,6 +352,7 @@ fn field_string(c: &mut Criterion) {
             b.iter(|| black_box(dynamics.simulate(None, 120.0, 0.01, settings)))
         });
     }
+    reference_form_stick_slip(&mut group, &well);
     group.finish();
     // the localization's forward operator: a 10 s start-up to 100 rpm with a tight spot at
     // 1200 m, surface torque and speed with sensitivities to its depth and level, on the
@@ -504,6 +508,51 @@ fn contact_chain_solve(c: &mut Criterion) {
             });
         }
         group.finish();
+    }
+}
+
+/// 120 s of Well B's stick-slip start-up in the reference's form (Kelvin–Voigt 2 ms,
+/// regularization 3 mrad/s) on its converged 80-element mesh: all friction implicit at
+/// rtol 1e-4 (the speed goal's case), and BDF at 1e-7.
+fn reference_form_stick_slip(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    well: &drillprobe::drillstring::DrillString,
+) {
+    use drillprobe::drillstring::chain::StringChain;
+    use drillprobe::drillstring::dynamics::StringDynamics;
+    use drillprobe::drillstring::setpoint::SetpointProgram;
+    use drillprobe::numerics::ode::{IntegratorSettings, OdeMethod};
+    let reference_form = drillprobe::drillstring::ModelForm {
+        kelvin_voigt_s: Some(0.002),
+        external_damping_rate_per_s: Some(0.0),
+        regularization_speed_rad_s: Some(0.003),
+    }
+    .apply(well)
+    .unwrap();
+    for (method, tol, name) in [
+        (
+            OdeMethod::ImexWall,
+            1e-4,
+            "reference_form_80_elements_imex_wall",
+        ),
+        (OdeMethod::Bdf, 1e-7, "reference_form_80_elements_bdf"),
+    ] {
+        let dynamics = StringDynamics::new(
+            StringChain::new(&reference_form, 80).unwrap(),
+            reference_form.top_drive,
+            reference_form.wall_friction,
+            SetpointProgram::ramp(reference_form.top_drive.setpoint_rad_s, 10.0),
+        )
+        .unwrap();
+        let settings = IntegratorSettings {
+            rtol: tol,
+            atol: tol,
+            method,
+            ..Default::default()
+        };
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(dynamics.simulate(None, 120.0, 0.01, settings)))
+        });
     }
 }
 

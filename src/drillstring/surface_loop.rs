@@ -46,8 +46,13 @@ pub trait SurfaceLoop: Clone + Send + Sync + 'static {
         generic_augmented_rhs(self, t, y, params, sens, dy, dsens)
     }
     /// The loop split for the IMEX method ([`crate::numerics::imex`]) with sensitivities to
-    /// `params`; a loop without one says why.
-    fn imex_split(&self, _params: &[StringParameter]) -> Result<Box<dyn SplitSystem + '_>, String> {
+    /// `params`, the wall friction implicit too with `wall_implicit`; a loop without one says
+    /// why.
+    fn imex_split(
+        &self,
+        _params: &[StringParameter],
+        _wall_implicit: bool,
+    ) -> Result<Box<dyn SplitSystem + '_>, String> {
         Err("the IMEX method is implemented for the FE chain only".into())
     }
 }
@@ -125,9 +130,9 @@ pub fn simulate_loop_with_sensitivities<L: SurfaceLoop>(
         }
     }
     let split = match settings.method {
-        OdeMethod::Imex => Some(
+        OdeMethod::Imex | OdeMethod::ImexWall => Some(
             model
-                .imex_split(params)
+                .imex_split(params, settings.method == OdeMethod::ImexWall)
                 .map_err(|e| OdeFailure::new(0.0, e))?,
         ),
         _ => None,

@@ -159,6 +159,36 @@ fn well_b_matches_the_independent_reference() {
         within.iter().all(|w| *w == 1.0),
         "differences {difference:?}"
     );
+    // the shipped integrator (all friction implicit, rtol 1e-4) against BDF at 1e-7 on the
+    // same mesh (the `compare` row): every metric within 0.2 %
+    let metrics = out
+        .tables
+        .iter()
+        .find(|t| t.name == "stick_slip_metrics")
+        .unwrap();
+    let runs = match &metrics.columns.iter().find(|(n, _)| n == "run").unwrap().1 {
+        drillprobe::record::ColumnData::Str(v) => v.clone(),
+        _ => panic!("run is text"),
+    };
+    let (main, bdf) = (
+        runs.iter().position(|r| r == "main").unwrap(),
+        runs.iter().position(|r| r == "compare_1").unwrap(),
+    );
+    for name in [
+        "period_s",
+        "bit_speed_max_rad_s",
+        "surface_torque_mean_n_m",
+        "surface_torque_peak_to_peak_n_m",
+        "stick_fraction",
+    ] {
+        let v = column(&out, "stick_slip_metrics", name);
+        assert!(
+            (v[main] - v[bdf]).abs() <= 2e-3 * v[bdf].abs(),
+            "{name}: {} (imex_wall) vs {} (bdf)",
+            v[main],
+            v[bdf]
+        );
+    }
     let rms = column(&out, "reference_series_difference", "relative_rms");
     // the first row: surface torque over 0–10 s
     assert!(

@@ -293,64 +293,80 @@ fn sensitivities_ride_on_the_steps_of_the_plain_run() {
     assert_ne!(c_controlled.steps, c_plain.steps);
 }
 
-/// The IMEX split of the chain: its explicit and implicit parts (the latter at g = 0, i.e.
-/// f_I(y)) add up to the full right-hand side, for the state and for the sensitivity blocks of
-/// all four parameters (the generic augmented rhs), at a state with sticking and sliding nodes.
+/// The IMEX splits of the chain (the tight spots implicit; all friction implicit): their
+/// explicit and implicit parts (the latter at g = 0, i.e. f_I(y)) add up to the full right-hand
+/// side, for the state and for the sensitivity blocks of all four parameters (the generic
+/// augmented rhs), at a state with sticking and sliding nodes; and an implicit stage solves
+/// Y = Z + g f_I(Y), its sensitivity blocks σ = σ_Z + g(J_I σ + ∂f_I/∂p).
 #[test]
 fn the_imex_split_adds_up_to_the_full_rhs() {
     use drillprobe::drillstring::parameters::StringParameter as P;
     use drillprobe::numerics::imex::SplitSystem;
     let s = well_b_with_spot(1234.0);
     let dynamics = loop_of(&s, 24, SetpointProgram::ramp(4.0, 10.0));
-    let m = dynamics.n_states();
+    let n = dynamics.n_nodes();
     let params = ALL_STRING_PARAMETERS;
     let (y, sens, dy, ds) = augmented_at_mixed_state(&dynamics);
     let expected: Vec<f64> = dy.iter().chain(&ds).copied().collect();
-    for with_params in [false, true] {
-        let p: &[P] = if with_params { &params } else { &[] };
-        let split = dynamics.spot_split(p).unwrap();
-        let full: Vec<f64> = y
-            .iter()
-            .chain(if with_params { &sens[..] } else { &[] })
-            .copied()
-            .collect();
-        let (mut fe, mut fi) = (vec![0.0; full.len()], vec![0.0; full.len()]);
-        split.explicit_rhs(3.0, &full, &mut fe);
-        let mut z = full.clone();
-        split.solve_implicit(3.0, 0.0, &mut z, &mut fi).unwrap();
-        assert_eq!(z, full, "g = 0 leaves the stage");
-        let scale = expected.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for (k, (a, b)) in fe.iter().zip(&fi).enumerate() {
-            let diff = (a + b - expected[k]).abs();
-            assert!(
-                diff <= 1e-12 * scale,
-                "component {k}: {} vs {}",
-                a + b,
-                expected[k]
-            );
+    for wall in [false, true] {
+        for with_params in [false, true] {
+            let p: &[P] = if with_params { &params } else { &[] };
+            let split = dynamics.friction_split(p, wall).unwrap();
+            let full: Vec<f64> = y
+                .iter()
+                .chain(if with_params { &sens[..] } else { &[] })
+                .copied()
+                .collect();
+            let len = full.len();
+            let (mut fe, mut fi) = (vec![0.0; len], vec![0.0; len]);
+            split.explicit_rhs(3.0, &full, &mut fe);
+            let mut z = full.clone();
+            split.solve_implicit(3.0, 0.0, &mut z, &mut fi).unwrap();
+            assert_eq!(z, full, "g = 0 leaves the stage");
+            let scale = expected.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            for (k, (a, b)) in fe.iter().zip(&fi).enumerate() {
+                let diff = (a + b - expected[k]).abs();
+                assert!(
+                    diff <= 1e-12 * scale,
+                    "wall implicit {wall}, component {k}: {} vs {}",
+                    a + b,
+                    expected[k]
+                );
+            }
+            let implicit_nodes = (0..n).filter(|&i| fi[n + i] != 0.0).count();
+            if wall {
+                assert!(
+                    implicit_nodes > 2,
+                    "the wall friction is in the implicit part"
+                );
+            } else {
+                assert_eq!(implicit_nodes, 2, "only the spot's two nodes are implicit");
+            }
+            // an implicit stage solves Y = Z + g f_I(Y), its sensitivities the linear stage
+            let g = 2e-3;
+            let (mut stage, mut fi_stage) = (full.clone(), vec![0.0; len]);
+            split
+                .solve_implicit(3.0, g, &mut stage, &mut fi_stage)
+                .unwrap();
+            let (mut same, mut fi_at) = (stage.clone(), vec![0.0; len]);
+            split
+                .solve_implicit(3.0, 0.0, &mut same, &mut fi_at)
+                .unwrap();
+            let moved = (0..len).filter(|&k| stage[k] != full[k]).count();
+            assert!(moved >= 2, "the stage moved {moved} components");
+            for k in 0..len {
+                assert!(
+                    (stage[k] - (full[k] + g * fi_at[k])).abs() <= 1e-11 * (1.0 + full[k].abs()),
+                    "wall implicit {wall}, component {k}: {} vs {}",
+                    stage[k],
+                    full[k] + g * fi_at[k]
+                );
+                assert!(
+                    (fi_stage[k] - fi_at[k]).abs() <= 1e-9 * (1.0 + fi_at[k].abs()),
+                    "wall implicit {wall}, component {k}"
+                );
+            }
         }
-        assert!(
-            fi.iter().any(|v| *v != 0.0),
-            "the spot is in the implicit part"
-        );
-    }
-    // an implicit stage solves Y = Z + g f_I(Y)
-    let split = dynamics.spot_split(&[]).unwrap();
-    let g = 2e-3;
-    let (mut z, mut fi) = (y.clone(), vec![0.0; m]);
-    split.solve_implicit(3.0, g, &mut z, &mut fi).unwrap();
-    let (mut fe_z, mut fi_z) = (vec![0.0; m], vec![0.0; m]);
-    let mut same = z.clone();
-    split
-        .solve_implicit(3.0, 0.0, &mut same, &mut fi_z)
-        .unwrap();
-    split.explicit_rhs(3.0, &z, &mut fe_z);
-    for k in 0..m {
-        assert!(
-            (z[k] - (y[k] + g * fi_z[k])).abs() <= 1e-12 * (1.0 + y[k].abs()),
-            "component {k}"
-        );
-        assert!((fi[k] - fi_z[k]).abs() <= 1e-9 * (1.0 + fi_z[k].abs()));
     }
 }
 
@@ -422,11 +438,101 @@ fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
     );
 }
 
-/// The string operator's sensitivities with the IMEX integrator against central differences
-/// (the test of the Tsit45 operator, same tolerances).
+/// The string operator's sensitivities with both IMEX splits against central differences (the
+/// test of the Tsit45 operator, same tolerances).
 #[test]
 fn imex_string_operator_sensitivities_match_finite_differences() {
     let mut op = spotted_startup(30);
     op.settings.method = drillprobe::numerics::ode::OdeMethod::Imex;
     assert_string_sensitivities_match_finite_differences(&op);
+    op.settings.method = drillprobe::numerics::ode::OdeMethod::ImexWall;
+    assert_string_sensitivities_match_finite_differences(&op);
+}
+
+/// Well B in the reference's form (Kelvin–Voigt 2 ms, regularization 3 mrad/s; 40 elements), a
+/// 10 s ramp to 40 rpm and 25 s (the bit sticks, breaks away at ~11 s and sticks again): with
+/// every friction term implicit the IMEX method is not held by the sticking nodes (their slope
+/// F_i/ω_ε is a rate of ~1e4 1/s): it takes under a third of Tsit45's steps at the same
+/// tolerance (6928 against 56 738 when written), and its surface torque and bit speed stay within 0.5 % of their ranges of a tight
+/// BDF run (rtol 1e-9).
+#[test]
+fn imex_wall_is_not_held_by_the_sticking_nodes() {
+    use drillprobe::drillstring::ModelForm;
+    use drillprobe::numerics::ode::OdeMethod;
+    let s = ModelForm {
+        kelvin_voigt_s: Some(0.002),
+        external_damping_rate_per_s: Some(0.0),
+        regularization_speed_rad_s: Some(0.003),
+    }
+    .apply(&well_b(BhaConvention::Sections))
+    .unwrap();
+    let dynamics = loop_of(
+        &s,
+        40,
+        SetpointProgram::ramp(40.0 * std::f64::consts::PI / 30.0, 10.0),
+    );
+    let run = |method, tol: f64| {
+        let r = dynamics.simulate(
+            None,
+            25.0,
+            0.05,
+            IntegratorSettings {
+                rtol: tol,
+                atol: tol,
+                method,
+                ..Default::default()
+            },
+        );
+        assert!(
+            matches!(
+                r.status,
+                drillprobe::numerics::ode::IntegrationStatus::Completed
+            ),
+            "{method:?}: {:?}",
+            r.status
+        );
+        r
+    };
+    let reference = run(OdeMethod::Bdf, 1e-9);
+    let imex = run(OdeMethod::ImexWall, 1e-6);
+    let tsit = run(OdeMethod::Tsit45, 1e-6);
+    let stuck = reference
+        .bit_speed_rad_s
+        .iter()
+        .filter(|w| w.abs() < 0.1)
+        .count();
+    assert!(stuck > 100, "the bit sticks ({stuck} of 501 samples)");
+    let range = |v: &[f64]| {
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            - v.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    for (name, a, b) in [
+        (
+            "surface torque",
+            &imex.surface_torque_n_m,
+            &reference.surface_torque_n_m,
+        ),
+        (
+            "bit speed",
+            &imex.bit_speed_rad_s,
+            &reference.bit_speed_rad_s,
+        ),
+    ] {
+        let worst = a
+            .iter()
+            .zip(b.iter())
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.005 * range(b),
+            "{name}: worst difference {worst} against a range of {}",
+            range(b)
+        );
+    }
+    assert!(
+        3 * imex.counters.steps < tsit.counters.steps,
+        "IMEX (all friction implicit) {} steps, Tsit45 {}",
+        imex.counters.steps,
+        tsit.counters.steps
+    );
 }

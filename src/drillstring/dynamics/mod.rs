@@ -13,13 +13,13 @@
 //! integrated), T_s a tight spot's static level at depth d_s, φ_{s,i} the linear shape
 //! functions of its element (ω(d_s) = Σ_i φ_{s,i} ω_i, see [`super::chain`]) and f the
 //! Coulomb–Stribeck shape ([`super::wall_friction`]). Surface signals: τ (the drive torque)
-//! and ω_0. The parameter sensitivities are in [`sensitivities`], the IMEX split of the tight
-//! spots in [`spot_split`].
+//! and ω_0. The parameter sensitivities are in [`sensitivities`], the IMEX split (all friction
+//! and the node damping implicit) in [`friction_split`].
 
+mod friction_split;
 mod sensitivities;
-mod spot_split;
 
-pub use spot_split::SpotSplit;
+pub use friction_split::FrictionSplit;
 
 use faer::complex::Complex;
 
@@ -35,6 +35,20 @@ use crate::numerics::ode::{
     integrate_in_phases, integrate_ode, IntegrationStatus, IntegratorCounters, IntegratorSettings,
     OdeMethod, PhaseSolution,
 };
+
+/// Which terms of the right-hand side [`StringDynamics::state_rhs`] evaluates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum RhsTerms {
+    /// Everything.
+    All,
+    /// Everything but the tight spots (the explicit part of [`FrictionSplit`] with the wall
+    /// friction explicit).
+    NoSpots,
+    /// The chain's elastic and internal (Kelvin–Voigt) torques, the drive and the controller:
+    /// no wall friction, no node damping, no tight spots (the explicit part of
+    /// [`FrictionSplit`] with the wall friction implicit).
+    Conservative,
+}
 
 /// What the sensitivities reuse of a right-hand side ([`StringDynamics`]' state rows): per
 /// node the law's shape and the slope of friction + damping, per tight spot its friction slope.
@@ -167,16 +181,18 @@ impl StringDynamics {
     /// integrals). Returns the controller's (τ, whether the integral runs, ∂τ/∂ω_0, ∂τ/∂z) and
     /// the friction and damping powers. With `slopes`, also fills what the sensitivities reuse:
     /// each node's law shape (also where μ_s = 0 but the normal moment is not: ∂/∂μ_s needs it),
-    /// its friction + damping slope, each tight spot's friction slope. Without `spots`, the
-    /// tight spots are left out (the explicit part of [`SpotSplit`]).
+    /// its friction + damping slope, each tight spot's friction slope. With
+    /// [`RhsTerms::Conservative`] the friction and node-damping terms are left out (their
+    /// slopes and powers are 0), with [`RhsTerms::NoSpots`] the tight spots.
     fn state_rhs(
         &self,
         t: f64,
         y: &[f64],
         dy: &mut [f64],
         mut slopes: Option<&mut FrictionSlopes>,
-        spots: bool,
+        terms: RhsTerms,
     ) -> ((f64, bool, f64, f64), f64, f64) {
+        let (wall, all) = (terms != RhsTerms::Conservative, terms == RhsTerms::All);
         let n = self.n_nodes();
         let (theta, omega) = (&y[..n], &y[n..2 * n]);
         let controller = self.controller(t, y);
@@ -186,6 +202,10 @@ impl StringDynamics {
         dy[..n].copy_from_slice(omega);
         let (mut p_fric, mut p_damp) = (0.0, p_internal);
         for i in 0..n {
+            if !wall {
+                dy[n + i] = -elastic[i] / self.mass[i];
+                continue;
+            }
             let level = self.chain.node_static_friction_n_m[i];
             let damping = self.chain.node_damping_n_m_s[i];
             let need_shape = slopes.is_some() && self.chain.node_normal_moment_n_m[i] != 0.0;
@@ -208,11 +228,10 @@ impl StringDynamics {
             p_fric += f * omega[i];
             p_damp += c * omega[i];
         }
-        let active = if spots {
-            self.chain.tight_spots.len()
-        } else {
-            0
-        };
+        if !wall {
+            dy[n] += tau / self.mass[0];
+        }
+        let active = if all { self.chain.tight_spots.len() } else { 0 };
         for (k, spot) in self.chain.tight_spots.iter().enumerate().take(active) {
             let (w, f, df) = self.spot_friction(spot, omega);
             let (e, share) = (spot.element, spot.weight);
@@ -234,7 +253,7 @@ impl StringDynamics {
     /// dy/dt.
     pub fn rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) {
         let n = self.n_nodes();
-        let ((tau, ..), p_fric, p_damp) = self.state_rhs(t, y, dy, None, true);
+        let ((tau, ..), p_fric, p_damp) = self.state_rhs(t, y, dy, None, RhsTerms::All);
         let omega = &y[n..2 * n];
         if self.track_work {
             dy[2 * n + 1] = tau * omega[0];
@@ -405,20 +424,22 @@ impl StringDynamics {
         let steps = (t_end_s / sample_s).round() as usize;
         let times: Vec<f64> = (0..=steps).map(|k| k as f64 * sample_s).collect();
         let split = match settings.method {
-            OdeMethod::Imex => match self.spot_split(&[]) {
-                Ok(split) => Some(split),
-                Err(reason) => {
-                    return self.trajectory(
-                        vec![y],
-                        &times,
-                        IntegratorCounters::default(),
-                        IntegrationStatus::Failed {
-                            time_s: 0.0,
-                            reason,
-                        },
-                    )
+            OdeMethod::Imex | OdeMethod::ImexWall => {
+                match self.friction_split(&[], settings.method == OdeMethod::ImexWall) {
+                    Ok(split) => Some(split),
+                    Err(reason) => {
+                        return self.trajectory(
+                            vec![y],
+                            &times,
+                            IntegratorCounters::default(),
+                            IntegrationStatus::Failed {
+                                time_s: 0.0,
+                                reason,
+                            },
+                        )
+                    }
                 }
-            },
+            }
             _ => None,
         };
         let phases = setpoint_phases(&self.setpoint, t_end_s, &times);

@@ -1,7 +1,7 @@
 //! The closed loop's parameter sensitivities: ∂f/∂p, ∂τ/∂y, the augmented right-hand side
 //! with the friction laws evaluated once, and the loop as a [`SurfaceLoop`].
 
-use super::{FrictionSlopes, SpotSplit, StringDynamics, StringParameter};
+use super::{FrictionSlopes, FrictionSplit, RhsTerms, StringDynamics, StringParameter};
 use crate::drillstring::chain::ChainSpot;
 use crate::drillstring::setpoint::SetpointProgram;
 use crate::drillstring::surface_loop::{
@@ -18,6 +18,16 @@ impl StringDynamics {
     /// ∂/∂d moves both the share and the speed it sees).
     pub fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
         self.wall_parameter_derivative(p, y, out);
+        self.add_spot_parameter_derivative(p, y, out);
+    }
+
+    /// Adds the tight spots' part of [`Self::parameter_derivative`] to `out`.
+    pub(super) fn add_spot_parameter_derivative(
+        &self,
+        p: StringParameter,
+        y: &[f64],
+        out: &mut [f64],
+    ) {
         let n = self.n_nodes();
         let omega = &y[n..2 * n];
         for (k, spot) in self.chain.tight_spots.iter().enumerate() {
@@ -28,7 +38,7 @@ impl StringDynamics {
     }
 
     /// The wall-friction part of [`Self::parameter_derivative`] (0 for a spot's depth and level).
-    fn wall_parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+    pub(super) fn wall_parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
         out.iter_mut().for_each(|o| *o = 0.0);
         let n = self.n_nodes();
         let omega = &y[n..2 * n];
@@ -145,16 +155,22 @@ impl SurfaceLoop for StringDynamics {
             // the work integrals' rows need the friction values too: the generic path
             return generic_augmented_rhs(self, t, y, params, sens, dy, dsens);
         }
-        self.fused_augmented_rhs(t, y, params, sens, dy, dsens, true)
+        self.fused_augmented_rhs(t, y, params, sens, dy, dsens, RhsTerms::All)
     }
-    fn imex_split(&self, params: &[StringParameter]) -> Result<Box<dyn SplitSystem + '_>, String> {
-        Ok(Box::new(self.spot_split(params)?))
+    fn imex_split(
+        &self,
+        params: &[StringParameter],
+        wall_implicit: bool,
+    ) -> Result<Box<dyn SplitSystem + '_>, String> {
+        Ok(Box::new(self.friction_split(params, wall_implicit)?))
     }
 }
 
 impl StringDynamics {
     /// [`SurfaceLoop::augmented_rhs`] with the friction laws evaluated once (no work
-    /// integrals); without `spots` the tight spots are left out of f, J s_q and ∂f/∂p_q.
+    /// integrals); with [`RhsTerms::NoSpots`] the tight spots are left out of f, J s_q and
+    /// ∂f/∂p_q, with [`RhsTerms::Conservative`] all friction and the node damping (every
+    /// parameter is a friction parameter: ∂f/∂p_q = 0 then).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn fused_augmented_rhs(
         &self,
@@ -164,7 +180,7 @@ impl StringDynamics {
         sens: &[f64],
         dy: &mut [f64],
         dsens: &mut [f64],
-        spots: bool,
+        terms: RhsTerms,
     ) {
         let n = self.n_nodes();
         let m = self.n_states();
@@ -174,14 +190,11 @@ impl StringDynamics {
             spot: vec![0.0; self.chain.tight_spots.len()],
         };
         let ((_, integrating, dtau_dw0, dtau_dz), _, _) =
-            self.state_rhs(t, y, dy, Some(&mut slopes), spots);
+            self.state_rhs(t, y, dy, Some(&mut slopes), terms);
         let mut elastic = vec![0.0; n];
         let mut col = vec![0.0; m];
-        let active = if spots {
-            self.chain.tight_spots.len()
-        } else {
-            0
-        };
+        let all = terms == RhsTerms::All;
+        let active = if all { self.chain.tight_spots.len() } else { 0 };
         for (q, p) in params.iter().enumerate() {
             let s = &sens[q * m..(q + 1) * m];
             let o = &mut dsens[q * m..(q + 1) * m];
@@ -199,19 +212,19 @@ impl StringDynamics {
                 o[n + e + 1] -= share * df * dw / self.mass[e + 1];
             }
             o[2 * n] = if integrating { -s[n] } else { 0.0 };
-            match (*p, spots) {
-                (StringParameter::WallFrictionCoefficient, _) => {
+            match (terms, *p) {
+                (RhsTerms::Conservative, _) => {}
+                (_, StringParameter::WallFrictionCoefficient) => {
                     for i in 0..n {
                         o[n + i] -=
                             self.chain.node_normal_moment_n_m[i] * slopes.shape[i] / self.mass[i];
                     }
                 }
-                (StringParameter::TightSpotDepth | StringParameter::TightSpotLevel, false) => {}
-                (_, true) => {
+                (RhsTerms::All, _) => {
                     self.parameter_derivative(*p, y, &mut col);
                     o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
                 }
-                (_, false) => {
+                (RhsTerms::NoSpots, _) => {
                     self.wall_parameter_derivative(*p, y, &mut col);
                     o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
                 }
@@ -219,29 +232,18 @@ impl StringDynamics {
         }
     }
 
-    /// The chain split for the IMEX integrator ([`SpotSplit`]) with sensitivities to `params`.
-    /// Refused with the work integrals tracked, or when two tight spots share a node (their
-    /// stage equations would couple).
-    pub fn spot_split(&self, params: &[StringParameter]) -> Result<SpotSplit<'_>, String> {
+    /// The chain split for the IMEX integrator ([`FrictionSplit`]) with sensitivities to
+    /// `params`: the tight spots implicit, and the wall friction and node damping too with
+    /// `wall_implicit`. Refused with the work integrals tracked, or when two tight spots share
+    /// a node (their stage equations would couple).
+    pub fn friction_split(
+        &self,
+        params: &[StringParameter],
+        wall_implicit: bool,
+    ) -> Result<FrictionSplit<'_>, String> {
         if self.track_work {
             return Err("the IMEX split does not carry the work integrals".into());
         }
-        let mut nodes: Vec<usize> = self
-            .chain
-            .tight_spots
-            .iter()
-            .flat_map(|s| [s.element, s.element + 1])
-            .collect();
-        nodes.sort_unstable();
-        if nodes.windows(2).any(|w| w[0] == w[1]) {
-            return Err(
-                "two tight spots share a chain node: the IMEX split solves one spot at a time"
-                    .into(),
-            );
-        }
-        Ok(SpotSplit {
-            model: self,
-            params: params.to_vec(),
-        })
+        FrictionSplit::new(self, params, wall_implicit)
     }
 }

@@ -56,7 +56,7 @@ where
         phases: 1,
         ..Default::default()
     };
-    if settings.method == OdeMethod::Imex {
+    if settings.method.is_imex() {
         return OdeSolution::failed(
             IntegratorCounters::default(),
             OdeFailure::new(
@@ -143,7 +143,7 @@ where
             match settings.method {
                 OdeMethod::Bdf => run!(problem.bdf::<$LS>()),
                 OdeMethod::Tsit45 => run!(problem.tsit45()),
-                OdeMethod::Imex => unreachable!("refused above"),
+                OdeMethod::Imex | OdeMethod::ImexWall => unreachable!("refused above"),
             }
         }};
     }

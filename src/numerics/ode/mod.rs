@@ -60,8 +60,30 @@ pub enum OdeMethod {
     Tsit45,
     /// drillprobe's additive Runge–Kutta ARK4(3)6L[2]SA ([`crate::numerics::imex`]): the
     /// stiff components of a split system implicit, the rest explicit. Not for a plain
-    /// right-hand side ([`integrate_ode`] refuses it).
+    /// right-hand side ([`integrate_ode`] refuses it). On a string: the tight spots implicit.
     Imex,
+    /// The same method with every friction term implicit (a string's wall friction and node
+    /// damping too): for long stick-slip runs with a small regularization speed, where sticking
+    /// nodes would hold the explicit part far below the chain's wave limit. Costs a scalar
+    /// Newton solve per node and stage, so it loses where the nodes mostly slide.
+    ImexWall,
+}
+
+impl OdeMethod {
+    /// Whether it is one of the additive (IMEX) variants.
+    pub fn is_imex(self) -> bool {
+        matches!(self, Self::Imex | Self::ImexWall)
+    }
+
+    /// The name a study file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bdf => "bdf",
+            Self::Tsit45 => "tsit45",
+            Self::Imex => "imex",
+            Self::ImexWall => "imex_wall",
+        }
+    }
 }
 
 impl Default for IntegratorSettings {

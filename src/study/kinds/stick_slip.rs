@@ -39,8 +39,7 @@ fn run_stick_slip(
     string: &DrillString,
     spec: &StickSlipSpec,
     elements: usize,
-    method: OdeMethod,
-    rtol: f64,
+    (method, rtol, atol): (OdeMethod, f64, f64),
     label: &str,
 ) -> Result<(StickSlipRun, crate::drillstring::dynamics::StringTrajectory), Error> {
     let sim = &spec.simulation;
@@ -56,7 +55,7 @@ fn run_stick_slip(
     )?;
     let settings = IntegratorSettings {
         rtol,
-        atol: sim.atol,
+        atol,
         method,
         ..Default::default()
     };
@@ -86,11 +85,12 @@ pub fn stick_slip(study: &Study, spec: &StickSlipSpec) -> Result<StudyOutput, Er
     let string = study.drill_string()?;
     let sim = &spec.simulation;
     let mut out = StudyOutput::default();
-    let (main, traj) = run_stick_slip(string, spec, sim.elements, sim.method, sim.rtol, "main")?;
+    let integrator = (sim.method, sim.rtol, sim.atol);
+    let (main, traj) = run_stick_slip(string, spec, sim.elements, integrator, "main")?;
     let mut runs = vec![main];
     let mut doubled_traj = None;
     if let Some(n) = sim.convergence_elements.filter(|&n| n > 0) {
-        let (run, t) = run_stick_slip(string, spec, n, sim.method, sim.rtol, "convergence")?;
+        let (run, t) = run_stick_slip(string, spec, n, integrator, "convergence")?;
         runs.push(run);
         doubled_traj = Some(t);
     }
@@ -100,8 +100,11 @@ pub fn stick_slip(study: &Study, spec: &StickSlipSpec) -> Result<StudyOutput, Er
                 string,
                 spec,
                 c.elements.unwrap_or(sim.elements),
-                c.method,
-                c.rtol,
+                (
+                    c.method,
+                    c.rtol,
+                    c.atol.unwrap_or(sim.atol * c.rtol / sim.rtol),
+                ),
                 &format!("compare_{}", k + 1),
             )?
             .0,
@@ -167,11 +170,7 @@ fn metrics_table(runs: &[StickSlipRun], clamped_hz: f64, free_hz: f64) -> Table 
         )
         .with(
             "method",
-            ColumnData::Str(
-                runs.iter()
-                    .map(|r| format!("{:?}", r.method).to_lowercase())
-                    .collect(),
-            ),
+            ColumnData::Str(runs.iter().map(|r| r.method.name().to_string()).collect()),
         )
         .with(
             "rtol",

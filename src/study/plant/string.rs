@@ -154,13 +154,14 @@ impl Plant for StringPlant {
                     .form()
                     .apply(&self.string)
                     .map_err(|e| Error::Run(format!("model_forms `{}`: {e}", f.name)))?;
+                let mut sections = self.sections.clone();
+                if let (Some(method), Some(estimator)) = (f.method, sections.estimator.as_mut()) {
+                    estimator.method = method;
+                }
                 Ok((
                     f.name.clone(),
                     crate::drillstring::ModelForm::describe(&string),
-                    Self {
-                        string,
-                        sections: self.sections.clone(),
-                    },
+                    Self { string, sections },
                 ))
             })
             .collect()

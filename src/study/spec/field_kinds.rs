@@ -267,6 +267,9 @@ pub struct IntegratorChoice {
     pub method: OdeMethod,
     /// Relative tolerance.
     pub rtol: f64,
+    /// Absolute tolerance (default: the main run's scaled by this rtol over the main's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
     /// Elements (default: the main run's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub elements: Option<usize>,
@@ -519,6 +522,12 @@ impl StickSlipSpec {
         for c in &s.compare {
             if let Some(n) = c.elements {
                 check_elements(n, "simulation.compare")?;
+            }
+            if let Some(a) = c.atol.filter(|a| !(*a > 0.0 && a.is_finite())) {
+                return Err((
+                    "simulation.compare".into(),
+                    format!("atol {a}: must be > 0"),
+                ));
             }
         }
         if !(s.atol > 0.0 && s.atol.is_finite()) {

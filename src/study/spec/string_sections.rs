@@ -98,8 +98,9 @@ pub struct FieldEstimatorSection {
     /// rest only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub modes: Option<usize>,
-    /// Integrator: `tsit45` (the default), `imex` (the tight spots implicit: FE chain only) or
-    /// `bdf` (stiff friction: a small regularization speed).
+    /// Integrator: `tsit45` (the default), `imex` (the tight spots implicit: FE chain only),
+    /// `imex_wall` (all friction implicit: FE chain only) or `bdf` (stiff friction: a small
+    /// regularization speed).
     #[serde(default = "default_method")]
     pub method: OdeMethod,
     /// Relative tolerance.
@@ -161,6 +162,10 @@ pub struct NamedModelForm {
     /// Friction regularization speed [rad/s].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub regularization_speed_rad_s: Option<f64>,
+    /// The estimator's integrator for this variant (default: `[estimator]`'s): a small
+    /// regularization wants `imex_wall` or `bdf` where a smooth one runs faster explicitly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<OdeMethod>,
 }
 
 impl NamedModelForm {
@@ -291,6 +296,13 @@ impl PlantSections for StringSections {
             f.form()
                 .check()
                 .map_err(|(key, reason)| (format!("model_forms[{k}].{key}"), reason))?;
+            let modal = self.estimator.as_ref().is_some_and(|e| e.modes.is_some());
+            if modal && f.method.is_some_and(OdeMethod::is_imex) {
+                return Err((
+                    format!("model_forms[{k}].method"),
+                    "the IMEX methods are implemented for the FE chain, not the modal operator (estimator.modes)".into(),
+                ));
+            }
         }
         match (&self.estimator, uses_estimator) {
             (Some(e), true) => e.validate().map_err(in_section("estimator"))?,
@@ -583,7 +595,7 @@ impl FieldEstimatorSection {
     pub fn validate(&self) -> Result<(), KeyError> {
         check_elements(self.elements, "elements")?;
         check_tolerance(self.rtol, "rtol")?;
-        if self.method == OdeMethod::Imex && self.modes.is_some() {
+        if self.method.is_imex() && self.modes.is_some() {
             return Err((
                 "method".into(),
                 "imex is implemented for the FE chain, not the modal operator (estimator.modes)"
