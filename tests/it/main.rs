@@ -25,6 +25,7 @@ mod paper_figures;
 mod plant_seam;
 mod recording_layout;
 mod sensitivities;
+mod several_contacts;
 mod signal_spectra;
 mod study_files;
 mod study_runs;

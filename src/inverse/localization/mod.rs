@@ -44,12 +44,14 @@ pub mod report;
 mod run;
 pub mod screening;
 pub mod settings;
+pub mod several;
 mod shortlist;
 mod zoom;
 
 pub use report::*;
 pub use screening::{local_minima, screen, Screening};
 pub use settings::{LocalizationSettings, ScreeningMode, ZoomExtent, ZoomWhen};
+pub use several::{localize_several, CountRow, JointContact, SeveralContacts, SeveralSettings};
 
 use crate::forward::{ContactOperator, Unknown};
 use crate::measurement::MeasuredData;

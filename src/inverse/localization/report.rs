@@ -240,6 +240,13 @@ pub struct StageSeconds {
     pub uncertainty: f64,
 }
 
+impl StageSeconds {
+    /// The whole localization [s].
+    pub fn total(&self) -> f64 {
+        self.null + self.screening + self.refinement + self.profile + self.uncertainty
+    }
+}
+
 /// The retry of a best refinement that stopped short of convergence, at tighter tolerances
 /// (`LocalizationSettings::stalled_rtol_factor`).
 #[derive(Debug, Clone, PartialEq)]

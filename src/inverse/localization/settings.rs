@@ -210,6 +210,28 @@ pub struct LocalizationSettings {
     /// Eigenvalue cut of the pseudo-inverses of the intervals (fraction of the largest).
     #[serde(default = "default_eigenvalue_cut")]
     pub eigenvalue_cut: f64,
+    /// The most contacts sequential detection reports ([`super::several`]); 1: one contact,
+    /// as a single localization.
+    #[serde(default = "default_max_contacts")]
+    pub max_contacts: usize,
+    /// A further contact closer than this fraction of the length to a found one is not new.
+    #[serde(default = "default_contact_separation")]
+    pub contact_separation: f64,
+    /// How far (fraction of the length) a found contact may move when it is refitted with the
+    /// next one (1: anywhere; a first contact fitted to two is a compromise between them and
+    /// must be free to move to one of them).
+    #[serde(default = "default_refit_window")]
+    pub refit_window: f64,
+}
+
+fn default_max_contacts() -> usize {
+    1
+}
+fn default_contact_separation() -> f64 {
+    0.05
+}
+fn default_refit_window() -> f64 {
+    1.0
 }
 
 fn default_candidates() -> usize {
@@ -316,6 +338,9 @@ impl Default for LocalizationSettings {
             lm: LmSettings::default(),
             noise_floor_gain: default_noise_floor_gain(),
             eigenvalue_cut: default_eigenvalue_cut(),
+            max_contacts: default_max_contacts(),
+            contact_separation: default_contact_separation(),
+            refit_window: default_refit_window(),
         }
     }
 }
@@ -326,6 +351,21 @@ impl LocalizationSettings {
         let err = |k: &str, r: &str| Err((k.to_string(), r.to_string()));
         if !(4..=200).contains(&self.candidates) {
             return err("candidates", "must lie in 4..=200");
+        }
+        if !(1..=4).contains(&self.max_contacts) {
+            return err("max_contacts", "must lie in 1..=4");
+        }
+        if !(self.contact_separation > 0.0 && self.contact_separation < 0.5) {
+            return err(
+                "contact_separation",
+                "must lie in (0, 0.5) (a fraction of the length)",
+            );
+        }
+        if !(self.refit_window > 0.0 && self.refit_window <= 1.0) {
+            return err(
+                "refit_window",
+                "must lie in (0, 1] (a fraction of the length)",
+            );
         }
         if !(self.range[0] > 0.0 && self.range[0] < self.range[1] && self.range[1] < 1.0) {
             return err("range", "need 0 < range[0] < range[1] < 1 (fractions of l)");

@@ -79,6 +79,12 @@ pub fn run<P: Plant>(
         .map_err(|(k, r)| Error::Run(format!("noise.{k}: {r}")))?;
     let plan = P::Sections::information_plan(&mut spec.information.clone(), length)
         .map_err(|(k, r)| Error::Run(format!("information.{k}: {r}")))?;
+    if !spec.information.pair_separations_m.is_empty() && P::MAX_CONTACTS < 2 {
+        return Err(Error::Run(format!(
+            "information.pair_separations_m: this plant's parameters name one {}",
+            words.contact
+        )));
+    }
     let protocols = plant.protocols()?;
     let mut cases = Vec::new();
     for (name, protocol) in &protocols {
@@ -160,6 +166,10 @@ pub fn run<P: Plant>(
     ));
     summarize(&words, length, protocols.len() > 1, &rows, &mut out);
     out.tables.push(table(&words, length, &rows));
+    if !spec.information.pair_separations_m.is_empty() {
+        let table = resolution::<P>(&plant, spec, &plan, &protocols, &noise, &mut out)?;
+        out.tables.push(table);
+    }
     out.record.push(plant.schematic());
     Ok(out)
 }
@@ -243,4 +253,133 @@ fn table(words: &PlantWords, length: f64, rows: &[Row]) -> Table {
             ColumnData::Bool(rows.iter().map(|r| r.sigma_x < length).collect()),
         )
         .with(words.length_column, f(&|_| length))
+}
+
+/// The resolution limit of two contacts (issue 33): per protocol, nuisance set, level and
+/// separation d, the Cramér–Rao bound of both positions and levels with the pair at c ± d/2,
+/// σ_d of the separation (σ₁² + σ₂² − 2ρσ₁σ₂)^½, and whether the two are told apart
+/// (d > 3 σ_d). Table `resolution`.
+fn resolution<P: Plant>(
+    plant: &P,
+    spec: &InformationSpec<P::Sections>,
+    plan: &crate::study::spec::sections::InformationPlan<<P::Sections as PlantSections>::Parameter>,
+    protocols: &[(String, P::Protocol)],
+    noise: &NoiseModel,
+    out: &mut StudyOutput,
+) -> Result<Table, Error> {
+    let info = &spec.information;
+    let length = plant.length_m();
+    let centre = info.pair_center_m.unwrap_or(0.5 * length);
+    for &d in &info.pair_separations_m {
+        if !(d > 0.0 && centre - 0.5 * d > 0.0 && centre + 0.5 * d < length) {
+            return Err(Error::Run(format!(
+                "information.pair_separations_m: {d} m about {centre} m leaves the length (0, {length}) m"
+            )));
+        }
+    }
+    let mut cases = Vec::new();
+    for (name, protocol) in protocols {
+        for set in &plan.nuisance_sets {
+            for &level in &plan.levels_n_m {
+                for &d in &info.pair_separations_m {
+                    cases.push((name.clone(), protocol, set.clone(), level, d));
+                }
+            }
+        }
+    }
+    type PairRow = (String, String, f64, f64, [f64; 5]);
+    let rows: Vec<Result<PairRow, Error>> = cases
+        .par_iter()
+        .map(|(name, protocol, set, level, d)| {
+            let contacts = [
+                TruthContact {
+                    coordinate_m: centre - 0.5 * d,
+                    level_n_m: *level,
+                },
+                TruthContact {
+                    coordinate_m: centre + 0.5 * d,
+                    level_n_m: *level,
+                },
+            ];
+            let op = plant.truth_operator(protocol, &contacts)?;
+            let channels = weights(&op, noise)?;
+            let mut wrt = vec![
+                op.contact_position(0),
+                op.contact_level(0),
+                op.contact_position(1),
+                op.contact_level(1),
+            ];
+            wrt.extend(set.iter().copied());
+            let crb = cramer_rao(&op, &channels, &wrt)?;
+            let (s1, s2, rho) = (crb.std[0], crb.std[2], crb.correlation[0][2]);
+            let sd = (s1 * s1 + s2 * s2 - 2.0 * rho * s1 * s2).max(0.0).sqrt();
+            Ok((
+                name.clone(),
+                set_name(set),
+                *level,
+                *d,
+                [s1, s2, rho, sd, crb.std[1].max(crb.std[3]) / level],
+            ))
+        })
+        .collect();
+    let mut kept = Vec::new();
+    for (r, (name, _, _, level, d)) in rows.into_iter().zip(&cases) {
+        match r {
+            Ok(row) => kept.push(row),
+            Err(e) => out.warnings.push(format!(
+                "no resolution bound at separation {d} m, level {level} N m ({name}): {e}"
+            )),
+        }
+    }
+    let w = P::WORDS;
+    let f = |i: usize| ColumnData::F64(kept.iter().map(|r| r.4[i]).collect());
+    let resolved: Vec<bool> = kept.iter().map(|r| r.3 > 3.0 * r.4[3]).collect();
+    let mut groups: Vec<(String, String, f64)> = Vec::new();
+    for r in &kept {
+        if !groups
+            .iter()
+            .any(|g| g.0 == r.0 && g.1 == r.1 && g.2 == r.2)
+        {
+            groups.push((r.0.clone(), r.1.clone(), r.2));
+        }
+    }
+    for (name, set, level) in groups {
+        let smallest = kept
+            .iter()
+            .zip(&resolved)
+            .filter(|(r, ok)| r.0 == name && r.1 == set && r.2 == level && **ok)
+            .map(|(r, _)| r.3)
+            .fold(f64::INFINITY, f64::min);
+        out.notes.push(w.say(&format!(
+            "resolution ({name}, nuisance {set}, both contacts at {level} N m, centred on {centre:.3} m): the smallest separation told apart (d > 3 sigma_d) is {}",
+            if smallest.is_finite() {
+                format!("{smallest:.3} m")
+            } else {
+                "none of those given".into()
+            }
+        )));
+    }
+    Ok(Table::new("resolution")
+        .with(
+            "protocol",
+            ColumnData::Str(kept.iter().map(|r| r.0.clone()).collect()),
+        )
+        .with(
+            "nuisance",
+            ColumnData::Str(kept.iter().map(|r| r.1.clone()).collect()),
+        )
+        .with(
+            "level_n_m",
+            ColumnData::F64(kept.iter().map(|r| r.2).collect()),
+        )
+        .with(
+            "separation_m",
+            ColumnData::F64(kept.iter().map(|r| r.3).collect()),
+        )
+        .with(w.column("sigma_", "_1_m"), f(0))
+        .with(w.column("sigma_", "_2_m"), f(1))
+        .with(w.column("correlation_", "_1_2"), f(2))
+        .with("sigma_separation_m", f(3))
+        .with("sigma_level_rel_max", f(4))
+        .with("resolved", ColumnData::Bool(resolved)))
 }

@@ -66,6 +66,7 @@ impl Plant for BenchPlant {
     type Operator = BenchOperator;
     type Protocol = Experiment;
 
+    const MAX_CONTACTS: usize = 4;
     const WORDS: PlantWords = PlantWords {
         contact: "contact",
         coordinate: "position",

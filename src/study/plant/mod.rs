@@ -176,6 +176,9 @@ pub trait Plant: Sized + Sync {
 
     /// Its words.
     const WORDS: PlantWords;
+    /// The most contacts its estimator carries with their own parameters (sequential
+    /// detection needs more than one).
+    const MAX_CONTACTS: usize;
 
     /// The plant of a loaded study.
     fn new(study: &Study, sections: &Self::Sections) -> Result<Self, Error>;

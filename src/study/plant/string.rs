@@ -134,6 +134,8 @@ impl Plant for StringPlant {
     type Operator = StringOperator;
     type Protocol = StringProtocol;
 
+    // the string's parameters name one tight spot (depth and level of the first)
+    const MAX_CONTACTS: usize = 1;
     const WORDS: PlantWords = PlantWords {
         contact: "tight spot",
         coordinate: "depth",

@@ -570,6 +570,13 @@ pub struct InformationSection {
     /// `nuisance_sets = [[], ["wall_friction_coefficient"]]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub with_friction_free: Option<bool>,
+    /// The resolution limit of two contacts: their separations [m] (table `resolution`; each
+    /// pair at every level, centred on `pair_center_m`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pair_separations_m: Vec<f64>,
+    /// Where the pairs are centred [m] (default: mid-length).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair_center_m: Option<f64>,
 }
 
 /// An information plan: the coordinates, levels and nuisance sets of an `[information]`.

@@ -8,6 +8,7 @@
 mod answer;
 mod report;
 mod selection;
+mod several;
 
 pub use report::{result_table, write_report};
 
@@ -51,7 +52,42 @@ pub fn run<P: Plant>(
     let variants = plant.model_variants()?;
     let spinner = crate::progress::spinner(&format!("{}: localization", study.name));
     let stage = |s: &str| crate::progress::stage(&spinner, &format!("{}: {s}", study.name));
-    let report = if variants.is_empty() {
+    let max_contacts = spec.localization.max_contacts;
+    if max_contacts > P::MAX_CONTACTS {
+        return Err(Error::Run(format!(
+            "localization.max_contacts = {max_contacts}: this plant's estimator carries at most {} {}{} with its own parameters",
+            P::MAX_CONTACTS,
+            words.contact,
+            if P::MAX_CONTACTS == 1 { "" } else { "s" }
+        )));
+    }
+    if max_contacts > 1 && !variants.is_empty() {
+        return Err(Error::Run(
+            "localization.max_contacts > 1 with [[model_forms]]: model selection runs one contact"
+                .into(),
+        ));
+    }
+    let report = if max_contacts > 1 {
+        let Estimators {
+            estimator,
+            reference,
+        } = plant.estimators(&record, &nuisance)?;
+        let found = crate::inverse::localization::localize_several(
+            &estimator,
+            Some(&reference),
+            record.data.clone(),
+            nuisance,
+            calibration,
+            &spec.localization,
+            &crate::inverse::localization::SeveralSettings::new(
+                &spec.localization,
+                plant.length_m(),
+            ),
+            &stage,
+        );
+        several::write_count(&words, &found, record.truth.as_ref(), &mut out);
+        found.into_reported()
+    } else if variants.is_empty() {
         let Estimators {
             estimator,
             reference,

@@ -1,0 +1,546 @@
+//! Several contacts at once: sequential detection. After the best k-contact fit, the
+//! localization ([`super::localize`]) is run again for one more contact with the k found ones
+//! as nuisance (their positions and levels refitted with the new one at every stage: the null
+//! fit of that run is the joint k-contact fit, its screening starts from that fit's residual,
+//! its profile is the new contact's misfit with the others refitted). The (k+1)-th contact is
+//! accepted when that run's likelihood-ratio test against the k-contact fit passes (χ²(2) at
+//! the settings' false-alarm probability, residual variance scaled) and it lies farther than
+//! the stated separation from every found contact; else the count stops at k.
+//!
+//! Where the found contacts start in the next run: a one-contact fit to two contacts is a
+//! compromise between them (the best single position of a two-contact record sits between the
+//! two), from which a local fit does not reach the pair. The first run's convex screening
+//! ([`super::screening`]) fits non-negative levels at every candidate at once, and on such a
+//! record puts them in one cluster per contact; when it has more than k clusters, the k
+//! carried contacts start at its k strongest (level-weighted position, summed level), else at
+//! the previous run's estimates.
+//! ```text
+//! k = 0, 1, …, cap:  cost_k (½χ²),  statistic_{k+1} = 2(cost_k − cost_{k+1}) / s²,
+//! AIC_k = 2 cost_k + 2 (2k + nuisance),  BIC_k = 2 cost_k + (2k + nuisance) ln n
+//! ```
+
+use super::report::{ContactEstimate, LocalizationIssue, LocalizationReport, NuisanceEstimate};
+use super::settings::LocalizationSettings;
+use super::{localize, Calibration};
+use crate::forward::{ContactOperator, Unknown};
+use crate::inverse::estimation::{estimate, EstimationReport, EstimationSettings, Interval};
+use crate::measurement::MeasuredData;
+
+type Param<O> = <O as crate::forward::ForwardOperator>::Parameter;
+
+/// How sequential detection runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeveralSettings {
+    /// The most contacts reported.
+    pub max_contacts: usize,
+    /// A further contact closer than this to a found one is not a new contact [m].
+    pub min_separation_m: f64,
+    /// How far a found contact may move in the joint refit [m] (its bounds as nuisance).
+    pub refit_window_m: f64,
+}
+
+/// One row of the count table: the fit with `contacts` contacts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CountRow {
+    /// Number of contacts k.
+    pub contacts: usize,
+    /// ½χ² of the k-contact fit.
+    pub cost: f64,
+    /// The test of this row against k − 1 (NaN for k = 0).
+    pub statistic: f64,
+    /// The threshold it is compared with (NaN for k = 0).
+    pub threshold: f64,
+    /// AIC = 2 cost + 2 (2k + nuisance).
+    pub aic: f64,
+    /// BIC = 2 cost + (2k + nuisance) ln n.
+    pub bic: f64,
+    /// Whether the count reached k (the test passed and the contact is new).
+    pub accepted: bool,
+    /// Why it was or was not accepted.
+    pub decision: String,
+    /// Wall time of this row's runs (the localization, or the search and the joint refit) [s].
+    pub seconds: f64,
+}
+
+/// One contact of the joint fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointContact {
+    /// Position [m].
+    pub position_m: f64,
+    /// Its interval.
+    pub position: Interval,
+    /// Level [N·m].
+    pub level_n_m: f64,
+    /// Its interval.
+    pub level: Interval,
+}
+
+impl SeveralSettings {
+    /// From a localization's settings (`max_contacts`, `contact_separation`, `refit_window`)
+    /// on a shaft or string of `length_m`.
+    pub fn new(settings: &LocalizationSettings, length_m: f64) -> Self {
+        Self {
+            max_contacts: settings.max_contacts,
+            min_separation_m: settings.contact_separation * length_m,
+            refit_window_m: settings.refit_window * length_m,
+        }
+    }
+}
+
+/// What sequential detection found.
+#[derive(Debug, Clone)]
+pub struct SeveralContacts<P> {
+    /// The count table, k = 0, 1, … up to the first rejected row.
+    pub rows: Vec<CountRow>,
+    /// The contacts of the accepted joint fit, by position.
+    pub contacts: Vec<JointContact>,
+    /// The localization runs: the first (one contact), then one search per further contact
+    /// tried (the found ones' positions held).
+    pub runs: Vec<LocalizationReport<P>>,
+    /// The joint refits of every contact, one per further contact tried.
+    pub joint: Vec<EstimationReport<P>>,
+}
+
+impl<P> SeveralContacts<P> {
+    /// The number of contacts reported.
+    pub fn count(&self) -> usize {
+        self.contacts.len()
+    }
+
+    /// The run whose report the accepted fit comes from (None: no contact).
+    pub fn accepted_run(&self) -> Option<&LocalizationReport<P>> {
+        self.count().checked_sub(1).and_then(|k| self.runs.get(k))
+    }
+
+    /// The report to show as the localization's: the first run's stages, with, where more than
+    /// one contact is accepted, the joint refit's contacts (by position; its misfit, its
+    /// nuisance) and adequacy in place of the one-contact answer.
+    pub fn into_reported(mut self) -> LocalizationReport<P> {
+        let count = self.count();
+        let mut report = self.runs.swap_remove(0);
+        let Some(fit) = self.joint.get(count.wrapping_sub(2)).filter(|_| count >= 2) else {
+            return report;
+        };
+        let free = report.nuisance.len();
+        let nuisance: Vec<NuisanceEstimate> = fit.estimates[..free]
+            .iter()
+            .map(|e| NuisanceEstimate {
+                value: e.estimate,
+                interval: e.interval.clone(),
+            })
+            .collect();
+        report.contacts = self
+            .contacts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| ContactEstimate {
+                rank: i + 1,
+                position_m: c.position_m,
+                position: c.position.clone(),
+                level_n_m: c.level_n_m,
+                level: c.level.clone(),
+                misfit: fit.fit.cost,
+                refinement: 0,
+                nuisance: nuisance.clone(),
+            })
+            .collect();
+        report
+            .issues
+            .retain(|i| !matches!(i, LocalizationIssue::ModelInadequate(_)));
+        report.adequacy = fit.adequacy.clone();
+        if let Some(a) = fit.adequacy.as_ref().filter(|a| !a.adequate()) {
+            report
+                .issues
+                .push(LocalizationIssue::ModelInadequate(a.clone()));
+        }
+        report.best_prediction = fit.prediction.clone();
+        report
+    }
+}
+
+/// Sequential detection (module docs) on `operator` (no contact), `reference` its finer
+/// counterpart. The first run is [`localize`] with the calibration; the later ones hold the
+/// calibrated values at their estimates and estimate the rest of the nuisance with the
+/// contacts.
+#[allow(clippy::too_many_arguments)]
+pub fn localize_several<O: ContactOperator>(
+    operator: &O,
+    reference: Option<&O>,
+    data: MeasuredData,
+    nuisance: Vec<Unknown<Param<O>>>,
+    calibration: Option<Calibration<Param<O>>>,
+    settings: &LocalizationSettings,
+    several: &SeveralSettings,
+    stage: &(dyn Fn(&str) + Sync),
+) -> SeveralContacts<Param<O>> {
+    let n = data.residual_count() as f64;
+    let first = localize(
+        operator,
+        reference,
+        data.clone(),
+        nuisance.clone(),
+        calibration,
+        settings,
+        stage,
+    );
+    // the calibrated values held from here on, and the nuisance still estimated
+    let (mut op, mut fine) = (operator.clone(), reference.cloned());
+    let mut free = nuisance.clone();
+    if let Some(cal) = &first.calibration {
+        for v in cal.values.iter().filter(|v| v.held) {
+            op.set_value(v.parameter, v.value);
+            if let Some(f) = fine.as_mut() {
+                f.set_value(v.parameter, v.value);
+            }
+            free.retain(|u| u.parameter != v.parameter);
+        }
+    }
+    let threshold = settings.detection_threshold();
+    let row = |k: usize, cost: f64, previous: f64| {
+        count_row(k, cost, previous, (2 * k + free.len()) as f64, n, threshold)
+    };
+    let mut rows = vec![CountRow {
+        accepted: true,
+        decision: "the contact-free fit".into(),
+        statistic: f64::NAN,
+        threshold: f64::NAN,
+        ..row(0, first.no_contact_cost, f64::NAN)
+    }];
+    let clusters = first
+        .screening
+        .as_ref()
+        .map(|sc| convex_clusters(&sc.positions_m, &sc.levels_n_m))
+        .unwrap_or_default();
+    let Some(best) = first.best().cloned() else {
+        rows.push(CountRow {
+            decision: "no contact was refined".into(),
+            ..row(1, f64::NAN, first.no_contact_cost)
+        });
+        return SeveralContacts {
+            rows,
+            contacts: Vec::new(),
+            runs: vec![first],
+            joint: Vec::new(),
+        };
+    };
+    let mut r = row(1, best.misfit, first.no_contact_cost);
+    r.seconds = first.seconds.total();
+    (r.accepted, r.decision) = decide(
+        first.detection.is_some_and(|d| d.detected),
+        first.failed(),
+        None,
+    );
+    let accepted = r.accepted;
+    rows.push(r);
+    let mut contacts = if accepted {
+        joint_contacts(&best, free.len(), 0)
+    } else {
+        Vec::new()
+    };
+    let mut nuisance_values: Vec<f64> = best.nuisance.iter().map(|v| v.value).collect();
+    let mut cost = best.misfit;
+    let mut runs = vec![first];
+    let mut joint = Vec::new();
+    let mut k = 1;
+    while accepted && k < several.max_contacts {
+        let (search, fit) = match search_and_refit(
+            &Context {
+                op: &op,
+                fine: fine.as_ref(),
+                data: &data,
+                free: &free,
+                settings,
+                several,
+                stage,
+            },
+            &starts_for(&clusters, &contacts, k),
+            &nuisance_values,
+            k,
+        ) {
+            Ok(found) => found,
+            Err(search) => {
+                rows.push(CountRow {
+                    decision: "no further contact was refined".into(),
+                    seconds: search.seconds.total(),
+                    ..row(k + 1, f64::NAN, cost)
+                });
+                runs.push(search);
+                break;
+            }
+        };
+        runs.push(search);
+        let mut r = row(k + 1, fit.fit.cost, cost);
+        r.seconds = runs[k].seconds.total() + fit.wall_seconds;
+        let new = contacts_of_estimate(&fit, free.len(), k + 1);
+        let too_close = new.iter().enumerate().any(|(i, a)| {
+            new[i + 1..]
+                .iter()
+                .any(|b| (a.position_m - b.position_m).abs() < several.min_separation_m)
+        });
+        (r.accepted, r.decision) = decide(
+            r.statistic > threshold,
+            fit.failed(),
+            too_close.then_some(several.min_separation_m),
+        );
+        let accepted = r.accepted;
+        rows.push(r);
+        if !accepted {
+            joint.push(fit);
+            break;
+        }
+        contacts = new;
+        nuisance_values = fit.estimates[..free.len()]
+            .iter()
+            .map(|e| e.estimate)
+            .collect();
+        cost = fit.fit.cost;
+        joint.push(fit);
+        k += 1;
+    }
+    contacts.sort_by(|a, b| a.position_m.total_cmp(&b.position_m));
+    SeveralContacts {
+        rows,
+        contacts,
+        runs,
+        joint,
+    }
+}
+
+/// A count-table row (not yet decided) for k contacts of cost ½χ² after `previous` with
+/// `params` unknowns over `n` residuals.
+fn count_row(k: usize, cost: f64, previous: f64, params: f64, n: f64, threshold: f64) -> CountRow {
+    let s2 = (2.0 * cost / n).max(1.0);
+    CountRow {
+        contacts: k,
+        cost,
+        statistic: 2.0 * (previous - cost) / s2,
+        threshold,
+        aic: 2.0 * cost + 2.0 * params,
+        bic: 2.0 * cost + params * n.ln(),
+        accepted: false,
+        decision: String::new(),
+        seconds: 0.0,
+    }
+}
+
+/// Whether a row's contact is accepted, and why: its test passed, its run did not fail, and
+/// (`too_close`: the separation it violated) it is not within the separation of another.
+fn decide(detected: bool, failed: bool, too_close: Option<f64>) -> (bool, String) {
+    let why = if !detected {
+        "not detected: the likelihood-ratio test against one contact fewer does not pass".into()
+    } else if failed {
+        "the fit failed".into()
+    } else if let Some(d) = too_close {
+        format!("two contacts within {d:.4} m of each other: not a new one")
+    } else {
+        "detected".into()
+    };
+    (detected && !failed && too_close.is_none(), why)
+}
+
+/// What a search for one more contact runs on.
+struct Context<'a, O: ContactOperator> {
+    op: &'a O,
+    fine: Option<&'a O>,
+    data: &'a MeasuredData,
+    free: &'a [Unknown<Param<O>>],
+    settings: &'a LocalizationSettings,
+    several: &'a SeveralSettings,
+    stage: &'a (dyn Fn(&str) + Sync),
+}
+
+/// Where the k carried contacts start: the convex screening's k strongest clusters where it
+/// has more than k, else the found contacts' estimates.
+fn starts_for(clusters: &[(f64, f64)], contacts: &[JointContact], k: usize) -> Vec<(f64, f64)> {
+    if clusters.len() > k {
+        clusters[..k].to_vec()
+    } else {
+        contacts
+            .iter()
+            .map(|c| (c.position_m, c.level_n_m))
+            .collect()
+    }
+}
+
+/// The search for contact k + 1 (A: the localization with the k carried contacts' positions
+/// held at `starts`, their levels and the nuisance refitted) and the joint refit of all k + 1
+/// and the nuisance from its answer (B). Err: the search refined no contact.
+fn search_and_refit<O: ContactOperator>(
+    cx: &Context<'_, O>,
+    starts: &[(f64, f64)],
+    nuisance_values: &[f64],
+    k: usize,
+) -> Result<(LocalizationReport<Param<O>>, EstimationReport<Param<O>>), LocalizationReport<Param<O>>>
+{
+    let (settings, free) = (cx.settings, cx.free);
+    let (mut op_k, mut fine_k) = (cx.op.clone(), cx.fine.cloned());
+    let mut nuisance_k = with_values(free, nuisance_values);
+    for (i, &(x, level)) in starts.iter().enumerate() {
+        op_k.add_contact(x, level);
+        if let Some(f) = fine_k.as_mut() {
+            f.add_contact(x, level);
+        }
+        nuisance_k.push(level_unknown(op_k.contact_level(i), level, settings));
+    }
+    let named = |s: &str| (cx.stage)(&format!("contact {}: {s}", k + 1));
+    let search = localize(
+        &op_k,
+        fine_k.as_ref(),
+        cx.data.clone(),
+        nuisance_k,
+        None,
+        settings,
+        &named,
+    );
+    let Some(found) = search.best().cloned() else {
+        return Err(search);
+    };
+    let (mut op_j, mut fine_j) = (cx.op.clone(), cx.fine.cloned());
+    let values: Vec<f64> = found.nuisance[..free.len()]
+        .iter()
+        .map(|v| v.value)
+        .collect();
+    let mut unknowns = with_values(free, &values);
+    let mut placed: Vec<(f64, f64)> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.0, found.nuisance[free.len() + i].value))
+        .collect();
+    placed.push((found.position_m, found.level_n_m));
+    let l = cx.op.length_m();
+    for (i, &(x, level)) in placed.iter().enumerate() {
+        op_j.add_contact(x, level);
+        if let Some(f) = fine_j.as_mut() {
+            f.add_contact(x, level);
+        }
+        unknowns.push(Unknown {
+            parameter: op_j.contact_position(i),
+            initial: x,
+            lower: (x - cx.several.refit_window_m).max(1e-3 * l),
+            upper: (x + cx.several.refit_window_m).min(l),
+        });
+        unknowns.push(level_unknown(op_j.contact_level(i), level, settings));
+    }
+    named("joint refit of every contact");
+    let fit = estimate(
+        &op_j,
+        fine_j.as_ref(),
+        cx.data.clone(),
+        unknowns,
+        &joint_settings(settings),
+    );
+    Ok((search, fit))
+}
+
+/// The unknowns `free` started at `values` (within their bounds).
+fn with_values<P: Copy>(free: &[Unknown<P>], values: &[f64]) -> Vec<Unknown<P>> {
+    free.iter()
+        .zip(values)
+        .map(|(u, v)| Unknown {
+            initial: v.clamp(u.lower, u.upper),
+            ..*u
+        })
+        .collect()
+}
+
+/// A contact level as an unknown within the localization's level bounds.
+fn level_unknown<P>(parameter: P, level: f64, settings: &LocalizationSettings) -> Unknown<P> {
+    Unknown {
+        parameter,
+        initial: level.clamp(settings.level_min_n_m, settings.level_max_n_m),
+        lower: settings.level_min_n_m,
+        upper: settings.level_max_n_m,
+    }
+}
+
+/// The joint refit's settings from the localization's: its free-fit iterations, solver,
+/// noise floor, confidence and eigenvalue cut; no convex start (it starts from the search).
+fn joint_settings(settings: &LocalizationSettings) -> EstimationSettings {
+    EstimationSettings {
+        max_iterations: settings.free_iterations,
+        equation_error_rounds: 0,
+        lm: settings.lm,
+        noise_floor_gain: settings.noise_floor_gain,
+        confidence_level: settings.confidence_level,
+        eigenvalue_cut: settings.eigenvalue_cut,
+        chi2_threshold: settings.chi2_threshold,
+        ..EstimationSettings::default()
+    }
+}
+
+/// The `count` contacts of a joint refit whose unknowns are `free` nuisance, then position and
+/// level per contact.
+fn contacts_of_estimate<P>(
+    fit: &EstimationReport<P>,
+    free: usize,
+    count: usize,
+) -> Vec<JointContact> {
+    (0..count)
+        .map(|i| {
+            let (p, l) = (
+                &fit.estimates[free + 2 * i],
+                &fit.estimates[free + 2 * i + 1],
+            );
+            JointContact {
+                position_m: p.estimate,
+                position: p.interval.clone(),
+                level_n_m: l.estimate,
+                level: l.interval.clone(),
+            }
+        })
+        .collect()
+}
+
+/// The contacts of a run that carried `carried` found contacts as nuisance (after `free`
+/// other nuisance unknowns, position then level each) and estimated `best`: the carried ones
+/// with their joint intervals, then the new one.
+fn joint_contacts(best: &ContactEstimate, free: usize, carried: usize) -> Vec<JointContact> {
+    let mut out = Vec::with_capacity(carried + 1);
+    for i in 0..carried {
+        let (p, l) = (
+            &best.nuisance[free + 2 * i],
+            &best.nuisance[free + 2 * i + 1],
+        );
+        out.push(JointContact {
+            position_m: p.value,
+            position: p.interval.clone(),
+            level_n_m: l.value,
+            level: l.interval.clone(),
+        });
+    }
+    out.push(JointContact {
+        position_m: best.position_m,
+        position: best.position.clone(),
+        level_n_m: best.level_n_m,
+        level: best.level.clone(),
+    });
+    out
+}
+
+/// The convex screening's clusters: runs of adjacent candidates with a level above 1 % of the
+/// largest, each as (level-weighted position, summed level), strongest first.
+pub fn convex_clusters(positions_m: &[f64], levels_n_m: &[f64]) -> Vec<(f64, f64)> {
+    let top = levels_n_m
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    if top <= 0.0 {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    let mut current: Option<(f64, f64)> = None;
+    for (&x, &v) in positions_m.iter().zip(levels_n_m) {
+        if v.is_finite() && v > 0.01 * top {
+            let (sx, sv) = current.unwrap_or((0.0, 0.0));
+            current = Some((sx + v * x, sv + v));
+        } else if let Some((sx, sv)) = current.take() {
+            out.push((sx / sv, sv));
+        }
+    }
+    if let Some((sx, sv)) = current {
+        out.push((sx / sv, sv));
+    }
+    out.sort_by(|a, b| b.1.total_cmp(&a.1));
+    out
+}

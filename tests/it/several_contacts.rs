@@ -1,0 +1,152 @@
+//! Several contacts at once (sequential detection, `[localization] max_contacts`): a
+//! two-contact record recovered within its intervals, a one-contact record gives one, and a
+//! record one contact cannot explain is model inadequate when only one is allowed.
+
+use drillprobe::study::plant::bench::BenchPlant;
+use drillprobe::study::spec::StudySpec;
+use drillprobe::study::Study;
+
+use crate::plant_seam::{column, study};
+
+fn localize(s: &Study) -> drillprobe::study::output::StudyOutput {
+    let StudySpec::ContactLocalization(spec) = &s.spec else {
+        panic!("a contact localization")
+    };
+    drillprobe::study::kinds::localization::run::<BenchPlant>(s, spec).unwrap()
+}
+
+/// `studies/several_contacts.toml` (0.60 m at 0.05 N·m and 1.90 m at 0.04 N·m, 80-node truth,
+/// noise; the 12-node estimator): the count table accepts k = 1 and 2 and stops at 3; both
+/// contacts within max(0.5 % of l, 3 σ) of the truth with covering intervals, levels within
+/// 10 %; the run succeeds (the two-contact fit's χ²/n below the threshold).
+#[test]
+fn two_contacts_are_counted_and_located() {
+    let out = localize(&study("studies/several_contacts.toml", &[]));
+    assert!(out.failures.is_empty(), "{:?}", out.failures);
+    assert!(out.inadequacies.is_empty(), "{:?}", out.inadequacies);
+    let accepted = column(&out, "contact_count", "accepted");
+    assert_eq!(accepted, vec![1.0, 1.0, 1.0, 0.0], "{:?}", out.notes);
+    let x = column(&out, "contacts", "position_m");
+    let (lo, hi) = (
+        column(&out, "contacts", "position_ci95_low_m"),
+        column(&out, "contacts", "position_ci95_high_m"),
+    );
+    let level = column(&out, "contacts", "level_n_m");
+    for (k, (truth, truth_level)) in [(0.60, 0.05), (1.90, 0.04)].into_iter().enumerate() {
+        let sigma = (hi[k] - lo[k]) / (2.0 * 1.96);
+        assert!(
+            (x[k] - truth).abs() <= (0.005 * 2.43f64).max(3.0 * sigma),
+            "contact {k}: {} m against {truth} m (σ {sigma})",
+            x[k]
+        );
+        assert!(
+            lo[k] <= truth && truth <= hi[k],
+            "contact {k}: [{}, {}]",
+            lo[k],
+            hi[k]
+        );
+        assert!(
+            (level[k] / truth_level - 1.0).abs() < 0.1,
+            "contact {k}: level {} against {truth_level}",
+            level[k]
+        );
+    }
+    let chi2 = column(&out, "adequacy", "chi2_per_sample");
+    assert!(chi2[chi2.len() - 1] < 1.5, "{chi2:?}");
+}
+
+/// The same study with only the first contact in the truth: one contact, the search for a
+/// second rejected by its likelihood-ratio test.
+#[test]
+fn one_contact_is_counted_once() {
+    let s = study(
+        "studies/several_contacts.toml",
+        &[(
+            "[[truth_contact]]\nposition_m = 1.90\nlevel_n_m = 0.04\n",
+            "",
+        )],
+    );
+    let out = localize(&s);
+    assert!(out.failures.is_empty(), "{:?}", out.failures);
+    let accepted = column(&out, "contact_count", "accepted");
+    assert_eq!(accepted, vec![1.0, 1.0, 0.0], "{:?}", out.notes);
+    let x = column(&out, "contacts", "position_m");
+    assert_eq!(x.len(), 1);
+    assert!((x[0] - 0.60).abs() < 0.005 * 2.43, "{x:?}");
+}
+
+/// The two-contact record with one contact allowed: the answer is not a success but model
+/// inadequate (χ²/n ≈ 3.2, above 1.5), with the numbers.
+#[test]
+fn one_contact_for_two_is_model_inadequate() {
+    let s = study(
+        "studies/several_contacts.toml",
+        &[("max_contacts = 3", "max_contacts = 1")],
+    );
+    let out = localize(&s);
+    assert_eq!(out.inadequacies.len(), 1, "{:?}", out.notes);
+    assert!(
+        out.inadequacies[0].contains("chi2/n"),
+        "{:?}",
+        out.inadequacies
+    );
+    let chi2 = column(&out, "adequacy", "chi2_per_sample");
+    assert!(chi2[chi2.len() - 1] > 1.5, "{chi2:?}");
+}
+
+/// The resolution limit (`studies/several/resolution_limit.toml` on a 24-node truth, two
+/// separations, one level): a row per separation with finite, positive bounds of both
+/// positions, `resolved` exactly where d > 3 σ_d; the string plant, whose parameters name one
+/// tight spot, refuses `pair_separations_m` with the reason.
+#[test]
+fn the_resolution_limit_bounds_both_contacts() {
+    let s = study(
+        "studies/several/resolution_limit.toml",
+        &[
+            ("n_dof = 80", "n_dof = 24"),
+            ("levels_n_m = [0.03, 0.05, 0.08]", "levels_n_m = [0.05]"),
+            (
+                "pair_separations_m = [0.05, 0.1, 0.15, 0.2, 0.3, 0.5, 0.8]",
+                "pair_separations_m = [0.1, 0.5]",
+            ),
+        ],
+    );
+    let StudySpec::InformationLimit(spec) = &s.spec else {
+        panic!("an information study")
+    };
+    let out = drillprobe::study::kinds::information::run::<BenchPlant>(&s, spec).unwrap();
+    let d = column(&out, "resolution", "separation_m");
+    assert_eq!(d, vec![0.1, 0.5]);
+    let (s1, s2, sd) = (
+        column(&out, "resolution", "sigma_position_1_m"),
+        column(&out, "resolution", "sigma_position_2_m"),
+        column(&out, "resolution", "sigma_separation_m"),
+    );
+    let resolved = column(&out, "resolution", "resolved");
+    for k in 0..2 {
+        assert!(s1[k] > 0.0 && s2[k] > 0.0 && sd[k] > 0.0, "row {k}");
+        assert!(s1[k] < 2.43 && s2[k] < 2.43, "row {k}: {} {}", s1[k], s2[k]);
+        assert_eq!(resolved[k] == 1.0, d[k] > 3.0 * sd[k], "row {k}");
+    }
+    // the string: one tight spot's parameters
+    let text = std::fs::read_to_string(
+        crate::common::repo().join("studies/field/well_b_tight_spot_information.toml"),
+    )
+    .unwrap();
+    let text = text.replacen(
+        "[information]",
+        "[information]\npair_separations_m = [100.0]",
+        1,
+    );
+    let path = crate::common::repo().join("studies/field/well_b_tight_spot_information.toml");
+    let field = Study::load_text(&path, text).unwrap();
+    let StudySpec::FieldInformation(spec) = &field.spec else {
+        panic!("a field information study")
+    };
+    let err = drillprobe::study::kinds::information::run::<
+        drillprobe::study::plant::string::StringPlant,
+    >(&field, spec)
+    .map(|_| ())
+    .unwrap_err();
+    assert!(err.to_string().contains("pair_separations_m"), "{err}");
+}
