@@ -46,6 +46,13 @@ pub fn record_answer<P: Plant>(
                 grey,
             ));
         }
+        // a joint answer of several contacts (sequential detection) shares one misfit; a
+        // single contact's alternatives have their own
+        let joint = report.contacts.len() > 1
+            && report
+                .contacts
+                .iter()
+                .all(|c| c.misfit == report.contacts[0].misfit);
         for e in &report.contacts {
             let colour = if e.rank == 1 {
                 [31, 119, 180]
@@ -57,10 +64,12 @@ pub fn record_answer<P: Plant>(
                 vec![[e.position.low, y], [e.position.high, y]],
                 format!(
                     "{} {:.4} m [{:.4}, {:.4}]",
-                    if e.rank == 1 {
-                        "estimate"
+                    if joint {
+                        format!("contact {}", e.rank)
+                    } else if e.rank == 1 {
+                        "estimate".to_string()
                     } else {
-                        "2nd minimum"
+                        "2nd minimum".to_string()
                     },
                     e.position_m,
                     e.position.low,
@@ -70,13 +79,15 @@ pub fn record_answer<P: Plant>(
             ));
             points.push(([e.position_m, y], String::new(), colour, 0.15 * u));
         }
-        if let Some((xt, _)) = truth.and_then(|t| t.contact(0)) {
-            points.push((
-                [xt, -1.6 * u],
-                format!("truth {xt:.4} m"),
-                [214, 39, 40],
-                0.2 * u,
-            ));
+        for k in 0..4 {
+            if let Some((xt, _)) = truth.and_then(|t| t.contact(k)) {
+                points.push((
+                    [xt, -1.6 * u],
+                    format!("truth {xt:.4} m"),
+                    [214, 39, 40],
+                    0.2 * u,
+                ));
+            }
         }
     }
     out.record.push(item);
@@ -136,6 +147,14 @@ fn result_document<P: Plant>(
         t.push_str(&format!(
             "Truth: {sym} = {x:.4} m, level = {level:.5} N m\n\n"
         ));
+        for k in 1..4 {
+            if let Some((x, level)) = tr.contact(k) {
+                t.push_str(&format!(
+                    "Truth, contact {}: {sym} = {x:.4} m, level = {level:.5} N m\n\n",
+                    k + 1
+                ));
+            }
+        }
         for (p, v) in tr.values.iter().filter(|(p, _)| p.contact().is_none()) {
             if report.nuisance.iter().any(|u| u.parameter == *p) {
                 t.push_str(&format!("Truth: {} = {v}\n\n", p.name()));
