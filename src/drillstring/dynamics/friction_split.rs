@@ -137,14 +137,15 @@ impl<'a> FrictionSplit<'a> {
         ))
     }
 
-    /// A spot's two node speeds and its torque q: the root of q − T f(ω(d; q)) = 0 on [−T, T],
-    /// each node at its scalar root under the load φq. Returns (ω_e, ω_{e+1}, q, iterations).
+    /// A spot's two node speeds at the root q of q − T f(ω(d; q)) = 0 on [−T, T] (the spot
+    /// torque), each node at its scalar root under the load φq. Returns (ω_e, ω_{e+1},
+    /// iterations).
     fn spot_speeds(
         &self,
         spot: &ChainSpot,
         z: &[f64],
         g: f64,
-    ) -> Result<(f64, f64, f64, usize), String> {
+    ) -> Result<(f64, f64, usize), String> {
         let (e, w) = (spot.element, spot.weight);
         let law = &self.model.law;
         let level = spot.level_n_m;
@@ -155,17 +156,23 @@ impl<'a> FrictionSplit<'a> {
             iterations += ie + ie1;
             let speed = (1.0 - w) * we + w * we1;
             let (f, df) = law.shape_and_slope(speed);
-            // dω(d)/dq = −g Σ φ²/a_i, a_i = M_i + g(F_i f'(ω_i) + c_i)
+            // dω(d)/dq = −g Σ φ²/a_i, a_i = M_i + g(F_i f'(ω_i) + c_i) (no law where F_i = 0:
+            // the wall explicit)
             let slope_of = |i: usize, wi: f64| {
                 let eq = self.node(i);
-                eq.mass + g * (eq.level * law.shape_and_slope(wi).1 + eq.damping)
+                let df = if eq.level != 0.0 {
+                    law.shape_and_slope(wi).1
+                } else {
+                    0.0
+                };
+                eq.mass + g * (eq.level * df + eq.damping)
             };
             let dspeed = -g * ((1.0 - w).powi(2) / slope_of(e, we) + w * w / slope_of(e + 1, we1));
             Ok((we, we1, q - level * f, 1.0 - level * df * dspeed))
         };
         if level == 0.0 || g == 0.0 {
-            let (we, we1, residual, _) = at(0.0)?;
-            return Ok((we, we1, -residual, iterations));
+            let (we, we1, _, _) = at(0.0)?;
+            return Ok((we, we1, iterations));
         }
         let (mut lo, mut hi) = (-level, level);
         let mut q = 0.0;
@@ -173,7 +180,7 @@ impl<'a> FrictionSplit<'a> {
         for _ in 0..100 {
             let (we, we1, phi, slope) = at(q)?;
             if phi.abs() <= tol {
-                return Ok((we, we1, q, iterations));
+                return Ok((we, we1, iterations));
             }
             if phi > 0.0 {
                 hi = q;
@@ -186,7 +193,7 @@ impl<'a> FrictionSplit<'a> {
             }
             if hi - lo <= tol {
                 let (we, we1, _, _) = at(next)?;
-                return Ok((we, we1, next, iterations));
+                return Ok((we, we1, iterations));
             }
             q = next;
         }
@@ -286,7 +293,7 @@ impl SplitSystem for FrictionSplit<'_> {
                 }
             }
             for spot in &d.chain.tight_spots {
-                let (we, we1, _, it) = self.spot_speeds(spot, &omega_z, g)?;
+                let (we, we1, it) = self.spot_speeds(spot, &omega_z, g)?;
                 z[n + spot.element] = we;
                 z[n + spot.element + 1] = we1;
                 iterations += it;

@@ -1,11 +1,13 @@
-//! Several contacts at once: sequential detection. After the best k-contact fit, the
-//! localization ([`super::localize`]) is run again for one more contact with the k found ones
-//! as nuisance (their positions and levels refitted with the new one at every stage: the null
-//! fit of that run is the joint k-contact fit, its screening starts from that fit's residual,
-//! its profile is the new contact's misfit with the others refitted). The (k+1)-th contact is
-//! accepted when that run's likelihood-ratio test against the k-contact fit passes (χ²(2) at
-//! the settings' false-alarm probability, residual variance scaled) and it lies farther than
-//! the stated separation from every found contact; else the count stops at k.
+//! Several contacts at once: sequential detection. After the best k-contact fit, one more
+//! contact is looked for in two steps: (A) the localization ([`super::localize`]) runs again
+//! with the k found contacts carried, their positions held and their levels and the nuisance
+//! refitted (its null fit is that k-contact fit, its screening starts from that fit's residual,
+//! its profile is the new contact's misfit with the others' levels refitted); (B) every contact
+//! and the nuisance are refitted together from its answer ([`estimate`]: HAC sandwich ⊕ the
+//! finer reference's discrepancy). The (k+1)-th contact is accepted when the likelihood-ratio
+//! test of (B) against the k-contact fit passes (χ²(2) at the settings' false-alarm
+//! probability, residual variance scaled) and no two contacts lie closer than the stated
+//! separation; else the count stops at k.
 //!
 //! Where the found contacts start in the next run: a one-contact fit to two contacts is a
 //! compromise between them (the best single position of a two-contact record sits between the
@@ -233,7 +235,7 @@ pub fn localize_several<O: ContactOperator>(
     let accepted = r.accepted;
     rows.push(r);
     let mut contacts = if accepted {
-        joint_contacts(&best, free.len(), 0)
+        vec![single_contact(&best)]
     } else {
         Vec::new()
     };
@@ -491,30 +493,14 @@ fn contacts_of_estimate<P>(
         .collect()
 }
 
-/// The contacts of a run that carried `carried` found contacts as nuisance (after `free`
-/// other nuisance unknowns, position then level each) and estimated `best`: the carried ones
-/// with their joint intervals, then the new one.
-fn joint_contacts(best: &ContactEstimate, free: usize, carried: usize) -> Vec<JointContact> {
-    let mut out = Vec::with_capacity(carried + 1);
-    for i in 0..carried {
-        let (p, l) = (
-            &best.nuisance[free + 2 * i],
-            &best.nuisance[free + 2 * i + 1],
-        );
-        out.push(JointContact {
-            position_m: p.value,
-            position: p.interval.clone(),
-            level_n_m: l.value,
-            level: l.interval.clone(),
-        });
-    }
-    out.push(JointContact {
+/// A single localization's contact as a joint-fit contact.
+fn single_contact(best: &ContactEstimate) -> JointContact {
+    JointContact {
         position_m: best.position_m,
         position: best.position.clone(),
         level_n_m: best.level_n_m,
         level: best.level.clone(),
-    });
-    out
+    }
 }
 
 /// The convex screening's clusters: runs of adjacent candidates with a level above 1 % of the

@@ -70,15 +70,7 @@ pub fn select<P: Plant + Send>(
             "adequate"
         }
     };
-    let mut table = Table::new("model_selection")
-        .with(
-            "model_form",
-            ColumnData::Str(variants.iter().map(|v| v.0.clone()).collect()),
-        )
-        .with(
-            "description",
-            ColumnData::Str(variants.iter().map(|v| v.1.clone()).collect()),
-        )
+    let mut table = selection_table(variants)
         .with("chi2", ColumnData::F64(chi2.clone()))
         .with(
             "chi2_per_residual",
@@ -180,6 +172,19 @@ pub(crate) struct AkaikeRanking {
     pub weight: Vec<f64>,
     /// The least ΔAIC of the others (∞ without one).
     pub runner_up: f64,
+}
+
+/// The `model_selection` table's first columns: each variant's name and description.
+pub(crate) fn selection_table<P>(variants: &[(String, String, P)]) -> Table {
+    Table::new("model_selection")
+        .with(
+            "model_form",
+            ColumnData::Str(variants.iter().map(|v| v.0.clone()).collect()),
+        )
+        .with(
+            "description",
+            ColumnData::Str(variants.iter().map(|v| v.1.clone()).collect()),
+        )
 }
 
 /// Ranks `aic` among the entries marked `usable`; None if none is.

@@ -67,40 +67,38 @@ pub fn run<P: Plant>(
                 .into(),
         ));
     }
-    let report = if max_contacts > 1 {
+    let report = if variants.is_empty() {
         let Estimators {
             estimator,
             reference,
         } = plant.estimators(&record, &nuisance)?;
-        let found = crate::inverse::localization::localize_several(
-            &estimator,
-            Some(&reference),
-            record.data.clone(),
-            nuisance,
-            calibration,
-            &spec.localization,
-            &crate::inverse::localization::SeveralSettings::new(
+        if max_contacts > 1 {
+            let found = crate::inverse::localization::localize_several(
+                &estimator,
+                Some(&reference),
+                record.data.clone(),
+                nuisance,
+                calibration,
                 &spec.localization,
-                plant.length_m(),
-            ),
-            &stage,
-        );
-        several::write_count(&words, &found, record.truth.as_ref(), &mut out);
-        found.into_reported()
-    } else if variants.is_empty() {
-        let Estimators {
-            estimator,
-            reference,
-        } = plant.estimators(&record, &nuisance)?;
-        localize(
-            &estimator,
-            Some(&reference),
-            record.data.clone(),
-            nuisance,
-            calibration,
-            &spec.localization,
-            &stage,
-        )
+                &crate::inverse::localization::SeveralSettings::new(
+                    &spec.localization,
+                    plant.length_m(),
+                ),
+                &stage,
+            );
+            several::write_count(&words, &found, record.truth.as_ref(), &mut out);
+            found.into_reported()
+        } else {
+            localize(
+                &estimator,
+                Some(&reference),
+                record.data.clone(),
+                nuisance,
+                calibration,
+                &spec.localization,
+                &stage,
+            )
+        }
     } else {
         selection::select(
             &variants,

@@ -6,7 +6,7 @@
 use crate::error::Error;
 use crate::forward::Unknown;
 use crate::inverse::localization::{localize, Calibration, LocalizationReport};
-use crate::record::{ColumnData, Table};
+use crate::record::ColumnData;
 use crate::study::output::StudyOutput;
 use crate::study::plant::{Estimators, Plant, PlantRecord};
 use crate::study::spec::{LocalizeSpec, PlantSections};
@@ -75,15 +75,7 @@ pub fn select<P: Plant>(
     let coord = |r: &LocalizationReport<Param<P>>| r.contacts.first().map(|c| c.position_m);
     let level = |r: &LocalizationReport<Param<P>>| r.contacts.first().map(|c| c.level_n_m);
     out.tables.push(
-        Table::new("model_selection")
-            .with(
-                "model_form",
-                ColumnData::Str(variants.iter().map(|v| v.0.clone()).collect()),
-            )
-            .with(
-                "description",
-                ColumnData::Str(variants.iter().map(|v| v.1.clone()).collect()),
-            )
+        crate::study::kinds::model_selection::selection_table(variants)
             .with(
                 "chi2",
                 ColumnData::F64(models.iter().map(|m| 2.0 * m.0).collect()),
