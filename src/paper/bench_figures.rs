@@ -20,6 +20,7 @@ pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
     contact_profile(f)?;
     bench_monte_carlo(f)?;
     information_limit(f)?;
+    resolution_limit(f)?;
     Ok(())
 }
 
@@ -360,5 +361,58 @@ fn information_limit(f: &mut Figures) -> Result<(), Error> {
             },
         )?);
     }
+    Ok(())
+}
+
+/// The resolution limit of two equal contacts: σ_CRB of their separation against the
+/// separation, one line per level, beside d/3 (the pair is told apart where σ < d/3).
+fn resolution_limit(f: &mut Figures) -> Result<(), Error> {
+    let Some(r) = f.run_of.get("several/resolution_limit") else {
+        return Ok(());
+    };
+    let t = frame(r, "resolution")?;
+    let (level, d, sd) = (
+        f64s(&t, "level_n_m")?,
+        f64s(&t, "separation_m")?,
+        f64s(&t, "sigma_separation_m")?,
+    );
+    let mut levels: Vec<f64> = Vec::new();
+    for &lv in &level {
+        if !levels.contains(&lv) {
+            levels.push(lv);
+        }
+    }
+    let mut lines: Vec<Curve> = levels
+        .iter()
+        .map(|&lv| {
+            let mut idx: Vec<usize> = (0..d.len()).filter(|&i| level[i] == lv).collect();
+            idx.sort_by(|&a, &b| d[a].total_cmp(&d[b]));
+            Curve {
+                label: format!("sigma_CRB(separation), two contacts of {lv} N m"),
+                xs: idx.iter().map(|&i| d[i]).collect(),
+                ys: idx.iter().map(|&i| 1e3 * sd[i]).collect(),
+            }
+        })
+        .collect();
+    let d_max = d.iter().copied().fold(0.0, f64::max);
+    let d_min = d.iter().copied().fold(f64::INFINITY, f64::min);
+    lines.push(Curve {
+        label: "separation / 3 (told apart below this line)".into(),
+        xs: vec![d_min, d_max],
+        ys: vec![1e3 * d_min / 3.0, 1e3 * d_max / 3.0],
+    });
+    f.report.figures.extend(plot_figure(
+        &f.dir,
+        "resolution_limit",
+        &Plot {
+            title: "Resolution limit of two contacts (4 V clamp test, 80-node truth, R and T_S0,3 free)",
+            x_label: "separation of the two contacts [m]",
+            y_label: "sigma_CRB of the separation [mm]",
+            lines: &lines,
+            points: &[],
+            log_y: true,
+            vertical: &[],
+        },
+    )?);
     Ok(())
 }

@@ -95,6 +95,9 @@ fn study_names(opts: &PaperOptions) -> Result<Vec<String>, Error> {
             names.push(stem);
         }
     }
+    // the resolution limit of two contacts (its figure); the several-contact Monte Carlo
+    // sweeps are run by `drillprobe run studies/several`
+    names.push("several/resolution_limit".into());
     for f in crate::study::collect_study_files(&[opts.repo_root.join("studies").join("field")])? {
         if let Some(stem) = f.file_stem() {
             names.push(format!("field/{}", stem.to_string_lossy()));

@@ -1,6 +1,7 @@
 //! Several contacts at once (sequential detection, `[localization] max_contacts`): a
 //! two-contact record recovered within its intervals, a one-contact record gives one, and a
-//! record one contact cannot explain is model inadequate when only one is allowed.
+//! record one contact cannot explain is model inadequate when only one is allowed; each
+//! contact's misfit profile with the others refitted.
 
 use drillprobe::study::plant::bench::BenchPlant;
 use drillprobe::study::spec::StudySpec;
@@ -53,6 +54,38 @@ fn two_contacts_are_counted_and_located() {
     }
     let chi2 = column(&out, "adequacy", "chi2_per_sample");
     assert!(chi2[chi2.len() - 1] < 1.5, "{chi2:?}");
+    // each contact's misfit profile with the others refitted: lowest at its estimate, rising
+    // on both sides past χ²₁(95 %) = 3.84, its χ²₁ set inside the reported interval
+    let (which, held, delta) = (
+        column(&out, "contact_profiles", "contact"),
+        column(&out, "contact_profiles", "position_m"),
+        column(&out, "contact_profiles", "delta_chi2"),
+    );
+    for k in 0..2 {
+        let idx: Vec<usize> = (0..which.len())
+            .filter(|&i| which[i] == (k + 1) as f64)
+            .collect();
+        assert!(idx.len() >= 5, "contact {k}: {} points", idx.len());
+        let lowest = idx
+            .iter()
+            .copied()
+            .min_by(|&a, &b| delta[a].total_cmp(&delta[b]))
+            .unwrap();
+        assert!(
+            (held[lowest] - x[k]).abs() < 1e-9 && delta[lowest].abs() < 0.5,
+            "contact {k}: lowest at {} (Δχ² {})",
+            held[lowest],
+            delta[lowest]
+        );
+        assert!(delta[idx[0]] > 3.84 && delta[*idx.last().unwrap()] > 3.84);
+        for &i in idx.iter().filter(|&&i| delta[i] <= 3.84) {
+            assert!(
+                lo[k] <= held[i] && held[i] <= hi[k],
+                "contact {k}: {}",
+                held[i]
+            );
+        }
+    }
 }
 
 /// The same study with only the first contact in the truth: one contact, the search for a

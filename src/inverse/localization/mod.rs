@@ -37,6 +37,7 @@ mod dense;
 mod fits;
 mod interval;
 mod intervals;
+mod joint_intervals;
 mod null_fit;
 mod profile;
 mod refinement;
@@ -48,6 +49,7 @@ pub mod several;
 mod shortlist;
 mod zoom;
 
+pub use joint_intervals::JointProfile;
 pub use report::*;
 pub use screening::{local_minima, screen, Screening};
 pub use settings::{LocalizationSettings, ScreeningMode, ZoomExtent, ZoomWhen};

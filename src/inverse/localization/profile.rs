@@ -111,8 +111,18 @@ impl<O: ContactOperator> Run<'_, O> {
         })
     }
 
-    /// The misfit profile and, beside it, the retry of a stalled best refinement.
+    /// The misfit profile and, beside it, the retry of a stalled best refinement; none where
+    /// the best refinement's statistic is below the settings' `profile_floor` × the threshold.
     pub(super) fn profile(&mut self) {
+        let floor = self.settings.profile_floor * self.settings.detection_threshold();
+        let below = self.refined.first().is_none_or(|best| {
+            super::fits::detection_statistic(self.no_contact_cost, best.fit.cost, self.residuals())
+                .1
+                < floor
+        });
+        if floor > 0.0 && below {
+            return;
+        }
         (self.stage)("misfit profile");
         // the finer reference with the calibrated values (the model discrepancy of every
         // interval); it keeps its tolerances when the estimator's are tightened (4b): where

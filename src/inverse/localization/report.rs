@@ -175,6 +175,20 @@ pub enum LocalizationIssue {
     /// The convex screening program failed; the shortlist comes from the linear profile alone
     /// (warning).
     ScreeningProgramFailed(String),
+    /// Sequential detection: one contact more than the reported `contacts` passes the
+    /// likelihood-ratio test, but could not be accepted (its fit failed, or it lies within the
+    /// separation of another): the reported count does not explain the data, and neither the
+    /// count nor the positions can be trusted (reported as model inadequate).
+    CountUndecided {
+        /// The contacts reported.
+        contacts: usize,
+        /// The test statistic of one more.
+        statistic: f64,
+        /// Its threshold.
+        threshold: f64,
+        /// Why it was not accepted.
+        reason: String,
+    },
 }
 
 impl LocalizationIssue {
@@ -215,6 +229,14 @@ impl LocalizationIssue {
             ),
             Self::StageFailed { stage, reason } => format!("{stage} failed: {reason}"),
             Self::ModelInadequate(a) => a.inadequacy_message(),
+            Self::CountUndecided {
+                contacts,
+                statistic,
+                threshold,
+                reason,
+            } => format!(
+                "count undecided: one contact more than the {contacts} reported passes the likelihood-ratio test (statistic {statistic:.1} against {threshold:.2}) but was not accepted ({reason}); the {contacts}-contact answer does not explain the data, and its count and positions are doubtful"
+            ),
             Self::ScreeningProgramFailed(r) => format!(
                 "the convex screening program failed ({r}); the shortlist comes from the linearized profile"
             ),

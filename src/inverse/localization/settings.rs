@@ -222,6 +222,20 @@ pub struct LocalizationSettings {
     /// must be free to move to one of them).
     #[serde(default = "default_refit_window")]
     pub refit_window: f64,
+    /// In a search for one more contact, the misfit profile (stage 4) is skipped where the best
+    /// refinement's detection statistic is below this fraction of the threshold: the screening
+    /// has covered the length, and the profile's restarts look for a lower minimum of a
+    /// contact already detected (0: never skipped).
+    #[serde(default = "default_further_profile_floor")]
+    pub further_profile_floor: f64,
+    /// The floor this run applies (set by sequential detection for its searches; 0 in a
+    /// single localization).
+    #[serde(skip)]
+    pub profile_floor: f64,
+}
+
+fn default_further_profile_floor() -> f64 {
+    0.5
 }
 
 fn default_max_contacts() -> usize {
@@ -341,6 +355,8 @@ impl Default for LocalizationSettings {
             max_contacts: default_max_contacts(),
             contact_separation: default_contact_separation(),
             refit_window: default_refit_window(),
+            further_profile_floor: default_further_profile_floor(),
+            profile_floor: 0.0,
         }
     }
 }
@@ -365,6 +381,12 @@ impl LocalizationSettings {
             return err(
                 "refit_window",
                 "must lie in (0, 1] (a fraction of the length)",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.further_profile_floor) {
+            return err(
+                "further_profile_floor",
+                "must lie in [0, 1] (a fraction of the detection threshold)",
             );
         }
         if !(self.range[0] > 0.0 && self.range[0] < self.range[1] && self.range[1] < 1.0) {

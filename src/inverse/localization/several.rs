@@ -21,6 +21,7 @@
 //! AIC_k = 2 cost_k + 2 (2k + nuisance),  BIC_k = 2 cost_k + (2k + nuisance) ln n
 //! ```
 
+use super::joint_intervals::{joint_intervals, JointFit, JointProfile};
 use super::report::{ContactEstimate, LocalizationIssue, LocalizationReport, NuisanceEstimate};
 use super::settings::LocalizationSettings;
 use super::{localize, Calibration};
@@ -99,14 +100,32 @@ pub struct SeveralContacts<P> {
     /// The localization runs: the first (one contact), then one search per further contact
     /// tried (the found ones' positions held).
     pub runs: Vec<LocalizationReport<P>>,
-    /// The joint refits of every contact, one per further contact tried.
+    /// The joint refits of every contact, one per further contact tried (the accepted one's
+    /// intervals with the consider terms and the profiles: [`super::joint_intervals`]).
     pub joint: Vec<EstimationReport<P>>,
+    /// The accepted joint fit's misfit profile per contact (empty below two contacts).
+    pub profiles: Vec<JointProfile>,
 }
 
 impl<P> SeveralContacts<P> {
     /// The number of contacts reported.
     pub fn count(&self) -> usize {
         self.contacts.len()
+    }
+
+    /// The count's doubt: the first rejected row whose test passed (its contact was refused
+    /// for another reason).
+    pub fn undecided(&self) -> Option<LocalizationIssue> {
+        let r = self
+            .rows
+            .iter()
+            .find(|r| !r.accepted && r.statistic > r.threshold)?;
+        Some(LocalizationIssue::CountUndecided {
+            contacts: r.contacts - 1,
+            statistic: r.statistic,
+            threshold: r.threshold,
+            reason: r.decision.clone(),
+        })
     }
 
     /// The run whose report the accepted fit comes from (None: no contact).
@@ -119,8 +138,10 @@ impl<P> SeveralContacts<P> {
     /// nuisance) and adequacy in place of the one-contact answer.
     pub fn into_reported(mut self) -> LocalizationReport<P> {
         let count = self.count();
+        let undecided = self.undecided();
         let mut report = self.runs.swap_remove(0);
         let Some(fit) = self.joint.get(count.wrapping_sub(2)).filter(|_| count >= 2) else {
+            report.issues.extend(undecided);
             return report;
         };
         let free = report.nuisance.len();
@@ -156,6 +177,7 @@ impl<P> SeveralContacts<P> {
                 .push(LocalizationIssue::ModelInadequate(a.clone()));
         }
         report.best_prediction = fit.prediction.clone();
+        report.issues.extend(undecided);
         report
     }
 }
@@ -188,8 +210,10 @@ pub fn localize_several<O: ContactOperator>(
     // the calibrated values held from here on, and the nuisance still estimated
     let (mut op, mut fine) = (operator.clone(), reference.cloned());
     let mut free = nuisance.clone();
+    let mut considered = Vec::new();
     if let Some(cal) = &first.calibration {
         for v in cal.values.iter().filter(|v| v.held) {
+            considered.push((v.parameter, v.std / v.value));
             op.set_value(v.parameter, v.value);
             if let Some(f) = fine.as_mut() {
                 f.set_value(v.parameter, v.value);
@@ -223,6 +247,7 @@ pub fn localize_several<O: ContactOperator>(
             contacts: Vec::new(),
             runs: vec![first],
             joint: Vec::new(),
+            profiles: Vec::new(),
         };
     };
     let mut r = row(1, best.misfit, first.no_contact_cost);
@@ -243,9 +268,10 @@ pub fn localize_several<O: ContactOperator>(
     let mut cost = best.misfit;
     let mut runs = vec![first];
     let mut joint = Vec::new();
+    let mut accepted_joint = None;
     let mut k = 1;
     while accepted && k < several.max_contacts {
-        let (search, fit) = match search_and_refit(
+        let (search, fit, placed) = match search_and_refit(
             &Context {
                 op: &op,
                 fine: fine.as_ref(),
@@ -284,6 +310,15 @@ pub fn localize_several<O: ContactOperator>(
             fit.failed(),
             too_close.then_some(several.min_separation_m),
         );
+        if fit.failed() {
+            let why: Vec<String> = fit
+                .issues
+                .iter()
+                .filter(|i| i.is_failure())
+                .map(|i| i.message(&fit.fit))
+                .collect();
+            r.decision = format!("{}: {}", r.decision, why.join("; "));
+        }
         let accepted = r.accepted;
         rows.push(r);
         if !accepted {
@@ -291,6 +326,7 @@ pub fn localize_several<O: ContactOperator>(
             break;
         }
         contacts = new;
+        accepted_joint = Some(placed);
         nuisance_values = fit.estimates[..free.len()]
             .iter()
             .map(|e| e.estimate)
@@ -299,12 +335,31 @@ pub fn localize_several<O: ContactOperator>(
         joint.push(fit);
         k += 1;
     }
+    let mut profiles = Vec::new();
+    if let (Some((op_j, unknowns)), Some(fit)) = (accepted_joint, joint.get_mut(k.wrapping_sub(2)))
+    {
+        stage("intervals of every contact: consider terms, misfit profiles");
+        let fit_of = JointFit {
+            operator: &op_j,
+            data: &data,
+            unknowns: &unknowns,
+            free: free.len(),
+        };
+        let began = std::time::Instant::now();
+        profiles = joint_intervals(&fit_of, fit, &considered, settings);
+        contacts = contacts_of_estimate(fit, free.len(), k);
+        // the answer's row carries the time of its intervals
+        if let Some(r) = rows.iter_mut().rfind(|r| r.accepted) {
+            r.seconds += began.elapsed().as_secs_f64();
+        }
+    }
     contacts.sort_by(|a, b| a.position_m.total_cmp(&b.position_m));
     SeveralContacts {
         rows,
         contacts,
         runs,
         joint,
+        profiles,
     }
 }
 
@@ -366,14 +421,14 @@ fn starts_for(clusters: &[(f64, f64)], contacts: &[JointContact], k: usize) -> V
 
 /// The search for contact k + 1 (A: the localization with the k carried contacts' positions
 /// held at `starts`, their levels and the nuisance refitted) and the joint refit of all k + 1
-/// and the nuisance from its answer (B). Err: the search refined no contact.
+/// and the nuisance from its answer (B), with the operator and unknowns of (B). Err: the search
+/// refined no contact.
 fn search_and_refit<O: ContactOperator>(
     cx: &Context<'_, O>,
     starts: &[(f64, f64)],
     nuisance_values: &[f64],
     k: usize,
-) -> Result<(LocalizationReport<Param<O>>, EstimationReport<Param<O>>), LocalizationReport<Param<O>>>
-{
+) -> Result<Searched<O>, LocalizationReport<Param<O>>> {
     let (settings, free) = (cx.settings, cx.free);
     let (mut op_k, mut fine_k) = (cx.op.clone(), cx.fine.cloned());
     let mut nuisance_k = with_values(free, nuisance_values);
@@ -385,13 +440,17 @@ fn search_and_refit<O: ContactOperator>(
         nuisance_k.push(level_unknown(op_k.contact_level(i), level, settings));
     }
     let named = |s: &str| (cx.stage)(&format!("contact {}: {s}", k + 1));
+    let search_settings = LocalizationSettings {
+        profile_floor: settings.further_profile_floor,
+        ..settings.clone()
+    };
     let search = localize(
         &op_k,
         fine_k.as_ref(),
         cx.data.clone(),
         nuisance_k,
         None,
-        settings,
+        &search_settings,
         &named,
     );
     let Some(found) = search.best().cloned() else {
@@ -428,11 +487,18 @@ fn search_and_refit<O: ContactOperator>(
         &op_j,
         fine_j.as_ref(),
         cx.data.clone(),
-        unknowns,
+        unknowns.clone(),
         &joint_settings(settings),
     );
-    Ok((search, fit))
+    Ok((search, fit, (op_j, unknowns)))
 }
+
+/// A search's report, its joint refit, and the refit's operator and unknowns.
+type Searched<O> = (
+    LocalizationReport<Param<O>>,
+    EstimationReport<Param<O>>,
+    (O, Vec<Unknown<Param<O>>>),
+);
 
 /// The unknowns `free` started at `values` (within their bounds).
 fn with_values<P: Copy>(free: &[Unknown<P>], values: &[f64]) -> Vec<Unknown<P>> {

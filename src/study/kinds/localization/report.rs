@@ -168,6 +168,7 @@ pub fn write_report<P: ModelParameter>(
         if matches!(
             issue,
             crate::inverse::localization::LocalizationIssue::ModelInadequate(_)
+                | crate::inverse::localization::LocalizationIssue::CountUndecided { .. }
         ) {
             out.inadequacies.push(message);
         } else if issue.is_failure() {

@@ -1,7 +1,8 @@
 //! The tables of sequential detection ([`crate::inverse::localization::several`]):
 //! `contact_count` (k = 0, 1, … with cost, statistic, threshold, AIC, BIC, the decision) and
 //! `contacts` (every reported contact with its joint-fit intervals, and against the truth where
-//! it is known: the nearest true contact, the errors and whether the intervals cover it).
+//! it is known: the nearest true contact, the errors and whether the intervals cover it);
+//! `contact_profiles` (each contact's misfit profile with every other unknown refitted).
 
 use crate::forward::{ContactPart, ModelParameter};
 use crate::inverse::localization::SeveralContacts;
@@ -82,6 +83,9 @@ pub fn write_count<P: ModelParameter>(
     let cs = &found.contacts;
     out.tables
         .push(contacts_table(words, cs, truth.is_some(), &truths));
+    if !found.profiles.is_empty() {
+        out.tables.push(profiles_table(words, found));
+    }
     let positions: Vec<String> = cs
         .iter()
         .map(|c| {
@@ -224,4 +228,42 @@ fn contacts_table(
             );
     }
     table
+}
+
+/// Each contact's misfit profile in the joint fit: the position held, the rest refitted;
+/// `delta_chi2` = 2(P − ½χ²_joint)/s², against χ²₁ at the confidence level.
+fn profiles_table<P>(words: &PlantWords, found: &SeveralContacts<P>) -> Table {
+    let (mut contact, mut estimate, mut x, mut cost, mut delta, mut converged) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for p in &found.profiles {
+        // the contacts are reported by position: the profile's contact by its joint estimate
+        let x_hat = found
+            .joint
+            .get(found.count().wrapping_sub(2))
+            .and_then(|f| {
+                f.estimates
+                    .get(f.estimates.len() - 2 * found.count() + 2 * p.contact)
+            })
+            .map_or(f64::NAN, |e| e.estimate);
+        let rank = found
+            .contacts
+            .iter()
+            .position(|c| c.position_m == x_hat)
+            .map_or(0, |r| r as i64 + 1);
+        for q in &p.points {
+            contact.push(rank);
+            estimate.push(x_hat);
+            x.push(q.position_m);
+            cost.push(q.fit.cost);
+            delta.push(2.0 * (q.fit.cost - p.joint_cost) / p.residual_variance);
+            converged.push(q.fit.status.is_converged());
+        }
+    }
+    Table::new("contact_profiles")
+        .with("contact", ColumnData::I64(contact))
+        .with(&words.column("estimate_", "_m"), ColumnData::F64(estimate))
+        .with(&words.column("", "_m"), ColumnData::F64(x))
+        .with("cost", ColumnData::F64(cost))
+        .with("delta_chi2", ColumnData::F64(delta))
+        .with("converged", ColumnData::Bool(converged))
 }
