@@ -198,6 +198,7 @@ impl Study {
             .validate(&path, length_m)
             .map_err(|(key, reason)| document.error(&key, reason))?;
         spec.header_mut().name = Some(name.clone());
+        check_design_protocols(&document, &spec)?;
         Ok(Self {
             path,
             document,
@@ -208,6 +209,14 @@ impl Study {
             reference_path,
             recording_name: None,
         })
+    }
+
+    /// Protocol `values` of this design study (None: its own) as an information study.
+    pub fn design_protocol(
+        &self,
+        values: Option<&[(String, toml::Value)]>,
+    ) -> Result<Self, InputError> {
+        design_protocol(&self.document, &self.spec, values.unwrap_or(&[]))
     }
 
     /// The bench (an error for a field study).
@@ -298,4 +307,51 @@ pub fn collect_study_files(args: &[PathBuf]) -> Result<Vec<PathBuf>, InputError>
         }
     }
     Ok(out)
+}
+
+/// Protocol `values` of the design study `spec` as an information study; a bad value is bad
+/// input at `design.variables` naming the protocol.
+fn design_protocol(
+    document: &TomlDocument,
+    spec: &StudySpec,
+    values: &[(String, toml::Value)],
+) -> Result<Study, InputError> {
+    let kind = if spec.kind().is_field() {
+        "field_information"
+    } else {
+        "information_limit"
+    };
+    let bad = |reason: String| {
+        let which = if values.is_empty() {
+            "the default".to_string()
+        } else {
+            values
+                .iter()
+                .map(|(k, v)| format!("{k} = {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        document.error("design.variables", format!("protocol {which}: {reason}"))
+    };
+    let text = spec::design::protocol_study_text(&document.text, values, kind).map_err(bad)?;
+    Study::load_text(&document.path, text).map_err(|e| {
+        bad(match &e.key {
+            Some(k) => format!("{k}: {}", e.reason),
+            None => e.reason.clone(),
+        })
+    })
+}
+
+/// Every protocol of a design study's grid loads as a study (bad input otherwise).
+fn check_design_protocols(document: &TomlDocument, spec: &StudySpec) -> Result<(), InputError> {
+    let design = match spec {
+        StudySpec::Design(s) => &s.design,
+        StudySpec::FieldDesign(s) => &s.design,
+        _ => return Ok(()),
+    };
+    design_protocol(document, spec, &[])?;
+    for i in 0..design.grid_size() {
+        design_protocol(document, spec, &design.protocol(i))?;
+    }
+    Ok(())
 }

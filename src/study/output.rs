@@ -132,6 +132,9 @@ pub struct StudyOutput {
     pub inadequacies: Vec<String>,
     /// Findings that are not problems.
     pub notes: Vec<String>,
+    /// Text files written into the run folder beside the tables: (file name, contents) (a
+    /// designed protocol's ready-to-run study file).
+    pub files: Vec<(String, String)>,
     /// The layout the recording opens on; `None`: [`crate::study::layout::default_layout`]
     /// of the recorded items.
     pub layout: Option<Layout>,

@@ -145,6 +145,11 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
                 .map_err(|e| Error::Output(format!("table {}: {e}", t.name)))?;
             manifest.tables.push(t.name.clone());
         }
+        for (name, text) in &output.files {
+            let path = folder.path.join(name);
+            std::fs::write(&path, text)
+                .map_err(|e| Error::Output(format!("{}: {e}", path.display())))?;
+        }
         write_record(
             &output,
             &folder.recording_path(),

@@ -223,7 +223,8 @@ pub fn case_document(text: &str, case: &Case) -> Result<String, (String, String)
     toml::to_string(&doc).map_err(|e| ("sweep".to_string(), e.to_string()))
 }
 
-fn set_path(doc: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+/// Sets the dotted `key` of `doc` to `value` (every parent must exist).
+pub(crate) fn set_path(doc: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(format!("`{key}` is not a dotted key path"));

@@ -558,3 +558,44 @@ fn every_bad_string_record_is_exit_code_2_naming_file_row_and_key() {
         std::fs::remove_file(&record).unwrap();
     }
 }
+
+/// A bad design study (`studies/design/bench_first_segment.toml` edited): a design key whose
+/// parent the study lacks, a protocol value its section rejects, an unknown limit channel, an
+/// empty family; each exit code 2 naming the key, no run folder.
+#[test]
+fn every_bad_design_study_is_exit_code_2_naming_the_key() {
+    let base =
+        std::fs::read_to_string(repo().join("studies/design/bench_first_segment.toml")).unwrap();
+    let head = base[..base.find("[design.variables]").unwrap()].to_string();
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "no_parent",
+            format!("{head}[design.variables]\n\"nosuch.clamp_s\" = [1.0]\n"),
+            vec!["design.variables", "nosuch"],
+        ),
+        (
+            "bad_value",
+            format!("{head}[design.variables]\n\"experiment.clamp_start_s\" = [1.0, -2.0]\n"),
+            vec!["design.variables", "experiment.clamp_start_s = -2.0"],
+        ),
+        (
+            "unknown_channel",
+            format!("{head}[design.variables]\n\"experiment.clamp_start_s\" = [1.0]\n")
+                .replace("limits = { current_a = 6.0 }", "limits = { torque = 6.0 }"),
+            vec!["design.limits.torque", "not a channel"],
+        ),
+        (
+            "empty_family",
+            format!("{head}[design.variables]\n"),
+            vec!["design.variables", "at least one"],
+        ),
+    ];
+    for (tag, text, needles) in cases {
+        let p = repo()
+            .join("studies/design")
+            .join(format!(".test_bad_design_{tag}.toml"));
+        std::fs::write(&p, &text).unwrap();
+        assert_rejected(tag, &p, &needles);
+        std::fs::remove_file(&p).unwrap();
+    }
+}

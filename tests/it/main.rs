@@ -7,6 +7,7 @@ mod common;
 mod continuous_analytic;
 mod continuous_paper;
 mod coupled_bench;
+mod design;
 mod estimation;
 mod field_model_form;
 mod field_operators;

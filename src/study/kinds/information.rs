@@ -40,7 +40,10 @@ fn set_name<P: ModelParameter>(set: &[P]) -> String {
 
 /// The Fisher weights of `op`'s channels: σ from the sensors, a fraction of the mean signal
 /// predicted noise-free where the sensor gives one.
-fn weights<O: ForwardOperator>(op: &O, noise: &NoiseModel) -> Result<Vec<(Channel, f64)>, Error> {
+pub(crate) fn weights<O: ForwardOperator>(
+    op: &O,
+    noise: &NoiseModel,
+) -> Result<Vec<(Channel, f64)>, Error> {
     let written = &noise.written;
     let relative = noise
         .channels

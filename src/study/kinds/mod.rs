@@ -5,6 +5,7 @@
 //! here: the runner writes them.
 
 pub mod clamp;
+pub mod design;
 pub mod estimate;
 pub mod field;
 pub mod frequencies;
@@ -41,5 +42,7 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::FieldEstimate(s) => estimate::run::<StringPlant>(study, s),
         StudySpec::FieldInformation(s) => information::run::<StringPlant>(study, s),
         StudySpec::FieldLocalize(s) => localization::run::<StringPlant>(study, s),
+        StudySpec::Design(s) => design::run::<BenchPlant>(study, s),
+        StudySpec::FieldDesign(s) => design::run::<StringPlant>(study, s),
     }
 }

@@ -59,6 +59,13 @@ const BENCH_NOISE: [NoiseKey; 2] = [
 ];
 
 impl PlantSections for BenchSections {
+    fn information_spec(spec: &crate::study::StudySpec) -> Option<&super::InformationSpec<Self>> {
+        match spec {
+            crate::study::StudySpec::InformationLimit(s) => Some(s),
+            _ => None,
+        }
+    }
+
     type Parameter = BenchParameter;
     type Builder = BenchSectionsBuilder;
     const SECTIONS: &'static [&'static str] = &[

@@ -48,6 +48,10 @@ pub enum StudyKind {
     FieldInformation,
     /// Where along a field string a tight spot sits, from surface signals.
     FieldLocalize,
+    /// The bench protocol of a family that makes a contact cheapest to locate.
+    Design,
+    /// The field protocol of a family that makes a tight spot cheapest to locate.
+    FieldDesign,
 }
 
 impl StudyKind {
@@ -61,6 +65,7 @@ impl StudyKind {
                 | Self::FieldEstimate
                 | Self::FieldInformation
                 | Self::FieldLocalize
+                | Self::FieldDesign
         )
     }
 
@@ -82,6 +87,8 @@ impl StudyKind {
             Self::FieldEstimate => "field_estimate",
             Self::FieldInformation => "field_information",
             Self::FieldLocalize => "field_localize",
+            Self::Design => "design",
+            Self::FieldDesign => "field_design",
         }
     }
 }

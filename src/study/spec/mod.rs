@@ -4,6 +4,7 @@
 
 pub mod bench_sections;
 pub mod common;
+pub mod design;
 pub mod field_kinds;
 pub mod forward_kinds;
 pub mod sections;
@@ -22,7 +23,9 @@ pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
 };
 pub use string_sections::StringSections;
-pub use tasks::{EstimateSpec, InformationSpec, LocalizeSpec, PlantSections, SyntheticSpec};
+pub use tasks::{
+    DesignSpec, EstimateSpec, InformationSpec, LocalizeSpec, PlantSections, SyntheticSpec,
+};
 
 use crate::error::InputError;
 use crate::input::TomlDocument;
@@ -61,6 +64,10 @@ pub enum StudySpec {
     FieldInformation(InformationSpec<StringSections>),
     /// `field_localize`.
     FieldLocalize(LocalizeSpec<StringSections>),
+    /// `design`.
+    Design(DesignSpec<BenchSections>),
+    /// `field_design`.
+    FieldDesign(DesignSpec<StringSections>),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -82,6 +89,8 @@ macro_rules! each_kind {
             StudySpec::FieldEstimate($s) => $body,
             StudySpec::FieldInformation($s) => $body,
             StudySpec::FieldLocalize($s) => $body,
+            StudySpec::Design($s) => $body,
+            StudySpec::FieldDesign($s) => $body,
         }
     };
 }
@@ -116,6 +125,7 @@ const ALL_SECTIONS: &[&str] = &[
     "protocol",
     "protocols",
     "calibrate",
+    "design",
 ];
 
 #[derive(Deserialize)]
@@ -147,6 +157,8 @@ impl StudyKind {
             Self::FieldEstimate => EstimateSpec::<StringSections>::sections(),
             Self::FieldInformation => InformationSpec::<StringSections>::sections(),
             Self::FieldLocalize => LocalizeSpec::<StringSections>::sections(),
+            Self::Design => DesignSpec::<BenchSections>::sections(),
+            Self::FieldDesign => DesignSpec::<StringSections>::sections(),
         }
     }
 }
@@ -195,6 +207,8 @@ impl StudySpec {
             StudyKind::FieldEstimate => Self::FieldEstimate(doc.deserialize()?),
             StudyKind::FieldInformation => Self::FieldInformation(doc.deserialize()?),
             StudyKind::FieldLocalize => Self::FieldLocalize(doc.deserialize()?),
+            StudyKind::Design => Self::Design(doc.deserialize()?),
+            StudyKind::FieldDesign => Self::FieldDesign(doc.deserialize()?),
         })
     }
 
@@ -225,12 +239,14 @@ impl StudySpec {
             Self::Estimate(s) => &s.plant.bench,
             Self::ContactLocalization(s) => &s.plant.bench,
             Self::InformationLimit(s) => &s.plant.bench,
+            Self::Design(s) => &s.plant.bench,
             Self::StringFrequencies(_)
             | Self::StringDepthSweep(_)
             | Self::StickSlip(_)
             | Self::FieldEstimate(_)
             | Self::FieldInformation(_)
-            | Self::FieldLocalize(_) => return None,
+            | Self::FieldLocalize(_)
+            | Self::FieldDesign(_) => return None,
         })
     }
 
@@ -243,6 +259,7 @@ impl StudySpec {
             Self::FieldEstimate(s) => Some(&s.plant.string),
             Self::FieldInformation(s) => Some(&s.plant.string),
             Self::FieldLocalize(s) => Some(&s.plant.string),
+            Self::FieldDesign(s) => Some(&s.plant.string),
             _ => None,
         }
     }
@@ -281,6 +298,8 @@ impl StudySpec {
             Self::FieldEstimate(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::FieldInformation(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::FieldLocalize(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+            Self::Design(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+            Self::FieldDesign(s) => s.validate(study_file, shaft_length_m).map(|_| None),
         }
     }
 }

@@ -207,6 +207,13 @@ const STRING_NOISE: [NoiseKey; 2] = [
 ];
 
 impl PlantSections for StringSections {
+    fn information_spec(spec: &crate::study::StudySpec) -> Option<&super::InformationSpec<Self>> {
+        match spec {
+            crate::study::StudySpec::FieldInformation(s) => Some(s),
+            _ => None,
+        }
+    }
+
     type Parameter = StringParameter;
     type Builder = StringSectionsBuilder;
     const SECTIONS: &'static [&'static str] = &[

@@ -93,6 +93,8 @@ pub trait PlantSections: Clone + Debug + PartialEq + Send + Sync + Sized + 'stat
         info: &mut InformationSection,
         length_m: f64,
     ) -> Result<InformationPlan<Self::Parameter>, KeyError>;
+    /// The information spec of this plant in `spec`, if it is one.
+    fn information_spec(spec: &super::StudySpec) -> Option<&InformationSpec<Self>>;
 }
 
 /// A top-level key, checked while it is read (an unknown one is an error at its position).
@@ -288,6 +290,19 @@ task_spec! {
 }
 
 task_spec! {
+    /// `design` / `field_design`: the protocol of a family (`[design]`) that makes the contact's
+    /// coordinate cheapest to find: σ_CRB over the `[information]` prior, per protocol.
+    DesignSpec {
+        /// `[noise]`: σ per channel.
+        noise: NoiseSection = "noise", def;
+        /// `[information]`: the prior (coordinates, levels, the nuisance set free).
+        information: InformationSection = "information", def;
+        /// `[design]`: the family, the criterion, the limits.
+        design: super::design::DesignSection = "design", def;
+    }
+}
+
+task_spec! {
     /// `synthetic_measurement`: a record written from the plant's truth (finer model + seeded
     /// sensor noise).
     SyntheticSpec {
@@ -457,6 +472,31 @@ impl<S: PlantSections> InformationSpec<S> {
             .noise(&mut self.noise, true)
             .map_err(in_section("noise"))?;
         S::information_plan(&mut self.information, length_m).map_err(in_section("information"))?;
+        Ok(())
+    }
+}
+
+impl<S: PlantSections> DesignSpec<S> {
+    /// Checks the values.
+    pub fn validate(&mut self, study_file: &Path, length_m: f64) -> Result<(), KeyError> {
+        self.plant
+            .validate(Task::Information, DataSource::Truth, study_file, length_m)?;
+        self.plant
+            .noise(&mut self.noise, true)
+            .map_err(in_section("noise"))?;
+        S::information_plan(&mut self.information, length_m).map_err(in_section("information"))?;
+        self.design.validate().map_err(in_section("design"))?;
+        if let Some(f) = self.design.localization_study.as_mut() {
+            if f.is_relative() {
+                *f = study_file.parent().unwrap_or(Path::new(".")).join(&*f);
+            }
+            if !f.is_file() {
+                return Err((
+                    "design.localization_study".into(),
+                    format!("{}: no such file", f.display()),
+                ));
+            }
+        }
         Ok(())
     }
 }
