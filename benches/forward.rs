@@ -556,8 +556,47 @@ fn reference_form_stick_slip(
     }
 }
 
+/// Sequential detection of two contacts (issue 33) on `studies/several_contacts.toml`: the
+/// record (80-node truth, noise) is made once per iteration by the study, the time measured is
+/// the localization's alone (the count table's seconds: the first run, the search for each
+/// further contact with its joint refit, the joint intervals); goal < 10 s.
+fn several_contacts(c: &mut Criterion) {
+    use drillprobe::study::plant::bench::BenchPlant;
+    let study = drillprobe::study::Study::load(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("studies/several_contacts.toml"),
+    )
+    .unwrap();
+    let drillprobe::study::spec::StudySpec::ContactLocalization(spec) = &study.spec else {
+        panic!("studies/several_contacts.toml is a contact_localization study")
+    };
+    let localization_seconds = || -> f64 {
+        let out = drillprobe::study::kinds::localization::run::<BenchPlant>(&study, spec).unwrap();
+        let t = out
+            .tables
+            .iter()
+            .find(|t| t.name == "contact_count")
+            .unwrap();
+        match &t.columns.iter().find(|(n, _)| n == "seconds").unwrap().1 {
+            drillprobe::record::ColumnData::F64(v) => v.iter().sum(),
+            _ => unreachable!("seconds are numbers"),
+        }
+    };
+    let mut group = c.benchmark_group("several_contacts");
+    group.sample_size(10);
+    group.measurement_time(std::time::Duration::from_secs(120));
+    group.bench_function("two_contacts", |b| {
+        b.iter_custom(|iters| {
+            (0..iters)
+                .map(|_| std::time::Duration::from_secs_f64(localization_seconds()))
+                .sum()
+        })
+    });
+    group.finish();
+}
+
 criterion_group!(
     benches,
+    several_contacts,
     field_string,
     continuous,
     lumped,

@@ -9,6 +9,7 @@ use crate::study::{runner, sweep_run, Study};
 
 mod bench_figures;
 mod common;
+mod design_figures;
 mod field_figures;
 mod plot;
 mod tables;
@@ -95,9 +96,10 @@ fn study_names(opts: &PaperOptions) -> Result<Vec<String>, Error> {
             names.push(stem);
         }
     }
-    // the resolution limit of two contacts (its figure); the several-contact Monte Carlo
-    // sweeps are run by `drillprobe run studies/several`
-    names.push("several/resolution_limit".into());
+    // the resolution limit of two contacts and the experiment designs (their figures); the
+    // several-contact and design Monte Carlo sweeps are run by `drillprobe run studies/several`
+    // and `drillprobe run studies/design`
+    names.extend(REUSED.iter().map(|s| s.to_string()));
     for f in crate::study::collect_study_files(&[opts.repo_root.join("studies").join("field")])? {
         if let Some(stem) = f.file_stem() {
             names.push(format!("field/{}", stem.to_string_lossy()));
@@ -125,10 +127,20 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     run_studies(opts, &names, &mut f)?;
     bench_figures::draw(&mut f)?;
     field_figures::draw(&mut f)?;
+    design_figures::draw(&mut f)?;
     let written = tables::write(&f, &tables)?;
     f.report.tables.extend(written);
     Ok(f.report)
 }
+
+/// Studies of a minute or two that the paper job draws from their newest succeeded run under
+/// the runs folder where there is one (listed in the report as reused, the run named in the
+/// figure's title), and runs otherwise.
+const REUSED: &[&str] = &[
+    "several/resolution_limit",
+    "design/bench_first_segment",
+    "design/well_b_start_up",
+];
 
 /// Runs each study (a sweep its quick cases; the information limit is taken from its newest
 /// succeeded run) into the runs folder.
@@ -159,6 +171,17 @@ fn run_studies(opts: &PaperOptions, names: &[String], f: &mut Figures) -> Result
                 )),
             }
             continue;
+        }
+        if REUSED.contains(&name.as_str()) {
+            if let Some(run) = common::newest_succeeded_run(&opts.runs_dir, &study.name) {
+                f.report.skipped.push(format!(
+                    "{name}: reused its run {} (a fresh one: `drillprobe run studies/{name}.toml`)",
+                    run.display()
+                ));
+                f.run_of.insert(name.to_string(), run.clone());
+                f.report.runs.push((name.to_string(), run));
+                continue;
+            }
         }
         // a sweep runs its quick cases here; the full sweep is `drillprobe run <study>`
         let is_sweep = study.sweep().is_some();

@@ -13,9 +13,10 @@
 //! compromise between them (the best single position of a two-contact record sits between the
 //! two), from which a local fit does not reach the pair. The first run's convex screening
 //! ([`super::screening`]) fits non-negative levels at every candidate at once, and on such a
-//! record puts them in one cluster per contact; when it has more than k clusters, the k
+//! record puts them in one cluster per contact; when the k-contact fit does not explain the
+//! data (χ²/n above the adequacy threshold) and the screening has more than k clusters, the k
 //! carried contacts start at its k strongest (level-weighted position, summed level), else at
-//! the previous run's estimates.
+//! the previous run's estimates (a fit that explains the data is no compromise).
 //! ```text
 //! k = 0, 1, …, cap:  cost_k (½χ²),  statistic_{k+1} = 2(cost_k − cost_{k+1}) / s²,
 //! AIC_k = 2 cost_k + 2 (2k + nuisance),  BIC_k = 2 cost_k + (2k + nuisance) ln n
@@ -207,20 +208,12 @@ pub fn localize_several<O: ContactOperator>(
         settings,
         stage,
     );
-    // the calibrated values held from here on, and the nuisance still estimated
-    let (mut op, mut fine) = (operator.clone(), reference.cloned());
-    let mut free = nuisance.clone();
-    let mut considered = Vec::new();
-    if let Some(cal) = &first.calibration {
-        for v in cal.values.iter().filter(|v| v.held) {
-            considered.push((v.parameter, v.std / v.value));
-            op.set_value(v.parameter, v.value);
-            if let Some(f) = fine.as_mut() {
-                f.set_value(v.parameter, v.value);
-            }
-            free.retain(|u| u.parameter != v.parameter);
-        }
-    }
+    let Held {
+        op,
+        fine,
+        free,
+        considered,
+    } = held_after(operator, reference, &nuisance, &first);
     let threshold = settings.detection_threshold();
     let row = |k: usize, cost: f64, previous: f64| {
         count_row(k, cost, previous, (2 * k + free.len()) as f64, n, threshold)
@@ -266,6 +259,8 @@ pub fn localize_several<O: ContactOperator>(
     };
     let mut nuisance_values: Vec<f64> = best.nuisance.iter().map(|v| v.value).collect();
     let mut cost = best.misfit;
+    // whether the current fit explains the data (its χ²/n at most the adequacy threshold)
+    let mut explained = first.adequacy.as_ref().is_some_and(|a| a.adequate());
     let mut runs = vec![first];
     let mut joint = Vec::new();
     let mut accepted_joint = None;
@@ -281,7 +276,7 @@ pub fn localize_several<O: ContactOperator>(
                 several,
                 stage,
             },
-            &starts_for(&clusters, &contacts, k),
+            &starts_for(&clusters, &contacts, k, explained),
             &nuisance_values,
             k,
         ) {
@@ -300,25 +295,7 @@ pub fn localize_several<O: ContactOperator>(
         let mut r = row(k + 1, fit.fit.cost, cost);
         r.seconds = runs[k].seconds.total() + fit.wall_seconds;
         let new = contacts_of_estimate(&fit, free.len(), k + 1);
-        let too_close = new.iter().enumerate().any(|(i, a)| {
-            new[i + 1..]
-                .iter()
-                .any(|b| (a.position_m - b.position_m).abs() < several.min_separation_m)
-        });
-        (r.accepted, r.decision) = decide(
-            r.statistic > threshold,
-            fit.failed(),
-            too_close.then_some(several.min_separation_m),
-        );
-        if fit.failed() {
-            let why: Vec<String> = fit
-                .issues
-                .iter()
-                .filter(|i| i.is_failure())
-                .map(|i| i.message(&fit.fit))
-                .collect();
-            r.decision = format!("{}: {}", r.decision, why.join("; "));
-        }
+        (r.accepted, r.decision) = decide_joint(&fit, &new, r.statistic > threshold, several);
         let accepted = r.accepted;
         rows.push(r);
         if !accepted {
@@ -332,6 +309,7 @@ pub fn localize_several<O: ContactOperator>(
             .map(|e| e.estimate)
             .collect();
         cost = fit.fit.cost;
+        explained = fit.adequacy.as_ref().is_some_and(|a| a.adequate());
         joint.push(fit);
         k += 1;
     }
@@ -345,13 +323,7 @@ pub fn localize_several<O: ContactOperator>(
             unknowns: &unknowns,
             free: free.len(),
         };
-        let began = std::time::Instant::now();
-        profiles = joint_intervals(&fit_of, fit, &considered, settings);
-        contacts = contacts_of_estimate(fit, free.len(), k);
-        // the answer's row carries the time of its intervals
-        if let Some(r) = rows.iter_mut().rfind(|r| r.accepted) {
-            r.seconds += began.elapsed().as_secs_f64();
-        }
+        (profiles, contacts) = answer_intervals(&fit_of, fit, &considered, settings, &mut rows);
     }
     contacts.sort_by(|a, b| a.position_m.total_cmp(&b.position_m));
     SeveralContacts {
@@ -360,6 +332,62 @@ pub fn localize_several<O: ContactOperator>(
         runs,
         joint,
         profiles,
+    }
+}
+
+/// The accepted joint fit's intervals ([`joint_intervals`]) and its contacts with them; the
+/// answer's row of `rows` carries their time.
+fn answer_intervals<O: ContactOperator>(
+    joint: &JointFit<'_, O>,
+    fit: &mut EstimationReport<Param<O>>,
+    considered: &[(Param<O>, f64)],
+    settings: &LocalizationSettings,
+    rows: &mut [CountRow],
+) -> (Vec<JointProfile>, Vec<JointContact>) {
+    let began = std::time::Instant::now();
+    let profiles = joint_intervals(joint, fit, considered, settings);
+    let count = (fit.estimates.len() - joint.free) / 2;
+    let contacts = contacts_of_estimate(fit, joint.free, count);
+    if let Some(r) = rows.iter_mut().rfind(|r| r.accepted) {
+        r.seconds += began.elapsed().as_secs_f64();
+    }
+    (profiles, contacts)
+}
+
+/// The operators with the calibrated values held, the nuisance still estimated, and the held
+/// values with their relative σ (the consider terms).
+struct Held<O: ContactOperator> {
+    op: O,
+    fine: Option<O>,
+    free: Vec<Unknown<Param<O>>>,
+    considered: Vec<(Param<O>, f64)>,
+}
+
+/// [`Held`] after the first run's calibration.
+fn held_after<O: ContactOperator>(
+    operator: &O,
+    reference: Option<&O>,
+    nuisance: &[Unknown<Param<O>>],
+    first: &LocalizationReport<Param<O>>,
+) -> Held<O> {
+    let (mut op, mut fine) = (operator.clone(), reference.cloned());
+    let mut free = nuisance.to_vec();
+    let mut considered = Vec::new();
+    if let Some(cal) = &first.calibration {
+        for v in cal.values.iter().filter(|v| v.held) {
+            considered.push((v.parameter, v.std / v.value));
+            op.set_value(v.parameter, v.value);
+            if let Some(f) = fine.as_mut() {
+                f.set_value(v.parameter, v.value);
+            }
+            free.retain(|u| u.parameter != v.parameter);
+        }
+    }
+    Held {
+        op,
+        fine,
+        free,
+        considered,
     }
 }
 
@@ -395,6 +423,37 @@ fn decide(detected: bool, failed: bool, too_close: Option<f64>) -> (bool, String
     (detected && !failed && too_close.is_none(), why)
 }
 
+/// Whether a joint refit's further contact is accepted, and why: its test passed
+/// (`detected`), the fit did not fail (else its failures in words), and no two of its
+/// contacts `new` lie within the separation.
+fn decide_joint<P: crate::forward::ModelParameter>(
+    fit: &EstimationReport<P>,
+    new: &[JointContact],
+    detected: bool,
+    several: &SeveralSettings,
+) -> (bool, String) {
+    let too_close = new.iter().enumerate().any(|(i, a)| {
+        new[i + 1..]
+            .iter()
+            .any(|b| (a.position_m - b.position_m).abs() < several.min_separation_m)
+    });
+    let (accepted, mut why) = decide(
+        detected,
+        fit.failed(),
+        too_close.then_some(several.min_separation_m),
+    );
+    if fit.failed() {
+        let failures: Vec<String> = fit
+            .issues
+            .iter()
+            .filter(|i| i.is_failure())
+            .map(|i| i.message(&fit.fit))
+            .collect();
+        why = format!("{why}: {}", failures.join("; "));
+    }
+    (accepted, why)
+}
+
 /// What a search for one more contact runs on.
 struct Context<'a, O: ContactOperator> {
     op: &'a O,
@@ -406,10 +465,16 @@ struct Context<'a, O: ContactOperator> {
     stage: &'a (dyn Fn(&str) + Sync),
 }
 
-/// Where the k carried contacts start: the convex screening's k strongest clusters where it
-/// has more than k, else the found contacts' estimates.
-fn starts_for(clusters: &[(f64, f64)], contacts: &[JointContact], k: usize) -> Vec<(f64, f64)> {
-    if clusters.len() > k {
+/// Where the k carried contacts start: where the k-contact fit does not explain the data
+/// (`explained` false: a compromise between more contacts) and the convex screening has more
+/// than k clusters, at its k strongest; else at the found contacts' estimates.
+fn starts_for(
+    clusters: &[(f64, f64)],
+    contacts: &[JointContact],
+    k: usize,
+    explained: bool,
+) -> Vec<(f64, f64)> {
+    if !explained && clusters.len() > k {
         clusters[..k].to_vec()
     } else {
         contacts

@@ -234,15 +234,19 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
                 .into(),
         ),
     }
-    for (name, idx) in [("default", Some(0)), ("best", best)] {
-        if let Some(i) = idx {
-            out.record.push(RecordItem::Curve {
-                entity: format!("design/{name}"),
-                label: format!("sigma_CRB [m], {name} protocol"),
-                x_axis: words.axis,
-                xs: prior.iter().map(|p| p.1).collect(),
-                ys: evaluated[i].sigmas.clone(),
-            });
+    // one view per level, the default and the best protocol in it
+    for &lv in &plan.levels_n_m {
+        let at: Vec<usize> = (0..prior.len()).filter(|&k| prior[k].0 == lv).collect();
+        for (name, idx) in [("default", Some(0)), ("best", best)] {
+            if let Some(i) = idx {
+                out.record.push(RecordItem::Curve {
+                    entity: format!("design/level_{lv}/{name}"),
+                    label: format!("sigma_CRB [m], {name} protocol, {lv} N m"),
+                    x_axis: words.axis,
+                    xs: at.iter().map(|&k| prior[k].1).collect(),
+                    ys: at.iter().map(|&k| evaluated[i].sigmas[k]).collect(),
+                });
+            }
         }
     }
     out.counters
