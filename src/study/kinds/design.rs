@@ -196,7 +196,7 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
         .push(prior_table(&words, &prior, &evaluated, best, &candidates));
     let default = &evaluated[0];
     out.notes.push(format!(
-        "{} protocols × {} prior points ({} Fisher informations) in {:.1} s; criterion: the {} sigma_CRB of the {} over the prior, nuisance {} free; {} of {} protocols within the limits",
+        "{} protocols × {} prior points ({} Fisher informations) in {:.1} s; criterion: the {} sigma_CRB of the {} over the prior, nuisance {} free; {} of {} protocols within the limits, {} ranked (a finite criterion); {} bounds not finite (the {} not identified there, or the bound failed)",
         candidates.len(),
         prior.len(),
         tasks.len(),
@@ -204,8 +204,11 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
         design.criterion.name(),
         words.coordinate,
         if set.is_empty() { "none".to_string() } else { set.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ") },
+        evaluated.iter().filter(|e| e.violations.is_empty()).count(),
+        candidates.len(),
         ranked.len(),
-        candidates.len()
+        sigmas.iter().filter(|s| !s.is_finite()).count(),
+        words.coordinate
     ));
     match best {
         Some(b) => {

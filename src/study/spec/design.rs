@@ -26,9 +26,11 @@ pub enum DesignCriterion {
 }
 
 impl DesignCriterion {
-    /// The criterion of the σ values (NaN where one is missing: such a protocol is not ranked).
+    /// The criterion of the σ values: NaN where one is missing (a failed bound); an infinite σ
+    /// (a coordinate the protocol does not identify) counts as such (the worst is then
+    /// infinite, a median may not be). A protocol whose criterion is not finite is not ranked.
     pub fn of(self, sigmas: &[f64]) -> f64 {
-        if sigmas.is_empty() || sigmas.iter().any(|s| !s.is_finite()) {
+        if sigmas.is_empty() || sigmas.iter().any(|s| s.is_nan()) {
             return f64::NAN;
         }
         match self {
@@ -209,5 +211,8 @@ mod tests {
         assert!((DesignCriterion::Mean.of(&s) - 7.0 / 3.0).abs() < 1e-15);
         assert_eq!(DesignCriterion::Median.of(&s), 2.0);
         assert!(DesignCriterion::Worst.of(&[1.0, f64::NAN]).is_nan());
+        let unidentified = [1.0, f64::INFINITY, 2.0];
+        assert_eq!(DesignCriterion::Worst.of(&unidentified), f64::INFINITY);
+        assert_eq!(DesignCriterion::Median.of(&unidentified), 2.0);
     }
 }
