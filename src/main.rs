@@ -359,6 +359,9 @@ fn paper(out: PathBuf, runs: PathBuf, quick: bool) -> i32 {
             for c in &report.failed_cases {
                 eprintln!("sweep with failed cases (kept in its tables): {c}");
             }
+            for c in &report.reused {
+                eprintln!("reused: {c}");
+            }
             for c in &report.skipped {
                 eprintln!("not drawn: {c}");
             }

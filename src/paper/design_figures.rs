@@ -7,27 +7,32 @@ use super::plot::{plot_figure, Curve, Plot};
 use super::Figures;
 use crate::error::Error;
 
-/// Each design study of the job: (study name, figure stem, title, coordinate column, its label).
-const DESIGNS: &[(&str, &str, &str, &str, &str)] = &[
+/// Each design study of the job: (study name, figure stem, title, coordinate column, its label,
+/// σ's unit and its factor from metres).
+const DESIGNS: &[(&str, &str, &str, &str, &str, &str, f64)] = &[
     (
         "design/bench_first_segment",
         "design_bench_first_segment",
-        "Bench design: sigma_CRB of a contact in the first 0.3 m, today's clamp test and the best protocol",
+        "Bench design, contacts in the first 0.3 m: default vs best protocol",
         "position_m",
         "contact position x_c [m]",
+        "sigma_CRB [mm]",
+        1e3,
     ),
     (
         "design/well_b_start_up",
         "design_well_b_start_up",
-        "Well B design: sigma_CRB of a 2 kN m tight spot's depth, today's start-up and the best program",
+        "Well B design, a 2 kN m tight spot: default vs best program",
         "depth_m",
         "tight-spot depth [m]",
+        "sigma_CRB [m]",
+        1.0,
     ),
 ];
 
 /// Every design figure whose study ran.
 pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
-    for (name, stem, title, coordinate, x_label) in DESIGNS {
+    for (name, stem, title, coordinate, x_label, y_label, scale) in DESIGNS {
         let Some(run) = f.run_of.get(*name).cloned() else {
             continue;
         };
@@ -54,13 +59,20 @@ pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
                 Curve {
                     label: format!("{w} protocol, {lv} N m"),
                     xs: idx.iter().map(|&i| x[i]).collect(),
-                    ys: idx.iter().map(|&i| 1e3 * sigma[i]).collect(),
+                    ys: idx.iter().map(|&i| scale * sigma[i]).collect(),
                 }
             })
             .collect();
+        // the run's time stamp (its folder name without the hash)
         let folder = run
             .file_name()
-            .map(|s| s.to_string_lossy().into_owned())
+            .map(|s| {
+                s.to_string_lossy()
+                    .split('-')
+                    .next()
+                    .unwrap_or("")
+                    .to_string()
+            })
             .unwrap_or_default();
         let title = format!("{title} (run {folder})");
         f.report.figures.extend(plot_figure(
@@ -69,7 +81,7 @@ pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
             &Plot {
                 title: &title,
                 x_label,
-                y_label: "sigma_CRB [mm]",
+                y_label,
                 lines: &lines,
                 points: &[],
                 log_y: true,

@@ -42,6 +42,8 @@ pub struct PaperReport {
     pub failed_cases: Vec<String>,
     /// Studies not run by the paper job, and why.
     pub skipped: Vec<String>,
+    /// Studies drawn from an earlier run (which one, and how to make a fresh one).
+    pub reused: Vec<String>,
 }
 
 /// The runs a paper job draws from, where its figures go, and what it wrote.
@@ -174,8 +176,8 @@ fn run_studies(opts: &PaperOptions, names: &[String], f: &mut Figures) -> Result
         }
         if REUSED.contains(&name.as_str()) {
             if let Some(run) = common::newest_succeeded_run(&opts.runs_dir, &study.name) {
-                f.report.skipped.push(format!(
-                    "{name}: reused its run {} (a fresh one: `drillprobe run studies/{name}.toml`)",
+                f.report.reused.push(format!(
+                    "{name}: its run {} (a fresh one: `drillprobe run studies/{name}.toml`)",
                     run.display()
                 ));
                 f.run_of.insert(name.to_string(), run.clone());
