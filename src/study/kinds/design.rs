@@ -193,7 +193,7 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
         .push(protocols_table(design, &candidates, &evaluated, &ranked));
     let best = ranked.first().copied();
     out.tables
-        .push(prior_table(&words, &prior, &evaluated, best, &candidates));
+        .push(prior_table(&words, &prior, &evaluated, best));
     let default = &evaluated[0];
     out.notes.push(format!(
         "{} protocols × {} prior points ({} Fisher informations) in {:.1} s; criterion: the {} sigma_CRB of the {} over the prior, nuisance {} free; {} of {} protocols within the limits, {} ranked (a finite criterion); {} bounds not finite (the {} not identified there, or the bound failed)",
@@ -372,12 +372,11 @@ fn protocols_table<P: Plant>(
 }
 
 /// σ_CRB over the prior for the default and the best protocol.
-fn prior_table<P: Plant>(
+fn prior_table(
     words: &crate::study::plant::PlantWords,
     prior: &[(f64, f64)],
     evaluated: &[Evaluated],
     best: Option<usize>,
-    candidates: &[Candidate<P>],
 ) -> Table {
     let mut which = vec![("default", 0usize)];
     if let Some(b) = best {
@@ -394,7 +393,6 @@ fn prior_table<P: Plant>(
             sigma.push(evaluated[*i].sigmas[k]);
         }
     }
-    let _ = candidates;
     Table::new("prior_sigma")
         .with("protocol", ColumnData::Str(name))
         .with("protocol_index", ColumnData::I64(index))
