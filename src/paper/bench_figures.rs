@@ -3,7 +3,8 @@
 //! each from its study's run.
 
 use super::common::{
-    f64s, frame, grouped, misfit_profile_figure, monte_carlo_source, rotor_markers, strs,
+    distinct, f64s, frame, grouped, misfit_profile_figure, monte_carlo_source, rotor_markers,
+    sorted_curve, strs,
 };
 use super::plot::{line_figure, plot_figure, Curve, Plot};
 use super::Figures;
@@ -305,12 +306,7 @@ fn information_limit(f: &mut Figures) -> Result<(), Error> {
             f64s(&cr, "position_m")?,
             f64s(&cr, "sigma_position_m")?,
         );
-        let mut keys: Vec<(String, f64)> = Vec::new();
-        for i in 0..set.len() {
-            if !keys.iter().any(|k| k.0 == set[i] && k.1 == level[i]) {
-                keys.push((set[i].clone(), level[i]));
-            }
-        }
+        let keys = distinct(set.iter().cloned().zip(level.iter().copied()));
         let nuisance_label = |s: &str| {
             if s.contains("rotor1") {
                 "R, T_S0,3, T_S0,2, T_S0,1 free".to_string()
@@ -325,15 +321,13 @@ fn information_limit(f: &mut Figures) -> Result<(), Error> {
         let mut lines: Vec<Curve> = keys
             .iter()
             .map(|(s, lv)| {
-                let mut idx: Vec<usize> = (0..x.len())
-                    .filter(|&i| &set[i] == s && level[i] == *lv)
-                    .collect();
-                idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-                Curve {
-                    label: format!("3 sigma_CRB, {lv} N m, {}", nuisance_label(s)),
-                    xs: idx.iter().map(|&i| x[i]).collect(),
-                    ys: idx.iter().map(|&i| 3e3 * sx[i]).collect(),
-                }
+                sorted_curve(
+                    format!("3 sigma_CRB, {lv} N m, {}", nuisance_label(s)),
+                    &x,
+                    &sx,
+                    3e3,
+                    |i| &set[i] == s && level[i] == *lv,
+                )
             })
             .collect();
         let length = x.iter().copied().fold(f64::NEG_INFINITY, f64::max) / 0.97;
@@ -376,22 +370,16 @@ fn resolution_limit(f: &mut Figures) -> Result<(), Error> {
         f64s(&t, "separation_m")?,
         f64s(&t, "sigma_separation_m")?,
     );
-    let mut levels: Vec<f64> = Vec::new();
-    for &lv in &level {
-        if !levels.contains(&lv) {
-            levels.push(lv);
-        }
-    }
-    let mut lines: Vec<Curve> = levels
-        .iter()
-        .map(|&lv| {
-            let mut idx: Vec<usize> = (0..d.len()).filter(|&i| level[i] == lv).collect();
-            idx.sort_by(|&a, &b| d[a].total_cmp(&d[b]));
-            Curve {
-                label: format!("sigma_CRB(separation), two contacts of {lv} N m"),
-                xs: idx.iter().map(|&i| d[i]).collect(),
-                ys: idx.iter().map(|&i| 1e3 * sd[i]).collect(),
-            }
+    let mut lines: Vec<Curve> = distinct(level.iter().copied())
+        .into_iter()
+        .map(|lv| {
+            sorted_curve(
+                format!("sigma_CRB(separation), two contacts of {lv} N m"),
+                &d,
+                &sd,
+                1e3,
+                |i| level[i] == lv,
+            )
         })
         .collect();
     let d_max = d.iter().copied().fold(0.0, f64::max);

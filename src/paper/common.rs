@@ -238,6 +238,34 @@ pub(super) fn grouped(
     Ok(curves)
 }
 
+/// The distinct values of `keys`, in the order they first appear.
+pub(super) fn distinct<T: PartialEq>(keys: impl IntoIterator<Item = T>) -> Vec<T> {
+    let mut out: Vec<T> = Vec::new();
+    for k in keys {
+        if !out.contains(&k) {
+            out.push(k);
+        }
+    }
+    out
+}
+
+/// The curve `label` of `scale`·y against x over the rows `keep` selects, sorted by x.
+pub(super) fn sorted_curve(
+    label: String,
+    x: &[f64],
+    y: &[f64],
+    scale: f64,
+    keep: impl Fn(usize) -> bool,
+) -> Curve {
+    let mut idx: Vec<usize> = (0..x.len()).filter(|&i| keep(i)).collect();
+    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    Curve {
+        label,
+        xs: idx.iter().map(|&i| x[i]).collect(),
+        ys: idx.iter().map(|&i| scale * y[i]).collect(),
+    }
+}
+
 pub(super) fn fmt(v: f64) -> String {
     if v.is_finite() {
         format!("{v:.6}")

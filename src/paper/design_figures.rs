@@ -2,7 +2,7 @@
 //! under the default and the best protocol, per level, from each design study's run
 //! (`prior_sigma`).
 
-use super::common::{f64s, frame, strs};
+use super::common::{distinct, f64s, frame, sorted_curve, strs};
 use super::plot::{plot_figure, Curve, Plot};
 use super::Figures;
 use crate::error::Error;
@@ -43,24 +43,12 @@ pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
             f64s(&t, coordinate)?,
             f64s(&t, &format!("sigma_{coordinate}"))?,
         );
-        let mut keys: Vec<(String, f64)> = Vec::new();
-        for i in 0..which.len() {
-            if !keys.iter().any(|k| k.0 == which[i] && k.1 == level[i]) {
-                keys.push((which[i].clone(), level[i]));
-            }
-        }
-        let lines: Vec<Curve> = keys
-            .iter()
+        let lines: Vec<Curve> = distinct(which.iter().cloned().zip(level.iter().copied()))
+            .into_iter()
             .map(|(w, lv)| {
-                let mut idx: Vec<usize> = (0..x.len())
-                    .filter(|&i| &which[i] == w && level[i] == *lv)
-                    .collect();
-                idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-                Curve {
-                    label: format!("{w} protocol, {lv} N m"),
-                    xs: idx.iter().map(|&i| x[i]).collect(),
-                    ys: idx.iter().map(|&i| scale * sigma[i]).collect(),
-                }
+                sorted_curve(format!("{w} protocol, {lv} N m"), &x, &sigma, *scale, |i| {
+                    which[i] == w && level[i] == lv
+                })
             })
             .collect();
         // the run's time stamp (its folder name without the hash)

@@ -176,19 +176,16 @@ impl SweepSection {
         let extra = index
             .checked_sub(self.grid_cases())
             .and_then(|k| self.extra_cases.get(k));
-        let mut values = Vec::new();
-        let mut g = index / self.draws;
-        let mut grid: Vec<(String, toml::Value)> = Vec::new();
-        for (key, list) in self.grid.iter().rev() {
-            let v = match extra {
-                Some(e) => e.get(key).unwrap_or(&list[0]).clone(),
-                None => list[g % list.len()].clone(),
-            };
-            grid.push((key.clone(), v));
-            g /= list.len();
-        }
-        grid.reverse();
-        values.extend(grid);
+        let mut values = match extra {
+            Some(e) => grid_point(&self.grid, 0)
+                .into_iter()
+                .map(|(key, v)| {
+                    let v = e.get(&key).cloned().unwrap_or(v);
+                    (key, v)
+                })
+                .collect(),
+            None => grid_point(&self.grid, index / self.draws),
+        };
         // every case has its own generator: the values do not depend on which cases run
         let mut rng = rand::rngs::StdRng::seed_from_u64(
             self.seed ^ (index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
@@ -208,6 +205,21 @@ impl SweepSection {
     pub fn cases(&self) -> Vec<Case> {
         (0..self.n_cases()).map(|i| self.case(i)).collect()
     }
+}
+
+/// Point `index` of the grid of every combination of `grid`'s values (the last key fastest).
+pub(crate) fn grid_point(
+    grid: &BTreeMap<String, Vec<toml::Value>>,
+    index: usize,
+) -> Vec<(String, toml::Value)> {
+    let mut rest = index;
+    let mut out: Vec<(String, toml::Value)> = Vec::new();
+    for (key, values) in grid.iter().rev() {
+        out.push((key.clone(), values[rest % values.len()].clone()));
+        rest /= values.len();
+    }
+    out.reverse();
+    out
 }
 
 /// The study document of one case: `[sweep]` removed, each key set. Every key's parent must

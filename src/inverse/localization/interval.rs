@@ -106,10 +106,8 @@ pub(super) fn contact_interval<O: ContactOperator>(
     // consider covariance: each calibrated value off by its standard deviation moves the
     // estimate by the Gauss–Newton response to that residual change
     if let Some(jac_ext) = jac_ext? {
-        for (k, (param, rel_k)) in considered.iter().enumerate() {
-            let delta: Vec<f64> = jac_ext.iter().map(|row| row[k] * rel_k).collect();
-            let c = first_order_shift(&jac, &delta, settings.eigenvalue_cut)
-                .map_err(|e| e.to_string())?;
+        let responses = consider_responses(&jac, &jac_ext, considered, settings.eigenvalue_cut)?;
+        for ((param, _), c) in considered.iter().zip(responses) {
             for q in 0..n {
                 rel[q].push(c[q]);
                 consider[q].push((param.name().to_string(), fit.estimate[q] * c[q]));
@@ -144,4 +142,24 @@ pub(super) fn contact_interval<O: ContactOperator>(
         nuisance,
         note,
     })
+}
+
+/// Per calibrated value of `considered` (parameter, relative σ), the relative shift of every
+/// estimate when that value is off by its σ: the Gauss–Newton response (Jacobian `jac` of the
+/// estimated unknowns) to the residual change it makes (`jac_ext`: the Jacobian of the
+/// calibrated values, one column each).
+pub(super) fn consider_responses<P>(
+    jac: &[Vec<f64>],
+    jac_ext: &[Vec<f64>],
+    considered: &[(P, f64)],
+    eigenvalue_cut: f64,
+) -> Result<Vec<Vec<f64>>, String> {
+    considered
+        .iter()
+        .enumerate()
+        .map(|(k, (_, rel_k))| {
+            let delta: Vec<f64> = jac_ext.iter().map(|row| row[k] * rel_k).collect();
+            first_order_shift(jac, &delta, eigenvalue_cut).map_err(|e| e.to_string())
+        })
+        .collect()
 }

@@ -16,13 +16,13 @@ use rayon::prelude::*;
 
 use super::dense::profile_interval;
 use super::fits::{interval_solves, residual_variance};
+use super::interval::consider_responses;
 use super::report::ProfilePoint;
 use super::settings::LocalizationSettings;
 use crate::forward::{ContactOperator, Unknown};
 use crate::inverse::estimation::{normal_quantile, EstimationReport, Interval};
 use crate::inverse::fit::fit_output_error;
 use crate::inverse::problem::OutputErrorProblem;
-use crate::inverse::uncertainty::first_order_shift;
 use crate::measurement::MeasuredData;
 
 /// The misfit profile of one contact's position in the joint fit.
@@ -30,6 +30,8 @@ use crate::measurement::MeasuredData;
 pub struct JointProfile {
     /// Which contact (its index in the joint fit's unknowns, 0-based).
     pub contact: usize,
+    /// Its position in the joint fit [m].
+    pub position_m: f64,
     /// The points: the position held, every other unknown refitted from the joint estimate.
     pub points: Vec<ProfilePoint>,
     /// ½χ² of the joint fit.
@@ -122,6 +124,7 @@ pub(super) fn joint_intervals<O: ContactOperator>(
     let mut profiles: Vec<JointProfile> = (0..count)
         .map(|i| JointProfile {
             contact: i,
+            position_m: estimate[joint.free + 2 * i],
             points: fits
                 .iter()
                 .filter(|(c, _)| *c == i)
@@ -167,16 +170,10 @@ fn consider_shifts<O: ContactOperator>(
     let (_, jac) = problem
         .residuals_and_jacobian(&problem.encode(estimate))
         .map_err(|e| e.to_string())?;
-    let mut rel = vec![Vec::new(); estimate.len()];
-    for (k, (_, rel_k)) in considered.iter().enumerate() {
-        let delta: Vec<f64> = jac_ext.iter().map(|row| row[k] * rel_k).collect();
-        let c =
-            first_order_shift(&jac, &delta, settings.eigenvalue_cut).map_err(|e| e.to_string())?;
-        for (q, v) in c.into_iter().enumerate() {
-            rel[q].push(v);
-        }
-    }
-    Ok(rel)
+    let responses = consider_responses(&jac, &jac_ext, considered, settings.eigenvalue_cut)?;
+    Ok((0..estimate.len())
+        .map(|q| responses.iter().map(|c| c[q]).collect())
+        .collect())
 }
 
 /// `interval` (of `estimate`) with the relative consider shifts `rel` (scaled by the adequacy

@@ -14,11 +14,10 @@
 use rayon::prelude::*;
 
 use crate::error::Error;
-use crate::forward::{ContactOperator, ForwardOperator, ModelParameter};
-use crate::inverse::information::cramer_rao;
+use crate::forward::{Channel, ForwardOperator, ModelParameter};
 use crate::record::{ColumnData, Table};
 use crate::study::output::{RecordItem, StudyOutput};
-use crate::study::plant::{Plant, TruthContact};
+use crate::study::plant::Plant;
 use crate::study::spec::design::{median, DesignSection};
 use crate::study::spec::{DesignSpec, PlantSections};
 use crate::study::Study;
@@ -38,19 +37,15 @@ struct Evaluated {
     violations: Vec<String>,
 }
 
-/// The files a study names (the subject, a record), made absolute against `dir`.
-fn absolute_files(doc: &mut toml::Table, dir: &std::path::Path) {
+/// The files a study names (the subject, a record), made absolute against `study_file` (the
+/// file they are relative to).
+fn absolute_files(doc: &mut toml::Table, study_file: &std::path::Path) {
     for section in ["bench", "string", "measurement"] {
         if let Some(toml::Value::Table(t)) = doc.get_mut(section) {
             if let Some(toml::Value::String(f)) = t.get_mut("file") {
-                let p = std::path::Path::new(f.as_str());
-                if p.is_relative() {
-                    let joined = dir.join(p);
-                    *f = joined
-                        .canonicalize()
-                        .unwrap_or(joined)
-                        .to_string_lossy()
-                        .into_owned();
+                if std::path::Path::new(f.as_str()).is_relative() {
+                    let p = crate::input::resolve_relative(study_file, f);
+                    *f = p.canonicalize().unwrap_or(p).to_string_lossy().into_owned();
                 }
             }
         }
@@ -98,11 +93,8 @@ fn candidate<P: Plant>(
     })
 }
 
-/// The limits a protocol's contact-free truth breaks, in words.
-fn violations<P: Plant>(c: &Candidate<P>, design: &DesignSection) -> Result<Vec<String>, Error> {
-    let limits = design
-        .channel_limits()
-        .map_err(|(k, r)| Error::Run(format!("design.{k}: {r}")))?;
+/// The `limits` a protocol's contact-free truth breaks, in words.
+fn violations<P: Plant>(c: &Candidate<P>, limits: &[(Channel, f64)]) -> Result<Vec<String>, Error> {
     if limits.is_empty() {
         return Ok(Vec::new());
     }
@@ -121,29 +113,14 @@ fn violations<P: Plant>(c: &Candidate<P>, design: &DesignSection) -> Result<Vec<
         .collect())
 }
 
-/// σ_CRB of the coordinate at one prior point under one protocol.
-fn sigma_at<P: Plant>(
-    c: &Candidate<P>,
-    set: &[<P::Sections as PlantSections>::Parameter],
-    level: f64,
-    x: f64,
-) -> Result<f64, Error> {
-    let contact = TruthContact {
-        coordinate_m: x,
-        level_n_m: level,
-    };
-    let op = c.plant.truth_operator(&c.protocol, &[contact])?;
-    let channels = super::information::weights(&op, &c.noise)?;
-    let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
-    wrt.extend(set.iter().copied());
-    Ok(cramer_rao(&op, &channels, &wrt)?.std[0])
-}
-
 /// Runs the design task on plant `P`.
 pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<StudyOutput, Error> {
     let design = &spec.design;
     let words = P::WORDS;
     let started = std::time::Instant::now();
+    let limits = design
+        .channel_limits()
+        .map_err(|(k, r)| Error::Run(format!("design.{k}: {r}")))?;
     let mut candidates: Vec<Candidate<P>> = vec![candidate::<P>(study, None)?];
     for i in 0..design.grid_size() {
         candidates.push(candidate::<P>(study, Some(design.protocol(i)))?);
@@ -170,12 +147,14 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
         .par_iter()
         .map(|&(c, k)| {
             let (level, x) = prior[k];
-            sigma_at(&candidates[c], &set, level, x).unwrap_or(f64::NAN)
+            let c = &candidates[c];
+            super::information::bound_at(&c.plant, &c.protocol, &c.noise, &set, level, x)
+                .map_or(f64::NAN, |(crb, _)| crb.std[0])
         })
         .collect();
     let limits: Vec<Result<Vec<String>, Error>> = candidates
         .par_iter()
-        .map(|c| violations(c, design))
+        .map(|c| violations(c, &limits))
         .collect();
     spinner.finish_and_clear();
     let mut evaluated = Vec::new();
@@ -284,7 +263,7 @@ fn best_study_file(
     let mut doc = crate::study::spec::design::with_values(&text, values)
         .map_err(|e| Error::Run(format!("{}: {e}", path.display())))?;
     doc.remove("design");
-    absolute_files(&mut doc, path.parent().unwrap_or(std::path::Path::new(".")));
+    absolute_files(&mut doc, &path);
     let stem = path
         .file_stem()
         .map_or("localization".into(), |s| s.to_string_lossy().into_owned());

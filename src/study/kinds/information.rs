@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use crate::error::Error;
 use crate::forward::{Channel, ContactOperator, ForwardOperator, ModelParameter};
-use crate::inverse::information::cramer_rao;
+use crate::inverse::information::{cramer_rao, CramerRao};
 use crate::record::{ColumnData, Table};
 use crate::study::output::{RecordItem, StudyOutput};
 use crate::study::plant::{Plant, PlantWords, TruthContact};
@@ -68,6 +68,35 @@ pub(crate) fn weights<O: ForwardOperator>(
         .collect())
 }
 
+/// The Cramér–Rao bound of one contact at `x` with `level` under `protocol`, its nuisance
+/// `set` free (the truth's Fisher information with the sensors' weights), and the parameters
+/// it is of: x_c, T_c0, then `set`.
+#[allow(clippy::type_complexity)]
+pub(crate) fn bound_at<P: Plant>(
+    plant: &P,
+    protocol: &P::Protocol,
+    noise: &NoiseModel,
+    set: &[<P::Sections as PlantSections>::Parameter],
+    level: f64,
+    x: f64,
+) -> Result<
+    (
+        CramerRao<<P::Sections as PlantSections>::Parameter>,
+        Vec<<P::Sections as PlantSections>::Parameter>,
+    ),
+    Error,
+> {
+    let contact = TruthContact {
+        coordinate_m: x,
+        level_n_m: level,
+    };
+    let op = plant.truth_operator(protocol, &[contact])?;
+    let channels = weights(&op, noise)?;
+    let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
+    wrt.extend(set.iter().copied());
+    Ok((cramer_rao(&op, &channels, &wrt)?, wrt))
+}
+
 /// Runs the information-limit task on plant `P`.
 pub fn run<P: Plant>(
     study: &Study,
@@ -104,15 +133,7 @@ pub fn run<P: Plant>(
     let rows: Vec<Result<Row, Error>> = cases
         .par_iter()
         .map(|(name, protocol, set, level, x)| {
-            let contact = TruthContact {
-                coordinate_m: *x,
-                level_n_m: *level,
-            };
-            let op = plant.truth_operator(protocol, &[contact])?;
-            let channels = weights(&op, &noise)?;
-            let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
-            wrt.extend(set.iter().copied());
-            let crb = cramer_rao(&op, &channels, &wrt)?;
+            let (crb, wrt) = bound_at(&plant, protocol, &noise, set, *level, *x)?;
             let (worst_correlation, worst_with) = (2..wrt.len())
                 .map(|q| (crb.correlation[0][q], wrt[q].name().to_string()))
                 .max_by(|a, b| a.0.abs().total_cmp(&b.0.abs()))

@@ -123,14 +123,7 @@ impl DesignSection {
 
     /// The values of protocol `index` of the grid (the last key fastest).
     pub fn protocol(&self, index: usize) -> Vec<(String, toml::Value)> {
-        let mut rest = index;
-        let mut out: Vec<(String, toml::Value)> = Vec::new();
-        for (key, values) in self.variables.iter().rev() {
-            out.push((key.clone(), values[rest % values.len()].clone()));
-            rest /= values.len();
-        }
-        out.reverse();
-        out
+        crate::study::sweep::grid_point(&self.variables, index)
     }
 
     /// The limits as channels.

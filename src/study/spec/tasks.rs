@@ -463,33 +463,47 @@ impl<S: PlantSections> LocalizeSpec<S> {
     }
 }
 
+/// Checks the sections of a bound (information, design): the plant for the truth, the noise
+/// as weights, the `[information]` plan.
+fn validate_bound<S: PlantSections>(
+    plant: &mut S,
+    noise: &mut NoiseSection,
+    information: &mut InformationSection,
+    study_file: &Path,
+    length_m: f64,
+) -> Result<(), KeyError> {
+    plant.validate(Task::Information, DataSource::Truth, study_file, length_m)?;
+    plant.noise(noise, true).map_err(in_section("noise"))?;
+    S::information_plan(information, length_m).map_err(in_section("information"))?;
+    Ok(())
+}
+
 impl<S: PlantSections> InformationSpec<S> {
     /// Checks the values.
     pub fn validate(&mut self, study_file: &Path, length_m: f64) -> Result<(), KeyError> {
-        self.plant
-            .validate(Task::Information, DataSource::Truth, study_file, length_m)?;
-        self.plant
-            .noise(&mut self.noise, true)
-            .map_err(in_section("noise"))?;
-        S::information_plan(&mut self.information, length_m).map_err(in_section("information"))?;
-        Ok(())
+        validate_bound(
+            &mut self.plant,
+            &mut self.noise,
+            &mut self.information,
+            study_file,
+            length_m,
+        )
     }
 }
 
 impl<S: PlantSections> DesignSpec<S> {
     /// Checks the values.
     pub fn validate(&mut self, study_file: &Path, length_m: f64) -> Result<(), KeyError> {
-        self.plant
-            .validate(Task::Information, DataSource::Truth, study_file, length_m)?;
-        self.plant
-            .noise(&mut self.noise, true)
-            .map_err(in_section("noise"))?;
-        S::information_plan(&mut self.information, length_m).map_err(in_section("information"))?;
+        validate_bound(
+            &mut self.plant,
+            &mut self.noise,
+            &mut self.information,
+            study_file,
+            length_m,
+        )?;
         self.design.validate().map_err(in_section("design"))?;
         if let Some(f) = self.design.localization_study.as_mut() {
-            if f.is_relative() {
-                *f = study_file.parent().unwrap_or(Path::new(".")).join(&*f);
-            }
+            *f = crate::input::resolve_relative(study_file, &f.to_string_lossy());
             if !f.is_file() {
                 return Err((
                     "design.localization_study".into(),

@@ -237,14 +237,7 @@ fn profiles_table<P>(words: &PlantWords, found: &SeveralContacts<P>) -> Table {
         (vec![], vec![], vec![], vec![], vec![], vec![]);
     for p in &found.profiles {
         // the contacts are reported by position: the profile's contact by its joint estimate
-        let x_hat = found
-            .joint
-            .get(found.count().wrapping_sub(2))
-            .and_then(|f| {
-                f.estimates
-                    .get(f.estimates.len() - 2 * found.count() + 2 * p.contact)
-            })
-            .map_or(f64::NAN, |e| e.estimate);
+        let x_hat = p.position_m;
         let rank = found
             .contacts
             .iter()
