@@ -29,6 +29,12 @@ pub enum Channel {
     /// Surface (top-drive) speed ω_0 of a field string [rad/s].
     #[serde(rename = "surface_speed_rad_s")]
     SurfaceSpeed,
+    /// Bit speed ω_b of a test rig [rad/s].
+    #[serde(rename = "bit_speed_rad_s")]
+    BitSpeed,
+    /// Torque on bit of a test rig (its torque sensor above the bit) [N·m].
+    #[serde(rename = "bit_torque_n_m")]
+    BitTorque,
 }
 
 impl Channel {
@@ -36,6 +42,8 @@ impl Channel {
     pub const ALL: [Channel; 2] = [Channel::Current, Channel::DriveSpeed];
     /// A field string's surface channels, in table order.
     pub const FIELD: [Channel; 2] = [Channel::SurfaceTorque, Channel::SurfaceSpeed];
+    /// A test rig's bit channels, in table order.
+    pub const RIG: [Channel; 2] = [Channel::BitSpeed, Channel::BitTorque];
 
     /// Column name (SI unit in the name).
     pub fn name(&self) -> &'static str {
@@ -44,6 +52,8 @@ impl Channel {
             Self::DriveSpeed => "drive_speed_rad_s",
             Self::SurfaceTorque => "surface_torque_n_m",
             Self::SurfaceSpeed => "surface_speed_rad_s",
+            Self::BitSpeed => "bit_speed_rad_s",
+            Self::BitTorque => "bit_torque_n_m",
         }
     }
 
@@ -51,8 +61,8 @@ impl Channel {
     pub fn unit(&self) -> &'static str {
         match self {
             Self::Current => "A",
-            Self::DriveSpeed | Self::SurfaceSpeed => "rad/s",
-            Self::SurfaceTorque => "N·m",
+            Self::DriveSpeed | Self::SurfaceSpeed | Self::BitSpeed => "rad/s",
+            Self::SurfaceTorque | Self::BitTorque => "N·m",
         }
     }
 
@@ -61,6 +71,7 @@ impl Channel {
         Self::ALL
             .into_iter()
             .chain(Self::FIELD)
+            .chain(Self::RIG)
             .find(|c| c.name() == name)
     }
 }
@@ -172,8 +183,9 @@ impl Measurement {
         match c {
             Channel::Current => self.current_a.as_deref(),
             Channel::DriveSpeed => self.drive_speed_rad_s.as_deref(),
-            // a bench measurement has no surface channels (field data: `MeasuredData` directly)
-            Channel::SurfaceTorque | Channel::SurfaceSpeed => None,
+            // a bench measurement has no surface or rig channels (field and rig data:
+            // `MeasuredData` directly)
+            _ => None,
         }
     }
 

@@ -36,12 +36,27 @@ pub fn metrics(
     let idx: Vec<usize> = (0..run.times_s.len())
         .filter(|&k| run.times_s[k] >= window_start_s)
         .collect();
-    if idx.len() < 3 {
-        return None;
-    }
     let bit: Vec<f64> = idx.iter().map(|&k| run.bit_speed_rad_s[k]).collect();
     let tq: Vec<f64> = idx.iter().map(|&k| run.surface_torque_n_m[k]).collect();
     let t: Vec<f64> = idx.iter().map(|&k| run.times_s[k]).collect();
+    signal_metrics(&t, &bit, &tq, stick_speed_rad_s).map(|m| StickSlipMetrics {
+        window_start_s,
+        ..m
+    })
+}
+
+/// The metrics of signals already cut to their window: times `t` (uniform), bit speed and a
+/// torque (a string's surface torque; a rig's torque on bit) of one length.
+pub fn signal_metrics(
+    t: &[f64],
+    bit: &[f64],
+    tq: &[f64],
+    stick_speed_rad_s: f64,
+) -> Option<StickSlipMetrics> {
+    if t.len() < 3 {
+        return None;
+    }
+    let window_start_s = t[0];
     let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
     let max = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let stuck = bit.iter().filter(|w| w.abs() < stick_speed_rad_s).count();

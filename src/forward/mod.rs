@@ -13,6 +13,7 @@
 
 pub mod bench;
 pub mod build;
+pub mod rig;
 pub mod string;
 
 use std::fmt::Debug;
@@ -134,6 +135,10 @@ pub trait ForwardOperator: Clone + Send + Sync + 'static {
     /// Scales its integrator's tolerances (relative and absolute alike) by `factor` (< 1:
     /// tighter); a no-op where [`Self::relative_tolerance`] is None.
     fn scale_tolerances(&mut self, _factor: f64) {}
+
+    /// Caps its integrator's step count at `max_steps` (a solve beyond it fails with a
+    /// status, not a hang); a no-op where it has no integrator.
+    fn limit_steps(&mut self, _max_steps: usize) {}
 
     /// The channels at every sample time (one forward solve).
     fn predict(&self, channels: &[Channel]) -> Result<Prediction, ForwardFailure>;

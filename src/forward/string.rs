@@ -305,6 +305,10 @@ impl ForwardOperator for StringOperator {
         self.settings.atol *= factor;
     }
 
+    fn limit_steps(&mut self, max_steps: usize) {
+        self.settings.max_steps = self.settings.max_steps.min(max_steps);
+    }
+
     fn value(&self, p: StringParameter) -> f64 {
         match p {
             StringParameter::WallFrictionCoefficient => {

@@ -43,6 +43,11 @@ pub enum Subject {
         /// The string.
         string: Box<DrillString>,
     },
+    /// A test rig (`[rig]`): its record file (read when the study runs).
+    Rig {
+        /// The record.
+        record_file: PathBuf,
+    },
 }
 
 /// A validated study: the file, the typed spec with every default and file path resolved, and
@@ -104,96 +109,99 @@ impl Study {
             sweep::case_document(&document.text, &sw.case(0))
                 .map_err(|(key, reason)| document.error(&key, reason))?;
         }
-        let (subject, subject_path, length_m) =
-            match spec.string_ref().cloned() {
-                Some(string_ref) => {
-                    let path_s = resolve_relative(&path, &string_ref.file);
-                    if !path_s.is_file() {
+        let rig = spec.rig_ref().cloned();
+        let (subject, subject_path, length_m) = match spec.string_ref().cloned() {
+            None if rig.is_some() => rig_subject(&document, &path, rig.as_ref().expect("checked"))?,
+            Some(string_ref) => {
+                let path_s = resolve_relative(&path, &string_ref.file);
+                if !path_s.is_file() {
+                    return Err(document.error(
+                        "string.file",
+                        format!("string file {} does not exist", path_s.display()),
+                    ));
+                }
+                if same_file(&path_s, &path) {
+                    return Err(
+                        document.error("string.file", "the study references itself as its string")
+                    );
+                }
+                let (record, string_doc) = StringRecord::load(&path_s)?;
+                if let Some(md) = string_ref.measured_depth_m {
+                    if !(md.is_finite() && md > 0.0) {
                         return Err(document.error(
-                            "string.file",
-                            format!("string file {} does not exist", path_s.display()),
+                            "string.measured_depth_m",
+                            format!("{md}: must be finite and > 0"),
                         ));
                     }
-                    if same_file(&path_s, &path) {
-                        return Err(document
-                            .error("string.file", "the study references itself as its string"));
-                    }
-                    let (record, string_doc) = StringRecord::load(&path_s)?;
-                    if let Some(md) = string_ref.measured_depth_m {
-                        if !(md.is_finite() && md > 0.0) {
-                            return Err(document.error(
-                                "string.measured_depth_m",
-                                format!("{md}: must be finite and > 0"),
-                            ));
+                }
+                let string = record
+                    .build(&string_doc, string_ref.bha, string_ref.measured_depth_m)
+                    .map_err(|e| {
+                        if string_ref.measured_depth_m.is_some()
+                            && e.key.as_deref() == Some("measured_depth_m")
+                        {
+                            document.error("string.measured_depth_m", e.reason)
+                        } else {
+                            e
                         }
-                    }
-                    let string = record
-                        .build(&string_doc, string_ref.bha, string_ref.measured_depth_m)
-                        .map_err(|e| {
-                            if string_ref.measured_depth_m.is_some()
-                                && e.key.as_deref() == Some("measured_depth_m")
-                            {
-                                document.error("string.measured_depth_m", e.reason)
-                            } else {
-                                e
-                            }
-                        })?;
-                    let string = string_ref.model_form.apply(&string).map_err(|e| {
-                        document.error(&format!("string.model_form.{}", e.parameter), e.to_string())
                     })?;
-                    let string = match string_ref.wall_friction_coefficient {
-                        Some(mu) => {
-                            let mut s = string;
-                            s.wall_friction.static_coefficient = mu;
-                            s.validate().map_err(|e| {
-                                document.error("string.wall_friction_coefficient", e.to_string())
-                            })?;
-                            s
-                        }
-                        None => string,
-                    };
-                    let md = string.measured_depth_m();
-                    (
-                        Subject::String {
-                            record: Box::new(record),
-                            document: Box::new(string_doc),
-                            string: Box::new(string),
-                        },
-                        path_s,
-                        md,
-                    )
-                }
-                None => {
-                    let bench_ref = spec
-                        .bench_ref()
-                        .cloned()
-                        .ok_or_else(|| document.error("bench", "missing section [bench]"))?;
-                    let bench_path = resolve_relative(&path, &bench_ref.file);
-                    if !bench_path.is_file() {
-                        return Err(document.error(
-                            "bench.file",
-                            format!("bench file {} does not exist", bench_path.display()),
-                        ));
+                let string = string_ref.model_form.apply(&string).map_err(|e| {
+                    document.error(&format!("string.model_form.{}", e.parameter), e.to_string())
+                })?;
+                let string = match string_ref.wall_friction_coefficient {
+                    Some(mu) => {
+                        let mut s = string;
+                        s.wall_friction.static_coefficient = mu;
+                        s.validate().map_err(|e| {
+                            document.error("string.wall_friction_coefficient", e.to_string())
+                        })?;
+                        s
                     }
-                    if same_file(&bench_path, &path) {
+                    None => string,
+                };
+                let md = string.measured_depth_m();
+                (
+                    Subject::String {
+                        record: Box::new(record),
+                        document: Box::new(string_doc),
+                        string: Box::new(string),
+                    },
+                    path_s,
+                    md,
+                )
+            }
+            None => {
+                let bench_ref = spec
+                    .bench_ref()
+                    .cloned()
+                    .ok_or_else(|| document.error("bench", "missing section [bench]"))?;
+                let bench_path = resolve_relative(&path, &bench_ref.file);
+                if !bench_path.is_file() {
+                    return Err(document.error(
+                        "bench.file",
+                        format!("bench file {} does not exist", bench_path.display()),
+                    ));
+                }
+                if same_file(&bench_path, &path) {
+                    return Err(
+                        document.error("bench.file", "the study references itself as its bench")
+                    );
+                }
+                for (key, value) in &bench_ref.overrides {
+                    if !value.is_finite() {
                         return Err(document
-                            .error("bench.file", "the study references itself as its bench"));
+                            .error(&format!("bench.overrides.{key}"), "value is not finite"));
                     }
-                    for (key, value) in &bench_ref.overrides {
-                        if !value.is_finite() {
-                            return Err(document
-                                .error(&format!("bench.overrides.{key}"), "value is not finite"));
-                        }
-                    }
-                    let selection = BenchSelection {
-                        variant: bench_ref.variant.clone(),
-                        overrides: bench_ref.overrides.clone(),
-                    };
-                    let bench = Bench::load(&bench_path, &selection, Some((&document, "bench")))?;
-                    let l = bench.shaft_length_m;
-                    (Subject::Bench(bench), bench_path, l)
                 }
-            };
+                let selection = BenchSelection {
+                    variant: bench_ref.variant.clone(),
+                    overrides: bench_ref.overrides.clone(),
+                };
+                let bench = Bench::load(&bench_path, &selection, Some((&document, "bench")))?;
+                let l = bench.shaft_length_m;
+                (Subject::Bench(bench), bench_path, l)
+            }
+        };
         let reference_path = spec
             .validate(&path, length_m)
             .map_err(|(key, reason)| document.error(&key, reason))?;
@@ -223,8 +231,8 @@ impl Study {
     pub fn bench(&self) -> Result<&Bench, Error> {
         match &self.subject {
             Subject::Bench(b) => Ok(b),
-            Subject::String { .. } => Err(Error::Run(format!(
-                "study {} is about a field string, not the bench",
+            Subject::String { .. } | Subject::Rig { .. } => Err(Error::Run(format!(
+                "study {} is not about the bench",
                 self.name
             ))),
         }
@@ -234,8 +242,8 @@ impl Study {
     pub fn drill_string(&self) -> Result<&DrillString, Error> {
         match &self.subject {
             Subject::String { string, .. } => Ok(string),
-            Subject::Bench(_) => Err(Error::Run(format!(
-                "study {} is about the bench, not a field string",
+            Subject::Bench(_) | Subject::Rig { .. } => Err(Error::Run(format!(
+                "study {} is not about a field string",
                 self.name
             ))),
         }
@@ -246,6 +254,11 @@ impl Study {
         match &self.subject {
             Subject::Bench(b) => toml::Value::try_from(&b.record),
             Subject::String { record, .. } => toml::Value::try_from(record.as_ref()),
+            Subject::Rig { record_file } => toml::Value::try_from(
+                [("record_file", record_file.display().to_string())]
+                    .into_iter()
+                    .collect::<std::collections::BTreeMap<_, _>>(),
+            ),
         }
     }
 
@@ -307,6 +320,55 @@ pub fn collect_study_files(args: &[PathBuf]) -> Result<Vec<PathBuf>, InputError>
         }
     }
     Ok(out)
+}
+
+/// The subject of a rig study: its record, which must exist and hold the named variables
+/// (read once here, so that a wrong name is bad input at its key, not a failed run).
+fn rig_subject(
+    document: &TomlDocument,
+    path: &Path,
+    rig: &spec::RigSection,
+) -> Result<(Subject, PathBuf, f64), InputError> {
+    let file = resolve_relative(path, &rig.file);
+    if !file.is_file() {
+        let hint = if rig.source.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", rig.source)
+        };
+        return Err(document.error(
+            "rig.file",
+            format!("record {} does not exist{hint}", file.display()),
+        ));
+    }
+    let v = &rig.variables;
+    let keys = [
+        ("time", &v.time),
+        ("top_speed", &v.top_speed),
+        ("bit_speed", &v.bit_speed),
+        ("bit_torque", &v.bit_torque),
+        ("weight_on_bit", &v.weight_on_bit),
+    ];
+    let names: Vec<(String, crate::mat_record::RecordUnit)> = keys
+        .iter()
+        .map(|(_, r)| (r.variable.clone(), r.unit))
+        .collect();
+    if let Err(e) = crate::mat_record::read_mat_columns(&file, &names) {
+        let key = keys
+            .iter()
+            .find(|(_, r)| e.column.as_deref() == Some(r.variable.as_str()))
+            .map_or("rig.file".to_string(), |(k, _)| {
+                format!("rig.variables.{k}")
+            });
+        return Err(document.error(&key, e.to_string()));
+    }
+    Ok((
+        Subject::Rig {
+            record_file: file.clone(),
+        },
+        file,
+        1.0,
+    ))
 }
 
 /// Protocol `values` of the design study `spec` as an information study; a bad value is bad

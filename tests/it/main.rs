@@ -25,6 +25,7 @@ mod modal_operator;
 mod paper_figures;
 mod plant_seam;
 mod recording_layout;
+mod rig;
 mod sensitivities;
 mod several_contacts;
 mod signal_spectra;

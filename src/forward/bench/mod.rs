@@ -75,7 +75,7 @@ impl BenchOperator {
             Channel::Current => y[model.current_index()],
             Channel::DriveSpeed => model.drive.dot(&y[n..2 * n]),
             // not a bench channel (`channels()` does not offer it)
-            Channel::SurfaceTorque | Channel::SurfaceSpeed => f64::NAN,
+            _ => f64::NAN,
         }
     }
 
@@ -136,6 +136,10 @@ impl ForwardOperator for BenchOperator {
     fn scale_tolerances(&mut self, factor: f64) {
         self.settings.rtol *= factor;
         self.settings.atol *= factor;
+    }
+
+    fn limit_steps(&mut self, max_steps: usize) {
+        self.settings.max_steps = self.settings.max_steps.min(max_steps);
     }
 
     fn value(&self, p: BenchParameter) -> f64 {

@@ -228,6 +228,11 @@ pub struct LocalizationSettings {
     /// contact already detected (0: never skipped).
     #[serde(default = "default_further_profile_floor")]
     pub further_profile_floor: f64,
+    /// In a search for one more contact, the step budget of each forward solve: a solve whose
+    /// contacts chatter (stick-slip of a carried contact at a wrong level) fails at it and the
+    /// search goes on without that candidate, instead of integrating to the operator's limit.
+    #[serde(default = "default_further_max_steps")]
+    pub further_max_steps: usize,
     /// The floor this run applies (set by sequential detection for its searches; 0 in a
     /// single localization).
     #[serde(skip)]
@@ -236,6 +241,10 @@ pub struct LocalizationSettings {
 
 fn default_further_profile_floor() -> f64 {
     0.5
+}
+
+fn default_further_max_steps() -> usize {
+    50_000
 }
 
 fn default_max_contacts() -> usize {
@@ -356,6 +365,7 @@ impl Default for LocalizationSettings {
             contact_separation: default_contact_separation(),
             refit_window: default_refit_window(),
             further_profile_floor: default_further_profile_floor(),
+            further_max_steps: default_further_max_steps(),
             profile_floor: 0.0,
         }
     }
@@ -388,6 +398,9 @@ impl LocalizationSettings {
                 "further_profile_floor",
                 "must lie in [0, 1] (a fraction of the detection threshold)",
             );
+        }
+        if !(1_000..=100_000_000).contains(&self.further_max_steps) {
+            return err("further_max_steps", "must lie in 1000..=100000000");
         }
         if !(self.range[0] > 0.0 && self.range[0] < self.range[1] && self.range[1] < 1.0) {
             return err("range", "need 0 < range[0] < range[1] < 1 (fractions of l)");

@@ -496,6 +496,10 @@ fn search_and_refit<O: ContactOperator>(
 ) -> Result<Searched<O>, LocalizationReport<Param<O>>> {
     let (settings, free) = (cx.settings, cx.free);
     let (mut op_k, mut fine_k) = (cx.op.clone(), cx.fine.cloned());
+    op_k.limit_steps(settings.further_max_steps);
+    if let Some(f) = fine_k.as_mut() {
+        f.limit_steps(settings.further_max_steps);
+    }
     let mut nuisance_k = with_values(free, nuisance_values);
     for (i, &(x, level)) in starts.iter().enumerate() {
         op_k.add_contact(x, level);

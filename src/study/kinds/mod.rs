@@ -14,6 +14,7 @@ pub mod inverse_common;
 pub mod localization;
 pub mod lumped;
 pub mod model_selection;
+pub mod rig;
 pub mod stick_slip;
 pub mod stick_slip_reference;
 pub mod synthetic;
@@ -44,5 +45,6 @@ pub fn execute(study: &Study) -> Result<StudyOutput, Error> {
         StudySpec::FieldLocalize(s) => localization::run::<StringPlant>(study, s),
         StudySpec::Design(s) => design::run::<BenchPlant>(study, s),
         StudySpec::FieldDesign(s) => design::run::<StringPlant>(study, s),
+        StudySpec::RigIdentify(s) => rig::run(study, s),
     }
 }

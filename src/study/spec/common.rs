@@ -52,9 +52,23 @@ pub enum StudyKind {
     Design,
     /// The field protocol of a family that makes a tight spot cheapest to locate.
     FieldDesign,
+    /// A test rig's real record: glitches masked, the rig model fitted per friction law,
+    /// every window predicted.
+    RigIdentify,
 }
 
 impl StudyKind {
+    /// The section naming what the kind is about: `bench`, `string` or `rig`.
+    pub fn subject(self) -> &'static str {
+        if self.is_field() {
+            "string"
+        } else if self == Self::RigIdentify {
+            "rig"
+        } else {
+            "bench"
+        }
+    }
+
     /// Whether the kind reads a field string (`[string]`) rather than the bench (`[bench]`).
     pub fn is_field(self) -> bool {
         matches!(
@@ -89,6 +103,7 @@ impl StudyKind {
             Self::FieldLocalize => "field_localize",
             Self::Design => "design",
             Self::FieldDesign => "field_design",
+            Self::RigIdentify => "rig_identify",
         }
     }
 }

@@ -7,6 +7,7 @@ pub mod common;
 pub mod design;
 pub mod field_kinds;
 pub mod forward_kinds;
+pub mod rig;
 pub mod sections;
 pub mod string_sections;
 pub mod tasks;
@@ -22,6 +23,7 @@ pub use field_kinds::{StickSlipSpec, StringDepthSweepSpec, StringFrequenciesSpec
 pub use forward_kinds::{
     ClampTestSpec, DampingFitSpec, FrictionLawSpec, LumpedFrequencyFitSpec, NaturalFrequenciesSpec,
 };
+pub use rig::{RigIdentifySpec, RigSection};
 pub use string_sections::StringSections;
 pub use tasks::{
     DesignSpec, EstimateSpec, InformationSpec, LocalizeSpec, PlantSections, SyntheticSpec,
@@ -68,6 +70,8 @@ pub enum StudySpec {
     Design(DesignSpec<BenchSections>),
     /// `field_design`.
     FieldDesign(DesignSpec<StringSections>),
+    /// `rig_identify`.
+    RigIdentify(RigIdentifySpec),
 }
 
 /// Runs `$body` with `$s` bound to the inner spec, whatever the kind.
@@ -91,6 +95,7 @@ macro_rules! each_kind {
             StudySpec::FieldLocalize($s) => $body,
             StudySpec::Design($s) => $body,
             StudySpec::FieldDesign($s) => $body,
+            StudySpec::RigIdentify($s) => $body,
         }
     };
 }
@@ -126,6 +131,10 @@ const ALL_SECTIONS: &[&str] = &[
     "protocols",
     "calibrate",
     "design",
+    "rig",
+    "glitches",
+    "windows",
+    "identify",
 ];
 
 #[derive(Deserialize)]
@@ -159,6 +168,7 @@ impl StudyKind {
             Self::FieldLocalize => LocalizeSpec::<StringSections>::sections(),
             Self::Design => DesignSpec::<BenchSections>::sections(),
             Self::FieldDesign => DesignSpec::<StringSections>::sections(),
+            Self::RigIdentify => RigIdentifySpec::SECTIONS.to_vec(),
         }
     }
 }
@@ -168,7 +178,7 @@ impl StudySpec {
     pub fn parse(doc: &TomlDocument) -> Result<Self, InputError> {
         let kind = doc.deserialize::<KindProbe>()?.study.kind;
         for section in ALL_SECTIONS {
-            let subject = if kind.is_field() { "string" } else { "bench" };
+            let subject = kind.subject();
             let own =
                 ["study", "sweep", subject].contains(section) || kind.sections().contains(section);
             if !own && doc.has_key(section) {
@@ -181,7 +191,14 @@ impl StudySpec {
                 ));
             }
         }
-        if kind.is_field() {
+        if kind == StudyKind::RigIdentify {
+            if !doc.has_key("rig") {
+                return Err(doc.error(
+                    "rig",
+                    "missing section [rig] with `file = \"...\"` (the record) and its variables",
+                ));
+            }
+        } else if kind.is_field() {
             if !doc.has_key("string") {
                 return Err(doc.error(
                     "string",
@@ -209,6 +226,7 @@ impl StudySpec {
             StudyKind::FieldLocalize => Self::FieldLocalize(doc.deserialize()?),
             StudyKind::Design => Self::Design(doc.deserialize()?),
             StudyKind::FieldDesign => Self::FieldDesign(doc.deserialize()?),
+            StudyKind::RigIdentify => Self::RigIdentify(doc.deserialize()?),
         })
     }
 
@@ -246,7 +264,8 @@ impl StudySpec {
             | Self::FieldEstimate(_)
             | Self::FieldInformation(_)
             | Self::FieldLocalize(_)
-            | Self::FieldDesign(_) => return None,
+            | Self::FieldDesign(_)
+            | Self::RigIdentify(_) => return None,
         })
     }
 
@@ -260,6 +279,14 @@ impl StudySpec {
             Self::FieldInformation(s) => Some(&s.plant.string),
             Self::FieldLocalize(s) => Some(&s.plant.string),
             Self::FieldDesign(s) => Some(&s.plant.string),
+            _ => None,
+        }
+    }
+
+    /// `[rig]` (None for the other kinds).
+    pub fn rig_ref(&self) -> Option<&RigSection> {
+        match self {
+            Self::RigIdentify(s) => Some(&s.rig),
             _ => None,
         }
     }
@@ -300,6 +327,7 @@ impl StudySpec {
             Self::FieldLocalize(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::Design(s) => s.validate(study_file, shaft_length_m).map(|_| None),
             Self::FieldDesign(s) => s.validate(study_file, shaft_length_m).map(|_| None),
+            Self::RigIdentify(s) => s.validate(study_file).map(|_| None),
         }
     }
 }
