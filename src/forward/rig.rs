@@ -75,6 +75,30 @@ pub struct RigOperator {
     pub times_s: Vec<f64>,
     /// Integrator settings.
     pub settings: IntegratorSettings,
+    /// What the torque channel reads.
+    pub torque_sensor: TorqueSensor,
+}
+
+/// What a rig's torque channel reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TorqueSensor {
+    /// The torque the shaft passes to the bit, T_s = k φ + c (ω_top − ω_b) (a sensor above
+    /// the bit).
+    #[default]
+    Shaft,
+    /// The bit–rock friction torque T_f(ω_b, W) (a sensor under the friction surface).
+    BitFriction,
+}
+
+impl TorqueSensor {
+    /// The name a study file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Shaft => "shaft",
+            Self::BitFriction => "bit_friction",
+        }
+    }
 }
 
 impl RigOperator {
@@ -98,7 +122,15 @@ impl RigOperator {
             initial_twist_rad: twist,
             times_s,
             settings,
+            torque_sensor: TorqueSensor::Shaft,
         }
+    }
+
+    /// The same operator with the torque channel reading `sensor` (the initial twist from
+    /// the shaft's balance with the measured torque either way).
+    pub fn with_sensor(mut self, sensor: TorqueSensor) -> Self {
+        self.torque_sensor = sensor;
+        self
     }
 
     fn t0(&self) -> f64 {
@@ -115,7 +147,10 @@ impl RigOperator {
 
     fn output(&self, c: Channel, t: f64, y: &[f64]) -> f64 {
         match c {
-            Channel::BitTorque => rig::shaft_torque(&self.model, &self.input, t, y),
+            Channel::BitTorque => match self.torque_sensor {
+                TorqueSensor::Shaft => rig::shaft_torque(&self.model, &self.input, t, y),
+                TorqueSensor::BitFriction => self.model.friction(y[1], self.input.at(t).1).0,
+            },
             _ => y[1],
         }
     }
@@ -123,6 +158,11 @@ impl RigOperator {
     /// ∂output/∂p given the state's sensitivity s (the torque's explicit dependence on k, c).
     fn output_derivative(&self, c: Channel, p: RigParameter, t: f64, y: &[f64], s: &[f64]) -> f64 {
         match c {
+            Channel::BitTorque if self.torque_sensor == TorqueSensor::BitFriction => {
+                let weight = self.input.at(t).1;
+                self.model.friction(y[1], weight).1 * s[1]
+                    + self.model.friction_derivative(p, y[1], weight)
+            }
             Channel::BitTorque => {
                 let m = &self.model;
                 let (wt, _) = self.input.at(t);
@@ -195,9 +235,6 @@ impl RigOperator {
         for k in 1..n {
             twist[k] = twist[k - 1] + 0.5 * (u[k] + u[k - 1]) * (t[k] - t[k - 1]);
         }
-        let kc = least_squares(&[twist.clone(), vec![1.0; n], u.clone()], q)
-            .ok_or_else(|| fail("singular torque equation"))?;
-        let (k, phi0, c) = (kc[0], kc[1] / kc[0], kc[2]);
         let h = 5;
         let smooth: Vec<f64> = (0..n)
             .map(|i| {
@@ -235,9 +272,32 @@ impl RigOperator {
             cols.push(rows.iter().map(|&i| smooth[i]).collect());
         }
         let rhs: Vec<f64> = rows.iter().map(|&i| q[i]).collect();
-        let x = least_squares(&cols, &rhs).ok_or_else(|| fail("singular balance equation"))?;
-        let (inertia, a) = (x[0], x[1]);
-        let b = if stribeck { x[2] } else { 0.0 };
+        let (k, phi0, c, inertia, x) = match self.torque_sensor {
+            TorqueSensor::Shaft => {
+                let kc = least_squares(&[twist.clone(), vec![1.0; n], u.clone()], q)
+                    .ok_or_else(|| fail("singular torque equation"))?;
+                let x =
+                    least_squares(&cols, &rhs).ok_or_else(|| fail("singular balance equation"))?;
+                (kc[0], kc[1] / kc[0], kc[2], x[0], x[1..].to_vec())
+            }
+            TorqueSensor::BitFriction => {
+                // the law from the torque itself; the shaft from the balance with it
+                let law = least_squares(&cols[1..], &rhs)
+                    .ok_or_else(|| fail("singular friction regression"))?;
+                let balance = [
+                    cols[0].clone(),
+                    rows.iter().map(|&i| -twist[i]).collect(),
+                    vec![-1.0; rows.len()],
+                    rows.iter().map(|&i| -u[i]).collect(),
+                ];
+                let minus: Vec<f64> = rhs.iter().map(|v| -v).collect();
+                let x = least_squares(&balance, &minus)
+                    .ok_or_else(|| fail("singular balance equation"))?;
+                (x[1], x[2] / x[1], x[3], x[0], law)
+            }
+        };
+        let a = x[0];
+        let b = if stribeck { x[1] } else { 0.0 };
         let mu = a + b;
         let mut values = current.to_vec();
         for (i, un) in unknowns.iter().enumerate() {

@@ -12,6 +12,7 @@ mod common;
 mod design_figures;
 mod field_figures;
 mod plot;
+mod rig_figures;
 mod tables;
 pub use plot::{line_figure, plot_figure, Curve, Plot};
 
@@ -102,6 +103,8 @@ fn study_names(opts: &PaperOptions) -> Result<Vec<String>, Error> {
     // several-contact and design Monte Carlo sweeps are run by `drillprobe run studies/several`
     // and `drillprobe run studies/design`
     names.extend(REUSED.iter().map(|s| s.to_string()));
+    // the real rig record: run when its record is present, listed as skipped otherwise
+    names.push(rig_figures::RIG_STUDY.to_string());
     for f in crate::study::collect_study_files(&[opts.repo_root.join("studies").join("field")])? {
         if let Some(stem) = f.file_stem() {
             names.push(format!("field/{}", stem.to_string_lossy()));
@@ -130,6 +133,7 @@ pub fn regenerate(opts: &PaperOptions) -> Result<PaperReport, Error> {
     bench_figures::draw(&mut f)?;
     field_figures::draw(&mut f)?;
     design_figures::draw(&mut f)?;
+    rig_figures::draw(&mut f)?;
     let written = tables::write(&f, &tables)?;
     f.report.tables.extend(written);
     Ok(f.report)
@@ -149,7 +153,16 @@ const REUSED: &[&str] = &[
 fn run_studies(opts: &PaperOptions, names: &[String], f: &mut Figures) -> Result<(), Error> {
     for name in names {
         let path = opts.repo_root.join("studies").join(format!("{name}.toml"));
-        let study = Study::load(&path)?;
+        let study = match Study::load(&path) {
+            // a record drillprobe may not ship (data/external/README.md says where to get it)
+            Err(e) if name == rig_figures::RIG_STUDY && e.to_string().contains("rig.file") => {
+                f.report.skipped.push(format!(
+                    "{name}: its record is not present ({e}); see data/external/README.md"
+                ));
+                continue;
+            }
+            other => other?,
+        };
         if name == "localization_monte_carlo"
             || name == "information_limit"
             || name == "contact_localization"

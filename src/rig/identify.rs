@@ -10,7 +10,7 @@ use std::sync::Arc;
 use super::hygiene::Cleaned;
 use super::{BitLawForm, RigInput, RigModel, RigParameter};
 use crate::drillstring::stick_slip::{signal_metrics, StickSlipMetrics};
-use crate::forward::rig::RigOperator;
+use crate::forward::rig::{RigOperator, TorqueSensor};
 use crate::forward::{Channel, ForwardOperator, Unknown};
 use crate::inverse::estimation::{estimate, EstimationReport, EstimationSettings};
 use crate::measurement::{MeasuredChannel, MeasuredData};
@@ -159,12 +159,16 @@ pub fn unknowns(form: BitLawForm, op: &RigOperator, factor: f64) -> Vec<Unknown<
 pub struct LawFit {
     /// The form.
     pub form: BitLawForm,
+    /// What the torque channel was taken to read.
+    pub sensor: TorqueSensor,
     /// The estimation.
     pub report: EstimationReport<RigParameter>,
     /// The model at the estimate.
     pub model: RigModel,
     /// Residuals n.
     pub residuals: usize,
+    /// Each window fitted on the way: (its end [s], χ²/n).
+    pub stages: Vec<(f64, f64)>,
 }
 
 impl LawFit {
@@ -186,30 +190,92 @@ impl LawFit {
     }
 }
 
-/// Fits `form` on window `w` from `start`.
+/// How a form is fitted: the sensors' σ, the estimator's settings, the bounds, and the
+/// growing windows.
+#[derive(Debug, Clone)]
+pub struct FitPlan {
+    /// σ of the bit speed and the torque.
+    pub sigma: [f64; 2],
+    /// The estimator (its equation-error rounds run on the first window only).
+    pub settings: EstimationSettings,
+    /// Each unknown within start ÷× this.
+    pub bounds_factor: f64,
+    /// The first window's length [s]; the window then doubles, each fit starting from the
+    /// last, up to the whole fit window (None: the whole window at once). A stick-slip
+    /// output-error misfit is rough: a short window's fit has a wide basin, and each longer
+    /// one starts inside its own.
+    pub first_window_s: Option<f64>,
+}
+
+/// Fits `form` on window `w` from `start`, the torque channel read as `sensor`.
 pub fn fit_law(
     record: &RigRecord,
     w: &Range<usize>,
     form: BitLawForm,
+    sensor: TorqueSensor,
     start: &RigModel,
-    sigma: [f64; 2],
-    settings: &EstimationSettings,
-    factor: f64,
+    plan: &FitPlan,
 ) -> LawFit {
-    let op = record.operator(w, form_model(form, start), rig_integrator());
-    let unknowns = unknowns(form, &op, factor);
-    let data = record.data(w, sigma);
-    let residuals = data.residual_count();
-    let report = estimate(&op, None, data, unknowns, settings);
+    let op = record
+        .operator(w, form_model(form, start), rig_integrator())
+        .with_sensor(sensor);
+    let bounds = unknowns(form, &op, plan.bounds_factor);
+    let dt = (record.time_s[w.end - 1] - record.time_s[w.start]) / (w.len() - 1).max(1) as f64;
+    let mut ends: Vec<usize> = Vec::new();
+    if let Some(first) = plan.first_window_s {
+        let mut len = ((first / dt).round() as usize).max(10);
+        while len < w.len() {
+            ends.push(w.start + len);
+            len *= 2;
+        }
+    }
+    ends.push(w.end);
+    let mut current: Vec<f64> = bounds.iter().map(|u| u.initial).collect();
+    let mut stages = Vec::new();
+    let mut last = None;
+    for (k, &end) in ends.iter().enumerate() {
+        let part = w.start..end;
+        let mut op_k = record
+            .operator(&part, op.model, rig_integrator())
+            .with_sensor(sensor);
+        let unknowns: Vec<_> = bounds
+            .iter()
+            .zip(&current)
+            .map(|(u, v)| Unknown {
+                initial: v.clamp(u.lower, u.upper),
+                ..*u
+            })
+            .collect();
+        for u in &unknowns {
+            op_k.set_value(u.parameter, u.initial);
+        }
+        let settings = EstimationSettings {
+            equation_error_rounds: if k == 0 {
+                plan.settings.equation_error_rounds
+            } else {
+                0
+            },
+            ..plan.settings.clone()
+        };
+        let data = record.data(&part, plan.sigma);
+        let n = data.residual_count();
+        let report = estimate(&op_k, None, data, unknowns, &settings);
+        current = report.estimates.iter().map(|e| e.estimate).collect();
+        stages.push((record.time_s[end - 1], 2.0 * report.fit.cost / n as f64));
+        last = Some((report, n));
+    }
+    let (report, residuals) = last.expect("at least the whole window");
     let mut fitted = op.clone();
     for e in &report.estimates {
         fitted.set_value(e.parameter, e.estimate);
     }
     LawFit {
         form,
+        sensor,
         report,
         model: fitted.model,
         residuals,
+        stages,
     }
 }
 
@@ -230,11 +296,13 @@ pub struct WindowPrediction {
     pub masked: usize,
 }
 
-/// Predicts window `range` with `model` from its own measured inputs and initial state.
+/// Predicts window `range` with `model` (its torque channel read as `sensor`) from its own
+/// measured inputs and initial state.
 pub fn predict_window(
     record: &RigRecord,
     range: [f64; 2],
     model: &RigModel,
+    sensor: TorqueSensor,
     stick_speed_rad_s: f64,
 ) -> Result<WindowPrediction, String> {
     let w = record.window(range)?;
@@ -245,7 +313,9 @@ pub fn predict_window(
         &record.bit_torque_n_m[w.clone()],
         stick_speed_rad_s,
     );
-    let op = record.operator(&w, *model, rig_integrator());
+    let op = record
+        .operator(&w, *model, rig_integrator())
+        .with_sensor(sensor);
     let (predicted, failure, signals) = match op.predict(&Channel::RIG) {
         Ok(p) => {
             let [b, q]: [Vec<f64>; 2] = p.signals.try_into().expect("two channels");
@@ -261,4 +331,89 @@ pub fn predict_window(
         signals,
         masked: record.masked_in(&w),
     })
+}
+
+/// What the torque channel follows in a window, read off the record alone (no model): its
+/// correlation with the twist integrated from the two speed channels while the bit sticks
+/// (a sensor that reads the shaft's torque follows the twist there) and with the weight on
+/// bit while it slides, and the slope of the torque against the bit speed while it slides
+/// (a least-squares fit T = a W + b + s ω_b).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorqueDiagnostics {
+    /// Samples with |ω_b| below the stick speed.
+    pub stick_samples: usize,
+    /// corr(T, ∫(ω_top − ω_b) dt) over them.
+    pub stick_torque_twist_correlation: f64,
+    /// Samples with |ω_b| above the stick speed.
+    pub slip_samples: usize,
+    /// corr(T, W) over them.
+    pub slip_torque_weight_correlation: f64,
+    /// s [N·m·s/rad]: < 0 is a torque that falls with speed.
+    pub slip_torque_speed_slope: f64,
+}
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
+
+/// [`TorqueDiagnostics`] of window `w`.
+pub fn torque_diagnostics(
+    record: &RigRecord,
+    w: &Range<usize>,
+    stick_speed_rad_s: f64,
+) -> TorqueDiagnostics {
+    let (t, q) = (&record.time_s, &record.bit_torque_n_m);
+    let (wb, weight) = (&record.bit_speed_rad_s, &record.weight_on_bit_n);
+    let mut twist = vec![0.0; w.len()];
+    for (j, i) in w.clone().enumerate().skip(1) {
+        let u = |k: usize| record.top_speed.values[k] - wb[k];
+        twist[j] = twist[j - 1] + 0.5 * (u(i) + u(i - 1)) * (t[i] - t[i - 1]);
+    }
+    let stuck: Vec<usize> = (0..w.len())
+        .filter(|&j| wb[w.start + j].abs() < stick_speed_rad_s)
+        .collect();
+    let sliding: Vec<usize> = (0..w.len())
+        .filter(|&j| wb[w.start + j].abs() >= stick_speed_rad_s)
+        .collect();
+    let pick =
+        |idx: &[usize], v: &dyn Fn(usize) -> f64| idx.iter().map(|&j| v(j)).collect::<Vec<f64>>();
+    let qa = |j: usize| q[w.start + j];
+    let stick_corr = correlation(&pick(&stuck, &qa), &pick(&stuck, &|j| twist[j]));
+    let slip_corr = correlation(
+        &pick(&sliding, &qa),
+        &pick(&sliding, &|j| weight[w.start + j]),
+    );
+    // T = a W + b + s ω over the sliding samples: normal equations of three columns
+    let cols = [
+        pick(&sliding, &|j| weight[w.start + j]),
+        vec![1.0; sliding.len()],
+        pick(&sliding, &|j| wb[w.start + j]),
+    ];
+    let rhs = pick(&sliding, &qa);
+    let slope = {
+        use faer::linalg::solvers::Solve;
+        let h = faer::Mat::from_fn(3, 3, |a, b| {
+            cols[a]
+                .iter()
+                .zip(&cols[b])
+                .map(|(x, y)| x * y)
+                .sum::<f64>()
+        });
+        let g = faer::Mat::from_fn(3, 1, |a, _| {
+            cols[a].iter().zip(&rhs).map(|(x, y)| x * y).sum::<f64>()
+        });
+        h.full_piv_lu().solve(&g)[(2, 0)]
+    };
+    TorqueDiagnostics {
+        stick_samples: stuck.len(),
+        stick_torque_twist_correlation: stick_corr,
+        slip_samples: sliding.len(),
+        slip_torque_weight_correlation: slip_corr,
+        slip_torque_speed_slope: slope,
+    }
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::process::Command;
 use std::sync::Arc;
 
-use drillprobe::forward::rig::RigOperator;
+use drillprobe::forward::rig::{RigOperator, TorqueSensor};
 use drillprobe::forward::{Channel, ForwardOperator};
 use drillprobe::mat_record::{read_mat_columns, RecordUnit};
 use drillprobe::numerics::ode::IntegratorSettings;
@@ -203,8 +203,15 @@ fn rig_sensitivities_match_finite_differences() {
         sensitivity_error_control: true,
         ..IntegratorSettings::default()
     };
-    let mut op = RigOperator::new(truth_model(), input(800, 1e-3), 4.0, 1.5, settings);
-    op.set_sample_times_s((0..80).map(|k| k as f64 * 1e-2).collect());
+    for sensor in [TorqueSensor::Shaft, TorqueSensor::BitFriction] {
+        let mut op = RigOperator::new(truth_model(), input(800, 1e-3), 4.0, 1.5, settings)
+            .with_sensor(sensor);
+        op.set_sample_times_s((0..80).map(|k| k as f64 * 1e-2).collect());
+        sensitivities_match(&op);
+    }
+}
+
+fn sensitivities_match(op: &RigOperator) {
     let wrt = RigParameter::ALL;
     let sp = op.predict_with_sensitivities(&Channel::RIG, &wrt).unwrap();
     for (q, &p) in wrt.iter().enumerate() {
@@ -303,10 +310,11 @@ threshold_speed_rad_s = 1.4
 regularization_speed_rad_s = 0.05
 bit_viscous_damping_n_m_s_per_rad = 0.0022
 [windows]
-fit = [0.5, 2.0]
-predict = [[2.0, 5.9]]
+fit = [0.5, 3.5]
+predict = [[3.5, 5.9]]
 [identify]
 laws = ["stribeck_viscous"]
+first_window_s = 0.4
 sigma = [{}, {}]
 [estimation]
 equation_error_rounds = 1

@@ -13,7 +13,9 @@ use crate::forward::ModelParameter;
 use crate::mat_record::read_mat_columns;
 use crate::record::{ColumnData, Table};
 use crate::rig::hygiene::{clean, noise_sigma};
-use crate::rig::identify::{fit_law, predict_window, LawFit, RigRecord, WindowPrediction};
+use crate::rig::identify::{
+    fit_law, predict_window, torque_diagnostics, FitPlan, LawFit, RigRecord, WindowPrediction,
+};
 use crate::study::output::{RecordItem, StudyOutput};
 use crate::study::spec::RigIdentifySpec;
 use crate::study::Study;
@@ -67,22 +69,25 @@ pub fn run(study: &Study, spec: &RigIdentifySpec) -> Result<StudyOutput, Error> 
     let fit_window = record
         .window(spec.windows.fit)
         .map_err(|e| Error::Run(format!("windows.fit: {e}")))?;
+    let plan = FitPlan {
+        sigma,
+        settings: spec.estimation.clone(),
+        bounds_factor: spec.identify.bounds_factor,
+        first_window_s: spec.identify.first_window_s,
+    };
     let spinner = crate::progress::spinner(&format!("{}: fitting the friction laws", study.name));
     let fits: Vec<LawFit> = {
         use rayon::prelude::*;
-        spec.identify
-            .laws
+        let combos: Vec<_> = spec
+            .identify
+            .torque_sensors
+            .iter()
+            .flat_map(|&s| spec.identify.laws.iter().map(move |&f| (f, s)))
+            .collect();
+        combos
             .par_iter()
-            .map(|&form| {
-                fit_law(
-                    &record,
-                    &fit_window,
-                    form,
-                    &spec.rig.model,
-                    sigma,
-                    &spec.estimation,
-                    spec.identify.bounds_factor,
-                )
+            .map(|&(form, sensor)| {
+                fit_law(&record, &fit_window, form, sensor, &spec.rig.model, &plan)
             })
             .collect()
     };
@@ -96,12 +101,19 @@ pub fn run(study: &Study, spec: &RigIdentifySpec) -> Result<StudyOutput, Error> 
     let predictions: Vec<(WindowPrediction, bool)> = windows
         .iter()
         .map(|(w, fitted)| {
-            predict_window(&record, *w, &chosen.model, spec.windows.stick_speed_rad_s)
-                .map(|p| (p, *fitted))
-                .map_err(|e| Error::Run(format!("windows: {e}")))
+            predict_window(
+                &record,
+                *w,
+                &chosen.model,
+                chosen.sensor,
+                spec.windows.stick_speed_rad_s,
+            )
+            .map(|p| (p, *fitted))
+            .map_err(|e| Error::Run(format!("windows: {e}")))
         })
         .collect::<Result<_, _>>()?;
     windows_output(&predictions, chosen, &mut out);
+    diagnostics_output(&record, &windows, spec.windows.stick_speed_rad_s, &mut out)?;
     hysteresis_output(&record, &predictions, &mut out);
     Ok(out)
 }
@@ -241,8 +253,14 @@ fn selection_output(fits: &[LawFit], out: &mut StudyOutput) -> usize {
     );
     for f in fits {
         out.notes.push(format!(
-            "law {}: chi2/n {:.2}, BIC {:.1}, {} ({}): {}",
+            "law {} (torque read as {}; chi2/n on the way {}): chi2/n {:.2}, BIC {:.1}, {} ({}): {}",
             f.form.name(),
+            f.sensor.name(),
+            f.stages
+                .iter()
+                .map(|(end, c)| format!("to {end:.2} s {c:.3e}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             f.chi2_per_residual(),
             f.bic(),
             f.report.fit.status,
@@ -423,4 +441,62 @@ fn hysteresis_output(
             .with("predicted_bit_speed_rad_s", ColumnData::F64(wp))
             .with("predicted_bit_torque_n_m", ColumnData::F64(qp)),
     );
+}
+
+/// The `torque_diagnostics` table: what the torque channel follows in each window, from the
+/// record alone.
+fn diagnostics_output(
+    record: &RigRecord,
+    windows: &[([f64; 2], bool)],
+    stick_speed_rad_s: f64,
+    out: &mut StudyOutput,
+) -> Result<(), Error> {
+    let mut rows = Vec::new();
+    for (range, _) in windows {
+        let w = record
+            .window(*range)
+            .map_err(|e| Error::Run(format!("windows: {e}")))?;
+        rows.push((*range, torque_diagnostics(record, &w, stick_speed_rad_s)));
+    }
+    let col = |f: &dyn Fn(&crate::rig::identify::TorqueDiagnostics) -> f64| {
+        ColumnData::F64(rows.iter().map(|(_, d)| f(d)).collect())
+    };
+    out.tables.push(
+        Table::new("torque_diagnostics")
+            .with(
+                "start_s",
+                ColumnData::F64(rows.iter().map(|r| r.0[0]).collect()),
+            )
+            .with(
+                "end_s",
+                ColumnData::F64(rows.iter().map(|r| r.0[1]).collect()),
+            )
+            .with(
+                "stick_samples",
+                ColumnData::I64(rows.iter().map(|r| r.1.stick_samples as i64).collect()),
+            )
+            .with(
+                "stick_torque_twist_correlation",
+                col(&|d| d.stick_torque_twist_correlation),
+            )
+            .with(
+                "slip_samples",
+                ColumnData::I64(rows.iter().map(|r| r.1.slip_samples as i64).collect()),
+            )
+            .with(
+                "slip_torque_weight_correlation",
+                col(&|d| d.slip_torque_weight_correlation),
+            )
+            .with(
+                "slip_torque_speed_slope_n_m_s_per_rad",
+                col(&|d| d.slip_torque_speed_slope),
+            ),
+    );
+    if let Some((r, d)) = rows.first() {
+        out.notes.push(format!(
+            "torque channel, {}-{} s, from the record alone: while the bit sticks ({} samples) corr(torque, twist from the speeds) = {:+.2} (a sensor of the shaft's torque gives ≈ +1); while it slides ({} samples) corr(torque, WOB) = {:+.2} and the torque falls with speed at {:.3} N m s/rad",
+            r[0], r[1], d.stick_samples, d.stick_torque_twist_correlation, d.slip_samples, d.slip_torque_weight_correlation, d.slip_torque_speed_slope
+        ));
+    }
+    Ok(())
 }

@@ -6,6 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::common::{KeyError, StudyHeader};
+use crate::forward::rig::TorqueSensor;
 use crate::inverse::estimation::EstimationSettings;
 use crate::mat_record::RecordUnit;
 use crate::rig::hygiene::GlitchSettings;
@@ -78,9 +79,17 @@ pub struct IdentifySection {
     /// The forms fitted (the best by BIC predicts).
     #[serde(default = "default_laws")]
     pub laws: Vec<BitLawForm>,
+    /// What the torque channel may read (each fitted with every form; the best by BIC
+    /// predicts).
+    #[serde(default = "default_sensors")]
+    pub torque_sensors: Vec<TorqueSensor>,
     /// Each unknown's bounds: start ÷ and × this factor (r: (0.05, 1.5)).
     #[serde(default = "default_bounds_factor")]
     pub bounds_factor: f64,
+    /// The first window's length [s]; the fit window then doubles up to the whole one, each
+    /// fit from the last (absent: the whole window at once).
+    #[serde(default)]
+    pub first_window_s: Option<f64>,
     /// The sensors' σ [SI] (bit speed, torque); absent: estimated from the record.
     #[serde(default)]
     pub sigma: Option<[f64; 2]>,
@@ -88,6 +97,9 @@ pub struct IdentifySection {
 
 fn default_laws() -> Vec<BitLawForm> {
     BitLawForm::ALL.to_vec()
+}
+fn default_sensors() -> Vec<TorqueSensor> {
+    vec![TorqueSensor::Shaft]
 }
 fn default_bounds_factor() -> f64 {
     20.0
@@ -97,7 +109,9 @@ impl Default for IdentifySection {
     fn default() -> Self {
         Self {
             laws: default_laws(),
+            torque_sensors: default_sensors(),
             bounds_factor: default_bounds_factor(),
+            first_window_s: None,
             sigma: None,
         }
     }
@@ -163,11 +177,19 @@ impl RigIdentifySpec {
             return Err(("windows.stick_speed_rad_s".into(), "must be > 0".into()));
         }
         let id = &self.identify;
+        if id.torque_sensors.is_empty() {
+            return Err(("identify.torque_sensors".into(), "name at least one".into()));
+        }
         if id.laws.is_empty() {
             return Err(("identify.laws".into(), "name at least one form".into()));
         }
         if !(id.bounds_factor.is_finite() && id.bounds_factor > 1.0) {
             return Err(("identify.bounds_factor".into(), "must be > 1".into()));
+        }
+        if let Some(f) = id.first_window_s {
+            if !(f.is_finite() && f >= 0.05) {
+                return Err(("identify.first_window_s".into(), "must be >= 0.05 s".into()));
+            }
         }
         if let Some(s) = id.sigma {
             if !s.iter().all(|v| v.is_finite() && *v > 0.0) {
