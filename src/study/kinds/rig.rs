@@ -115,6 +115,7 @@ pub fn run(study: &Study, spec: &RigIdentifySpec) -> Result<StudyOutput, Error> 
     windows_output(&predictions, chosen, &mut out);
     diagnostics_output(&record, &windows, spec.windows.stick_speed_rad_s, &mut out)?;
     hysteresis_output(&record, &predictions, &mut out);
+    window_series(&record, &predictions, &mut out);
     Ok(out)
 }
 
@@ -200,12 +201,9 @@ fn glitch_output(record: &RigRecord, out: &mut StudyOutput) {
     ));
     out.counters
         .insert("top_speed_masked_samples".into(), c.masked_count() as u64);
-    for (name, values) in [
-        ("top_speed_raw_rad_s", &record.top_speed_raw_rad_s),
-        ("top_speed_rad_s", &c.values),
-    ] {
+    for (name, values) in [("raw", &record.top_speed_raw_rad_s), ("cleaned", &c.values)] {
         out.record.push(RecordItem::SeriesByTime {
-            entity: format!("record/{name}"),
+            entity: format!("record/top_speed_rad_s/{name}"),
             timeline: "time".into(),
             times_s: record.time_s.clone(),
             values: values.clone(),
@@ -381,26 +379,6 @@ fn windows_output(preds: &[(WindowPrediction, bool)], chosen: &LawFit, out: &mut
         met(1),
         met(2)
     ));
-    for (p, _) in preds {
-        for (k, values) in p.signals.iter().enumerate() {
-            if values.is_empty() {
-                continue;
-            }
-            let n = values.len();
-            let dt = (p.range[1] - p.range[0]) / n as f64;
-            out.record.push(RecordItem::SeriesByTime {
-                entity: format!(
-                    "windows/{:.0}_{:.0}_s/{}_predicted",
-                    p.range[0],
-                    p.range[1],
-                    ["bit_speed_rad_s", "bit_torque_n_m"][k]
-                ),
-                timeline: "time".into(),
-                times_s: (0..n).map(|i| p.range[0] + i as f64 * dt).collect(),
-                values: values.clone(),
-            });
-        }
-    }
 }
 
 /// The `hysteresis` table: torque against bit speed, measured and predicted, in the fit window
@@ -499,4 +477,33 @@ fn diagnostics_output(
         ));
     }
     Ok(())
+}
+
+/// Each window's bit speed and torque, measured and predicted, in one view per channel.
+fn window_series(record: &RigRecord, preds: &[(WindowPrediction, bool)], out: &mut StudyOutput) {
+    for (p, _) in preds {
+        let Ok(w) = record.window(p.range) else {
+            continue;
+        };
+        let times = record.time_s[w.clone()].to_vec();
+        let measured = [
+            &record.bit_speed_rad_s[w.clone()],
+            &record.bit_torque_n_m[w.clone()],
+        ];
+        for (k, channel) in ["bit_speed_rad_s", "bit_torque_n_m"].iter().enumerate() {
+            let base = format!("windows/{:.0}_{:.0}_s/{channel}", p.range[0], p.range[1]);
+            let mut series = vec![("measured", measured[k].to_vec())];
+            if !p.signals[k].is_empty() {
+                series.push(("predicted", p.signals[k].clone()));
+            }
+            for (which, values) in series {
+                out.record.push(RecordItem::SeriesByTime {
+                    entity: format!("{base}/{which}"),
+                    timeline: "time".into(),
+                    times_s: times.clone(),
+                    values,
+                });
+            }
+        }
+    }
 }
