@@ -9,7 +9,7 @@ use drillprobe::study::{collect_study_files, runner, sweep_merge, sweep_run, Stu
 #[derive(Parser)]
 #[command(
     name = "drillprobe",
-    version,
+    version = env!("DRILLPROBE_VERSION"),
     about = "Torsional drill-string dynamics and its inverse problems",
     after_help = "Examples:\n  drillprobe list\n  drillprobe run studies/contact_localization.toml\n  drillprobe run studies/localization_monte_carlo.toml --quick --shard 1/4\n  drillprobe merge runs/localization_monte_carlo/*\n  drillprobe view runs/contact_localization/<run>\n  drillprobe paper"
 )]

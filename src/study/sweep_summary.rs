@@ -257,8 +257,34 @@ pub(super) fn summary_note(t: &Table) -> String {
         names
             .iter()
             .zip(values)
-            .map(|(n, v)| format!("{n} = {v:.4}"))
+            .map(|(n, v)| {
+                // counts (whole numbers) as integers, the rest to four decimals
+                if v.fract() == 0.0 && v.abs() < 1e15 {
+                    format!("{n} = {}", *v as i64)
+                } else {
+                    format!("{n} = {v:.4}")
+                }
+            })
             .collect::<Vec<_>>()
             .join(", ")
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_are_written_as_integers_and_fractions_to_four_decimals() {
+        let t = Table::new("s")
+            .with(
+                "quantity",
+                ColumnData::Str(vec!["cases".into(), "position_error_median_m".into()]),
+            )
+            .with("value", ColumnData::F64(vec![2.0, 0.00291234]));
+        assert_eq!(
+            summary_note(&t),
+            "localization Monte Carlo: cases = 2, position_error_median_m = 0.0029"
+        );
+    }
 }

@@ -135,3 +135,28 @@ fn an_interrupted_run_leaves_a_manifest_that_says_so() {
     assert!(text.contains("status = \"interrupted\""), "{text}");
     assert!(text.contains("interrupted by the user"), "{text}");
 }
+
+#[test]
+fn version_names_the_commit_it_was_built_from() {
+    let o = bin().arg("--version").output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    let head = Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .current_dir(repo())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    match head {
+        Some(commit) => assert!(
+            text.contains(&format!("(commit {commit})")),
+            "`{text}` does not name HEAD {commit}"
+        ),
+        None => assert!(text.contains("(commit unknown)"), "{text}"),
+    }
+    assert!(
+        text.starts_with(&format!("drillprobe {}", env!("CARGO_PKG_VERSION"))),
+        "{text}"
+    );
+}
