@@ -233,6 +233,8 @@ pub fn fit_law(
     let mut current: Vec<f64> = bounds.iter().map(|u| u.initial).collect();
     let mut stages = Vec::new();
     let mut last = None;
+    // the equation-error rounds run on the first window: the answer reports them
+    let mut convex_rounds = Vec::new();
     for (k, &end) in ends.iter().enumerate() {
         let part = w.start..end;
         let mut op_k = record
@@ -261,10 +263,16 @@ pub fn fit_law(
         let n = data.residual_count();
         let report = estimate(&op_k, None, data, unknowns, &settings);
         current = report.estimates.iter().map(|e| e.estimate).collect();
+        if k == 0 {
+            convex_rounds = report.convex_rounds.clone();
+        }
         stages.push((record.time_s[end - 1], 2.0 * report.fit.cost / n as f64));
         last = Some((report, n));
     }
-    let (report, residuals) = last.expect("at least the whole window");
+    let (mut report, residuals) = last.expect("at least the whole window");
+    if report.convex_rounds.is_empty() {
+        report.convex_rounds = convex_rounds;
+    }
     let mut fitted = op.clone();
     for e in &report.estimates {
         fitted.set_value(e.parameter, e.estimate);
