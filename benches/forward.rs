@@ -169,7 +169,7 @@ fn estimation_inputs() -> (
     let data = MeasuredData::new(&m, |c| match c {
         Channel::Current => 0.005,
         Channel::DriveSpeed => 0.01,
-        Channel::SurfaceTorque | Channel::SurfaceSpeed => unreachable!("a bench file"),
+        _ => unreachable!("a bench file"),
     })
     .unwrap();
     let u = |parameter, initial, lower, upper| Unknown {
@@ -280,7 +280,7 @@ fn localization(c: &mut Criterion) {
         let sigma = |c: Channel| match c {
             Channel::Current => 0.005,
             Channel::DriveSpeed => 0.01,
-            Channel::SurfaceTorque | Channel::SurfaceSpeed => unreachable!("a bench file"),
+            _ => unreachable!("a bench file"),
         };
         let data = MeasuredData::new(&m, sigma).unwrap();
         let run = || {
@@ -594,8 +594,58 @@ fn several_contacts(c: &mut Criterion) {
     group.finish();
 }
 
+/// The UFRJ rig operator on a 4 s window at 1 kHz in stick-slip (a synthetic input: the real
+/// record is not shipped): a plain solve and one with sensitivities to all 8 parameters.
+fn rig(c: &mut Criterion) {
+    use drillprobe::forward::rig::RigOperator;
+    use drillprobe::forward::{Channel, ForwardOperator};
+    use drillprobe::rig::identify::rig_integrator;
+    use drillprobe::rig::{RigInput, RigModel, RigParameter};
+    use std::sync::Arc;
+    let t: Vec<f64> = (0..4000).map(|k| k as f64 * 1e-3).collect();
+    let top = t
+        .iter()
+        .map(|t| 2.5 + 2.2 * (2.0 * std::f64::consts::PI * 1.5 * t).sin())
+        .collect();
+    let w = t
+        .iter()
+        .map(|t| 500.0 + 60.0 * (2.0 * std::f64::consts::PI * 0.7 * t).sin())
+        .collect();
+    let input = RigInput {
+        time_s: Arc::new(t),
+        top_speed_rad_s: Arc::new(top),
+        weight_on_bit_n: Arc::new(w),
+    };
+    let model = RigModel {
+        shaft_stiffness_n_m_per_rad: 2.5,
+        bit_inertia_kg_m2: 0.003,
+        shaft_damping_n_m_s_per_rad: 0.05,
+        friction_radius_m: 0.005,
+        dynamic_ratio: 0.6,
+        threshold_speed_rad_s: 1.5,
+        regularization_speed_rad_s: 0.05,
+        bit_viscous_damping_n_m_s_per_rad: 0.002,
+    };
+    let op = RigOperator::new(model, input, 2.5, 2.4, rig_integrator());
+    let mut group = c.benchmark_group("rig");
+    group.sample_size(20);
+    group.bench_function("plain_4s_window", |b| {
+        b.iter(|| black_box(op.predict(&Channel::RIG).unwrap()))
+    });
+    group.bench_function("8_sensitivities_4s_window", |b| {
+        b.iter(|| {
+            black_box(
+                op.predict_with_sensitivities(&Channel::RIG, &RigParameter::ALL)
+                    .unwrap(),
+            )
+        })
+    });
+    group.finish();
+}
+
 criterion_group!(
     benches,
+    rig,
     several_contacts,
     field_string,
     continuous,
