@@ -17,12 +17,18 @@ fn main() {
         "cargo:rustc-env=DRILLPROBE_VERSION={} (commit {commit})",
         env!("CARGO_PKG_VERSION")
     );
-    // rebuild when HEAD moves: HEAD itself (a checkout) and the ref it names (a commit)
-    if let Some(dir) = git(&["rev-parse", "--git-dir"]) {
-        println!("cargo:rerun-if-changed={dir}/HEAD");
-        if let Some(r) = git(&["symbolic-ref", "-q", "HEAD"]) {
-            println!("cargo:rerun-if-changed={dir}/{r}");
+    // rebuild when HEAD moves: HEAD itself (a checkout) and the ref it names (a commit), or
+    // the packed refs where that ref is packed (a missing file would rebuild every time);
+    // `--git-path` resolves both inside a worktree too
+    if let Some(head) = git(&["rev-parse", "--git-path", "HEAD"]) {
+        println!("cargo:rerun-if-changed={head}");
+    }
+    if let Some(r) = git(&["symbolic-ref", "-q", "HEAD"]) {
+        let loose =
+            git(&["rev-parse", "--git-path", &r]).filter(|p| std::path::Path::new(p).exists());
+        if let Some(p) = loose.or_else(|| git(&["rev-parse", "--git-path", "packed-refs"])) {
+            println!("cargo:rerun-if-changed={p}");
         }
     }
-    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=src/build.rs");
 }
