@@ -21,6 +21,7 @@ use std::fmt::Debug;
 use crate::error::NumericalError;
 pub use crate::measurement::Channel;
 use crate::measurement::MeasuredData;
+use crate::numerics::ode::IntegratorSettings;
 
 /// Which part of a contact a parameter is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,18 +128,38 @@ pub trait ForwardOperator: Clone + Send + Sync + 'static {
     /// Sets a parameter.
     fn set_value(&mut self, p: Self::Parameter, value: f64);
 
+    /// Its integrator's settings, if it has an integrator (the defaults below tighten its
+    /// tolerances and cap its steps through them).
+    fn integrator_settings(&self) -> Option<&IntegratorSettings> {
+        None
+    }
+
+    /// The same, mutable.
+    fn integrator_settings_mut(&mut self) -> Option<&mut IntegratorSettings> {
+        None
+    }
+
     /// The relative tolerance of its integrator, if it has one it can tighten.
     fn relative_tolerance(&self) -> Option<f64> {
-        None
+        self.integrator_settings().map(|s| s.rtol)
     }
 
     /// Scales its integrator's tolerances (relative and absolute alike) by `factor` (< 1:
     /// tighter); a no-op where [`Self::relative_tolerance`] is None.
-    fn scale_tolerances(&mut self, _factor: f64) {}
+    fn scale_tolerances(&mut self, factor: f64) {
+        if let Some(s) = self.integrator_settings_mut() {
+            s.rtol *= factor;
+            s.atol *= factor;
+        }
+    }
 
     /// Caps its integrator's step count at `max_steps` (a solve beyond it fails with a
     /// status, not a hang); a no-op where it has no integrator.
-    fn limit_steps(&mut self, _max_steps: usize) {}
+    fn limit_steps(&mut self, max_steps: usize) {
+        if let Some(s) = self.integrator_settings_mut() {
+            s.max_steps = s.max_steps.min(max_steps);
+        }
+    }
 
     /// The channels at every sample time (one forward solve).
     fn predict(&self, channels: &[Channel]) -> Result<Prediction, ForwardFailure>;

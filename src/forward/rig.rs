@@ -184,7 +184,7 @@ impl RigOperator {
 }
 
 /// Least squares ‖A x − b‖ by the normal equations (a few columns, many rows).
-fn least_squares(cols: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
+pub(crate) fn least_squares(cols: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
     use faer::linalg::solvers::Solve;
     let m = cols.len();
     let h = faer::Mat::from_fn(m, m, |i, j| {
@@ -343,17 +343,12 @@ impl ForwardOperator for RigOperator {
         Channel::RIG.to_vec()
     }
 
-    fn relative_tolerance(&self) -> Option<f64> {
-        Some(self.settings.rtol)
+    fn integrator_settings(&self) -> Option<&IntegratorSettings> {
+        Some(&self.settings)
     }
 
-    fn scale_tolerances(&mut self, factor: f64) {
-        self.settings.rtol *= factor;
-        self.settings.atol *= factor;
-    }
-
-    fn limit_steps(&mut self, max_steps: usize) {
-        self.settings.max_steps = self.settings.max_steps.min(max_steps);
+    fn integrator_settings_mut(&mut self) -> Option<&mut IntegratorSettings> {
+        Some(&mut self.settings)
     }
 
     fn convex_start(

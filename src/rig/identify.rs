@@ -403,20 +403,7 @@ pub fn torque_diagnostics(
         pick(&sliding, &|j| wb[w.start + j]),
     ];
     let rhs = pick(&sliding, &qa);
-    let slope = {
-        use faer::linalg::solvers::Solve;
-        let h = faer::Mat::from_fn(3, 3, |a, b| {
-            cols[a]
-                .iter()
-                .zip(&cols[b])
-                .map(|(x, y)| x * y)
-                .sum::<f64>()
-        });
-        let g = faer::Mat::from_fn(3, 1, |a, _| {
-            cols[a].iter().zip(&rhs).map(|(x, y)| x * y).sum::<f64>()
-        });
-        h.full_piv_lu().solve(&g)[(2, 0)]
-    };
+    let slope = crate::forward::rig::least_squares(&cols, &rhs).map_or(f64::NAN, |x| x[2]);
     TorqueDiagnostics {
         stick_samples: stuck.len(),
         stick_torque_twist_correlation: stick_corr,

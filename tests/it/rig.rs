@@ -239,6 +239,19 @@ fn sensitivities_match(op: &RigOperator) {
     }
 }
 
+/// The `[rig.variables]` of the test records (the bit speed under `bit`).
+fn variables(bit: &str) -> String {
+    format!(
+        r#"[rig.variables]
+time = {{ variable = "time", unit = "s" }}
+top_speed = {{ variable = "top", unit = "rpm" }}
+bit_speed = {{ variable = "{bit}", unit = "rpm" }}
+bit_torque = {{ variable = "tob", unit = "N m" }}
+weight_on_bit = {{ variable = "wob", unit = "N" }}
+"#
+    )
+}
+
 /// A synthetic rig record: the truth on an input sampled at 10 kHz with a tight tolerance,
 /// read at 1 kHz with noise, the top speed with spikes (the estimator sees the 1 kHz, masked
 /// input: no inverse crime).
@@ -281,8 +294,7 @@ fn write_synthetic_record(path: &Path, sigma: [f64; 2]) {
 #[test]
 fn a_synthetic_rig_record_is_recovered_within_its_intervals() {
     let dir = crate::common::tempdir().unwrap();
-    let keep = std::env::var("RIG_KEEP").ok().map(std::path::PathBuf::from);
-    let base = keep.clone().unwrap_or_else(|| dir.path().to_path_buf());
+    let base = dir.path();
     let mat = base.join("rig.mat");
     let sigma = [0.05, 0.01];
     write_synthetic_record(&mat, sigma);
@@ -294,13 +306,7 @@ fn a_synthetic_rig_record_is_recovered_within_its_intervals() {
 kind = "rig_identify"
 [rig]
 file = "rig.mat"
-[rig.variables]
-time = {{ variable = "time", unit = "s" }}
-top_speed = {{ variable = "top", unit = "rpm" }}
-bit_speed = {{ variable = "bit", unit = "rpm" }}
-bit_torque = {{ variable = "tob", unit = "N m" }}
-weight_on_bit = {{ variable = "wob", unit = "N" }}
-[rig.model]
+{}[rig.model]
 shaft_stiffness_n_m_per_rad = 2.3
 bit_inertia_kg_m2 = 0.0033
 shaft_damping_n_m_s_per_rad = 0.055
@@ -320,7 +326,9 @@ sigma = [{}, {}]
 equation_error_rounds = 1
 max_iterations = 100
 "#,
-            sigma[0], sigma[1]
+            variables("bit"),
+            sigma[0],
+            sigma[1]
         ),
     )
     .unwrap();
@@ -405,19 +413,14 @@ fn a_rig_study_with_a_wrong_variable_or_no_record_is_bad_input() {
         ],
     );
     let study = |file: &str, bit: &str| {
+        let variables = variables(bit);
         format!(
             r#"[study]
 kind = "rig_identify"
 [rig]
 file = "{file}"
 source = "get it from the rig's repository"
-[rig.variables]
-time = {{ variable = "time", unit = "s" }}
-top_speed = {{ variable = "top", unit = "rpm" }}
-bit_speed = {{ variable = "{bit}", unit = "rpm" }}
-bit_torque = {{ variable = "tob", unit = "N m" }}
-weight_on_bit = {{ variable = "wob", unit = "N" }}
-[rig.model]
+{variables}[rig.model]
 shaft_stiffness_n_m_per_rad = 2.0
 bit_inertia_kg_m2 = 0.004
 shaft_damping_n_m_s_per_rad = 0.04

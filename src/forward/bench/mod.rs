@@ -129,17 +129,12 @@ impl ForwardOperator for BenchOperator {
         Channel::ALL.to_vec()
     }
 
-    fn relative_tolerance(&self) -> Option<f64> {
-        Some(self.settings.rtol)
+    fn integrator_settings(&self) -> Option<&IntegratorSettings> {
+        Some(&self.settings)
     }
 
-    fn scale_tolerances(&mut self, factor: f64) {
-        self.settings.rtol *= factor;
-        self.settings.atol *= factor;
-    }
-
-    fn limit_steps(&mut self, max_steps: usize) {
-        self.settings.max_steps = self.settings.max_steps.min(max_steps);
+    fn integrator_settings_mut(&mut self) -> Option<&mut IntegratorSettings> {
+        Some(&mut self.settings)
     }
 
     fn value(&self, p: BenchParameter) -> f64 {
