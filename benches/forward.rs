@@ -437,7 +437,7 @@ fn field_string(c: &mut Criterion) {
                 black_box(
                     op.predict_with_sensitivities(
                         &[Channel::SurfaceTorque, Channel::SurfaceSpeed],
-                        &[P::TightSpotDepth, P::TightSpotLevel],
+                        &[P::TightSpotDepth(0), P::TightSpotLevel(0)],
                     )
                     .unwrap(),
                 )

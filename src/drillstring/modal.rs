@@ -268,16 +268,16 @@ impl SurfaceLoop for ModalStringDynamics {
                     }
                 }
             }
-            StringParameter::TightSpotLevel => {
-                if let Some(s) = self.spots.first() {
+            StringParameter::TightSpotLevel(j) => {
+                if let Some(s) = self.spots.get(j) {
                     let f = self.law.shape_and_slope(Self::dot(&s.modes, v)).0;
                     for m in 0..k {
                         out[k + m] = -s.modes[m] * f;
                     }
                 }
             }
-            StringParameter::TightSpotDepth => {
-                if let Some(s) = self.spots.first() {
+            StringParameter::TightSpotDepth(j) => {
+                if let Some(s) = self.spots.get(j) {
                     // ∂/∂d [φ_m(d) T f(ω(d))], ω(d) = Σ φ_l(d) q̇_l
                     let (f, df) = self.law.shape_and_slope(Self::dot(&s.modes, v));
                     let dw = Self::dot(&s.mode_slopes, v);

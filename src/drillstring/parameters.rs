@@ -9,18 +9,39 @@ pub enum StringParameter {
     WallFrictionCoefficient,
     /// r = μ_d/μ_s (wall and tight spot).
     DynamicRatio,
-    /// Measured depth of the (first) tight spot [m].
-    TightSpotDepth,
-    /// Static level of the (first) tight spot [N·m].
-    TightSpotLevel,
+    /// Measured depth of tight spot k [m] (k from 0, in the string's order).
+    TightSpotDepth(usize),
+    /// Static level of tight spot k [N·m].
+    TightSpotLevel(usize),
 }
 
+/// At most this many tight spots can be named as unknowns.
+pub const MAX_TIGHT_SPOTS: usize = 4;
+
 impl StringParameter {
-    /// Every parameter.
+    /// Every parameter of a string with one tight spot.
     pub const ALL: [StringParameter; 4] = [
         Self::WallFrictionCoefficient,
         Self::DynamicRatio,
-        Self::TightSpotDepth,
-        Self::TightSpotLevel,
+        Self::TightSpotDepth(0),
+        Self::TightSpotLevel(0),
     ];
+
+    /// Every parameter a study can name: the wall's and those of up to [`MAX_TIGHT_SPOTS`]
+    /// tight spots.
+    pub fn estimable() -> Vec<StringParameter> {
+        let mut all = vec![Self::WallFrictionCoefficient, Self::DynamicRatio];
+        for k in 0..MAX_TIGHT_SPOTS {
+            all.extend([Self::TightSpotDepth(k), Self::TightSpotLevel(k)]);
+        }
+        all
+    }
+
+    /// The tight spot this parameter belongs to, if any.
+    pub fn spot(&self) -> Option<usize> {
+        match self {
+            Self::TightSpotDepth(k) | Self::TightSpotLevel(k) => Some(*k),
+            _ => None,
+        }
+    }
 }

@@ -6,7 +6,7 @@
 use crate::drillstring::chain::StringChain;
 use crate::drillstring::dynamics::StringDynamics;
 use crate::drillstring::modal::ModalStringDynamics;
-use crate::drillstring::parameters::StringParameter;
+use crate::drillstring::parameters::{StringParameter, MAX_TIGHT_SPOTS};
 use crate::drillstring::setpoint::SetpointProgram;
 use crate::drillstring::surface_loop::{simulate_loop_with_sensitivities, SurfaceLoop};
 use crate::drillstring::{DrillString, TightSpot};
@@ -16,34 +16,48 @@ use crate::forward::{
 };
 use crate::numerics::ode::IntegratorSettings;
 
+// the first spot keeps its unnumbered names (the one-spot studies and tables)
+const SPOT_DEPTH_NAMES: [&str; MAX_TIGHT_SPOTS] = [
+    "tight_spot_depth_m",
+    "tight_spot2_depth_m",
+    "tight_spot3_depth_m",
+    "tight_spot4_depth_m",
+];
+const SPOT_LEVEL_NAMES: [&str; MAX_TIGHT_SPOTS] = [
+    "tight_spot_level_n_m",
+    "tight_spot2_level_n_m",
+    "tight_spot3_level_n_m",
+    "tight_spot4_level_n_m",
+];
+
 impl ModelParameter for StringParameter {
     fn name(&self) -> &'static str {
         match self {
             Self::WallFrictionCoefficient => "wall_friction_coefficient",
             Self::DynamicRatio => "dynamic_ratio",
-            Self::TightSpotDepth => "tight_spot_depth_m",
-            Self::TightSpotLevel => "tight_spot_level_n_m",
+            Self::TightSpotDepth(k) => SPOT_DEPTH_NAMES[(*k).min(MAX_TIGHT_SPOTS - 1)],
+            Self::TightSpotLevel(k) => SPOT_LEVEL_NAMES[(*k).min(MAX_TIGHT_SPOTS - 1)],
         }
     }
     fn symbol(&self) -> &'static str {
         match self {
             Self::WallFrictionCoefficient => "μ_s",
             Self::DynamicRatio => "μ_d/μ_s",
-            Self::TightSpotDepth => "d_t",
-            Self::TightSpotLevel => "T_t",
+            Self::TightSpotDepth(_) => "d_t",
+            Self::TightSpotLevel(_) => "T_t",
         }
     }
     fn unit(&self) -> &'static str {
         match self {
             Self::WallFrictionCoefficient | Self::DynamicRatio => "1",
-            Self::TightSpotDepth => "m",
-            Self::TightSpotLevel => "N·m",
+            Self::TightSpotDepth(_) => "m",
+            Self::TightSpotLevel(_) => "N·m",
         }
     }
     fn contact(&self) -> Option<(usize, ContactPart)> {
         match self {
-            Self::TightSpotDepth => Some((0, ContactPart::Coordinate)),
-            Self::TightSpotLevel => Some((0, ContactPart::Level)),
+            Self::TightSpotDepth(k) => Some((*k, ContactPart::Coordinate)),
+            Self::TightSpotLevel(k) => Some((*k, ContactPart::Level)),
             _ => None,
         }
     }
@@ -310,13 +324,13 @@ impl ForwardOperator for StringOperator {
                 self.string.wall_friction.static_coefficient
             }
             StringParameter::DynamicRatio => self.string.wall_friction.dynamic_ratio,
-            StringParameter::TightSpotDepth => self
+            StringParameter::TightSpotDepth(k) => self
                 .string
                 .tight_spots
-                .first()
+                .get(k)
                 .map_or(f64::NAN, |t| t.measured_depth_m),
-            StringParameter::TightSpotLevel => {
-                self.string.tight_spots.first().map_or(0.0, |t| t.level_n_m)
+            StringParameter::TightSpotLevel(k) => {
+                self.string.tight_spots.get(k).map_or(0.0, |t| t.level_n_m)
             }
         }
     }
@@ -327,15 +341,16 @@ impl ForwardOperator for StringOperator {
                 self.string.wall_friction.static_coefficient = value
             }
             StringParameter::DynamicRatio => self.string.wall_friction.dynamic_ratio = value,
-            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {
-                if self.string.tight_spots.is_empty() {
+            StringParameter::TightSpotDepth(k) | StringParameter::TightSpotLevel(k) => {
+                // a spot named before it exists starts at mid-depth with no level
+                while self.string.tight_spots.len() <= k {
                     self.string.tight_spots.push(TightSpot {
                         measured_depth_m: 0.5 * self.string.measured_depth_m(),
                         level_n_m: 0.0,
                     });
                 }
-                let t = &mut self.string.tight_spots[0];
-                if p == StringParameter::TightSpotDepth {
+                let t = &mut self.string.tight_spots[k];
+                if matches!(p, StringParameter::TightSpotDepth(_)) {
                     t.measured_depth_m = value;
                 } else {
                     t.level_n_m = value;
@@ -367,19 +382,18 @@ impl ContactOperator for StringOperator {
         b[1..b.len() - 1].to_vec()
     }
     fn contact_count(&self) -> usize {
-        self.string.tight_spots.len().min(1)
+        self.string.tight_spots.len()
     }
     fn add_contact(&mut self, position_m: f64, level_n_m: f64) {
-        // one tight spot is carried (its depth and level are the parameters)
-        self.string.tight_spots = vec![TightSpot {
+        self.string.tight_spots.push(TightSpot {
             measured_depth_m: position_m,
             level_n_m,
-        }];
+        });
     }
-    fn contact_position(&self, _k: usize) -> StringParameter {
-        StringParameter::TightSpotDepth
+    fn contact_position(&self, k: usize) -> StringParameter {
+        StringParameter::TightSpotDepth(k)
     }
-    fn contact_level(&self, _k: usize) -> StringParameter {
-        StringParameter::TightSpotLevel
+    fn contact_level(&self, k: usize) -> StringParameter {
+        StringParameter::TightSpotLevel(k)
     }
 }

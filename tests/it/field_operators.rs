@@ -42,14 +42,15 @@ fn spotted_startup(elements: usize) -> drillprobe::forward::string::StringOperat
 fn assert_string_sensitivities_match_finite_differences(
     op: &drillprobe::forward::string::StringOperator,
 ) {
-    use drillprobe::drillstring::parameters::StringParameter as P;
+    assert_sensitivities_match(op, &ALL_STRING_PARAMETERS);
+}
+
+/// [`assert_string_sensitivities_match_finite_differences`] for the parameters `params`.
+fn assert_sensitivities_match(
+    op: &drillprobe::forward::string::StringOperator,
+    params: &[drillprobe::drillstring::parameters::StringParameter],
+) {
     use drillprobe::forward::{Channel, ForwardOperator};
-    let params = [
-        P::WallFrictionCoefficient,
-        P::DynamicRatio,
-        P::TightSpotDepth,
-        P::TightSpotLevel,
-    ];
     let channels = [Channel::SurfaceTorque, Channel::SurfaceSpeed];
     let sp = op.predict_with_sensitivities(&channels, &params).unwrap();
     for (q, p) in params.iter().enumerate() {
@@ -87,6 +88,52 @@ fn assert_string_sensitivities_match_finite_differences(
 #[test]
 fn string_operator_sensitivities_match_finite_differences() {
     assert_string_sensitivities_match_finite_differences(&spotted_startup(30));
+}
+
+/// Two tight spots (2 kN·m at 1234 m, 1.5 kN·m at 2100 m): each spot's depth and level are
+/// parameters of their own, each checked against central differences on the chain (30
+/// elements) and the modal operator (12 modes); the second spot's sensitivities are not the
+/// first's (a parameter bound to the wrong spot would pass the checks of one spot).
+#[test]
+fn two_tight_spots_have_sensitivities_of_their_own() {
+    use drillprobe::drillstring::parameters::StringParameter as P;
+    use drillprobe::forward::string::StringBasis;
+    use drillprobe::forward::{Channel, ContactOperator, ForwardOperator};
+    let mut op = spotted_startup(30);
+    op.add_contact(2100.0, 1500.0);
+    assert_eq!(op.contact_count(), 2);
+    assert_eq!(op.value(P::TightSpotDepth(1)), 2100.0);
+    assert_eq!(op.value(P::TightSpotLevel(1)), 1500.0);
+    let params = [
+        P::TightSpotDepth(0),
+        P::TightSpotLevel(0),
+        P::TightSpotDepth(1),
+        P::TightSpotLevel(1),
+    ];
+    assert_sensitivities_match(&op, &params);
+    let sp = op
+        .predict_with_sensitivities(&[Channel::SurfaceTorque], &params)
+        .unwrap();
+    let s = &sp.sensitivities[0];
+    let distance = |a: &[f64], b: &[f64]| {
+        let n = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+            / n
+    };
+    assert!(
+        distance(&s[0], &s[2]) > 0.1,
+        "the depths' sensitivities coincide"
+    );
+    assert!(
+        distance(&s[1], &s[3]) > 0.1,
+        "the levels' sensitivities coincide"
+    );
+    let mut modal = spotted_startup(60);
+    modal.add_contact(2100.0, 1500.0);
+    modal.basis = StringBasis::Modal { modes: 12 };
+    assert_sensitivities_match(&modal, &params);
 }
 
 /// The modal operator (exact modes of the free-top string with the top drive, K of them) on a
@@ -188,8 +235,8 @@ const ALL_STRING_PARAMETERS: [drillprobe::drillstring::parameters::StringParamet
     [
         P::WallFrictionCoefficient,
         P::DynamicRatio,
-        P::TightSpotDepth,
-        P::TightSpotLevel,
+        P::TightSpotDepth(0),
+        P::TightSpotLevel(0),
     ]
 };
 
@@ -269,7 +316,7 @@ fn sensitivities_ride_on_the_steps_of_the_plain_run() {
         method: drillprobe::numerics::ode::OdeMethod::Tsit45,
         ..Default::default()
     };
-    let params = [P::TightSpotDepth, P::TightSpotLevel];
+    let params = [P::TightSpotDepth(0), P::TightSpotLevel(0)];
     let plain = dynamics
         .simulate_with_sensitivities(&[], &times, settings, None)
         .unwrap();
@@ -389,7 +436,7 @@ fn imex_follows_a_stuck_tight_spot_with_bounded_sensitivities() {
     );
     let n = dynamics.n_nodes();
     let times: Vec<f64> = (1..=200).map(|k| 0.05 * k as f64).collect();
-    let params = [P::TightSpotDepth, P::TightSpotLevel];
+    let params = [P::TightSpotDepth(0), P::TightSpotLevel(0)];
     let at = |method, rtol: f64, atol: f64, control: bool| IntegratorSettings {
         rtol,
         atol,

@@ -1,9 +1,11 @@
 //! Several contacts at once (sequential detection, `[localization] max_contacts`): a
 //! two-contact record recovered within its intervals, a one-contact record gives one, and a
 //! record one contact cannot explain is model inadequate when only one is allowed; each
-//! contact's misfit profile with the others refitted.
+//! contact's misfit profile with the others refitted; two tight spots in a well through the
+//! same pipeline.
 
 use drillprobe::study::plant::bench::BenchPlant;
+use drillprobe::study::plant::string::StringPlant;
 use drillprobe::study::spec::StudySpec;
 use drillprobe::study::Study;
 
@@ -129,8 +131,7 @@ fn one_contact_for_two_is_model_inadequate() {
 
 /// The resolution limit (`studies/several/resolution_limit.toml` on a 24-node truth, two
 /// separations, one level): a row per separation with finite, positive bounds of both
-/// positions, `resolved` exactly where d > 3 σ_d; the string plant, whose parameters name one
-/// tight spot, refuses `pair_separations_m` with the reason.
+/// positions, `resolved` exactly where d > 3 σ_d; the same for two tight spots in Well B.
 #[test]
 fn the_resolution_limit_bounds_both_contacts() {
     let s = study(
@@ -161,14 +162,15 @@ fn the_resolution_limit_bounds_both_contacts() {
         assert!(s1[k] < 2.43 && s2[k] < 2.43, "row {k}: {} {}", s1[k], s2[k]);
         assert_eq!(resolved[k] == 1.0, d[k] > 3.0 * sd[k], "row {k}");
     }
-    // the string: one tight spot's parameters
+    // the string: two tight spots (a 40-element truth), the same table and the same rules
     let text = std::fs::read_to_string(
         crate::common::repo().join("studies/field/well_b_tight_spot_information.toml"),
     )
-    .unwrap();
-    let text = text.replacen(
+    .unwrap()
+    .replace("elements = 160", "elements = 40")
+    .replacen(
         "[information]",
-        "[information]\npair_separations_m = [100.0]",
+        "[information]\npair_separations_m = [100.0, 600.0]",
         1,
     );
     let path = crate::common::repo().join("studies/field/well_b_tight_spot_information.toml");
@@ -176,10 +178,74 @@ fn the_resolution_limit_bounds_both_contacts() {
     let StudySpec::FieldInformation(spec) = &field.spec else {
         panic!("a field information study")
     };
-    let err = drillprobe::study::kinds::information::run::<
+    let out = drillprobe::study::kinds::information::run::<
         drillprobe::study::plant::string::StringPlant,
     >(&field, spec)
-    .map(|_| ())
-    .unwrap_err();
-    assert!(err.to_string().contains("pair_separations_m"), "{err}");
+    .unwrap();
+    let d = column(&out, "resolution", "separation_m");
+    assert!(
+        !d.is_empty() && d.iter().all(|v| *v == 100.0 || *v == 600.0),
+        "{d:?}"
+    );
+    let (s1, s2, sd, resolved) = (
+        column(&out, "resolution", "sigma_depth_1_m"),
+        column(&out, "resolution", "sigma_depth_2_m"),
+        column(&out, "resolution", "sigma_separation_m"),
+        column(&out, "resolution", "resolved"),
+    );
+    for k in 0..d.len() {
+        assert!(s1[k] > 0.0 && s2[k] > 0.0 && sd[k] > 0.0, "row {k}");
+        assert_eq!(resolved[k] == 1.0, d[k] > 3.0 * sd[k], "row {k}");
+    }
+}
+
+/// `studies/field/well_b_two_tight_spots.toml` (900 m at 2 kN·m, 2000 m at 1.5 kN·m;
+/// 320-element truth, noise; the 120-element estimator, μ_s estimated with them), up to two
+/// spots: the one-spot fit is a compromise (χ²/n ≈ 9), the held-fit screening has a valley at
+/// each spot, and the joint refit from the two deepest valleys is accepted; both depths within
+/// 1 % of MD, both levels within 10 %, χ²/n of the two-spot fit below 1.5. Each interval is
+/// checked to be finite and to hold its estimate, not to cover the truth: the first spot's
+/// misses 900 m by about 1 m (the estimator's 20 m elements bias the depth by 9 m; the
+/// joint fit's interval is the HAC sandwich with the finer reference's discrepancy and the
+/// profile with the other spot refitted, neither of which sees a mesh bias of that size).
+#[test]
+fn two_tight_spots_are_counted_and_located() {
+    let s = study(
+        "studies/field/well_b_two_tight_spots.toml",
+        &[("max_contacts = 3", "max_contacts = 2")],
+    );
+    let StudySpec::FieldLocalize(spec) = &s.spec else {
+        panic!("a field localization")
+    };
+    let out = drillprobe::study::kinds::localization::run::<StringPlant>(&s, spec).unwrap();
+    assert!(out.failures.is_empty(), "{:?}", out.failures);
+    assert!(out.inadequacies.is_empty(), "{:?}", out.inadequacies);
+    let accepted = column(&out, "contact_count", "accepted");
+    assert_eq!(accepted, vec![1.0, 1.0, 1.0], "{:?}", out.notes);
+    let x = column(&out, "contacts", "depth_m");
+    let (lo, hi) = (
+        column(&out, "contacts", "depth_ci95_low_m"),
+        column(&out, "contacts", "depth_ci95_high_m"),
+    );
+    let level = column(&out, "contacts", "level_n_m");
+    for (k, (truth, truth_level)) in [(900.0, 2000.0), (2000.0, 1500.0)].into_iter().enumerate() {
+        assert!(
+            (x[k] - truth).abs() <= 0.01 * 2400.0,
+            "spot {k}: {} m against {truth} m",
+            x[k]
+        );
+        assert!(
+            lo[k] < x[k] && x[k] < hi[k],
+            "spot {k}: [{}, {}]",
+            lo[k],
+            hi[k]
+        );
+        assert!(
+            (level[k] / truth_level - 1.0).abs() < 0.1,
+            "spot {k}: level {} against {truth_level}",
+            level[k]
+        );
+    }
+    let chi2 = column(&out, "adequacy", "chi2_per_sample");
+    assert!(chi2[chi2.len() - 1] < 1.5, "{chi2:?}");
 }

@@ -59,13 +59,13 @@ impl StringDynamics {
                     }
                 }
             }
-            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => {}
+            StringParameter::TightSpotDepth(_) | StringParameter::TightSpotLevel(_) => {}
         }
     }
 
     /// ∂/∂p of the friction torque tight spot `k` puts on its nodes (e, e+1), before the
-    /// masses, at node speeds ω: the ratio moves every spot's law; the depth and the level are
-    /// those of the first spot (∂w/∂d = 1/h, ∂ω(d)/∂d = (ω_{e+1} − ω_e)/h).
+    /// masses, at node speeds ω: the ratio moves every spot's law; a depth or a level moves its
+    /// own spot only (∂w/∂d = 1/h, ∂ω(d)/∂d = (ω_{e+1} − ω_e)/h).
     pub(super) fn spot_torque_derivative(
         &self,
         p: StringParameter,
@@ -80,9 +80,9 @@ impl StringDynamics {
                 let d = -spot.level_n_m * self.law.shape_ratio_derivative(spot.speed(omega));
                 ((1.0 - w) * d, w * d)
             }
-            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel if k == 0 => {
+            StringParameter::TightSpotDepth(j) | StringParameter::TightSpotLevel(j) if j == k => {
                 let (shape, shape_slope) = self.law.shape_and_slope(spot.speed(omega));
-                if p == StringParameter::TightSpotLevel {
+                if matches!(p, StringParameter::TightSpotLevel(_)) {
                     (-(1.0 - w) * shape, -w * shape)
                 } else {
                     let (f, df) = (spot.level_n_m * shape, spot.level_n_m * shape_slope);
@@ -91,7 +91,7 @@ impl StringDynamics {
                     (f / h - (1.0 - w) * df * dspeed, -f / h - w * df * dspeed)
                 }
             }
-            StringParameter::TightSpotDepth | StringParameter::TightSpotLevel => (0.0, 0.0),
+            StringParameter::TightSpotDepth(_) | StringParameter::TightSpotLevel(_) => (0.0, 0.0),
         }
     }
 

@@ -151,6 +151,11 @@ pub struct LocalizationSettings {
     /// Steps of each refinement with everything free.
     #[serde(default = "default_free_iterations")]
     pub free_iterations: u64,
+    /// Steps of the joint refit of every contact in sequential detection (at least
+    /// `free_iterations`): it may start from the screening's clusters, farther from its
+    /// minimum than a refinement from a held fit.
+    #[serde(default = "default_joint_iterations")]
+    pub joint_iterations: u64,
     /// Points of the misfit profile over x_c (each a fit with x_c held).
     #[serde(default = "default_profile_points")]
     pub profile_points: usize,
@@ -302,6 +307,9 @@ fn default_lack_of_fit_ratio() -> f64 {
 fn default_free_iterations() -> u64 {
     12
 }
+fn default_joint_iterations() -> u64 {
+    20
+}
 fn default_profile_points() -> usize {
     12
 }
@@ -346,6 +354,7 @@ impl Default for LocalizationSettings {
             lack_of_fit_ratio: default_lack_of_fit_ratio(),
             chi2_threshold: default_chi2_threshold(),
             free_iterations: default_free_iterations(),
+            joint_iterations: default_joint_iterations(),
             profile_points: default_profile_points(),
             profile_iterations: default_profile_iterations(),
             zoom_points: 0,
@@ -445,6 +454,7 @@ impl LocalizationSettings {
             ("null_iterations", self.null_iterations),
             ("held_iterations", self.held_iterations),
             ("free_iterations", self.free_iterations),
+            ("joint_iterations", self.joint_iterations),
             ("profile_iterations", self.profile_iterations),
             ("zoom_iterations", self.zoom_iterations),
         ] {

@@ -229,7 +229,7 @@ pub fn localize_several<O: ContactOperator>(
         .screening
         .as_ref()
         .map(|sc| convex_clusters(&sc.positions_m, &sc.levels_n_m))
-        .unwrap_or_default();
+        .unwrap_or_else(|| held_valleys(&first.held));
     let Some(best) = first.best().cloned() else {
         rows.push(CountRow {
             decision: "no contact was refined".into(),
@@ -266,22 +266,34 @@ pub fn localize_several<O: ContactOperator>(
     let mut accepted_joint = None;
     let mut k = 1;
     while accepted && k < several.max_contacts {
-        let (search, fit, placed) = match search_and_refit(
-            &Context {
-                op: &op,
-                fine: fine.as_ref(),
-                data: &data,
-                free: &free,
-                settings,
-                several,
-                stage,
-            },
+        let cx = Context {
+            op: &op,
+            fine: fine.as_ref(),
+            data: &data,
+            free: &free,
+            settings,
+            several,
+            stage,
+        };
+        let searched = search_and_refit(
+            &cx,
             &starts_for(&clusters, &contacts, k, explained),
             &nuisance_values,
             k,
-        ) {
-            Ok(found) => found,
-            Err(search) => {
+        );
+        // a compromise fit (not explained) with more screening clusters than contacts: every
+        // contact also refitted at once from the k + 1 strongest clusters, the lower cost kept
+        let direct = (!explained && clusters.len() > k)
+            .then(|| joint_refit(&cx, &clusters[..=k], &nuisance_values, k));
+        let (search, fit, placed) = match (searched, direct) {
+            (Ok((search, a, _)), Some((b, pb)))
+                if b.fit.cost < a.fit.cost || a.failed() && !b.failed() =>
+            {
+                (search, b, pb)
+            }
+            (Ok(found), _) => found,
+            (Err(search), Some((b, pb))) => (search, b, pb),
+            (Err(search), None) => {
                 rows.push(CountRow {
                     decision: "no further contact was refined".into(),
                     seconds: search.seconds.total(),
@@ -525,18 +537,31 @@ fn search_and_refit<O: ContactOperator>(
     let Some(found) = search.best().cloned() else {
         return Err(search);
     };
-    let (mut op_j, mut fine_j) = (cx.op.clone(), cx.fine.cloned());
     let values: Vec<f64> = found.nuisance[..free.len()]
         .iter()
         .map(|v| v.value)
         .collect();
-    let mut unknowns = with_values(free, &values);
     let mut placed: Vec<(f64, f64)> = starts
         .iter()
         .enumerate()
         .map(|(i, s)| (s.0, found.nuisance[free.len() + i].value))
         .collect();
     placed.push((found.position_m, found.level_n_m));
+    let (fit, refit) = joint_refit(cx, &placed, &values, k);
+    Ok((search, fit, refit))
+}
+
+/// The joint refit of every contact and the nuisance (B) from the contacts `placed`
+/// (position, level) and the nuisance at `values`: the report, and its operator and unknowns.
+fn joint_refit<O: ContactOperator>(
+    cx: &Context<'_, O>,
+    placed: &[(f64, f64)],
+    values: &[f64],
+    k: usize,
+) -> Refit<O> {
+    let settings = cx.settings;
+    let (mut op_j, mut fine_j) = (cx.op.clone(), cx.fine.cloned());
+    let mut unknowns = with_values(cx.free, values);
     let l = cx.op.length_m();
     for (i, &(x, level)) in placed.iter().enumerate() {
         op_j.add_contact(x, level);
@@ -551,7 +576,7 @@ fn search_and_refit<O: ContactOperator>(
         });
         unknowns.push(level_unknown(op_j.contact_level(i), level, settings));
     }
-    named("joint refit of every contact");
+    (cx.stage)(&format!("contact {}: joint refit of every contact", k + 1));
     let fit = estimate(
         &op_j,
         fine_j.as_ref(),
@@ -559,8 +584,11 @@ fn search_and_refit<O: ContactOperator>(
         unknowns.clone(),
         &joint_settings(settings),
     );
-    Ok((search, fit, (op_j, unknowns)))
+    (fit, (op_j, unknowns))
 }
+
+/// A joint refit's report, and its operator and unknowns.
+type Refit<O> = (EstimationReport<Param<O>>, (O, Vec<Unknown<Param<O>>>));
 
 /// A search's report, its joint refit, and the refit's operator and unknowns.
 type Searched<O> = (
@@ -594,7 +622,7 @@ fn level_unknown<P>(parameter: P, level: f64, settings: &LocalizationSettings) -
 /// noise floor, confidence and eigenvalue cut; no convex start (it starts from the search).
 fn joint_settings(settings: &LocalizationSettings) -> EstimationSettings {
     EstimationSettings {
-        max_iterations: settings.free_iterations,
+        max_iterations: settings.free_iterations.max(settings.joint_iterations),
         equation_error_rounds: 0,
         lm: settings.lm,
         noise_floor_gain: settings.noise_floor_gain,
@@ -636,6 +664,35 @@ fn single_contact(best: &ContactEstimate) -> JointContact {
         level_n_m: best.level_n_m,
         level: best.level.clone(),
     }
+}
+
+/// The valleys of a held-fit screening (the coarse misfit profile, x_c held at each candidate,
+/// level and nuisance fitted): each candidate whose cost is below both neighbours' as
+/// (position, its fitted level), lowest cost first. On a record with two contacts a one-contact
+/// profile has a valley at each (a compromise fit sits in the deeper one), as the convex
+/// screening has a cluster at each ([`convex_clusters`]).
+pub fn held_valleys(held: &[super::report::HeldFit]) -> Vec<(f64, f64)> {
+    let mut points: Vec<(f64, f64, f64)> = held
+        .iter()
+        .filter(|h| h.fit.cost.is_finite() && !h.fit.estimate.is_empty())
+        .map(|h| (h.position_m, h.fit.cost, h.fit.estimate[0]))
+        .collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut valleys: Vec<(f64, f64, f64)> = (0..points.len())
+        .filter(|&i| {
+            let below = |j: Option<usize>| {
+                j.and_then(|j| points.get(j))
+                    .is_none_or(|p| points[i].1 < p.1)
+            };
+            below(i.checked_sub(1)) && below(Some(i + 1))
+        })
+        .map(|i| points[i])
+        .collect();
+    valleys.sort_by(|a, b| a.1.total_cmp(&b.1));
+    valleys
+        .into_iter()
+        .map(|(x, _, level)| (x, level))
+        .collect()
 }
 
 /// The convex screening's clusters: runs of adjacent candidates with a level above 1 % of the

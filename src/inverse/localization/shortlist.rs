@@ -2,7 +2,8 @@
 //! linear profile gives the shortlist and a start level per candidate (or, with held-fit
 //! screening, every candidate is a start), plus the best candidate of each segment between
 //! the plant's kinks (the local speed, and so the misfit, has a kink at each concentrated
-//! inertia, which a fit rarely crosses).
+//! inertia, which a fit rarely crosses). In a search for one more contact the candidates
+//! closer than the stated separation to a carried contact are left out.
 
 use std::ops::ControlFlow;
 
@@ -25,6 +26,14 @@ impl<O: ContactOperator> Run<'_, O> {
                         / (settings.candidates - 1) as f64)
             })
             .collect();
+        // a candidate at a carried contact (a search for one more) is that contact again, and
+        // on a chain the two would share nodes: none closer than the stated separation
+        let carried: Vec<f64> = (0..self.op.contact_count())
+            .map(|k| self.op.value(self.op.contact_position(k)))
+            .collect();
+        let separation = settings.contact_separation * l;
+        self.positions
+            .retain(|x| carried.iter().all(|c| (x - c).abs() >= separation));
         let held_screening = settings.screening == ScreeningMode::HeldFits;
         let finite = self.no_contact_cost.is_finite();
         self.screening = if finite && !held_screening {

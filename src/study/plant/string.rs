@@ -121,9 +121,9 @@ impl StringPlant {
             ),
             (StringParameter::DynamicRatio, s.wall_friction.dynamic_ratio),
         ];
-        if let Some(c) = contacts.first() {
-            values.push((StringParameter::TightSpotDepth, c.coordinate_m));
-            values.push((StringParameter::TightSpotLevel, c.level_n_m));
+        for (k, c) in contacts.iter().enumerate() {
+            values.push((StringParameter::TightSpotDepth(k), c.coordinate_m));
+            values.push((StringParameter::TightSpotLevel(k), c.level_n_m));
         }
         Truth { values }
     }
@@ -134,8 +134,7 @@ impl Plant for StringPlant {
     type Operator = StringOperator;
     type Protocol = StringProtocol;
 
-    // the string's parameters name one tight spot (depth and level of the first)
-    const MAX_CONTACTS: usize = 1;
+    const MAX_CONTACTS: usize = crate::drillstring::parameters::MAX_TIGHT_SPOTS;
     const WORDS: PlantWords = PlantWords {
         contact: "tight spot",
         coordinate: "depth",
@@ -200,7 +199,7 @@ impl Plant for StringPlant {
         self.sections
             .truth
             .iter()
-            .filter_map(|t| t.tight_spot.as_ref())
+            .flat_map(|t| t.tight_spot.iter().chain(&t.tight_spots))
             .map(|c| TruthContact {
                 coordinate_m: c.coordinate_m(),
                 level_n_m: c.level_n_m,

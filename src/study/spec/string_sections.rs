@@ -37,6 +37,10 @@ pub struct FieldTruthSection {
     /// A tight spot of the truth (`{ depth_m, level_n_m }`; a level of 0: a negative control).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tight_spot: Option<ContactSpec>,
+    /// More tight spots of the truth (`[[truth.tight_spots]]`, after `tight_spot`; at most four
+    /// in all).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tight_spots: Vec<ContactSpec>,
     /// Relative tolerance of the truth run.
     #[serde(default = "default_truth_rtol")]
     pub rtol: f64,
@@ -422,7 +426,7 @@ impl PlantSections for StringSections {
     }
 
     fn estimable() -> Vec<StringParameter> {
-        StringParameter::ALL.to_vec()
+        StringParameter::estimable()
     }
 }
 
@@ -562,6 +566,20 @@ impl FieldTruthSection {
         if let Some(spot) = &self.tight_spot {
             spot.validate("depth_m", length_m, false)
                 .map_err(in_section("tight_spot"))?;
+        }
+        for spot in &self.tight_spots {
+            spot.validate("depth_m", length_m, false)
+                .map_err(in_section("tight_spots"))?;
+        }
+        let count = usize::from(self.tight_spot.is_some()) + self.tight_spots.len();
+        if count > crate::drillstring::parameters::MAX_TIGHT_SPOTS {
+            return Err((
+                "tight_spots".into(),
+                format!(
+                    "{count} tight spots: at most {}",
+                    crate::drillstring::parameters::MAX_TIGHT_SPOTS
+                ),
+            ));
         }
         for (k, v) in [
             ("wall_friction_coefficient", self.wall_friction_coefficient),
