@@ -138,19 +138,22 @@ fn main() -> ExitCode {
     ExitCode::from(code as u8)
 }
 
-/// Ctrl-C: a thread waiting on SIGINT (signal-hook) marks the manifests of the runs in progress
-/// as interrupted (what they wrote stays) and exits with 130.
+/// Ctrl-C, or a scheduler stopping the task (Slurm's `scancel` and time limit, Kubernetes'
+/// pod deletion: SIGTERM): a thread waiting on SIGINT and SIGTERM (signal-hook) marks the
+/// manifests of the runs in progress as interrupted (what they wrote stays) and exits with
+/// 128 + the signal (130, 143).
 fn watch_for_interrupt() {
-    let Ok(mut signals) = signal_hook::iterator::Signals::new([signal_hook::consts::SIGINT]) else {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
         log::warn!("cannot watch for Ctrl-C: interrupted runs will keep the status `running`");
         return;
     };
     std::thread::spawn(move || {
-        if signals.forever().next().is_some() {
+        if let Some(signal) = signals.forever().next() {
             for f in runner::mark_runs_interrupted() {
                 eprintln!("interrupted: {} (manifest marked)", f.display());
             }
-            std::process::exit(130);
+            std::process::exit(128 + signal);
         }
     });
 }

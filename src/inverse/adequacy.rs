@@ -5,7 +5,10 @@
 //! χ²/n above the threshold is *model inadequate*: its residuals are mostly misfit, not noise,
 //! and its intervals cannot be the noise's. Whiteness per channel: the lag-1 autocorrelation
 //! ρ_1 and the Ljung–Box statistic Q = n(n+2) Σ_{k=1}^{m} ρ_k²/(n − k), χ²_m under white noise
-//! (Ljung & Box 1978), m = min(20, n/5).
+//! (Ljung & Box 1978), m = min(20, n/5). A fit whose residuals in some channel have a
+//! Ljung–Box p-value below a stated floor is model inadequate too (off by default; the
+//! localizations set it): a wrong set of contacts can reach χ²/n ≈ 1 with residuals that
+//! keep the structure of what it missed.
 
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
@@ -41,12 +44,31 @@ pub struct Adequacy {
     pub threshold: f64,
     /// Per channel, in the data's order.
     pub channels: Vec<ChannelWhiteness>,
+    /// A channel whose Ljung–Box p-value is below this is not white (0: not tested).
+    pub whiteness_p_min: f64,
 }
 
 impl Adequacy {
     /// Whether the model explains the data to the noise model's level.
     pub fn adequate(&self) -> bool {
-        self.chi2_per_residual <= self.threshold
+        self.chi2_per_residual <= self.threshold && self.not_white().is_none()
+    }
+
+    /// The first channel whose residuals are not white (its index and whiteness), if any.
+    pub fn not_white(&self) -> Option<(usize, &ChannelWhiteness)> {
+        self.channels
+            .iter()
+            .enumerate()
+            .find(|(_, c)| c.p_value < self.whiteness_p_min)
+    }
+
+    /// The same adequacy with the whiteness floor `p_min` on every channel's Ljung–Box
+    /// p-value.
+    pub fn with_whiteness(self, p_min: f64) -> Self {
+        Self {
+            whiteness_p_min: p_min,
+            ..self
+        }
     }
 
     /// The factor an inadequate fit's interval parts are multiplied by: √(χ²/n) (the
@@ -61,6 +83,22 @@ impl Adequacy {
 
     /// The sentence of an inadequate fit: χ²/n against the threshold and the widening.
     pub fn inadequacy_message(&self) -> String {
+        if self.chi2_per_residual <= self.threshold {
+            if let Some((k, c)) = self.not_white() {
+                return format!(
+                    "model inadequate: the residuals of channel {} are not white (Ljung-Box Q = {:.1} over {} lags, p = {:.1e}, below {:.0e}; rho1 {:+.3}) though chi2/n = {:.3} over {} residuals is within the threshold {}: the model leaves structure in the data",
+                    k + 1,
+                    c.ljung_box_q,
+                    c.lags,
+                    c.p_value,
+                    self.whiteness_p_min,
+                    c.lag1_autocorrelation,
+                    self.chi2_per_residual,
+                    self.residual_count,
+                    self.threshold
+                );
+            }
+        }
         format!(
             "model inadequate: chi2/n = {:.3} over {} residuals, above the threshold {} (the residual variance is {:.1} times the noise model's); the intervals are widened by sqrt(chi2/n) = {:.2}",
             self.chi2_per_residual,
@@ -154,6 +192,7 @@ pub fn assess(r: &[f64], lengths: &[usize], threshold: f64) -> Adequacy {
         chi2_per_residual: r.iter().map(|x| x * x).sum::<f64>() / n.max(1) as f64,
         threshold,
         channels,
+        whiteness_p_min: 0.0,
     }
 }
 

@@ -62,6 +62,10 @@ pub struct EstimationSettings {
     /// χ²/n (whitened residuals) above this: the model does not explain the data.
     #[serde(default = "default_chi2_threshold")]
     pub chi2_threshold: f64,
+    /// A channel's residuals with a Ljung–Box p-value below this: model inadequate too
+    /// (0, the default: not tested; the localizations' joint fits set it).
+    #[serde(default)]
+    pub whiteness_p_min: f64,
     /// A global start: the misfit evaluated on this many log-spaced values per unknown
     /// between its bounds (a grid; at most two unknowns), the least one starting the fit if it
     /// beats the convex start. 0: no scan.
@@ -106,6 +110,7 @@ impl Default for EstimationSettings {
             correlation_limit: default_correlation_limit(),
             correlation_warning: default_correlation_warning(),
             chi2_threshold: default_chi2_threshold(),
+            whiteness_p_min: 0.0,
             scan_points: 0,
         }
     }
@@ -510,7 +515,10 @@ pub fn estimate<O: ForwardOperator>(
     match problem.residuals_and_jacobian(&theta) {
         Ok((r, jac)) => {
             let lengths = problem.data.channel_lengths();
-            adequacy = Some(assess(&r, &lengths, settings.chi2_threshold));
+            adequacy = Some(
+                assess(&r, &lengths, settings.chi2_threshold)
+                    .with_whiteness(settings.whiteness_p_min),
+            );
             match gauss_newton_uncertainty(&r, &jac, &lengths, settings.eigenvalue_cut) {
                 Ok(u) => uncertainty = Some(u),
                 Err(e) => issues.push(EstimationIssue::UncertaintyFailed(e.to_string())),

@@ -306,7 +306,7 @@ pub fn mark_runs_interrupted() -> Vec<PathBuf> {
             let marked = text.replacen(
                 "status = \"running\"",
                 &format!(
-                    "status = \"interrupted\"\nmessage = \"interrupted by the user at {}; outputs written before are kept\"",
+                    "status = \"interrupted\"\nmessage = \"interrupted (Ctrl-C or a stop signal) at {}; outputs written before are kept\"",
                     utc_stamp(std::time::SystemTime::now(), false)
                 ),
                 1,

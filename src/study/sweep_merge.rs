@@ -94,6 +94,122 @@ fn read_shards(shards: &[PathBuf]) -> Result<Shards, Error> {
     })
 }
 
+/// A shard folder's place in its sweep: its status and `K/N` (None: not a shard run).
+fn shard_of(folder: &Path) -> Result<(String, Option<(u64, u64)>), Error> {
+    let bad = |reason: String| Error::Run(format!("merge: {reason}"));
+    let text = std::fs::read_to_string(folder.join("manifest.toml"))
+        .map_err(|e| bad(format!("{}: no manifest.toml ({e})", folder.display())))?;
+    let m: toml::Table = text
+        .parse()
+        .map_err(|e| bad(format!("{}: manifest: {e}", folder.display())))?;
+    let status = m
+        .get("status")
+        .and_then(|v| v.as_str())
+        .unwrap_or("running")
+        .to_string();
+    let counter = |k: &str| {
+        m.get("counters")
+            .and_then(|c| c.get(k))
+            .and_then(|v| v.as_integer())
+            .map(|v| v as u64)
+    };
+    Ok((status, counter("shard_index").zip(counter("shard_count"))))
+}
+
+/// The shard folders to merge: a folder whose run did not finish (`running`: the task was
+/// killed; `interrupted`) is left out where a finished folder of the same shard is given (a
+/// rerun task), with a note; else the merge is refused naming the shard. Two finished folders
+/// of one shard, or shards of different counts, are refused; so is a set that misses a shard
+/// (named as K/N).
+fn select_shards(folders: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<String>), Error> {
+    let bad = |reason: String| Error::Run(format!("merge: {reason}"));
+    let finished = |status: &str| status != "running" && status != "interrupted";
+    let mut by_shard: BTreeMap<u64, (Vec<PathBuf>, Vec<(PathBuf, String)>)> = BTreeMap::new();
+    let mut plain = Vec::new();
+    let mut count: Option<u64> = None;
+    for f in folders {
+        let (status, shard) = shard_of(f)?;
+        let Some((k, n)) = shard else {
+            if !finished(&status) {
+                return Err(bad(format!(
+                    "{}: the run did not finish (status {status})",
+                    f.display()
+                )));
+            }
+            plain.push(f.clone());
+            continue;
+        };
+        if count.is_some_and(|c| c != n) {
+            return Err(bad(format!(
+                "{}: shard {k}/{n} of another split than {}",
+                f.display(),
+                count.unwrap_or(0)
+            )));
+        }
+        count = Some(n);
+        let entry = by_shard.entry(k).or_default();
+        if finished(&status) {
+            entry.0.push(f.clone());
+        } else {
+            entry.1.push((f.clone(), status));
+        }
+    }
+    let mut chosen = plain;
+    let mut notes = Vec::new();
+    let mut unfinished = Vec::new();
+    for (k, (done, stopped)) in &by_shard {
+        let n = count.unwrap_or(0);
+        match done.as_slice() {
+            [one] => {
+                chosen.push(one.clone());
+                for (f, status) in stopped {
+                    notes.push(format!(
+                        "left out {} (shard {k}/{n}, status {status}): {} is its finished rerun",
+                        f.display(),
+                        one.display()
+                    ));
+                }
+            }
+            [] => unfinished.extend(stopped.iter().map(|(f, status)| {
+                format!(
+                    "shard {k}/{n} did not finish ({}: status {status})",
+                    f.display()
+                )
+            })),
+            several => {
+                return Err(bad(format!(
+                    "shard {k}/{n} is given {} times finished ({}): keep one",
+                    several.len(),
+                    several
+                        .iter()
+                        .map(|f| f.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )))
+            }
+        }
+    }
+    if let Some(n) = count {
+        let missing: Vec<String> = (1..=n)
+            .filter(|k| by_shard.get(k).is_none_or(|(done, _)| done.is_empty()))
+            .map(|k| format!("{k}/{n}"))
+            .collect();
+        if !missing.is_empty() {
+            let mut why = format!(
+                "the set is incomplete: shard{} {} missing; rerun {} by its index",
+                if missing.len() == 1 { "" } else { "s" },
+                missing.join(", "),
+                if missing.len() == 1 { "it" } else { "them" }
+            );
+            if !unfinished.is_empty() {
+                why = format!("{why} ({})", unfinished.join("; "));
+            }
+            return Err(bad(why));
+        }
+    }
+    Ok((chosen, notes))
+}
+
 /// Every case exactly once.
 fn check_cases(mut seen: Vec<i64>, total: u64) -> Result<(), Error> {
     let bad = |reason: String| Error::Run(format!("merge: {reason}"));
@@ -123,6 +239,8 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
     use crate::record::table::write_frame;
     use polars::prelude::*;
     let err = |e: PolarsError| Error::Output(format!("merge: {e}"));
+    let (shards, left_out) = select_shards(shards)?;
+    let shards = shards.as_slice();
     let Shards {
         first,
         seen,
@@ -158,6 +276,7 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
             .collect::<Vec<_>>()
             .join(", ")
     )];
+    notes.extend(left_out);
     if let Some(summary) = localization_error_summary(&dir)? {
         summary.write(&dir).map_err(err)?;
         names.push(summary.name.clone());

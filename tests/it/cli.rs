@@ -133,7 +133,10 @@ fn an_interrupted_run_leaves_a_manifest_that_says_so() {
     assert_eq!(status.code(), Some(130));
     let text = std::fs::read_to_string(&manifest).unwrap();
     assert!(text.contains("status = \"interrupted\""), "{text}");
-    assert!(text.contains("interrupted by the user"), "{text}");
+    assert!(
+        text.contains("interrupted (Ctrl-C or a stop signal)"),
+        "{text}"
+    );
 }
 
 #[test]

@@ -29,6 +29,7 @@ mod rig;
 mod sensitivities;
 mod several_contacts;
 mod signal_spectra;
+mod slurm;
 mod study_files;
 mod study_runs;
 mod sweeps;

@@ -181,7 +181,8 @@ impl<'a, O: ContactOperator> Run<'a, O> {
                     &r,
                     &self.data.channel_lengths(),
                     self.settings.chi2_threshold,
-                );
+                )
+                .with_whiteness(self.settings.whiteness_p_min);
                 if !a.adequate() {
                     let f = a.interval_factor();
                     let widen = |i: &mut crate::inverse::estimation::Interval, x: f64| {

@@ -148,6 +148,11 @@ pub struct LocalizationSettings {
     /// interval widened by √(χ²/n).
     #[serde(default = "default_chi2_threshold")]
     pub chi2_threshold: f64,
+    /// A channel's residuals with a Ljung–Box p-value below this: model inadequate too, even
+    /// at χ²/n within the threshold (0: not tested). White-noise records only: a record whose
+    /// noise is coloured fails it with any model.
+    #[serde(default = "default_whiteness_p_min")]
+    pub whiteness_p_min: f64,
     /// Steps of each refinement with everything free.
     #[serde(default = "default_free_iterations")]
     pub free_iterations: u64,
@@ -301,6 +306,9 @@ fn default_keep_fraction() -> f64 {
 fn default_chi2_threshold() -> f64 {
     crate::inverse::adequacy::DEFAULT_CHI2_THRESHOLD
 }
+fn default_whiteness_p_min() -> f64 {
+    1e-6
+}
 fn default_lack_of_fit_ratio() -> f64 {
     1.2
 }
@@ -353,6 +361,7 @@ impl Default for LocalizationSettings {
             keep_fraction: default_keep_fraction(),
             lack_of_fit_ratio: default_lack_of_fit_ratio(),
             chi2_threshold: default_chi2_threshold(),
+            whiteness_p_min: default_whiteness_p_min(),
             free_iterations: default_free_iterations(),
             joint_iterations: default_joint_iterations(),
             profile_points: default_profile_points(),
@@ -389,6 +398,12 @@ impl LocalizationSettings {
         }
         if !(1..=4).contains(&self.max_contacts) {
             return err("max_contacts", "must lie in 1..=4");
+        }
+        if !(self.whiteness_p_min >= 0.0 && self.whiteness_p_min < 0.5) {
+            return err(
+                "whiteness_p_min",
+                "must lie in [0, 0.5) (a Ljung-Box p-value; 0: not tested)",
+            );
         }
         if !(self.contact_separation > 0.0 && self.contact_separation < 0.5) {
             return err(

@@ -629,6 +629,7 @@ fn joint_settings(settings: &LocalizationSettings) -> EstimationSettings {
         confidence_level: settings.confidence_level,
         eigenvalue_cut: settings.eigenvalue_cut,
         chi2_threshold: settings.chi2_threshold,
+        whiteness_p_min: settings.whiteness_p_min,
         ..EstimationSettings::default()
     }
 }
