@@ -284,6 +284,27 @@ impl Recording {
         Ok(())
     }
 
+    /// A scalar series drawn as points (markers, no line between them) against an integer
+    /// timeline: `values[i]` at step `index[i]` (several points may share a step).
+    pub fn points_by_index(
+        &self,
+        entity: &str,
+        name: &str,
+        marker: rerun::components::MarkerShape,
+        timeline: &str,
+        index: &[i64],
+        values: &[f64],
+    ) -> RrResult<()> {
+        self.stream.log_static(
+            entity,
+            &rerun::SeriesPoints::new()
+                .with_names([name])
+                .with_markers([marker])
+                .with_marker_sizes([4.0]),
+        )?;
+        self.series_by_index(entity, timeline, index, values)
+    }
+
     /// A scalar series against time in seconds (column-oriented, one call).
     pub fn series_by_time(
         &self,

@@ -312,7 +312,8 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
     // the Cramer-Rao bound of the truth model is there and positive
     assert!(f("crb_position_std_m").iter().all(|s| *s > 0.0));
     assert!(f("localization_s").iter().all(|s| *s > 0.0));
-    // the sweep's own recording: per case on the `case` timeline, with its blueprint
+    // the sweep's own recording: every case a point against the true position (the timeline
+    // `truth_position_mm`, which it opens on), status also by case index, with its blueprint
     let rrd = o.folder.join("recording.rrd");
     assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
     if let Some(cli) = rerun_cli() {
@@ -324,6 +325,9 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
             "/error/position_pct_l",
             "/error/goal_pct_l",
             "/coverage/interval_covers",
+            "/coverage/not_succeeded",
+            "/position/estimate_m - data columns: [SeriesPoints",
+            "/error/position_pct_l - data columns: [SeriesPoints",
             "/summary",
             "/viewport",
             "TimePanelBlueprint:timeline",
