@@ -163,3 +163,61 @@ fn version_names_the_commit_it_was_built_from() {
         "{text}"
     );
 }
+
+/// The binary outside the repository (as `cargo install --path .` puts it on PATH): a study
+/// named by its absolute path runs from any folder, its data files found beside the study, its
+/// run folder under that folder's `runs/`.
+#[test]
+fn a_study_runs_from_any_folder() {
+    let here = crate::common::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_drillprobe"))
+        .current_dir(here.path())
+        .args(["run", "--quiet"])
+        .arg(repo().join("studies/fig2_friction_law.toml"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let runs: Vec<_> = std::fs::read_dir(here.path().join("runs/fig2_friction_law"))
+        .unwrap()
+        .flatten()
+        .collect();
+    assert_eq!(runs.len(), 1);
+    assert!(runs[0].path().join("tables/friction_law.csv").is_file());
+}
+
+/// A stop signal (SIGTERM: Slurm's scancel and time limit, a Kubernetes pod's deletion) leaves
+/// the manifest marked `interrupted` and exits 143, as Ctrl-C does with 130.
+#[test]
+fn a_stop_signal_marks_the_run_interrupted() {
+    let out = crate::common::tempdir().unwrap();
+    let mut child = bin()
+        .args(["run", "studies/contact_localization.toml", "--quiet", "--out"])
+        .arg(out.path())
+        .spawn()
+        .unwrap();
+    let dir = out.path().join("contact_localization");
+    let t0 = std::time::Instant::now();
+    let manifest = loop {
+        if let Some(run) = std::fs::read_dir(&dir)
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| e.ok())
+        {
+            let m = run.path().join("manifest.toml");
+            if m.is_file() {
+                break m;
+            }
+        }
+        assert!(t0.elapsed().as_secs() < 60, "no run folder appeared");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let st = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert_eq!(child.wait().unwrap().code(), Some(143));
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    assert!(text.contains("status = \"interrupted\""), "{text}");
+}
