@@ -199,7 +199,7 @@ fn the_resolution_limit_bounds_both_contacts() {
     }
 }
 
-/// `studies/field/well_b_two_tight_spots.toml` (900 m at 2 kN·m, 2000 m at 1.5 kN·m;
+/// `studies/several/well_b_two_tight_spots.toml` (900 m at 2 kN·m, 2000 m at 1.5 kN·m;
 /// 320-element truth, noise; the 120-element estimator, μ_s estimated with them), up to two
 /// spots: the one-spot fit is a compromise (χ²/n ≈ 9), the held-fit screening has a valley at
 /// each spot, and the joint refit from the two deepest valleys is accepted; both depths within
@@ -211,7 +211,7 @@ fn the_resolution_limit_bounds_both_contacts() {
 #[test]
 fn two_tight_spots_are_counted_and_located() {
     let s = study(
-        "studies/field/well_b_two_tight_spots.toml",
+        "studies/several/well_b_two_tight_spots.toml",
         &[("max_contacts = 3", "max_contacts = 2")],
     );
     let StudySpec::FieldLocalize(spec) = &s.spec else {
