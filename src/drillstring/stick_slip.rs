@@ -62,7 +62,7 @@ pub fn signal_metrics(
     let stuck = bit.iter().filter(|w| w.abs() < stick_speed_rad_s).count();
     let step = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
     let (freqs, amps) =
-        crate::signal::amplitude_spectrum(&bit, step, &crate::signal::SpectrumSettings::default());
+        crate::signal::amplitude_spectrum(bit, step, &crate::signal::SpectrumSettings::default());
     // the highest local maximum, refined by a parabola through log-amplitudes of its bins
     let top = (1..amps.len().saturating_sub(1))
         .filter(|&k| amps[k] > amps[k - 1] && amps[k] >= amps[k + 1])
@@ -78,10 +78,10 @@ pub fn signal_metrics(
         .unwrap_or(f64::NAN);
     Some(StickSlipMetrics {
         window_start_s,
-        bit_speed_min_rad_s: min(&bit),
-        bit_speed_max_rad_s: max(&bit),
+        bit_speed_min_rad_s: min(bit),
+        bit_speed_max_rad_s: max(bit),
         surface_torque_mean_n_m: tq.iter().sum::<f64>() / tq.len() as f64,
-        surface_torque_peak_to_peak_n_m: max(&tq) - min(&tq),
+        surface_torque_peak_to_peak_n_m: max(tq) - min(tq),
         stick_fraction: stuck as f64 / bit.len() as f64,
         period_s,
         stick_slip: stuck > 0,

@@ -60,7 +60,7 @@ impl GlitchSettings {
         if !(self.spike_threshold_rad_s.is_finite() && self.spike_threshold_rad_s > 0.0) {
             return Err(("spike_threshold_rad_s".into(), "must be > 0".into()));
         }
-        if self.median_samples < 3 || self.median_samples % 2 == 0 {
+        if self.median_samples < 3 || self.median_samples.is_multiple_of(2) {
             return Err(("median_samples".into(), "must be odd and >= 3".into()));
         }
         if self.toggle_gap_samples < 2 {

@@ -257,7 +257,7 @@ pub fn fit_law(
             } else {
                 0
             },
-            ..plan.settings.clone()
+            ..plan.settings
         };
         let data = record.data(&part, plan.sigma);
         let n = data.residual_count();

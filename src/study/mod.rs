@@ -30,6 +30,7 @@ use crate::study::sweep::SweepSection;
 
 /// What a study is about: the lab bench or a field string, loaded and validated.
 #[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)] // one per study, built once at load
 pub enum Subject {
     /// The bench (`[bench]`), resolved with variant and overrides.
     Bench(Bench),

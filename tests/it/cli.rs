@@ -191,7 +191,12 @@ fn a_study_runs_from_any_folder() {
 fn a_stop_signal_marks_the_run_interrupted() {
     let out = crate::common::tempdir().unwrap();
     let mut child = bin()
-        .args(["run", "studies/contact_localization.toml", "--quiet", "--out"])
+        .args([
+            "run",
+            "studies/contact_localization.toml",
+            "--quiet",
+            "--out",
+        ])
         .arg(out.path())
         .spawn()
         .unwrap();

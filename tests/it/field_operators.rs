@@ -52,7 +52,7 @@ fn assert_sensitivities_match(
 ) {
     use drillprobe::forward::{Channel, ForwardOperator};
     let channels = [Channel::SurfaceTorque, Channel::SurfaceSpeed];
-    let sp = op.predict_with_sensitivities(&channels, &params).unwrap();
+    let sp = op.predict_with_sensitivities(&channels, params).unwrap();
     for (q, p) in params.iter().enumerate() {
         let v = op.value(*p);
         let h = 1e-5 * v.abs();

@@ -38,7 +38,7 @@ fn write_mat(path: &Path, vars: &[(&str, &[f64])]) {
         m.extend(1i32.to_le_bytes());
         tag(&mut m, 1, name.len() as u32); // miINT8 name, padded to 8
         m.extend(name.as_bytes());
-        while m.len() % 8 != 0 {
+        while !m.len().is_multiple_of(8) {
             m.push(0);
         }
         tag(&mut m, 9, 8 * values.len() as u32); // miDOUBLE real part

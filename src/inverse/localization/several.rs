@@ -292,14 +292,14 @@ pub fn localize_several<O: ContactOperator>(
                 (search, b, pb)
             }
             (Ok(found), _) => found,
-            (Err(search), Some((b, pb))) => (search, b, pb),
+            (Err(search), Some((b, pb))) => (*search, b, pb),
             (Err(search), None) => {
                 rows.push(CountRow {
                     decision: "no further contact was refined".into(),
                     seconds: search.seconds.total(),
                     ..row(k + 1, f64::NAN, cost)
                 });
-                runs.push(search);
+                runs.push(*search);
                 break;
             }
         };
@@ -505,7 +505,7 @@ fn search_and_refit<O: ContactOperator>(
     starts: &[(f64, f64)],
     nuisance_values: &[f64],
     k: usize,
-) -> Result<Searched<O>, LocalizationReport<Param<O>>> {
+) -> Result<Searched<O>, Box<LocalizationReport<Param<O>>>> {
     let (settings, free) = (cx.settings, cx.free);
     let (mut op_k, mut fine_k) = (cx.op.clone(), cx.fine.cloned());
     op_k.limit_steps(settings.further_max_steps);
@@ -535,7 +535,7 @@ fn search_and_refit<O: ContactOperator>(
         &named,
     );
     let Some(found) = search.best().cloned() else {
-        return Err(search);
+        return Err(Box::new(search));
     };
     let values: Vec<f64> = found.nuisance[..free.len()]
         .iter()

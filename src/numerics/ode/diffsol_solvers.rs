@@ -16,7 +16,7 @@ use crate::numerics::banded_lu::BandedLu;
 
 /// Integrates dy/dt = rhs(t, y) from (t0, y0) and returns y at each time of `t_eval` (all
 /// > t0, increasing; the last one is the end). On failure the states reached so far and the
-/// reason.
+/// > reason.
 pub fn integrate_ode<R, J>(
     t0: f64,
     y0: &[f64],

@@ -376,6 +376,6 @@ fn prior_table(
         .with("protocol", ColumnData::Str(name))
         .with("protocol_index", ColumnData::I64(index))
         .with("level_n_m", ColumnData::F64(level))
-        .with(&words.column("", "_m"), ColumnData::F64(x))
-        .with(&words.column("sigma_", "_m"), ColumnData::F64(sigma))
+        .with(words.column("", "_m"), ColumnData::F64(x))
+        .with(words.column("sigma_", "_m"), ColumnData::F64(sigma))
 }

@@ -92,11 +92,11 @@ pub fn select<P: Plant + Send>(
                 ColumnData::F64(done.iter().map(|r| r.estimates[q].estimate).collect()),
             )
             .with(
-                &format!("{}_ci95_low", u.parameter.name()),
+                format!("{}_ci95_low", u.parameter.name()),
                 ColumnData::F64(done.iter().map(|r| r.estimates[q].interval.low).collect()),
             )
             .with(
-                &format!("{}_ci95_high", u.parameter.name()),
+                format!("{}_ci95_high", u.parameter.name()),
                 ColumnData::F64(done.iter().map(|r| r.estimates[q].interval.high).collect()),
             );
     }

@@ -71,7 +71,7 @@ pub fn run(study: &Study, spec: &RigIdentifySpec) -> Result<StudyOutput, Error> 
         .map_err(|e| Error::Run(format!("windows.fit: {e}")))?;
     let plan = FitPlan {
         sigma,
-        settings: spec.estimation.clone(),
+        settings: spec.estimation,
         bounds_factor: spec.identify.bounds_factor,
         first_window_s: spec.identify.first_window_s,
     };
@@ -326,11 +326,11 @@ fn windows_output(preds: &[(WindowPrediction, bool)], chosen: &LawFit, out: &mut
     ] {
         t = t
             .with(
-                &format!("measured_{name}"),
+                format!("measured_{name}"),
                 ColumnData::F64(preds.iter().map(|p| m(&p.0, f, true)).collect()),
             )
             .with(
-                &format!("predicted_{name}"),
+                format!("predicted_{name}"),
                 ColumnData::F64(preds.iter().map(|p| m(&p.0, f, false)).collect()),
             );
     }

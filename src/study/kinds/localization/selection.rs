@@ -96,7 +96,7 @@ pub fn select<P: Plant>(
                 ColumnData::Bool(reports.iter().map(|r| !r.contacts.is_empty()).collect()),
             )
             .with(
-                &words.column("", "_m"),
+                words.column("", "_m"),
                 ColumnData::OptF64(reports.iter().map(coord).collect()),
             )
             .with(

@@ -163,15 +163,15 @@ fn contacts_table(
     let mut table = Table::new("contacts")
         .with("contact", ColumnData::I64((1..=cs.len() as i64).collect()))
         .with(
-            &coord("_m"),
+            coord("_m"),
             ColumnData::F64(cs.iter().map(|c| c.position_m).collect()),
         )
         .with(
-            &coord("_ci95_low_m"),
+            coord("_ci95_low_m"),
             ColumnData::F64(cs.iter().map(|c| c.position.low).collect()),
         )
         .with(
-            &coord("_ci95_high_m"),
+            coord("_ci95_high_m"),
             ColumnData::F64(cs.iter().map(|c| c.position.high).collect()),
         )
         .with(
@@ -190,7 +190,7 @@ fn contacts_table(
         let covers = |lo: f64, hi: f64, v: f64| lo <= v && v <= hi;
         table = table
             .with(
-                &words.column("truth_", "_m"),
+                words.column("truth_", "_m"),
                 ColumnData::OptF64(nearest.iter().map(|t| t.map(|t| t.0)).collect()),
             )
             .with(
@@ -198,7 +198,7 @@ fn contacts_table(
                 ColumnData::OptF64(nearest.iter().map(|t| t.map(|t| t.1)).collect()),
             )
             .with(
-                &words.column("", "_error_m"),
+                words.column("", "_error_m"),
                 ColumnData::OptF64(
                     cs.iter()
                         .zip(&nearest)
@@ -207,7 +207,7 @@ fn contacts_table(
                 ),
             )
             .with(
-                &words.column("", "_covered"),
+                words.column("", "_covered"),
                 ColumnData::Bool(
                     cs.iter()
                         .zip(&nearest)
@@ -254,8 +254,8 @@ fn profiles_table<P>(words: &PlantWords, found: &SeveralContacts<P>) -> Table {
     }
     Table::new("contact_profiles")
         .with("contact", ColumnData::I64(contact))
-        .with(&words.column("estimate_", "_m"), ColumnData::F64(estimate))
-        .with(&words.column("", "_m"), ColumnData::F64(x))
+        .with(words.column("estimate_", "_m"), ColumnData::F64(estimate))
+        .with(words.column("", "_m"), ColumnData::F64(x))
         .with("cost", ColumnData::F64(cost))
         .with("delta_chi2", ColumnData::F64(delta))
         .with("converged", ColumnData::Bool(converged))
