@@ -193,6 +193,42 @@ fn a_sharded_sweep_merges_into_the_tables_of_a_single_run() {
     // one shard alone is not the whole sweep
     assert!(merge_shards(&shards[..2], out.path()).is_err());
     assert!(merge_shards(&[shards[0].clone(), shards[0].clone()], out.path()).is_err());
+    // a set without shard 2 is refused naming it
+    let err = merge_shards(&[shards[0].clone(), shards[2].clone()], out.path()).unwrap_err();
+    assert!(err.to_string().contains("2/3 missing"), "{err}");
+    // a killed task's folder (its manifest still `running`) is refused alone, and left out
+    // beside its finished rerun
+    let killed = out.path().join("killed_shard_1");
+    std::fs::create_dir_all(killed.join("tables")).unwrap();
+    let manifest = std::fs::read_to_string(shards[0].join("manifest.toml"))
+        .unwrap()
+        .replacen("status = \"succeeded\"", "status = \"running\"", 1);
+    assert!(manifest.contains("status = \"running\""));
+    std::fs::write(killed.join("manifest.toml"), manifest).unwrap();
+    let err = merge_shards(
+        &[killed.clone(), shards[1].clone(), shards[2].clone()],
+        out.path(),
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("1/3 missing") && err.to_string().contains("did not finish"),
+        "{err}"
+    );
+    let with_rerun = merge_shards(
+        &[
+            killed.clone(),
+            shards[0].clone(),
+            shards[1].clone(),
+            shards[2].clone(),
+        ],
+        out.path(),
+    )
+    .unwrap();
+    let note = std::fs::read_to_string(with_rerun.join("manifest.toml")).unwrap();
+    assert!(
+        note.contains("left out") && note.contains("killed_shard_1"),
+        "{note}"
+    );
     let merged = merge_shards(&shards, out.path()).unwrap();
     let (a, b) = (tables_of(&single.folder), tables_of(&merged));
     assert_eq!(
