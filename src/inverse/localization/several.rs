@@ -275,34 +275,19 @@ pub fn localize_several<O: ContactOperator>(
             several,
             stage,
         };
-        let searched = search_and_refit(
-            &cx,
-            &starts_for(&clusters, &contacts, k, explained),
-            &nuisance_values,
-            k,
-        );
-        // a compromise fit (not explained) with more screening clusters than contacts: every
-        // contact also refitted at once from the k + 1 strongest clusters, the lower cost kept
-        let direct = (!explained && clusters.len() > k)
-            .then(|| joint_refit(&cx, &clusters[..=k], &nuisance_values, k));
-        let (search, fit, placed) = match (searched, direct) {
-            (Ok((search, a, _)), Some((b, pb)))
-                if b.fit.cost < a.fit.cost || a.failed() && !b.failed() =>
-            {
-                (search, b, pb)
-            }
-            (Ok(found), _) => found,
-            (Err(search), Some((b, pb))) => (*search, b, pb),
-            (Err(search), None) => {
-                rows.push(CountRow {
-                    decision: "no further contact was refined".into(),
-                    seconds: search.seconds.total(),
-                    ..row(k + 1, f64::NAN, cost)
-                });
-                runs.push(*search);
-                break;
-            }
-        };
+        let (search, fit, placed) =
+            match next_fit(&cx, &clusters, &contacts, &nuisance_values, k, explained) {
+                Ok(found) => found,
+                Err(search) => {
+                    rows.push(CountRow {
+                        decision: "no further contact was refined".into(),
+                        seconds: search.seconds.total(),
+                        ..row(k + 1, f64::NAN, cost)
+                    });
+                    runs.push(*search);
+                    break;
+                }
+            };
         runs.push(search);
         let mut r = row(k + 1, fit.fit.cost, cost);
         r.seconds = runs[k].seconds.total() + fit.wall_seconds;
@@ -475,6 +460,38 @@ struct Context<'a, O: ContactOperator> {
     settings: &'a LocalizationSettings,
     several: &'a SeveralSettings,
     stage: &'a (dyn Fn(&str) + Sync),
+}
+
+/// The fit with one contact more: the search for contact k + 1 and its joint refit
+/// ([`search_and_refit`]); where the k-contact fit is a compromise (not `explained`) and the
+/// screening has more than k clusters, also every contact refitted at once from the k + 1
+/// strongest clusters, the lower cost kept. Err: nothing was refined.
+fn next_fit<O: ContactOperator>(
+    cx: &Context<'_, O>,
+    clusters: &[(f64, f64)],
+    contacts: &[JointContact],
+    nuisance_values: &[f64],
+    k: usize,
+    explained: bool,
+) -> Result<Searched<O>, Box<LocalizationReport<Param<O>>>> {
+    let searched = search_and_refit(
+        cx,
+        &starts_for(clusters, contacts, k, explained),
+        nuisance_values,
+        k,
+    );
+    let direct = (!explained && clusters.len() > k)
+        .then(|| joint_refit(cx, &clusters[..=k], nuisance_values, k));
+    match (searched, direct) {
+        (Ok((search, a, _)), Some((b, pb)))
+            if b.fit.cost < a.fit.cost || a.failed() && !b.failed() =>
+        {
+            Ok((search, b, pb))
+        }
+        (Ok(found), _) => Ok(found),
+        (Err(search), Some((b, pb))) => Ok((*search, b, pb)),
+        (Err(search), None) => Err(search),
+    }
 }
 
 /// Where the k carried contacts start: where the k-contact fit does not explain the data
