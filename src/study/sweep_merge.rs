@@ -21,7 +21,7 @@ struct Shards {
 
 /// Reads the shards: each a run of the same sweep (study, resolved study, bench, number of
 /// cases), its cases and tables.
-fn read_shards(shards: &[PathBuf]) -> Result<Shards, Error> {
+fn read_shards(shards: &[(PathBuf, toml::Table)]) -> Result<Shards, Error> {
     use crate::record::table::read_parquet;
     use polars::prelude::*;
     let bad = |reason: String| Error::Run(format!("merge: {reason}"));
@@ -30,12 +30,7 @@ fn read_shards(shards: &[PathBuf]) -> Result<Shards, Error> {
     let mut seen: Vec<i64> = Vec::new();
     let mut frames: BTreeMap<String, DataFrame> = BTreeMap::new();
     let mut total = 0u64;
-    for shard in shards {
-        let text = std::fs::read_to_string(shard.join("manifest.toml"))
-            .map_err(|e| bad(format!("{}: no manifest.toml ({e})", shard.display())))?;
-        let m: toml::Table = text
-            .parse()
-            .map_err(|e| bad(format!("{}: manifest: {e}", shard.display())))?;
+    for (shard, m) in shards {
         let cases_total = m
             .get("counters")
             .and_then(|c| c.get("cases_total"))
@@ -94,14 +89,18 @@ fn read_shards(shards: &[PathBuf]) -> Result<Shards, Error> {
     })
 }
 
-/// A shard folder's place in its sweep: its status and `K/N` (None: not a shard run).
-fn shard_of(folder: &Path) -> Result<(String, Option<(u64, u64)>), Error> {
+/// A run folder's manifest, parsed.
+fn read_manifest(folder: &Path) -> Result<toml::Table, Error> {
     let bad = |reason: String| Error::Run(format!("merge: {reason}"));
     let text = std::fs::read_to_string(folder.join("manifest.toml"))
         .map_err(|e| bad(format!("{}: no manifest.toml ({e})", folder.display())))?;
-    let m: toml::Table = text
-        .parse()
-        .map_err(|e| bad(format!("{}: manifest: {e}", folder.display())))?;
+    text.parse()
+        .map_err(|e| bad(format!("{}: manifest: {e}", folder.display())))
+}
+
+/// A shard folder's place in its sweep from its manifest `m`: its status and `K/N` (None: not
+/// a shard run).
+fn shard_of(m: &toml::Table) -> (String, Option<(u64, u64)>) {
     let status = m
         .get("status")
         .and_then(|v| v.as_str())
@@ -113,22 +112,24 @@ fn shard_of(folder: &Path) -> Result<(String, Option<(u64, u64)>), Error> {
             .and_then(|v| v.as_integer())
             .map(|v| v as u64)
     };
-    Ok((status, counter("shard_index").zip(counter("shard_count"))))
+    (status, counter("shard_index").zip(counter("shard_count")))
 }
 
 /// The shard folders to merge: a folder whose run did not finish (`running`: the task was
 /// killed; `interrupted`) is left out where a finished folder of the same shard is given (a
 /// rerun task), with a note; else the merge is refused naming the shard. Two finished folders
 /// of one shard, or shards of different counts, are refused; so is a set that misses a shard
-/// (named as K/N).
-fn select_shards(folders: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<String>), Error> {
+/// (named as K/N). The chosen folders come with their manifests.
+fn select_shards(folders: &[PathBuf]) -> Result<(Vec<(PathBuf, toml::Table)>, Vec<String>), Error> {
     let bad = |reason: String| Error::Run(format!("merge: {reason}"));
     let finished = |status: &str| status != "running" && status != "interrupted";
-    let mut by_shard: BTreeMap<u64, (Vec<PathBuf>, Vec<(PathBuf, String)>)> = BTreeMap::new();
+    let mut by_shard: BTreeMap<u64, (Vec<(PathBuf, toml::Table)>, Vec<(PathBuf, String)>)> =
+        BTreeMap::new();
     let mut plain = Vec::new();
     let mut count: Option<u64> = None;
     for f in folders {
-        let (status, shard) = shard_of(f)?;
+        let m = read_manifest(f)?;
+        let (status, shard) = shard_of(&m);
         let Some((k, n)) = shard else {
             if !finished(&status) {
                 return Err(bad(format!(
@@ -136,7 +137,7 @@ fn select_shards(folders: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<String>), Err
                     f.display()
                 )));
             }
-            plain.push(f.clone());
+            plain.push((f.clone(), m));
             continue;
         };
         if count.is_some_and(|c| c != n) {
@@ -149,7 +150,7 @@ fn select_shards(folders: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<String>), Err
         count = Some(n);
         let entry = by_shard.entry(k).or_default();
         if finished(&status) {
-            entry.0.push(f.clone());
+            entry.0.push((f.clone(), m));
         } else {
             entry.1.push((f.clone(), status));
         }
@@ -166,7 +167,7 @@ fn select_shards(folders: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<String>), Err
                     notes.push(format!(
                         "left out {} (shard {k}/{n}, status {status}): {} is its finished rerun",
                         f.display(),
-                        one.display()
+                        one.0.display()
                     ));
                 }
             }
@@ -182,7 +183,7 @@ fn select_shards(folders: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<String>), Err
                     several.len(),
                     several
                         .iter()
-                        .map(|f| f.display().to_string())
+                        .map(|f| f.0.display().to_string())
                         .collect::<Vec<_>>()
                         .join(", ")
                 )))
@@ -272,7 +273,7 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
         shards.len(),
         shards
             .iter()
-            .map(|s| s.display().to_string())
+            .map(|s| s.0.display().to_string())
             .collect::<Vec<_>>()
             .join(", ")
     )];

@@ -92,9 +92,11 @@ fn verbose_logging_reports_each_run_with_its_counters() {
     assert!(err.contains("Succeeded in"), "{err}");
 }
 
+/// Starts the localization study, waits for its run folder's manifest, sends `signal` (as
+/// `kill -<signal>`), checks the exit code `code` and the manifest's `interrupted` status;
+/// the manifest's text.
 #[cfg(unix)]
-#[test]
-fn an_interrupted_run_leaves_a_manifest_that_says_so() {
+fn stop_a_run_with(signal: &str, code: i32) -> String {
     let out = crate::common::tempdir().unwrap();
     let mut child = bin()
         .args([
@@ -106,7 +108,7 @@ fn an_interrupted_run_leaves_a_manifest_that_says_so() {
         .arg(out.path())
         .spawn()
         .unwrap();
-    // wait until the run folder and its manifest exist, then send SIGINT
+    // wait until the run folder and its manifest exist, then send the signal
     let dir = out.path().join("contact_localization");
     let t0 = std::time::Instant::now();
     let manifest = loop {
@@ -125,14 +127,21 @@ fn an_interrupted_run_leaves_a_manifest_that_says_so() {
     };
     std::thread::sleep(std::time::Duration::from_millis(500));
     let st = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([format!("-{signal}"), child.id().to_string()])
         .status()
         .unwrap();
     assert!(st.success());
     let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130));
+    assert_eq!(status.code(), Some(code), "after SIG{signal}");
     let text = std::fs::read_to_string(&manifest).unwrap();
     assert!(text.contains("status = \"interrupted\""), "{text}");
+    text
+}
+
+#[cfg(unix)]
+#[test]
+fn an_interrupted_run_leaves_a_manifest_that_says_so() {
+    let text = stop_a_run_with("INT", 130);
     assert!(
         text.contains("interrupted (Ctrl-C or a stop signal)"),
         "{text}"
@@ -187,42 +196,8 @@ fn a_study_runs_from_any_folder() {
 
 /// A stop signal (SIGTERM: Slurm's scancel and time limit, a Kubernetes pod's deletion) leaves
 /// the manifest marked `interrupted` and exits 143, as Ctrl-C does with 130.
+#[cfg(unix)]
 #[test]
 fn a_stop_signal_marks_the_run_interrupted() {
-    let out = crate::common::tempdir().unwrap();
-    let mut child = bin()
-        .args([
-            "run",
-            "studies/contact_localization.toml",
-            "--quiet",
-            "--out",
-        ])
-        .arg(out.path())
-        .spawn()
-        .unwrap();
-    let dir = out.path().join("contact_localization");
-    let t0 = std::time::Instant::now();
-    let manifest = loop {
-        if let Some(run) = std::fs::read_dir(&dir)
-            .ok()
-            .and_then(|mut d| d.next())
-            .and_then(|e| e.ok())
-        {
-            let m = run.path().join("manifest.toml");
-            if m.is_file() {
-                break m;
-            }
-        }
-        assert!(t0.elapsed().as_secs() < 60, "no run folder appeared");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    let st = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(st.success());
-    assert_eq!(child.wait().unwrap().code(), Some(143));
-    let text = std::fs::read_to_string(&manifest).unwrap();
-    assert!(text.contains("status = \"interrupted\""), "{text}");
+    stop_a_run_with("TERM", 143);
 }

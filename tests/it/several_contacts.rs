@@ -149,18 +149,10 @@ fn the_resolution_limit_bounds_both_contacts() {
         panic!("an information study")
     };
     let out = drillprobe::study::kinds::information::run::<BenchPlant>(&s, spec).unwrap();
-    let d = column(&out, "resolution", "separation_m");
+    let (d, s1, s2) = resolution_rows(&out, "position");
     assert_eq!(d, vec![0.1, 0.5]);
-    let (s1, s2, sd) = (
-        column(&out, "resolution", "sigma_position_1_m"),
-        column(&out, "resolution", "sigma_position_2_m"),
-        column(&out, "resolution", "sigma_separation_m"),
-    );
-    let resolved = column(&out, "resolution", "resolved");
     for k in 0..2 {
-        assert!(s1[k] > 0.0 && s2[k] > 0.0 && sd[k] > 0.0, "row {k}");
         assert!(s1[k] < 2.43 && s2[k] < 2.43, "row {k}: {} {}", s1[k], s2[k]);
-        assert_eq!(resolved[k] == 1.0, d[k] > 3.0 * sd[k], "row {k}");
     }
     // the string: two tight spots (a 40-element truth), the same table and the same rules
     let text = std::fs::read_to_string(
@@ -182,21 +174,32 @@ fn the_resolution_limit_bounds_both_contacts() {
         drillprobe::study::plant::string::StringPlant,
     >(&field, spec)
     .unwrap();
-    let d = column(&out, "resolution", "separation_m");
+    let (d, _, _) = resolution_rows(&out, "depth");
     assert!(
         !d.is_empty() && d.iter().all(|v| *v == 100.0 || *v == 600.0),
         "{d:?}"
     );
+}
+
+/// The `resolution` table's separations and the bounds of both coordinates (`coordinate`:
+/// `position`, `depth`), each row's bounds checked positive and `resolved` exactly where
+/// d > 3 σ_d.
+fn resolution_rows(
+    out: &drillprobe::study::output::StudyOutput,
+    coordinate: &str,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let d = column(out, "resolution", "separation_m");
     let (s1, s2, sd, resolved) = (
-        column(&out, "resolution", "sigma_depth_1_m"),
-        column(&out, "resolution", "sigma_depth_2_m"),
-        column(&out, "resolution", "sigma_separation_m"),
-        column(&out, "resolution", "resolved"),
+        column(out, "resolution", &format!("sigma_{coordinate}_1_m")),
+        column(out, "resolution", &format!("sigma_{coordinate}_2_m")),
+        column(out, "resolution", "sigma_separation_m"),
+        column(out, "resolution", "resolved"),
     );
     for k in 0..d.len() {
         assert!(s1[k] > 0.0 && s2[k] > 0.0 && sd[k] > 0.0, "row {k}");
         assert_eq!(resolved[k] == 1.0, d[k] > 3.0 * sd[k], "row {k}");
     }
+    (d, s1, s2)
 }
 
 /// `studies/several/well_b_two_tight_spots.toml` (900 m at 2 kN·m, 2000 m at 1.5 kN·m;

@@ -38,13 +38,7 @@ impl Cluster {
 
     /// Runs a client command; its stdout.
     fn run(&self, program: &str, args: &[&str]) -> String {
-        let out = self.command(program).args(args).output().unwrap();
-        assert!(
-            out.status.success(),
-            "{program} {args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).trim().to_string()
+        stdout_of(self.command(program).args(args))
     }
 
     /// The state of a job (or array task) while the controller knows it (None: ended).
@@ -69,6 +63,17 @@ impl Cluster {
             std::thread::sleep(Duration::from_millis(300));
         }
     }
+}
+
+/// Runs `c`, asserts that it succeeded (else its stderr); its stdout, trimmed.
+fn stdout_of(c: &mut Command) -> String {
+    let out = c.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{c:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
 }
 
 /// Starts the cluster in `dir`, or says why it cannot.
@@ -173,23 +178,17 @@ fn a_sweep_runs_on_slurm_and_a_killed_task_is_rerun_by_its_index() {
         .unwrap();
     let root = work.path().join("shared");
     let scripts = repo().join("scripts/slurm");
-    let submitted = cluster
-        .command("bash")
-        .arg(scripts.join("submit.sh"))
-        .arg(&study)
-        .arg(&root)
-        .arg("4")
-        .arg("--quiet")
-        .env("DRILLPROBE", &wrapper)
-        .current_dir(work.path())
-        .output()
-        .unwrap();
-    assert!(
-        submitted.status.success(),
-        "{}",
-        String::from_utf8_lossy(&submitted.stderr)
+    let ids = stdout_of(
+        cluster
+            .command("bash")
+            .arg(scripts.join("submit.sh"))
+            .arg(&study)
+            .arg(&root)
+            .arg("4")
+            .arg("--quiet")
+            .env("DRILLPROBE", &wrapper)
+            .current_dir(work.path()),
     );
-    let ids = String::from_utf8_lossy(&submitted.stdout).to_string();
     let words: Vec<&str> = ids.split_whitespace().collect();
     let (array, merge) = (words[1].to_string(), words[3].to_string());
     // kill task 3 while it runs
@@ -211,21 +210,16 @@ fn a_sweep_runs_on_slurm_and_a_killed_task_is_rerun_by_its_index() {
     );
     // task 3 alone, then the merge again
     let sweep = scripts.join("sweep.sbatch");
-    let rerun = cluster
-        .command("sbatch")
-        .args(["--parsable", "--wait", "--array=3"])
-        .arg(format!("--output={}/logs/rerun-%A_%a.out", root.display()))
-        .arg(&sweep)
-        .arg(&study)
-        .arg(&root)
-        .args(["4", "--quiet"])
-        .env("DRILLPROBE", bin)
-        .output()
-        .unwrap();
-    assert!(
-        rerun.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rerun.stderr)
+    stdout_of(
+        cluster
+            .command("sbatch")
+            .args(["--parsable", "--wait", "--array=3"])
+            .arg(format!("--output={}/logs/rerun-%A_%a.out", root.display()))
+            .arg(&sweep)
+            .arg(&study)
+            .arg(&root)
+            .args(["4", "--quiet"])
+            .env("DRILLPROBE", bin),
     );
     let merged = cluster
         .command("sbatch")
