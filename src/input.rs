@@ -72,6 +72,30 @@ impl TomlDocument {
             .map(|(k, _)| self.line_of_offset(k.start))
     }
 
+    /// The bytes `key` and everything below it are written in, from the start of the key's
+    /// line to the end of its last value; None where the key is not written.
+    pub fn extent_of(&self, key: &str) -> Option<Range<usize>> {
+        let (k, v) = self.spans.get(key)?;
+        let below = format!("{key}.");
+        let end = self
+            .spans
+            .iter()
+            .filter(|(name, _)| name.starts_with(&below))
+            .map(|(_, (_, v))| v.end)
+            .fold(v.end.max(k.end), usize::max);
+        let line_start = self.line_starts[self.line_of_offset(k.start) - 1];
+        Some(line_start..end)
+    }
+
+    /// The keys (dotted paths) written inside `range`.
+    pub fn keys_within(&self, range: &Range<usize>) -> Vec<String> {
+        self.spans
+            .iter()
+            .filter(|(_, (k, _))| range.contains(&k.start))
+            .map(|(name, _)| name.clone())
+            .collect()
+    }
+
     /// Whether the key is written in the file.
     pub fn has_key(&self, key: &str) -> bool {
         self.spans.contains_key(key)

@@ -44,7 +44,8 @@ enum Command {
         /// Jobs, GNU parallel); join the slices with `drillprobe merge`.
         #[arg(long, value_name = "K/N")]
         shard: Option<String>,
-        /// Sweeps only: the first `quick_cases` cases.
+        /// The study's `[quick]` variant where it has one, and a sweep's first `quick_cases`
+        /// cases.
         #[arg(long)]
         quick: bool,
     },
@@ -201,10 +202,22 @@ fn run(args: &[PathBuf], out: &Path, shard: Option<&str>, quick: bool) -> i32 {
             return 2;
         }
     };
-    let studies = match load_all(args) {
+    let mut studies = match load_all(args) {
         Ok(s) => s,
         Err(code) => return code,
     };
+    if quick {
+        for s in studies.iter_mut() {
+            match s.quick_variant() {
+                Ok(Some(v)) => *s = v,
+                Ok(None) => {}
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return 2;
+                }
+            }
+        }
+    }
     if shard.is_some() && studies.iter().all(|s| s.sweep().is_none()) {
         eprintln!("error: --shard needs a study with a [sweep]");
         return 2;
@@ -364,6 +377,15 @@ fn paper(out: PathBuf, runs: PathBuf, quick: bool) -> i32 {
             }
             for c in &report.reused {
                 eprintln!("reused: {c}");
+            }
+            for c in &report.quick_variants {
+                eprintln!("quick variant: {c}");
+            }
+            if !report.not_run.is_empty() {
+                eprintln!(
+                    "not run (no figure or table is drawn from them; loaded and valid): {}; `drillprobe run studies/ studies/field/` runs them",
+                    report.not_run.join(", ")
+                );
             }
             for c in &report.skipped {
                 eprintln!("not drawn: {c}");

@@ -4,7 +4,7 @@
 
 use super::common::{
     distinct, f64s, frame, grouped, misfit_profile_figure, monte_carlo_source, rotor_markers,
-    sorted_curve, strs,
+    run_stamp, sorted_curve, strs,
 };
 use super::plot::{line_figure, plot_figure, Curve, Plot};
 use super::Figures;
@@ -267,7 +267,11 @@ fn bench_monte_carlo(f: &mut Figures) -> Result<(), Error> {
                 title: &format!(
                     "Localization Monte Carlo: {} located cases{} (80-node truth, 12-node contact chain)",
                     located.len(),
-                    if complete { "" } else { " (quick run only)" }
+                    if complete {
+                        format!(", run {}", run_stamp(&folder))
+                    } else {
+                        " (quick run only)".to_string()
+                    }
                 ),
                 x_label: "true contact position x_c [m]",
                 y_label: "|position error| [% of l]",
@@ -341,11 +345,15 @@ fn information_limit(f: &mut Figures) -> Result<(), Error> {
             xs: vec![0.0, length],
             ys: vec![5.0 * length, 5.0 * length],
         });
+        let title = format!(
+            "Information limit of the contact position (4 V clamp test, 80-node truth; run {})",
+            run_stamp(r)
+        );
         f.report.figures.extend(plot_figure(
             &f.dir,
             "information_limit",
             &Plot {
-                title: "Information limit of the contact position (4 V clamp test, 80-node truth)",
+                title: &title,
                 x_label: "contact position x_c [m]",
                 y_label: "3 sigma_CRB(x_c) [mm]",
                 lines: &lines,
@@ -389,11 +397,15 @@ fn resolution_limit(f: &mut Figures) -> Result<(), Error> {
         xs: vec![d_min, d_max],
         ys: vec![1e3 * d_min / 3.0, 1e3 * d_max / 3.0],
     });
+    let title = f.title(
+        "several/resolution_limit",
+        "Resolution limit of two contacts (4 V clamp test, 80-node truth, R and T_S0,3 free)",
+    );
     f.report.figures.extend(plot_figure(
         &f.dir,
         "resolution_limit",
         &Plot {
-            title: "Resolution limit of two contacts (4 V clamp test, 80-node truth, R and T_S0,3 free)",
+            title: &title,
             x_label: "separation of the two contacts [m]",
             y_label: "sigma_CRB of the separation [mm]",
             lines: &lines,

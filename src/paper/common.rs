@@ -123,10 +123,11 @@ pub(super) fn newest_run(
 /// The newest run under `runs_dir/<name>/` that succeeded (with or without warnings), if any.
 pub(super) fn newest_succeeded_run(runs_dir: &Path, name: &str) -> Option<PathBuf> {
     newest_run(runs_dir, name, |_, doc| {
-        matches!(
-            doc.get("status").and_then(|v| v.as_str()),
-            Some("succeeded") | Some("succeeded_with_warnings")
-        )
+        !doc.contains_key("quick_variant")
+            && matches!(
+                doc.get("status").and_then(|v| v.as_str()),
+                Some("succeeded") | Some("succeeded_with_warnings")
+            )
     })
 }
 
@@ -149,6 +150,7 @@ pub(super) fn newest_complete_sweep_of(
                 .and_then(|v| v.as_integer())
         };
         p.join(format!("tables/{table}.parquet")).is_file()
+            && !doc.contains_key("quick_variant")
             && counter("cases_total").is_some()
             && counter("cases_selected") == counter("cases_total")
     })
@@ -169,6 +171,10 @@ pub(super) fn monte_carlo_source(
 ) -> Option<(PathBuf, bool)> {
     let quick = quick?;
     if let Some(full) = newest_complete_sweep(runs_dir, sweep) {
+        report.reused.push(format!(
+            "{stem}: drawn from the complete run {} (a fresh one: `drillprobe run {study}`)",
+            full.display()
+        ));
         return Some((full, true));
     }
     if figures.join(format!("{stem}.png")).is_file() {
@@ -180,6 +186,19 @@ pub(super) fn monte_carlo_source(
         return None;
     }
     Some((quick.clone(), false))
+}
+
+/// A run folder's time stamp (its name without the id), for a caption naming the run.
+pub(super) fn run_stamp(run: &Path) -> String {
+    run.file_name()
+        .map(|s| {
+            s.to_string_lossy()
+                .split('-')
+                .next()
+                .unwrap_or("")
+                .to_string()
+        })
+        .unwrap_or_default()
 }
 
 pub(super) fn frame(run: &Path, table: &str) -> Result<DataFrame, Error> {
@@ -309,6 +328,31 @@ mod tests {
             monte_carlo_source(None, &runs, "mc", &figures, "mc_fig", "s.toml", &mut report),
             None
         );
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    /// A quick variant's run is never taken for the study's full run: neither as its newest
+    /// succeeded run nor as a complete sweep.
+    #[test]
+    fn a_quick_variant_run_is_not_reused_as_the_full_run() {
+        let root =
+            std::env::temp_dir().join(format!("drillprobe-quick-reuse-{}", std::process::id()));
+        let write = |folder: &str, quick: bool| {
+            let dir = root.join("s").join(folder);
+            std::fs::create_dir_all(dir.join("tables")).unwrap();
+            std::fs::write(dir.join("tables/localization_result.parquet"), b"x").unwrap();
+            let mut text = String::from("status = \"succeeded\"\n");
+            if quick {
+                text.push_str("quick_variant = \"a = 1\"\n");
+            }
+            text.push_str("[counters]\ncases_total = 2\ncases_selected = 2\n");
+            std::fs::write(dir.join("manifest.toml"), text).unwrap();
+            dir
+        };
+        let full = write("20261201T000000Z-full", false);
+        write("20261202T000000Z-quick", true);
+        assert_eq!(newest_succeeded_run(&root, "s"), Some(full.clone()));
+        assert_eq!(newest_complete_sweep(&root, "s"), Some(full));
         std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -2,7 +2,7 @@
 //! under the default and the best protocol, per level, from each design study's run
 //! (`prior_sigma`).
 
-use super::common::{distinct, f64s, frame, sorted_curve, strs};
+use super::common::{distinct, f64s, frame, run_stamp, sorted_curve, strs};
 use super::plot::{plot_figure, Curve, Plot};
 use super::Figures;
 use crate::error::Error;
@@ -51,18 +51,8 @@ pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
                 })
             })
             .collect();
-        // the run's time stamp (its folder name without the hash)
-        let folder = run
-            .file_name()
-            .map(|s| {
-                s.to_string_lossy()
-                    .split('-')
-                    .next()
-                    .unwrap_or("")
-                    .to_string()
-            })
-            .unwrap_or_default();
-        let title = format!("{title} (run {folder})");
+        let folder = run_stamp(&run);
+        let title = f.title(name, &format!("{title} (run {folder})"));
         f.report.figures.extend(plot_figure(
             &f.dir,
             stem,

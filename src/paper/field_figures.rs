@@ -3,7 +3,8 @@
 //! chain's convergence; each from its study's run when the study was run.
 
 use super::common::{
-    f64s, frame, misfit_profile_figure, monte_carlo_source, newest_complete_sweep_of, strs,
+    f64s, frame, misfit_profile_figure, monte_carlo_source, newest_complete_sweep_of, run_stamp,
+    strs,
 };
 use super::plot::{line_figure, plot_figure, Curve, Plot};
 use super::Figures;
@@ -57,7 +58,11 @@ fn field_monte_carlo(f: &mut Figures) -> Result<(), Error> {
                 title: &format!(
                     "Well B tight-spot Monte Carlo: {} located cases{}",
                     order.len(),
-                    if complete { "" } else { " (quick run only)" }
+                    if complete {
+                        format!(", run {}", run_stamp(&folder))
+                    } else {
+                        " (quick run only)".to_string()
+                    }
                 ),
                 x_label: "true tight-spot depth [m]",
                 y_label: "|depth error| [m]",
@@ -128,10 +133,14 @@ fn field_stick_slip(f: &mut Figures) -> Result<(), Error> {
             })
         })
         .collect::<Result<_, Error>>()?;
+        let title = f.title(
+            "field/well_b_stick_slip",
+            "Well B start-up to 40 rpm: surface and bit speed (320 elements, Tsit45)",
+        );
         f.report.figures.extend(line_figure(
             f.dir.as_path(),
             "field_stick_slip_speeds",
-            "Well B start-up to 40 rpm: surface and bit speed (320 elements, Tsit45)",
+            &title,
             "time [s]",
             "speed [rad/s]",
             &speeds,
@@ -144,10 +153,14 @@ fn field_stick_slip(f: &mut Figures) -> Result<(), Error> {
                 .map(|v| v / 1e3)
                 .collect(),
         };
+        let title = f.title(
+            "field/well_b_stick_slip",
+            "Well B start-up to 40 rpm: surface torque",
+        );
         f.report.figures.extend(line_figure(
             f.dir.as_path(),
             "field_stick_slip_torque",
-            "Well B start-up to 40 rpm: surface torque",
+            &title,
             "time [s]",
             "torque [kN m]",
             &[torque],
@@ -241,12 +254,15 @@ fn field_information(f: &mut Figures) -> Result<(), Error> {
                 }
             }
         }
+        let title = f.title(
+            "field/well_b_tight_spot_information",
+            "Well B: Cramer-Rao bound of a 2 kN m tight spot's depth from surface signals",
+        );
         f.report.figures.extend(plot_figure(
             f.dir.as_path(),
             "field_tight_spot_crb",
             &Plot {
-                title:
-                    "Well B: Cramer-Rao bound of a 2 kN m tight spot's depth from surface signals",
+                title: &title,
                 x_label: "tight-spot depth [m]",
                 y_label: "sigma_CRB(depth) [m]",
                 lines: &curves,

@@ -129,6 +129,9 @@ pub struct Manifest {
     /// Wall time [s].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wall_time_s: Option<f64>,
+    /// The study file's `[quick]` overrides where this run is its quick variant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quick_variant: Option<String>,
     /// Work counters (evaluations, iterations, ...).
     pub counters: BTreeMap<String, u64>,
     /// Findings worth knowing that are not problems (e.g. a non-unique fit).

@@ -9,6 +9,7 @@ pub mod kinds;
 pub mod layout;
 pub mod output;
 pub mod plant;
+pub mod quick;
 pub mod runner;
 pub mod spec;
 pub mod sweep;
@@ -71,6 +72,10 @@ pub struct Study {
     pub reference_path: Option<PathBuf>,
     /// The name of its recording, if not `name` (a sweep case: `<study>/case_<k>`).
     pub recording_name: Option<String>,
+    /// The file's `[quick]` overrides (empty: the study has no quick variant).
+    pub quick: Vec<(String, toml::Value)>,
+    /// Whether this is the quick variant of its file (the overrides applied).
+    pub is_quick_variant: bool,
 }
 
 impl Study {
@@ -86,6 +91,56 @@ impl Study {
     }
 
     fn from_document(document: TomlDocument) -> Result<Self, InputError> {
+        let original = document.clone();
+        let (document, quick) = quick::split(document)?;
+        let mut study = Self::from_sections(document)?;
+        study.quick = quick;
+        // the variant must load as a study of its own: bad input before anything runs
+        if !study.quick.is_empty() {
+            study.quick_variant_of(&original)?;
+        }
+        Ok(study)
+    }
+
+    /// The quick variant (`[quick]` applied), or None where the file has no `[quick]`.
+    pub fn quick_variant(&self) -> Result<Option<Self>, InputError> {
+        if self.quick.is_empty() {
+            return Ok(None);
+        }
+        let original = TomlDocument::read(&self.path).unwrap_or_else(|_| self.document.clone());
+        self.quick_variant_of(&original).map(Some)
+    }
+
+    /// The quick variant, errors located in `original` (the file as written).
+    fn quick_variant_of(&self, original: &TomlDocument) -> Result<Self, InputError> {
+        let text = quick::variant_text(&self.document.text, &self.quick)
+            .map_err(|(key, reason)| original.error(&key, reason))?;
+        let mut variant = TomlDocument::from_text(&self.path, text)
+            .and_then(Self::from_sections)
+            .map_err(|e| {
+                // at the override the error is about, where it is one
+                let at = e
+                    .key
+                    .as_deref()
+                    .and_then(|inner| quick::override_of(&self.quick, inner))
+                    .map_or(quick::QUICK.to_string(), |k| format!("quick.{k}"));
+                original.error(
+                    &at,
+                    format!(
+                        "the quick variant is not a valid study: {}{}",
+                        e.key.map(|k| format!("{k}: ")).unwrap_or_default(),
+                        e.reason
+                    ),
+                )
+            })?;
+        variant.name = self.name.clone();
+        variant.spec.header_mut().name = Some(self.name.clone());
+        variant.quick = self.quick.clone();
+        variant.is_quick_variant = true;
+        Ok(variant)
+    }
+
+    fn from_sections(document: TomlDocument) -> Result<Self, InputError> {
         let path = document.path.clone();
         let mut spec = StudySpec::parse(&document)?;
         let name = match &spec.header().name {
@@ -217,6 +272,8 @@ impl Study {
             subject_path,
             reference_path,
             recording_name: None,
+            quick: Vec::new(),
+            is_quick_variant: false,
         })
     }
 

@@ -164,7 +164,7 @@ pub fn run(study: &Study, out_root: &Path) -> Result<RunOutcome, Error> {
     let outcome = match result {
         Ok(output) => {
             manifest.counters = output.counters;
-            manifest.notes = output.notes;
+            manifest.notes.extend(output.notes);
             if !output.failures.is_empty() {
                 let mut reasons = output.failures.clone();
                 reasons.extend(output.warnings.iter().cloned());
@@ -269,8 +269,19 @@ pub(crate) fn new_manifest(study: &Study, folder: &RunFolder) -> Result<Manifest
         started_utc: folder.started_utc.clone(),
         finished_utc: None,
         wall_time_s: None,
+        quick_variant: study
+            .is_quick_variant
+            .then(|| super::quick::describe(&study.quick)),
         counters: BTreeMap::new(),
-        notes: Vec::new(),
+        notes: if study.is_quick_variant {
+            vec![format!(
+                "quick variant ([quick] of the study file applied: {}); the study as written: drillprobe run {}",
+                super::quick::describe(&study.quick),
+                study.path.display()
+            )]
+        } else {
+            Vec::new()
+        },
         tables: Vec::new(),
         recording: None,
         resolved_study,

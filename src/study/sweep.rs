@@ -123,8 +123,11 @@ impl SweepSection {
                 ));
             }
         }
-        if self.draws == 0 {
-            return Err(("sweep.draws".into(), "must be at least 1".into()));
+        if self.draws == 0 && self.extra_cases.is_empty() {
+            return Err((
+                "sweep.draws".into(),
+                "must be at least 1 (0 only with extra_cases: then those are the cases)".into(),
+            ));
         }
         for (k, case) in self.extra_cases.iter().enumerate() {
             for (key, v) in case {

@@ -42,7 +42,7 @@ fn read_shards(shards: &[(PathBuf, toml::Table)]) -> Result<Shards, Error> {
                 first = Some(m.clone());
             }
             Some(f) => {
-                for key in ["study", "resolved_study", "bench"] {
+                for key in ["study", "resolved_study", "bench", "quick_variant"] {
                     if f.get(key) != m.get(key) {
                         return Err(bad(format!(
                             "{} is from another sweep (its `{key}` differs)",
@@ -303,6 +303,10 @@ pub fn merge_shards(shards: &[PathBuf], out_root: &Path) -> Result<PathBuf, Erro
         started_utc: folder.started_utc.clone(),
         finished_utc: Some(utc_stamp(std::time::SystemTime::now(), false)),
         wall_time_s: None,
+        quick_variant: first
+            .get("quick_variant")
+            .and_then(|v| v.as_str())
+            .map(str::to_string),
         counters: BTreeMap::from([
             ("cases_total".to_string(), total),
             ("cases_selected".to_string(), total),

@@ -24,6 +24,7 @@ mod lumped_damping;
 mod modal_operator;
 mod paper_figures;
 mod plant_seam;
+mod quick_variants;
 mod recording_layout;
 mod rig;
 mod sensitivities;

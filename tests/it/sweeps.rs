@@ -252,7 +252,13 @@ fn a_sharded_sweep_merges_into_the_tables_of_a_single_run() {
 
 #[test]
 fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
-    let study = Study::load(&repo().join("studies/localization_monte_carlo.toml")).unwrap();
+    // its quick variant, as the paper job runs it: the first explicit cases (4 and 5 cm from
+    // the drive)
+    let study = Study::load(&repo().join("studies/localization_monte_carlo.toml"))
+        .unwrap()
+        .quick_variant()
+        .unwrap()
+        .expect("the study has [quick]");
     let out = crate::common::tempdir().unwrap();
     let o = run_sweep(
         &study,
@@ -298,7 +304,7 @@ fn the_localization_monte_carlo_runs_in_quick_mode_and_summarizes_the_errors() {
     assert_eq!(
         stat("negative_controls"),
         0.0,
-        "the quick cases are the first random draws"
+        "the quick cases are the first explicit ones, both with a contact"
     );
     assert_eq!(stat("positive_cases"), 2.0);
     // the summary is the statistics of the collected one-row-per-case result table
