@@ -463,9 +463,11 @@ struct Context<'a, O: ContactOperator> {
 }
 
 /// The fit with one contact more: the search for contact k + 1 and its joint refit
-/// ([`search_and_refit`]); where the k-contact fit is a compromise (not `explained`) and the
-/// screening has more than k clusters, also every contact refitted at once from the k + 1
-/// strongest clusters, the lower cost kept. Err: nothing was refined.
+/// ([`search_and_refit`]); where that fit does not explain the data (or failed, or nothing was
+/// refined), the k-contact fit is a compromise (not `explained`) and the screening has more than
+/// k clusters, also every contact refitted at once from the k + 1 strongest clusters, the lower
+/// cost kept. The direct refit is skipped when the search's fit already explains the data: it
+/// could only lower a cost that is already at the noise. Err: nothing was refined.
 fn next_fit<O: ContactOperator>(
     cx: &Context<'_, O>,
     clusters: &[(f64, f64)],
@@ -480,7 +482,9 @@ fn next_fit<O: ContactOperator>(
         nuisance_values,
         k,
     );
-    let direct = (!explained && clusters.len() > k)
+    let search_explains = matches!(&searched, Ok((_, a, _))
+        if !a.failed() && a.adequacy.as_ref().is_some_and(|q| q.adequate()));
+    let direct = (!explained && !search_explains && clusters.len() > k)
         .then(|| joint_refit(cx, &clusters[..=k], nuisance_values, k));
     match (searched, direct) {
         (Ok((search, a, _)), Some((b, pb)))
