@@ -589,6 +589,15 @@ fn every_bad_design_study_is_exit_code_2_naming_the_key() {
             format!("{head}[design.variables]\n"),
             vec!["design.variables", "at least one"],
         ),
+        (
+            "negative_chapman_robbins_step",
+            format!("{head}[design.variables]\n\"experiment.clamp_start_s\" = [1.0]\n").replacen(
+                "levels_n_m = [0.03, 0.05]",
+                "levels_n_m = [0.03, 0.05]\nchapman_robbins_steps_m = [0.01, -0.02]",
+                1,
+            ),
+            vec!["information.chapman_robbins_steps_m", "> 0"],
+        ),
     ];
     for (tag, text, needles) in cases {
         let p = repo()

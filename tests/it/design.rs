@@ -152,3 +152,39 @@ fn a_protocol_that_breaks_a_limit_is_never_ranked() {
         assert_eq!(*r > 0.0, i != eight, "protocol {i}: rank {r}");
     }
 }
+
+/// Ranked by the Chapman–Robbins bound with a step far below σ, the criterion is σ_CRB's
+/// (the bound tends to the CRB as the step shrinks); with steps near σ it is within it.
+#[test]
+fn the_chapman_robbins_criterion_tends_to_the_crb() {
+    let variables = "\"experiment.clamp_start_s\" = [2.0]";
+    let limits = "limits = { current_a = 6.0 }";
+    let crb = column(
+        &run_design(design_text(PRIOR, variables, limits)),
+        "protocols",
+        "criterion_m",
+    );
+    let with_steps = |steps: &str| {
+        column(
+            &run_design(design_text(
+                &format!("{PRIOR}\nchapman_robbins_steps_m = {steps}"),
+                variables,
+                limits,
+            )),
+            "protocols",
+            "criterion_m",
+        )
+    };
+    let small = with_steps("[1e-4]");
+    let wide = with_steps("[1e-4, 2e-3, 1e-2]");
+    for k in 0..crb.len() {
+        assert!(
+            (small[k] / crb[k] - 1.0).abs() < 0.05,
+            "protocol {k}: Chapman-Robbins {} against the CRB {}",
+            small[k],
+            crb[k]
+        );
+        // the largest over the steps, at least the smallest step's
+        assert!(wide[k] >= small[k] * (1.0 - 1e-12), "protocol {k}");
+    }
+}

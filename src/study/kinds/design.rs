@@ -129,6 +129,9 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
     let plan = P::Sections::information_plan(&mut spec.information.clone(), length)
         .map_err(|(k, r)| Error::Run(format!("information.{k}: {r}")))?;
     let set = plan.nuisance_sets.first().cloned().unwrap_or_default();
+    // the bound each protocol is ranked by: σ_CRB, or the Chapman–Robbins bound where steps
+    // are given
+    let steps = &spec.information.chapman_robbins_steps_m;
     let prior: Vec<(f64, f64)> = plan
         .levels_n_m
         .iter()
@@ -148,8 +151,21 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
         .map(|&(c, k)| {
             let (level, x) = prior[k];
             let c = &candidates[c];
-            super::information::bound_at(&c.plant, &c.protocol, &c.noise, &set, level, x)
-                .map_or(f64::NAN, |(crb, _)| crb.std[0])
+            if steps.is_empty() {
+                super::information::bound_at(&c.plant, &c.protocol, &c.noise, &set, level, x)
+                    .map_or(f64::NAN, |(crb, _)| crb.std[0])
+            } else {
+                super::information::chapman_robbins_at(
+                    &c.plant,
+                    &c.protocol,
+                    &c.noise,
+                    &set,
+                    level,
+                    x,
+                    steps,
+                )
+                .map_or(f64::NAN, |b| b.std)
+            }
         })
         .collect();
     let limits: Vec<Result<Vec<String>, Error>> = candidates
@@ -175,12 +191,17 @@ pub fn run<P: Plant>(study: &Study, spec: &DesignSpec<P::Sections>) -> Result<St
         .push(prior_table(&words, &prior, &evaluated, best));
     let default = &evaluated[0];
     out.notes.push(format!(
-        "{} protocols × {} prior points ({} Fisher informations) in {:.1} s; criterion: the {} sigma_CRB of the {} over the prior, nuisance {} free; {} of {} protocols within the limits, {} ranked (a finite criterion); {} bounds not finite (the {} not identified there, or the bound failed)",
+        "{} protocols × {} prior points ({} bounds) in {:.1} s; criterion: the {} {} of the {} over the prior, nuisance {} free; {} of {} protocols within the limits, {} ranked (a finite criterion); {} bounds not finite (the {} not identified there, or the bound failed)",
         candidates.len(),
         prior.len(),
         tasks.len(),
         started.elapsed().as_secs_f64(),
         design.criterion.name(),
+        if steps.is_empty() {
+            "sigma_CRB".to_string()
+        } else {
+            format!("Chapman-Robbins sigma (steps ± {steps:?} m)")
+        },
         words.coordinate,
         if set.is_empty() { "none".to_string() } else { set.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ") },
         evaluated.iter().filter(|e| e.violations.is_empty()).count(),

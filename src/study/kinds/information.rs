@@ -97,6 +97,31 @@ pub(crate) fn bound_at<P: Plant>(
     Ok((cramer_rao(&op, &channels, &wrt)?, wrt))
 }
 
+/// The Hammersley–Chapman–Robbins bound of the coordinate of one contact at `x` with `level`
+/// under `protocol` over the steps ±`steps`, its level and the nuisance `set` free: as
+/// [`bound_at`], without the coordinate's derivative.
+pub(crate) fn chapman_robbins_at<P: Plant>(
+    plant: &P,
+    protocol: &P::Protocol,
+    noise: &NoiseModel,
+    set: &[<P::Sections as PlantSections>::Parameter],
+    level: f64,
+    x: f64,
+    steps: &[f64],
+) -> Result<crate::inverse::information::ChapmanRobbins, Error> {
+    let contact = TruthContact {
+        coordinate_m: x,
+        level_n_m: level,
+    };
+    let op = plant.truth_operator(protocol, &[contact])?;
+    let channels = weights(&op, noise)?;
+    let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
+    wrt.extend(set.iter().copied());
+    Ok(crate::inverse::information::chapman_robbins(
+        &op, &channels, &wrt, steps,
+    )?)
+}
+
 /// Runs the information-limit task on plant `P`.
 pub fn run<P: Plant>(
     study: &Study,

@@ -577,6 +577,12 @@ pub struct InformationSection {
     /// Where the pairs are centred [m] (default: mid-length).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pair_center_m: Option<f64>,
+    /// Steps [m] of the Hammersley–Chapman–Robbins bound of the coordinate
+    /// (`crate::inverse::information::chapman_robbins`, ± each): a design study ranks by it
+    /// instead of σ_CRB (none: the CRB). For a coordinate whose local derivative the truth's
+    /// mesh does not resolve (a breakaway front crossing elements).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub chapman_robbins_steps_m: Vec<f64>,
 }
 
 /// An information plan: the coordinates, levels and nuisance sets of an `[information]`.
@@ -611,6 +617,17 @@ impl InformationSection {
         length_m: f64,
         defaults: InformationDefaults<'_, P>,
     ) -> Result<InformationPlan<P>, KeyError> {
+        if self.chapman_robbins_steps_m.len() > 8
+            || self
+                .chapman_robbins_steps_m
+                .iter()
+                .any(|h| !(h.is_finite() && *h > 0.0 && *h < length_m))
+        {
+            return Err((
+                "chapman_robbins_steps_m".into(),
+                "at most 8 steps, each finite, > 0 and below the length".into(),
+            ));
+        }
         let InformationDefaults {
             nuisance: estimable,
             nuisance_sets: default_sets,
