@@ -25,6 +25,31 @@ pub(super) struct ContactInterval {
     pub(super) note: String,
 }
 
+impl ContactInterval {
+    /// No interval (a search's contact, whose intervals the joint fit gives): every bound
+    /// infinite, every part NaN, for the contact and `nuisance` nuisance values.
+    pub(super) fn not_computed(nuisance: usize) -> Self {
+        let none = || Interval {
+            std: f64::NAN,
+            low: f64::NEG_INFINITY,
+            high: f64::INFINITY,
+            parts: IntervalParts {
+                nominal: f64::NAN,
+                residual_white: f64::NAN,
+                sandwich: f64::NAN,
+                discrepancy: f64::NAN,
+                consider: Vec::new(),
+            },
+        };
+        Self {
+            position: none(),
+            level: none(),
+            nuisance: (0..nuisance).map(|_| none()).collect(),
+            note: "intervals not computed: a search for a further contact (the joint fit of every contact gives them)".into(),
+        }
+    }
+}
+
 /// What an interval is computed from besides the refinement.
 pub(super) struct IntervalInputs<'a, O: ContactOperator> {
     /// The refinement's sensitivities, if computed already.

@@ -74,6 +74,17 @@ impl<O: ContactOperator> Run<'_, O> {
             if fit.cost > best_cost + settings.misfit_margin * s2 {
                 continue;
             }
+            if settings.point_estimates_only {
+                let nuisance = fit.estimate.len() - 2;
+                self.report_contact(
+                    rank,
+                    i,
+                    best_cost,
+                    s2,
+                    ContactInterval::not_computed(nuisance),
+                );
+                continue;
+            }
             // the zoom decision's solve, if it was at this refinement's estimate
             let kept = self.best_at.take_if(|at| at.estimate == fit.estimate);
             let solved = ahead.take_if(|s| s.estimate == fit.estimate);
@@ -114,7 +125,7 @@ impl<O: ContactOperator> Run<'_, O> {
             mut note,
         } = interval;
         let fit = &self.refined[i].fit;
-        if rank == 0 && !self.report.zoom.is_empty() {
+        if rank == 0 && !self.report.zoom.is_empty() && !self.settings.point_estimates_only {
             let p_min = self
                 .report
                 .zoom

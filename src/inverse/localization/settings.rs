@@ -247,6 +247,11 @@ pub struct LocalizationSettings {
     /// single localization).
     #[serde(skip)]
     pub profile_floor: f64,
+    /// Report the contacts without intervals (set by sequential detection for its searches:
+    /// the joint fit of every contact gives the intervals, and a search's own would be
+    /// thrown away).
+    #[serde(skip)]
+    pub point_estimates_only: bool,
 }
 
 fn default_further_profile_floor() -> f64 {
@@ -385,6 +390,7 @@ impl Default for LocalizationSettings {
             further_profile_floor: default_further_profile_floor(),
             further_max_steps: default_further_max_steps(),
             profile_floor: 0.0,
+            point_estimates_only: false,
         }
     }
 }

@@ -544,6 +544,7 @@ fn search_and_refit<O: ContactOperator>(
     let named = |s: &str| (cx.stage)(&format!("contact {}: {s}", k + 1));
     let search_settings = LocalizationSettings {
         profile_floor: settings.further_profile_floor,
+        point_estimates_only: true,
         ..settings.clone()
     };
     let search = localize(
