@@ -399,7 +399,7 @@ fn resolution_limit(f: &mut Figures) -> Result<(), Error> {
     });
     let title = f.title(
         "several/resolution_limit",
-        "Resolution limit of two contacts (4 V clamp test, 80-node truth, R and T_S0,3 free)",
+        "Two-contact resolution limit (4 V clamp, 80-node truth, R, T_S0,3 free)",
     );
     f.report.figures.extend(plot_figure(
         &f.dir,

@@ -22,7 +22,7 @@ const DESIGNS: &[(&str, &str, &str, &str, &str, &str, f64)] = &[
     (
         "design/well_b_start_up",
         "design_well_b_start_up",
-        "Well B design, a 2 kN m tight spot: default vs best program",
+        "Well B design, 2 kN m tight spot: default vs best program",
         "depth_m",
         "tight-spot depth [m]",
         "sigma_CRB [m]",
@@ -52,7 +52,12 @@ pub(super) fn draw(f: &mut Figures) -> Result<(), Error> {
             })
             .collect();
         let folder = run_stamp(&run);
-        let title = f.title(name, &format!("{title} (run {folder})"));
+        // a run of this job's quick variant is marked as such, an earlier full run named
+        let title = if f.quick.contains(*name) {
+            f.title(name, title)
+        } else {
+            format!("{title} (run {folder})")
+        };
         f.report.figures.extend(plot_figure(
             &f.dir,
             stem,

@@ -256,7 +256,7 @@ fn field_information(f: &mut Figures) -> Result<(), Error> {
         }
         let title = f.title(
             "field/well_b_tight_spot_information",
-            "Well B: Cramer-Rao bound of a 2 kN m tight spot's depth from surface signals",
+            "Well B: CRB of a 2 kN m tight spot's depth from surface signals",
         );
         f.report.figures.extend(plot_figure(
             f.dir.as_path(),
