@@ -163,7 +163,7 @@ pub fn chapman_robbins<O: ForwardOperator>(
     let (step, std) = per_step
         .iter()
         .filter(|(_, s)| !s.is_nan())
-        .map(|&(h, s)| (h, s))
+        .copied()
         .max_by(|a, b| a.1.total_cmp(&b.1))
         .ok_or_else(|| {
             NumericalError::new("Chapman–Robbins bound", "every shifted solve failed")

@@ -68,6 +68,35 @@ pub(crate) fn weights<O: ForwardOperator>(
         .collect())
 }
 
+/// The truth with one contact at `x` with `level` under `protocol`, its channels with the
+/// sensors' weights, and the parameters a bound is of: x_c, T_c0, then the nuisance `set`.
+#[allow(clippy::type_complexity)]
+fn truth_at<P: Plant>(
+    plant: &P,
+    protocol: &P::Protocol,
+    noise: &NoiseModel,
+    set: &[<P::Sections as PlantSections>::Parameter],
+    level: f64,
+    x: f64,
+) -> Result<
+    (
+        P::Operator,
+        Vec<(Channel, f64)>,
+        Vec<<P::Sections as PlantSections>::Parameter>,
+    ),
+    Error,
+> {
+    let contact = TruthContact {
+        coordinate_m: x,
+        level_n_m: level,
+    };
+    let op = plant.truth_operator(protocol, &[contact])?;
+    let channels = weights(&op, noise)?;
+    let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
+    wrt.extend(set.iter().copied());
+    Ok((op, channels, wrt))
+}
+
 /// The Cramér–Rao bound of one contact at `x` with `level` under `protocol`, its nuisance
 /// `set` free (the truth's Fisher information with the sensors' weights), and the parameters
 /// it is of: x_c, T_c0, then `set`.
@@ -86,14 +115,7 @@ pub(crate) fn bound_at<P: Plant>(
     ),
     Error,
 > {
-    let contact = TruthContact {
-        coordinate_m: x,
-        level_n_m: level,
-    };
-    let op = plant.truth_operator(protocol, &[contact])?;
-    let channels = weights(&op, noise)?;
-    let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
-    wrt.extend(set.iter().copied());
+    let (op, channels, wrt) = truth_at(plant, protocol, noise, set, level, x)?;
     Ok((cramer_rao(&op, &channels, &wrt)?, wrt))
 }
 
@@ -109,14 +131,7 @@ pub(crate) fn chapman_robbins_at<P: Plant>(
     x: f64,
     steps: &[f64],
 ) -> Result<crate::inverse::information::ChapmanRobbins, Error> {
-    let contact = TruthContact {
-        coordinate_m: x,
-        level_n_m: level,
-    };
-    let op = plant.truth_operator(protocol, &[contact])?;
-    let channels = weights(&op, noise)?;
-    let mut wrt = vec![op.contact_position(0), op.contact_level(0)];
-    wrt.extend(set.iter().copied());
+    let (op, channels, wrt) = truth_at(plant, protocol, noise, set, level, x)?;
     Ok(crate::inverse::information::chapman_robbins(
         &op, &channels, &wrt, steps,
     )?)
