@@ -294,6 +294,16 @@ pub enum EstimationIssue<P> {
     },
     /// The uncertainty or the model-discrepancy reference could not be computed (a failure).
     UncertaintyFailed(String),
+    /// The fit stopped short of convergence on a rough misfit, but none of the held fits of
+    /// the misfit profiles about it is lower: the estimate is the profiles' minimum at their
+    /// spacing (a warning, in place of [`Self::FitNotConverged`]; set by the caller that
+    /// computed the profiles).
+    StalledAtProfileMinimum {
+        /// How the fit ended.
+        status: FitStatus,
+        /// The held fits of the profiles.
+        points: usize,
+    },
     /// The model does not explain the data (χ²/n above the threshold): a status of its own;
     /// the intervals are widened by √(χ²/n).
     ModelInadequate {
@@ -355,6 +365,11 @@ impl<P: ModelParameter> EstimationIssue<P> {
             Self::UncertaintyFailed(reason) => {
                 format!("the intervals could not be computed: {reason}")
             }
+            Self::StalledAtProfileMinimum { status, points } => format!(
+                "the output-error fit stopped short of convergence ({status} after {} iterations, cost {:.6e}), but none of the {points} held fits of the misfit profiles about it is lower: the estimate is the profiles' minimum at their spacing",
+                fit.iteration_count(),
+                fit.cost
+            ),
             Self::ModelInadequate {
                 adequacy,
                 fit_converged,

@@ -98,6 +98,11 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
             loc.replace("[localization]\n", "[localization]\nstalled_rtol_factor = 0.0\n"),
             vec!["localization.stalled_rtol_factor", "[1e-4, 1]"],
         ),
+        (
+            "too_many_joint_restarts",
+            loc.replace("[localization]\n", "[localization]\njoint_restarts = 9\n"),
+            vec!["localization.joint_restarts", "0..=5"],
+        ),
     ];
     for (tag, text, needles) in cases {
         let p = scratch_study(tag, &text);

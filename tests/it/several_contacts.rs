@@ -90,6 +90,56 @@ fn two_contacts_are_counted_and_located() {
     }
 }
 
+/// The study with the truth of a two-contact Monte Carlo case whose search put the weak
+/// contact on the wrong side (0.648 m at 0.033 N·m beside 1.639 m at 0.063 N·m, noise seed
+/// 914716: the search's two-contact fit has the weak one at 0.43 m, χ²/n 1.19 with residuals
+/// that are not white, and a third contact then splits the strong one): the coarse profiles
+/// restart that joint fit (a restart in the count table), and the answer is two contacts whose
+/// intervals cover the truth, the model adequate.
+#[test]
+fn a_joint_fit_in_a_local_minimum_is_restarted() {
+    let s = study(
+        "studies/several_contacts.toml",
+        &[
+            (
+                "position_m = 0.60\nlevel_n_m = 0.05",
+                "position_m = 0.6481870853634909\nlevel_n_m = 0.03269382166861416",
+            ),
+            (
+                "position_m = 1.90\nlevel_n_m = 0.04",
+                "position_m = 1.6386278363414104\nlevel_n_m = 0.06289088328564806",
+            ),
+            ("seed = 1\n", "seed = 914716\n"),
+        ],
+    );
+    let out = localize(&s);
+    assert!(out.failures.is_empty(), "{:?}", out.failures);
+    assert!(out.inadequacies.is_empty(), "{:?}", out.inadequacies);
+    assert_eq!(
+        column(&out, "contact_count", "accepted"),
+        vec![1.0, 1.0, 1.0, 0.0],
+        "{:?}",
+        out.notes
+    );
+    let restarts = column(&out, "contact_count", "restarts");
+    assert!(restarts[2] >= 1.0, "{restarts:?}");
+    let (lo, hi) = (
+        column(&out, "contacts", "position_ci95_low_m"),
+        column(&out, "contacts", "position_ci95_high_m"),
+    );
+    for (k, truth) in [0.6481870853634909, 1.6386278363414104]
+        .into_iter()
+        .enumerate()
+    {
+        assert!(
+            lo[k] <= truth && truth <= hi[k],
+            "contact {k}: [{}, {}] against {truth}",
+            lo[k],
+            hi[k]
+        );
+    }
+}
+
 /// The same study with only the first contact in the truth: one contact, the search for a
 /// second rejected by its likelihood-ratio test.
 #[test]

@@ -26,9 +26,10 @@ pub(super) struct ContactInterval {
 }
 
 impl ContactInterval {
-    /// No interval (a search's contact, whose intervals the joint fit gives): every bound
-    /// infinite, every part NaN, for the contact and `nuisance` nuisance values.
-    pub(super) fn not_computed(nuisance: usize) -> Self {
+    /// No interval (a search's contact, whose intervals the joint fit gives, or one whose
+    /// interval failed: `note` says which): every bound infinite, every part NaN, for the
+    /// contact and `nuisance` nuisance values.
+    pub(super) fn not_computed(nuisance: usize, note: String) -> Self {
         let none = || Interval {
             std: f64::NAN,
             low: f64::NEG_INFINITY,
@@ -45,7 +46,7 @@ impl ContactInterval {
             position: none(),
             level: none(),
             nuisance: (0..nuisance).map(|_| none()).collect(),
-            note: "intervals not computed: a search for a further contact (the joint fit of every contact gives them)".into(),
+            note,
         }
     }
 }

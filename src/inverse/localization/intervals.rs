@@ -6,7 +6,9 @@
 use super::dense::profile_interval;
 use super::fits::{detection_statistic, refinement_problem, IntervalSolves};
 use super::interval::{contact_interval, ContactInterval, IntervalInputs};
-use super::report::{ContactEstimate, Detection, LocalizationIssue, NuisanceEstimate};
+use super::report::{
+    ContactEstimate, Detection, LocalizationIssue, NuisanceEstimate, CONTACT_INTERVAL,
+};
 use super::run::Run;
 use crate::forward::ContactOperator;
 use crate::inverse::estimation::normal_quantile;
@@ -76,13 +78,9 @@ impl<O: ContactOperator> Run<'_, O> {
             }
             if settings.point_estimates_only {
                 let nuisance = fit.estimate.len() - 2;
-                self.report_contact(
-                    rank,
-                    i,
-                    best_cost,
-                    s2,
-                    ContactInterval::not_computed(nuisance),
-                );
+                let note = "intervals not computed: a search for a further contact (the joint fit of every contact gives them)";
+                let none = ContactInterval::not_computed(nuisance, note.into());
+                self.report_contact(rank, i, best_cost, s2, none, false);
                 continue;
             }
             // the zoom decision's solve, if it was at this refinement's estimate
@@ -99,17 +97,27 @@ impl<O: ContactOperator> Run<'_, O> {
                 z,
             };
             match contact_interval(inputs, &self.refined[i]) {
-                Ok(interval) => self.report_contact(rank, i, best_cost, s2, interval),
-                Err(reason) => self.issues.push(LocalizationIssue::StageFailed {
-                    stage: "contact interval",
-                    reason,
-                }),
+                Ok(interval) => self.report_contact(rank, i, best_cost, s2, interval, true),
+                Err(reason) => {
+                    // the point estimate is kept (sequential detection goes on from it; the
+                    // failure marks a one-contact answer failed)
+                    let nuisance = fit.estimate.len() - 2;
+                    let none = ContactInterval::not_computed(
+                        nuisance,
+                        format!("no interval: the contact interval failed ({reason})"),
+                    );
+                    self.report_contact(rank, i, best_cost, s2, none, false);
+                    self.issues.push(LocalizationIssue::StageFailed {
+                        stage: CONTACT_INTERVAL,
+                        reason,
+                    });
+                }
             }
         }
     }
 
     /// Reports the minimum `i` of rank `rank` with its intervals; the best's position interval
-    /// is the dense profile's where there is one.
+    /// is the dense profile's where there is one (and `profiled`).
     fn report_contact(
         &mut self,
         rank: usize,
@@ -117,6 +125,7 @@ impl<O: ContactOperator> Run<'_, O> {
         best_cost: f64,
         s2: f64,
         interval: ContactInterval,
+        profiled: bool,
     ) {
         let ContactInterval {
             mut position,
@@ -125,7 +134,7 @@ impl<O: ContactOperator> Run<'_, O> {
             mut note,
         } = interval;
         let fit = &self.refined[i].fit;
-        if rank == 0 && !self.report.zoom.is_empty() && !self.settings.point_estimates_only {
+        if rank == 0 && !self.report.zoom.is_empty() && profiled {
             let p_min = self
                 .report
                 .zoom

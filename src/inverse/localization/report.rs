@@ -123,6 +123,9 @@ pub struct NuisanceEstimate {
     pub interval: Interval,
 }
 
+/// The stage name of a contact's interval in [`LocalizationIssue::StageFailed`].
+pub const CONTACT_INTERVAL: &str = "contact interval";
+
 /// Something the localization found that the caller must know about.
 #[derive(Debug, Clone, PartialEq)]
 pub enum LocalizationIssue {
@@ -192,6 +195,20 @@ pub enum LocalizationIssue {
 }
 
 impl LocalizationIssue {
+    /// Whether the issue is about the one-contact answer (its convergence, its interval, a
+    /// second minimum, its adequacy) rather than the stages before it: sequential detection
+    /// goes on past it, and an answer of several contacts replaces it.
+    pub fn is_about_one_contact(&self) -> bool {
+        match self {
+            Self::BestNotConverged { .. }
+            | Self::DenseProfileMinimum { .. }
+            | Self::Ambiguous { .. }
+            | Self::ModelInadequate(_) => true,
+            Self::StageFailed { stage, .. } => *stage == CONTACT_INTERVAL,
+            _ => false,
+        }
+    }
+
     /// Whether the run must be marked failed.
     pub fn is_failure(&self) -> bool {
         matches!(

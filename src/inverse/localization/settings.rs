@@ -232,6 +232,12 @@ pub struct LocalizationSettings {
     /// must be free to move to one of them).
     #[serde(default = "default_refit_window")]
     pub refit_window: f64,
+    /// Rounds of restarts of a joint fit of several contacts that does not explain the data:
+    /// each contact's coarse misfit profile over the candidates (the others refitted), and a
+    /// joint refit from its lowest point where that is more than the misfit margin below
+    /// ([`super::several`]; 0: none).
+    #[serde(default = "default_joint_restarts")]
+    pub joint_restarts: usize,
     /// In a search for one more contact, the misfit profile (stage 4) is skipped where the best
     /// refinement's detection statistic is below this fraction of the threshold: the screening
     /// has covered the length, and the profile's restarts look for a lower minimum of a
@@ -270,6 +276,9 @@ fn default_contact_separation() -> f64 {
 }
 fn default_refit_window() -> f64 {
     1.0
+}
+fn default_joint_restarts() -> usize {
+    2
 }
 
 fn default_candidates() -> usize {
@@ -387,6 +396,7 @@ impl Default for LocalizationSettings {
             max_contacts: default_max_contacts(),
             contact_separation: default_contact_separation(),
             refit_window: default_refit_window(),
+            joint_restarts: default_joint_restarts(),
             further_profile_floor: default_further_profile_floor(),
             further_max_steps: default_further_max_steps(),
             profile_floor: 0.0,
@@ -422,6 +432,9 @@ impl LocalizationSettings {
                 "refit_window",
                 "must lie in (0, 1] (a fraction of the length)",
             );
+        }
+        if self.joint_restarts > 5 {
+            return err("joint_restarts", "must lie in 0..=5");
         }
         if !(0.0..=1.0).contains(&self.further_profile_floor) {
             return err(

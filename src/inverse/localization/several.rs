@@ -16,32 +16,30 @@
 //! record puts them in one cluster per contact; when the k-contact fit does not explain the
 //! data (χ²/n above the adequacy threshold) and the screening has more than k clusters, the k
 //! carried contacts start at its k strongest (level-weighted position, summed level), else at
-//! the previous run's estimates (a fit that explains the data is no compromise).
+//! the previous run's estimates (a fit that explains the data is no compromise). A joint fit
+//! that still fails or does not explain the data is restarted from its contacts' coarse misfit
+//! profiles over the candidates ([`super::joint_restart`]: one contact moved, the rest
+//! refitted), `joint_restarts` rounds at most, while that lowers the cost. A first, one-contact
+//! answer that failed (not converged, no interval) does not stop the search: on a record of
+//! several contacts it is a compromise, and the joint fit replaces it.
 //! ```text
 //! k = 0, 1, …, cap:  cost_k (½χ²),  statistic_{k+1} = 2(cost_k − cost_{k+1}) / s²,
 //! AIC_k = 2 cost_k + 2 (2k + nuisance),  BIC_k = 2 cost_k + (2k + nuisance) ln n
 //! ```
 
 use super::joint_intervals::{joint_intervals, JointFit, JointProfile};
+use super::joint_restart::{added_contact, adequate, better, explains, restarted, settle_stalled};
 use super::report::{ContactEstimate, LocalizationIssue, LocalizationReport, NuisanceEstimate};
 use super::settings::LocalizationSettings;
 use super::{localize, Calibration};
 use crate::forward::{ContactOperator, Unknown};
-use crate::inverse::estimation::{estimate, EstimationReport, EstimationSettings, Interval};
+use crate::inverse::estimation::{EstimationReport, Interval};
 use crate::measurement::MeasuredData;
 
-type Param<O> = <O as crate::forward::ForwardOperator>::Parameter;
-
-/// How sequential detection runs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SeveralSettings {
-    /// The most contacts reported.
-    pub max_contacts: usize,
-    /// A further contact closer than this to a found one is not a new contact [m].
-    pub min_separation_m: f64,
-    /// How far a found contact may move in the joint refit [m] (its bounds as nuisance).
-    pub refit_window_m: f64,
-}
+pub use super::joint_fit::SeveralSettings;
+use super::joint_fit::{
+    joint_refit, level_unknown, with_values, Context, Param, Restarted, Searched,
+};
 
 /// One row of the count table: the fit with `contacts` contacts.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,6 +62,9 @@ pub struct CountRow {
     pub decision: String,
     /// Wall time of this row's runs (the localization, or the search and the joint refit) [s].
     pub seconds: f64,
+    /// The restarts of this row's joint fit from its contacts' coarse profiles that were kept
+    /// ([`super::joint_restart`]).
+    pub restarts: usize,
 }
 
 /// One contact of the joint fit.
@@ -77,18 +78,6 @@ pub struct JointContact {
     pub level_n_m: f64,
     /// Its interval.
     pub level: Interval,
-}
-
-impl SeveralSettings {
-    /// From a localization's settings (`max_contacts`, `contact_separation`, `refit_window`)
-    /// on a shaft or string of `length_m`.
-    pub fn new(settings: &LocalizationSettings, length_m: f64) -> Self {
-        Self {
-            max_contacts: settings.max_contacts,
-            min_separation_m: settings.contact_separation * length_m,
-            refit_window_m: settings.refit_window * length_m,
-        }
-    }
 }
 
 /// What sequential detection found.
@@ -168,9 +157,7 @@ impl<P> SeveralContacts<P> {
                 nuisance: nuisance.clone(),
             })
             .collect();
-        report
-            .issues
-            .retain(|i| !matches!(i, LocalizationIssue::ModelInadequate(_)));
+        report.issues.retain(|i| !i.is_about_one_contact());
         report.adequacy = fit.adequacy.clone();
         if let Some(a) = fit.adequacy.as_ref().filter(|a| !a.adequate()) {
             report
@@ -245,11 +232,7 @@ pub fn localize_several<O: ContactOperator>(
     };
     let mut r = row(1, best.misfit, first.no_contact_cost);
     r.seconds = first.seconds.total();
-    (r.accepted, r.decision) = decide(
-        first.detection.is_some_and(|d| d.detected),
-        first.failed(),
-        None,
-    );
+    (r.accepted, r.decision) = decide_first(&first);
     let accepted = r.accepted;
     rows.push(r);
     let mut contacts = if accepted {
@@ -275,7 +258,8 @@ pub fn localize_several<O: ContactOperator>(
             several,
             stage,
         };
-        let (search, fit, placed) =
+        let began = std::time::Instant::now();
+        let ((search, fit, placed), restarts) =
             match next_fit(&cx, &clusters, &contacts, &nuisance_values, k, explained) {
                 Ok(found) => found,
                 Err(search) => {
@@ -289,8 +273,10 @@ pub fn localize_several<O: ContactOperator>(
                 }
             };
         runs.push(search);
+        let (fit, placed, settled) = settle_stalled(&cx, fit, placed, &considered, k);
         let mut r = row(k + 1, fit.fit.cost, cost);
-        r.seconds = runs[k].seconds.total() + fit.wall_seconds;
+        r.seconds = began.elapsed().as_secs_f64();
+        r.restarts = restarts + settled;
         let new = contacts_of_estimate(&fit, free.len(), k + 1);
         (r.accepted, r.decision) = decide_joint(&fit, &new, r.statistic > threshold, several);
         let accepted = r.accepted;
@@ -402,6 +388,7 @@ fn count_row(k: usize, cost: f64, previous: f64, params: f64, n: f64, threshold:
         accepted: false,
         decision: String::new(),
         seconds: 0.0,
+        restarts: 0,
     }
 }
 
@@ -418,6 +405,28 @@ fn decide(detected: bool, failed: bool, too_close: Option<f64>) -> (bool, String
         "detected".into()
     };
     (detected && !failed && too_close.is_none(), why)
+}
+
+/// Whether the first run's contact is accepted, and why: as [`decide`], where a one-contact
+/// answer that failed (not converged, its interval) is no failure of the run: on a record of
+/// several contacts it is a compromise, and the search for the next goes on from its point
+/// estimate.
+fn decide_first<P: crate::forward::ModelParameter>(
+    first: &LocalizationReport<P>,
+) -> (bool, String) {
+    let stages_failed = first
+        .issues
+        .iter()
+        .any(|i| i.is_failure() && !i.is_about_one_contact());
+    let (accepted, mut why) = decide(
+        first.detection.is_some_and(|d| d.detected),
+        stages_failed,
+        None,
+    );
+    if accepted && first.failed() {
+        why += " (the one-contact answer failed: a further contact is searched)";
+    }
+    (accepted, why)
 }
 
 /// Whether a joint refit's further contact is accepted, and why: its test passed
@@ -448,18 +457,15 @@ fn decide_joint<P: crate::forward::ModelParameter>(
             .collect();
         why = format!("{why}: {}", failures.join("; "));
     }
+    for w in fit.issues.iter().filter(|i| {
+        matches!(
+            i,
+            crate::inverse::estimation::EstimationIssue::StalledAtProfileMinimum { .. }
+        )
+    }) {
+        why = format!("{why} ({})", w.message(&fit.fit));
+    }
     (accepted, why)
-}
-
-/// What a search for one more contact runs on.
-struct Context<'a, O: ContactOperator> {
-    op: &'a O,
-    fine: Option<&'a O>,
-    data: &'a MeasuredData,
-    free: &'a [Unknown<Param<O>>],
-    settings: &'a LocalizationSettings,
-    several: &'a SeveralSettings,
-    stage: &'a (dyn Fn(&str) + Sync),
 }
 
 /// The fit with one contact more: the search for contact k + 1 and its joint refit
@@ -475,27 +481,45 @@ fn next_fit<O: ContactOperator>(
     nuisance_values: &[f64],
     k: usize,
     explained: bool,
-) -> Result<Searched<O>, Box<LocalizationReport<Param<O>>>> {
+) -> Result<Restarted<O>, Box<LocalizationReport<Param<O>>>> {
     let searched = search_and_refit(
         cx,
         &starts_for(clusters, contacts, k, explained),
         nuisance_values,
         k,
     );
-    let search_explains = matches!(&searched, Ok((_, a, _))
-        if !a.failed() && a.adequacy.as_ref().is_some_and(|q| q.adequate()));
+    let search_explains = matches!(&searched, Ok((_, a, _)) if explains(a));
     let direct = (!explained && !search_explains && clusters.len() > k)
         .then(|| joint_refit(cx, &clusters[..=k], nuisance_values, k));
-    match (searched, direct) {
-        (Ok((search, a, _)), Some((b, pb)))
-            if b.fit.cost < a.fit.cost || a.failed() && !b.failed() =>
-        {
-            Ok((search, b, pb))
+    let placed: Vec<(f64, f64)> = contacts
+        .iter()
+        .map(|c| (c.position_m, c.level_n_m))
+        .collect();
+    let found = match (searched, direct) {
+        (Ok((search, a, _)), Some((b, pb))) if better(&b, &a) => (search, b, pb),
+        (Ok(found), _) => found,
+        (Err(search), Some((b, pb))) => (*search, b, pb),
+        (Err(search), None) => {
+            let added = (!explained)
+                .then(|| added_contact(cx, &placed, nuisance_values, k))
+                .flatten();
+            let Some((b, pb)) = added else {
+                return Err(search);
+            };
+            let (found, taken) = restarted(cx, (*search, b, pb), k);
+            return Ok((found, taken + 1));
         }
-        (Ok(found), _) => Ok(found),
-        (Err(search), Some((b, pb))) => Ok((*search, b, pb)),
-        (Err(search), None) => Err(search),
+    };
+    let (mut found, mut taken) = restarted(cx, found, k);
+    if !explained && !adequate(&found.1) {
+        if let Some((b, pb)) = added_contact(cx, &placed, nuisance_values, k) {
+            if better(&b, &found.1) {
+                found = (found.0, b, pb);
+                taken += 1;
+            }
+        }
     }
+    Ok((found, taken))
 }
 
 /// Where the k carried contacts start: where the k-contact fit does not explain the data
@@ -571,89 +595,6 @@ fn search_and_refit<O: ContactOperator>(
     placed.push((found.position_m, found.level_n_m));
     let (fit, refit) = joint_refit(cx, &placed, &values, k);
     Ok((search, fit, refit))
-}
-
-/// The joint refit of every contact and the nuisance (B) from the contacts `placed`
-/// (position, level) and the nuisance at `values`: the report, and its operator and unknowns.
-fn joint_refit<O: ContactOperator>(
-    cx: &Context<'_, O>,
-    placed: &[(f64, f64)],
-    values: &[f64],
-    k: usize,
-) -> Refit<O> {
-    let settings = cx.settings;
-    let (mut op_j, mut fine_j) = (cx.op.clone(), cx.fine.cloned());
-    let mut unknowns = with_values(cx.free, values);
-    let l = cx.op.length_m();
-    for (i, &(x, level)) in placed.iter().enumerate() {
-        op_j.add_contact(x, level);
-        if let Some(f) = fine_j.as_mut() {
-            f.add_contact(x, level);
-        }
-        unknowns.push(Unknown {
-            parameter: op_j.contact_position(i),
-            initial: x,
-            lower: (x - cx.several.refit_window_m).max(1e-3 * l),
-            upper: (x + cx.several.refit_window_m).min(l),
-        });
-        unknowns.push(level_unknown(op_j.contact_level(i), level, settings));
-    }
-    (cx.stage)(&format!("contact {}: joint refit of every contact", k + 1));
-    let fit = estimate(
-        &op_j,
-        fine_j.as_ref(),
-        cx.data.clone(),
-        unknowns.clone(),
-        &joint_settings(settings),
-    );
-    (fit, (op_j, unknowns))
-}
-
-/// A joint refit's report, and its operator and unknowns.
-type Refit<O> = (EstimationReport<Param<O>>, (O, Vec<Unknown<Param<O>>>));
-
-/// A search's report, its joint refit, and the refit's operator and unknowns.
-type Searched<O> = (
-    LocalizationReport<Param<O>>,
-    EstimationReport<Param<O>>,
-    (O, Vec<Unknown<Param<O>>>),
-);
-
-/// The unknowns `free` started at `values` (within their bounds).
-fn with_values<P: Copy>(free: &[Unknown<P>], values: &[f64]) -> Vec<Unknown<P>> {
-    free.iter()
-        .zip(values)
-        .map(|(u, v)| Unknown {
-            initial: v.clamp(u.lower, u.upper),
-            ..*u
-        })
-        .collect()
-}
-
-/// A contact level as an unknown within the localization's level bounds.
-fn level_unknown<P>(parameter: P, level: f64, settings: &LocalizationSettings) -> Unknown<P> {
-    Unknown {
-        parameter,
-        initial: level.clamp(settings.level_min_n_m, settings.level_max_n_m),
-        lower: settings.level_min_n_m,
-        upper: settings.level_max_n_m,
-    }
-}
-
-/// The joint refit's settings from the localization's: its free-fit iterations, solver,
-/// noise floor, confidence and eigenvalue cut; no convex start (it starts from the search).
-fn joint_settings(settings: &LocalizationSettings) -> EstimationSettings {
-    EstimationSettings {
-        max_iterations: settings.free_iterations.max(settings.joint_iterations),
-        equation_error_rounds: 0,
-        lm: settings.lm,
-        noise_floor_gain: settings.noise_floor_gain,
-        confidence_level: settings.confidence_level,
-        eigenvalue_cut: settings.eigenvalue_cut,
-        chi2_threshold: settings.chi2_threshold,
-        whiteness_p_min: settings.whiteness_p_min,
-        ..EstimationSettings::default()
-    }
 }
 
 /// The `count` contacts of a joint refit whose unknowns are `free` nuisance, then position and

@@ -68,6 +68,10 @@ fn count_table(words: &PlantWords, rows: &[crate::inverse::localization::CountRo
             "seconds",
             ColumnData::F64(rows.iter().map(|r| r.seconds).collect()),
         )
+        .with(
+            "restarts",
+            ColumnData::I64(rows.iter().map(|r| r.restarts as i64).collect()),
+        )
 }
 
 /// Writes `contact_count` and `contacts`, and a note with the count.
