@@ -21,7 +21,8 @@ fn localize(s: &Study) -> drillprobe::study::output::StudyOutput {
 /// `studies/several_contacts.toml` (0.60 m at 0.05 N·m and 1.90 m at 0.04 N·m, 80-node truth,
 /// noise; the 12-node estimator): the count table accepts k = 1 and 2 and stops at 3; both
 /// contacts within max(0.5 % of l, 3 σ) of the truth with covering intervals, levels within
-/// 10 %; the run succeeds (the two-contact fit's χ²/n below the threshold).
+/// 10 %, each within max(0.5 % of l, 3 σ_CRB) of the joint bound at the truth; the run succeeds
+/// (the two-contact fit's χ²/n below the threshold).
 #[test]
 fn two_contacts_are_counted_and_located() {
     let out = localize(&study("studies/several_contacts.toml", &[]));
@@ -56,6 +57,19 @@ fn two_contacts_are_counted_and_located() {
     }
     let chi2 = column(&out, "adequacy", "chi2_per_sample");
     assert!(chi2[chi2.len() - 1] < 1.5, "{chi2:?}");
+    // the joint bound at the truth (both contacts, every level and the nuisance free): finite,
+    // below the reported interval's σ, and each error within max(0.5 % of l, 3 σ_CRB)
+    let crb = column(&out, "contacts", "truth_sigma_crb_position_m");
+    let within = column(&out, "contacts", "within_goal");
+    for k in 0..2 {
+        let sigma = (hi[k] - lo[k]) / (2.0 * 1.96);
+        assert!(
+            crb[k] > 0.0 && crb[k] <= sigma,
+            "contact {k}: σ_CRB {} against σ {sigma}",
+            crb[k]
+        );
+        assert_eq!(within[k], 1.0, "contact {k}");
+    }
     // each contact's misfit profile with the others refitted: lowest at its estimate, rising
     // on both sides past χ²₁(95 %) = 3.84, its χ²₁ set inside the reported interval
     let (which, held, delta) = (

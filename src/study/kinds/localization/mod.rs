@@ -86,7 +86,16 @@ pub fn run<P: Plant>(
                 ),
                 &stage,
             );
-            several::write_count(&words, &found, record.truth.as_ref(), &mut out);
+            let free: Vec<_> = found.runs[0].nuisance.iter().map(|u| u.parameter).collect();
+            let goal_m = words.goal_fraction * plant.length_m();
+            let bounds = joint_truth_information(&plant, spec, &record, &free, goal_m, &mut out);
+            several::write_count(
+                &words,
+                &found,
+                record.truth.as_ref(),
+                bounds.as_deref(),
+                &mut out,
+            );
             found.into_reported()
         } else {
             localize(
@@ -191,6 +200,71 @@ fn calibration<P: Plant>(
 
 /// The information limit of this case: the Cramér–Rao bound of the truth at its first contact,
 /// paying for the nuisance the localization estimated (synthetic data with a contact only).
+/// The steps the truth's sensitivity solve of the joint bound may take: a truth whose contact
+/// chatters between stick and slip needs millions, and its bound is then skipped with the
+/// reason rather than waited for.
+const JOINT_BOUND_MAX_STEPS: usize = 300_000;
+
+/// The joint Cramér–Rao bound at the truth of a record with several contacts (the truth model
+/// with all of them; every position and level and the nuisance `free` estimated): per true
+/// contact (position, σ_CRB of the position [m], σ_CRB of the level relative). None without a
+/// generated truth, or where the bound fails (a warning says why). `goal_m`: the position goal
+/// as a length (goal fraction × length), each contact's max(goal_m, 3 σ_CRB).
+fn joint_truth_information<P: Plant>(
+    plant: &P,
+    spec: &LocalizeSpec<P::Sections>,
+    record: &PlantRecord<P>,
+    free: &[<P::Sections as PlantSections>::Parameter],
+    goal_m: f64,
+    out: &mut StudyOutput,
+) -> Option<Vec<several::ContactBound>> {
+    if spec.measurement.is_some() {
+        return None;
+    }
+    let truths: Vec<TruthContact> = plant
+        .truth_contacts()
+        .iter()
+        .copied()
+        .filter(|c| c.level_n_m > 0.0)
+        .collect();
+    if truths.is_empty() {
+        return None;
+    }
+    let failed = |out: &mut StudyOutput, e: String| {
+        out.warnings.push(format!(
+            "the joint Cramér–Rao bound of the truth's contacts failed: {e}"
+        ));
+        None
+    };
+    let mut op = match plant.truth_operator(&record.protocol, &truths) {
+        Ok(op) => op,
+        Err(e) => return failed(out, e.to_string()),
+    };
+    op.limit_steps(JOINT_BOUND_MAX_STEPS);
+    let mut wrt = Vec::new();
+    for i in 0..truths.len() {
+        wrt.push(op.contact_position(i));
+        wrt.push(op.contact_level(i));
+    }
+    wrt.extend_from_slice(free);
+    match cramer_rao(&op, &channel_sigmas(&record.data), &wrt) {
+        Ok(c) => Some(
+            (0..truths.len())
+                .map(|i| several::ContactBound {
+                    position_m: op.value(op.contact_position(i)),
+                    sigma_position_m: c.std[2 * i],
+                    sigma_level_relative: c.std[2 * i + 1] / op.value(op.contact_level(i)),
+                    goal_m: goal_m.max(3.0 * c.std[2 * i]),
+                })
+                .collect(),
+        ),
+        Err(e) => failed(
+            out,
+            format!("{e} (the truth's solve is capped at {JOINT_BOUND_MAX_STEPS} steps)"),
+        ),
+    }
+}
+
 fn truth_information<P: Plant>(
     plant: &P,
     spec: &LocalizeSpec<P::Sections>,

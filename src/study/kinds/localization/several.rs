@@ -79,14 +79,20 @@ pub fn write_count<P: ModelParameter>(
     words: &PlantWords,
     found: &SeveralContacts<P>,
     truth: Option<&Truth<P>>,
+    bounds: Option<&[ContactBound]>,
     out: &mut StudyOutput,
 ) {
     let rows = &found.rows;
     out.tables.push(count_table(words, rows));
     let truths = truth.map(true_contacts).unwrap_or_default();
     let cs = &found.contacts;
-    out.tables
-        .push(contacts_table(words, cs, truth.is_some(), &truths));
+    let mut table = contacts_table(words, cs, truth.is_some(), &truths);
+    if truth.is_some() {
+        // (the columns are there whether or not the bound was computed: a sweep stacks the
+        // cases' tables)
+        table = with_bounds(words, table, cs, bounds.unwrap_or(&[]));
+    }
+    out.tables.push(table);
     if !found.profiles.is_empty() {
         out.tables.push(profiles_table(words, found));
     }
@@ -143,6 +149,69 @@ pub fn write_count<P: ModelParameter>(
             }
         )));
     }
+}
+
+/// The joint Cramér–Rao bound at one true contact (the truth model with all of them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactBound {
+    /// The true contact's coordinate [m].
+    pub position_m: f64,
+    /// σ_CRB of its coordinate [m].
+    pub sigma_position_m: f64,
+    /// σ_CRB of its level, relative.
+    pub sigma_level_relative: f64,
+    /// The position goal there: max(goal fraction × length, 3 σ_CRB) [m].
+    pub goal_m: f64,
+}
+
+/// `table` with, per reported contact, the joint σ_CRB of the nearest true contact and whether
+/// the error is within its goal (empty and false where the bound was not computed).
+fn with_bounds(
+    words: &PlantWords,
+    table: Table,
+    cs: &[crate::inverse::localization::JointContact],
+    bounds: &[ContactBound],
+) -> Table {
+    let nearest: Vec<Option<ContactBound>> = cs
+        .iter()
+        .map(|c| {
+            bounds.iter().copied().min_by(|a, b| {
+                (a.position_m - c.position_m)
+                    .abs()
+                    .total_cmp(&(b.position_m - c.position_m).abs())
+            })
+        })
+        .collect();
+    table
+        .with(
+            words.column("truth_sigma_crb_", "_m"),
+            ColumnData::OptF64(
+                nearest
+                    .iter()
+                    .map(|b| b.map(|b| b.sigma_position_m))
+                    .collect(),
+            ),
+        )
+        .with(
+            "truth_sigma_crb_level_relative",
+            ColumnData::OptF64(
+                nearest
+                    .iter()
+                    .map(|b| b.map(|b| b.sigma_level_relative))
+                    .collect(),
+            ),
+        )
+        .with(
+            "within_goal",
+            ColumnData::Bool(
+                cs.iter()
+                    .zip(&nearest)
+                    .map(|(c, b)| {
+                        b.is_some_and(|b| (c.position_m - b.position_m).abs() <= b.goal_m)
+                    })
+                    .collect(),
+            ),
+        )
 }
 
 /// The contacts with their joint-fit intervals and, with a truth, the nearest true contact,
