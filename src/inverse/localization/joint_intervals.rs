@@ -49,6 +49,40 @@ pub(super) struct JointFit<'a, O: ContactOperator> {
     pub(super) free: usize,
 }
 
+impl<O: ContactOperator> JointFit<'_, O> {
+    /// Its problem with every unknown started at `estimate` (within its bounds).
+    pub(super) fn problem_at(&self, estimate: &[f64]) -> OutputErrorProblem<O> {
+        let unknowns = super::joint_fit::with_values(self.unknowns, estimate);
+        OutputErrorProblem::new(self.operator.clone(), self.data.clone(), unknowns)
+    }
+}
+
+/// The fit of `problem` (the joint fit's, started at its estimate) with contact `i`'s position
+/// held at `x` and every other unknown refitted with `iterations` steps; its estimate lacks
+/// that position.
+pub(super) fn held_fit<O: ContactOperator>(
+    joint: &JointFit<'_, O>,
+    problem: &OutputErrorProblem<O>,
+    i: usize,
+    x: f64,
+    iterations: u64,
+    settings: &LocalizationSettings,
+) -> crate::inverse::fit::FitReport {
+    let q = joint.free + 2 * i;
+    let mut op = joint.operator.clone();
+    op.set_value(op.contact_position(i), x);
+    let rest: Vec<Unknown<O::Parameter>> = problem
+        .unknowns
+        .iter()
+        .enumerate()
+        .filter(|&(j, _)| j != q)
+        .map(|(_, u)| *u)
+        .collect();
+    let start: Vec<f64> = rest.iter().map(|u| u.initial).collect();
+    let held = problem.with_operator(op).with_unknowns(rest);
+    fit_output_error(&held, &start, &settings.fit(iterations))
+}
+
 /// Adds the consider terms to `fit`'s intervals and replaces each contact's position interval
 /// by its hull with the profile's (module docs); returns the profiles.
 pub(super) fn joint_intervals<O: ContactOperator>(
@@ -58,16 +92,7 @@ pub(super) fn joint_intervals<O: ContactOperator>(
     settings: &LocalizationSettings,
 ) -> Vec<JointProfile> {
     let estimate: Vec<f64> = fit.estimates.iter().map(|e| e.estimate).collect();
-    let unknowns: Vec<Unknown<O::Parameter>> = joint
-        .unknowns
-        .iter()
-        .zip(&estimate)
-        .map(|(u, &v)| Unknown {
-            initial: v.clamp(u.lower, u.upper),
-            ..*u
-        })
-        .collect();
-    let problem = OutputErrorProblem::new(joint.operator.clone(), joint.data.clone(), unknowns);
+    let problem = joint.problem_at(&estimate);
     let z = normal_quantile(settings.confidence_level);
     let factor = fit.adequacy.as_ref().map_or(1.0, |a| a.interval_factor());
     if let Ok(shifts) = consider_shifts(&problem, &estimate, considered, settings) {
@@ -98,20 +123,7 @@ pub(super) fn joint_intervals<O: ContactOperator>(
     let fits: Vec<(usize, ProfilePoint)> = grids
         .par_iter()
         .map(|&(i, x)| {
-            let q = joint.free + 2 * i;
-            let mut op = joint.operator.clone();
-            op.set_value(op.contact_position(i), x);
-            let rest: Vec<Unknown<O::Parameter>> = problem
-                .unknowns
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != q)
-                .map(|(_, u)| *u)
-                .collect();
-            let start: Vec<f64> = rest.iter().map(|u| u.initial).collect();
-            let held = problem.with_operator(op).with_unknowns(rest);
-            let report =
-                fit_output_error(&held, &start, &settings.fit(settings.profile_iterations));
+            let report = held_fit(joint, &problem, i, x, settings.profile_iterations, settings);
             (
                 i,
                 ProfilePoint {

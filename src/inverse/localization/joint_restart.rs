@@ -22,7 +22,7 @@ use rayon::prelude::*;
 
 use super::fits::residual_variance;
 use super::joint_fit::{joint_problem, joint_refit, Context, Param, Refit, Restarted, Searched};
-use super::joint_intervals::{joint_intervals, JointFit};
+use super::joint_intervals::{held_fit, joint_intervals, JointFit};
 use super::settings::LocalizationSettings;
 use crate::forward::{ContactOperator, Unknown};
 use crate::inverse::estimation::{normal_quantile, EstimationIssue, EstimationReport};
@@ -36,7 +36,7 @@ pub(super) fn adequate<P>(fit: &EstimationReport<P>) -> bool {
 
 /// Whether a joint fit converged and explains the data.
 pub(super) fn explains<P: crate::forward::ModelParameter>(fit: &EstimationReport<P>) -> bool {
-    !fit.failed() && fit.adequacy.as_ref().is_some_and(|a| a.adequate())
+    !fit.failed() && adequate(fit)
 }
 
 /// The coarse profile of one contact more, for a k-contact fit that does not explain the data
@@ -138,37 +138,13 @@ fn coarse_restart<O: ContactOperator>(
                 .all(|j| (position(j) - x).abs() >= separation_m)
         })
         .collect();
-    let unknowns: Vec<Unknown<O::Parameter>> = joint
-        .unknowns
-        .iter()
-        .zip(estimate)
-        .map(|(u, &v)| Unknown {
-            initial: v.clamp(u.lower, u.upper),
-            ..*u
-        })
-        .collect();
-    let problem = OutputErrorProblem::new(joint.operator.clone(), joint.data.clone(), unknowns);
+    let problem = joint.problem_at(estimate);
     let held: Vec<(Restart, bool)> = points
         .par_iter()
         .map(|&(i, x)| {
-            let q = joint.free + 2 * i;
-            let mut op = joint.operator.clone();
-            op.set_value(op.contact_position(i), x);
-            let rest: Vec<Unknown<O::Parameter>> = problem
-                .unknowns
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != q)
-                .map(|(_, u)| *u)
-                .collect();
-            let from: Vec<f64> = rest.iter().map(|u| u.initial).collect();
-            let fit = fit_output_error(
-                &problem.with_operator(op).with_unknowns(rest),
-                &from,
-                &settings.fit(settings.held_iterations),
-            );
+            let fit = held_fit(joint, &problem, i, x, settings.held_iterations, settings);
             let mut start = fit.estimate.clone();
-            start.insert(q, x);
+            start.insert(joint.free + 2 * i, x);
             let ok = fit.cost.is_finite() && start.len() == estimate.len();
             (
                 Restart {
@@ -248,7 +224,7 @@ fn stalled_but_adequate<P: crate::forward::ModelParameter>(fit: &EstimationRepor
             .iter()
             .filter(|i| i.is_failure())
             .all(|i| matches!(i, EstimationIssue::FitNotConverged(_)))
-        && fit.adequacy.as_ref().is_some_and(|a| a.adequate())
+        && adequate(fit)
 }
 
 /// A stalled joint fit ([`stalled_but_adequate`]) decided by its contacts' misfit profiles
