@@ -103,6 +103,11 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
             loc.replace("[localization]\n", "[localization]\njoint_restarts = 9\n"),
             vec!["localization.joint_restarts", "0..=5"],
         ),
+        (
+            "truth_bound_budget_too_small",
+            loc.replace("[localization]\n", "[localization]\ntruth_bound_max_steps = 10\n"),
+            vec!["localization.truth_bound_max_steps", "100..=100000000"],
+        ),
     ];
     for (tag, text, needles) in cases {
         let p = scratch_study(tag, &text);

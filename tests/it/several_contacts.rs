@@ -11,6 +11,15 @@ use drillprobe::study::Study;
 
 use crate::plant_seam::{column, study};
 
+/// A text column of the `contacts` table.
+fn text(out: &drillprobe::study::output::StudyOutput, name: &str) -> Vec<String> {
+    let t = out.tables.iter().find(|t| t.name == "contacts").unwrap();
+    match &t.columns.iter().find(|(n, _)| n == name).unwrap().1 {
+        drillprobe::record::ColumnData::Str(v) => v.clone(),
+        _ => panic!("contacts.{name} is not text"),
+    }
+}
+
 fn localize(s: &Study) -> drillprobe::study::output::StudyOutput {
     let StudySpec::ContactLocalization(spec) = &s.spec else {
         panic!("a contact localization")
@@ -69,6 +78,42 @@ fn two_contacts_are_counted_and_located() {
             crb[k]
         );
         assert_eq!(within[k], 1.0, "contact {k}");
+    }
+    assert_eq!(text(&out, "truth_crb_model"), ["truth", "truth"]);
+    // the same record where the truth's solve is too costly to bound (a budget below what it
+    // needs, as for the chattering truths of the Monte Carlos): the bound is taken on the
+    // estimator's model at the truth, the table and the notes say so, it agrees with the truth
+    // model's within 10 % (0.6–1.0 % on this record), and the errors are within its goal
+    let capped = localize(&study(
+        "studies/several_contacts.toml",
+        &[(
+            "[localization]\n",
+            "[localization]\ntruth_bound_max_steps = 100\n",
+        )],
+    ));
+    assert_eq!(
+        text(&capped, "truth_crb_model"),
+        ["estimator at the truth", "estimator at the truth"]
+    );
+    assert!(
+        capped
+            .notes
+            .iter()
+            .any(|n| n.contains("estimator's model at the truth")),
+        "{:?}",
+        capped.notes
+    );
+    let on_estimator = column(&capped, "contacts", "truth_sigma_crb_position_m");
+    let within_estimator = column(&capped, "contacts", "within_goal");
+    for k in 0..2 {
+        let ratio = on_estimator[k] / crb[k];
+        assert!(
+            (0.9..1.1).contains(&ratio),
+            "contact {k}: σ_CRB {} on the estimator, {} on the truth",
+            on_estimator[k],
+            crb[k]
+        );
+        assert_eq!(within_estimator[k], 1.0, "contact {k}");
     }
     // each contact's misfit profile with the others refitted: lowest at its estimate, rising
     // on both sides past χ²₁(95 %) = 3.84, its χ²₁ set inside the reported interval

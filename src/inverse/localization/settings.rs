@@ -249,6 +249,12 @@ pub struct LocalizationSettings {
     /// search goes on without that candidate, instead of integrating to the operator's limit.
     #[serde(default = "default_further_max_steps")]
     pub further_max_steps: usize,
+    /// With a generated truth and several contacts, the step budget of the truth's sensitivity
+    /// solve for the joint Cramér–Rao bound at the truth: a truth whose contact chatters
+    /// between stick and slip needs millions, and the bound is then taken on the estimator's
+    /// model at the truth instead (the `contacts` table's `truth_crb_model` says which).
+    #[serde(default = "default_truth_bound_max_steps")]
+    pub truth_bound_max_steps: usize,
     /// The floor this run applies (set by sequential detection for its searches; 0 in a
     /// single localization).
     #[serde(skip)]
@@ -266,6 +272,10 @@ fn default_further_profile_floor() -> f64 {
 
 fn default_further_max_steps() -> usize {
     50_000
+}
+
+fn default_truth_bound_max_steps() -> usize {
+    300_000
 }
 
 fn default_max_contacts() -> usize {
@@ -399,6 +409,7 @@ impl Default for LocalizationSettings {
             joint_restarts: default_joint_restarts(),
             further_profile_floor: default_further_profile_floor(),
             further_max_steps: default_further_max_steps(),
+            truth_bound_max_steps: default_truth_bound_max_steps(),
             profile_floor: 0.0,
             point_estimates_only: false,
         }
@@ -444,6 +455,9 @@ impl LocalizationSettings {
         }
         if !(1_000..=100_000_000).contains(&self.further_max_steps) {
             return err("further_max_steps", "must lie in 1000..=100000000");
+        }
+        if !(100..=100_000_000).contains(&self.truth_bound_max_steps) {
+            return err("truth_bound_max_steps", "must lie in 100..=100000000");
         }
         if !(self.range[0] > 0.0 && self.range[0] < self.range[1] && self.range[1] < 1.0) {
             return err("range", "need 0 < range[0] < range[1] < 1 (fractions of l)");

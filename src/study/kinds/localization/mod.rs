@@ -88,7 +88,8 @@ pub fn run<P: Plant>(
             );
             let free: Vec<_> = found.runs[0].nuisance.iter().map(|u| u.parameter).collect();
             let goal_m = words.goal_fraction * plant.length_m();
-            let bounds = joint_truth_information(&plant, spec, &record, &free, goal_m, &mut out);
+            let bounds =
+                joint_truth_information(&plant, &estimator, spec, &record, &free, goal_m, &mut out);
             several::write_count(
                 &words,
                 &found,
@@ -198,20 +199,17 @@ fn calibration<P: Plant>(
     }))
 }
 
-/// The information limit of this case: the Cramér–Rao bound of the truth at its first contact,
-/// paying for the nuisance the localization estimated (synthetic data with a contact only).
-/// The steps the truth's sensitivity solve of the joint bound may take: a truth whose contact
-/// chatters between stick and slip needs millions, and its bound is then skipped with the
-/// reason rather than waited for.
-const JOINT_BOUND_MAX_STEPS: usize = 300_000;
-
-/// The joint Cramér–Rao bound at the truth of a record with several contacts (the truth model
-/// with all of them; every position and level and the nuisance `free` estimated): per true
-/// contact (position, σ_CRB of the position [m], σ_CRB of the level relative). None without a
-/// generated truth, or where the bound fails (a warning says why). `goal_m`: the position goal
-/// as a length (goal fraction × length), each contact's max(goal_m, 3 σ_CRB).
+/// The joint Cramér–Rao bound at the truth of a record with several contacts (every position
+/// and level and the nuisance `free` estimated): per true contact (position, σ_CRB of the
+/// position [m], σ_CRB of the level relative, the model it was taken on). Taken on the truth
+/// model with all of them; where that solve fails (a truth that chatters past the settings'
+/// `truth_bound_max_steps`), on the estimator's model at the truth (its contacts at the true
+/// positions and levels, its nuisance at the truth's values), and a note says so. None without
+/// a generated truth, or where both fail (a warning says why). `goal_m`: the position goal as
+/// a length (goal fraction × length), each contact's max(goal_m, 3 σ_CRB).
 fn joint_truth_information<P: Plant>(
     plant: &P,
+    estimator: &P::Operator,
     spec: &LocalizeSpec<P::Sections>,
     record: &PlantRecord<P>,
     free: &[<P::Sections as PlantSections>::Parameter],
@@ -230,41 +228,100 @@ fn joint_truth_information<P: Plant>(
     if truths.is_empty() {
         return None;
     }
-    let failed = |out: &mut StudyOutput, e: String| {
-        out.warnings.push(format!(
-            "the joint Cramér–Rao bound of the truth's contacts failed: {e}"
-        ));
-        None
-    };
-    let mut op = match plant.truth_operator(&record.protocol, &truths) {
+    let truth = match plant.truth_operator(&record.protocol, &truths) {
         Ok(op) => op,
-        Err(e) => return failed(out, e.to_string()),
+        Err(e) => {
+            out.warnings.push(format!(
+                "the joint Cramér–Rao bound of the truth's contacts failed: {e}"
+            ));
+            return None;
+        }
     };
-    op.limit_steps(JOINT_BOUND_MAX_STEPS);
+    let sigmas = channel_sigmas(&record.data);
+    let mut capped = truth.clone();
+    let cap = spec.localization.truth_bound_max_steps;
+    capped.limit_steps(cap);
+    let on_truth = joint_bound(
+        &capped,
+        0,
+        truths.len(),
+        free,
+        &sigmas,
+        goal_m,
+        BOUND_ON_TRUTH,
+    );
+    let truth_failure = match on_truth {
+        Ok(b) => return Some(b),
+        Err(e) => e,
+    };
+    let mut at_truth = estimator.clone();
+    for &p in free {
+        at_truth.set_value(p, truth.value(p));
+    }
+    let first = at_truth.contact_count();
+    for t in &truths {
+        at_truth.add_contact(t.coordinate_m, t.level_n_m);
+    }
+    match joint_bound(
+        &at_truth,
+        first,
+        truths.len(),
+        free,
+        &sigmas,
+        goal_m,
+        BOUND_ON_ESTIMATOR,
+    ) {
+        Ok(b) => {
+            out.notes.push(format!(
+                "the joint Cramér–Rao bound is taken on the estimator's model at the truth: the truth model's failed ({truth_failure}; its solve is capped at {cap} steps)"
+            ));
+            Some(b)
+        }
+        Err(e) => {
+            out.warnings.push(format!(
+                "the joint Cramér–Rao bound of the truth's contacts failed: on the truth model {truth_failure} (its solve is capped at {cap} steps), on the estimator's model at the truth {e}"
+            ));
+            None
+        }
+    }
+}
+
+/// The model a joint bound was taken on: the truth's.
+const BOUND_ON_TRUTH: &str = "truth";
+/// The model a joint bound was taken on: the estimator's, at the truth.
+const BOUND_ON_ESTIMATOR: &str = "estimator at the truth";
+
+/// The joint bound of `op`'s contacts `first..first + count` (position and level each) and
+/// `free`, per contact, taken on `model`.
+fn joint_bound<O: ContactOperator>(
+    op: &O,
+    first: usize,
+    count: usize,
+    free: &[O::Parameter],
+    sigmas: &[(crate::forward::Channel, f64)],
+    goal_m: f64,
+    model: &'static str,
+) -> Result<Vec<several::ContactBound>, String> {
     let mut wrt = Vec::new();
-    for i in 0..truths.len() {
+    for i in first..first + count {
         wrt.push(op.contact_position(i));
         wrt.push(op.contact_level(i));
     }
     wrt.extend_from_slice(free);
-    match cramer_rao(&op, &channel_sigmas(&record.data), &wrt) {
-        Ok(c) => Some(
-            (0..truths.len())
-                .map(|i| several::ContactBound {
-                    position_m: op.value(op.contact_position(i)),
-                    sigma_position_m: c.std[2 * i],
-                    sigma_level_relative: c.std[2 * i + 1] / op.value(op.contact_level(i)),
-                    goal_m: goal_m.max(3.0 * c.std[2 * i]),
-                })
-                .collect(),
-        ),
-        Err(e) => failed(
-            out,
-            format!("{e} (the truth's solve is capped at {JOINT_BOUND_MAX_STEPS} steps)"),
-        ),
-    }
+    let c = cramer_rao(op, sigmas, &wrt).map_err(|e| e.to_string())?;
+    Ok((0..count)
+        .map(|k| several::ContactBound {
+            position_m: op.value(op.contact_position(first + k)),
+            sigma_position_m: c.std[2 * k],
+            sigma_level_relative: c.std[2 * k + 1] / op.value(op.contact_level(first + k)),
+            goal_m: goal_m.max(3.0 * c.std[2 * k]),
+            model,
+        })
+        .collect())
 }
 
+/// The information limit of this case: the Cramér–Rao bound of the truth at its first contact,
+/// paying for the nuisance the localization estimated (synthetic data with a contact only).
 fn truth_information<P: Plant>(
     plant: &P,
     spec: &LocalizeSpec<P::Sections>,

@@ -162,6 +162,8 @@ pub struct ContactBound {
     pub sigma_level_relative: f64,
     /// The position goal there: max(goal fraction × length, 3 σ_CRB) [m].
     pub goal_m: f64,
+    /// The model the bound was taken on (the truth's, or the estimator's at the truth).
+    pub model: &'static str,
 }
 
 /// `table` with, per reported contact, the joint σ_CRB of the nearest true contact and whether
@@ -198,6 +200,15 @@ fn with_bounds(
                 nearest
                     .iter()
                     .map(|b| b.map(|b| b.sigma_level_relative))
+                    .collect(),
+            ),
+        )
+        .with(
+            "truth_crb_model",
+            ColumnData::Str(
+                nearest
+                    .iter()
+                    .map(|b| b.map_or("", |b| b.model).to_string())
                     .collect(),
             ),
         )
