@@ -53,6 +53,20 @@ pub(crate) fn column(out: &StudyOutput, table: &str, name: &str) -> Vec<f64> {
     }
 }
 
+/// A text column of an output table.
+pub(crate) fn text_column(out: &StudyOutput, table: &str, name: &str) -> Vec<String> {
+    let t = out
+        .tables
+        .iter()
+        .find(|t| t.name == table)
+        .unwrap_or_else(|| panic!("no table {table}"));
+    match t.columns.iter().find(|(n, _)| n == name) {
+        Some((_, ColumnData::Str(v))) => v.clone(),
+        Some(_) => panic!("{table}.{name} is not text"),
+        None => panic!("{table}: no column {name}"),
+    }
+}
+
 /// The table written as CSV into `dir`, its path.
 fn write_csv(table: &Table, dir: &Path) -> PathBuf {
     table.write(dir).unwrap();

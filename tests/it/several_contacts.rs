@@ -9,16 +9,7 @@ use drillprobe::study::plant::string::StringPlant;
 use drillprobe::study::spec::StudySpec;
 use drillprobe::study::Study;
 
-use crate::plant_seam::{column, study};
-
-/// A text column of the `contacts` table.
-fn text(out: &drillprobe::study::output::StudyOutput, name: &str) -> Vec<String> {
-    let t = out.tables.iter().find(|t| t.name == "contacts").unwrap();
-    match &t.columns.iter().find(|(n, _)| n == name).unwrap().1 {
-        drillprobe::record::ColumnData::Str(v) => v.clone(),
-        _ => panic!("contacts.{name} is not text"),
-    }
-}
+use crate::plant_seam::{column, study, text_column};
 
 fn localize(s: &Study) -> drillprobe::study::output::StudyOutput {
     let StudySpec::ContactLocalization(spec) = &s.spec else {
@@ -79,7 +70,10 @@ fn two_contacts_are_counted_and_located() {
         );
         assert_eq!(within[k], 1.0, "contact {k}");
     }
-    assert_eq!(text(&out, "truth_crb_model"), ["truth", "truth"]);
+    assert_eq!(
+        text_column(&out, "contacts", "truth_crb_model"),
+        ["truth", "truth"]
+    );
     // the same record where the truth's solve is too costly to bound (a budget below what it
     // needs, as for the chattering truths of the Monte Carlos): the bound is taken on the
     // estimator's model at the truth, the table and the notes say so, it agrees with the truth
@@ -92,7 +86,7 @@ fn two_contacts_are_counted_and_located() {
         )],
     ));
     assert_eq!(
-        text(&capped, "truth_crb_model"),
+        text_column(&capped, "contacts", "truth_crb_model"),
         ["estimator at the truth", "estimator at the truth"]
     );
     assert!(

@@ -228,7 +228,7 @@ fn joint_truth_information<P: Plant>(
     if truths.is_empty() {
         return None;
     }
-    let truth = match plant.truth_operator(&record.protocol, &truths) {
+    let mut truth = match plant.truth_operator(&record.protocol, &truths) {
         Ok(op) => op,
         Err(e) => {
             out.warnings.push(format!(
@@ -238,18 +238,9 @@ fn joint_truth_information<P: Plant>(
         }
     };
     let sigmas = channel_sigmas(&record.data);
-    let mut capped = truth.clone();
     let cap = spec.localization.truth_bound_max_steps;
-    capped.limit_steps(cap);
-    let on_truth = joint_bound(
-        &capped,
-        0,
-        truths.len(),
-        free,
-        &sigmas,
-        goal_m,
-        BOUND_ON_TRUTH,
-    );
+    truth.limit_steps(cap);
+    let on_truth = joint_bound(&truth, truths.len(), free, &sigmas, goal_m, BOUND_ON_TRUTH);
     let truth_failure = match on_truth {
         Ok(b) => return Some(b),
         Err(e) => e,
@@ -258,13 +249,11 @@ fn joint_truth_information<P: Plant>(
     for &p in free {
         at_truth.set_value(p, truth.value(p));
     }
-    let first = at_truth.contact_count();
     for t in &truths {
         at_truth.add_contact(t.coordinate_m, t.level_n_m);
     }
     match joint_bound(
         &at_truth,
-        first,
         truths.len(),
         free,
         &sigmas,
@@ -291,17 +280,17 @@ const BOUND_ON_TRUTH: &str = "truth";
 /// The model a joint bound was taken on: the estimator's, at the truth.
 const BOUND_ON_ESTIMATOR: &str = "estimator at the truth";
 
-/// The joint bound of `op`'s contacts `first..first + count` (position and level each) and
-/// `free`, per contact, taken on `model`.
+/// The joint bound of `op`'s last `count` contacts (the ones added for the truth; position
+/// and level each) and `free`, per contact, taken on `model`.
 fn joint_bound<O: ContactOperator>(
     op: &O,
-    first: usize,
     count: usize,
     free: &[O::Parameter],
     sigmas: &[(crate::forward::Channel, f64)],
     goal_m: f64,
     model: &'static str,
 ) -> Result<Vec<several::ContactBound>, String> {
+    let first = op.contact_count() - count;
     let mut wrt = Vec::new();
     for i in first..first + count {
         wrt.push(op.contact_position(i));
