@@ -6,6 +6,10 @@
 //! H⁺ = Σ_{λ_i > cut·λ_max} v_i v_iᵀ / λ_i          (H = Σ λ_i v_i v_iᵀ, symmetric PSD)
 //! x  = Σ_{σ_i > cut·σ_max} v_i (u_iᵀ b) / σ_i      (A = U Σ Vᵀ)
 //! ```
+//!
+//! A damped least-squares problem [J; √μ I] h ≈ [−r; 0] has the singular values
+//! √(σ_i² + μ) and the right singular vectors of J, so one SVD of J answers it for every μ
+//! ([`DampedLeastSquares`]): the Levenberg–Marquardt trials of one Jacobian.
 
 use faer::{Mat, Side};
 
@@ -159,6 +163,77 @@ pub fn min_norm_solve(a: &Mat<f64>, b: &[f64], cut: f64) -> Result<Vec<f64>, Num
         }
     }
     Ok(x)
+}
+
+/// The thin SVD of a Jacobian J (m × n) with J's residual projections, for the minimum-norm
+/// solutions of [J; √μ I] h ≈ [−r; 0] at any damping μ:
+///
+/// ```text
+/// h(μ) = −Σ_{√(σ_i² + μ) > cut·√(σ_max² + μ)} σ_i (u_iᵀ r) / (σ_i² + μ) · v_i
+/// ```
+///
+/// which is [`min_norm_solve`] of the stacked system (its singular values √(σ_i² + μ), its
+/// left vectors [J v_i; √μ v_i] / √(σ_i² + μ)); directions with σ_i = 0 (m < n) add nothing.
+#[derive(Debug, Clone)]
+pub struct DampedLeastSquares {
+    /// σ_i, one per column of `directions`.
+    singular_values: Vec<f64>,
+    /// u_iᵀ r.
+    projections: Vec<f64>,
+    /// v_i (n × k).
+    directions: Mat<f64>,
+}
+
+impl DampedLeastSquares {
+    /// Decomposes J (`jac[row][parameter]`) and projects r on its left singular vectors.
+    pub fn new(jac: &[Vec<f64>], r: &[f64]) -> Result<Self, NumericalError> {
+        let (m, n) = (r.len(), jac.first().map_or(0, |row| row.len()));
+        let a = Mat::from_fn(m, n, |i, q| jac[i][q]);
+        let svd = a.thin_svd().map_err(|e| {
+            NumericalError::new("singular value decomposition", format!("faer: {e:?}"))
+        })?;
+        let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
+        let k = s.nrows();
+        let singular_values: Vec<f64> = (0..k).map(|i| s[i]).collect();
+        if singular_values.iter().any(|v| !v.is_finite()) {
+            return Err(NumericalError::new(
+                "singular value decomposition",
+                "non-finite singular values",
+            ));
+        }
+        let projections = (0..k)
+            .map(|i| (0..m).map(|row| u[(row, i)] * r[row]).sum())
+            .collect();
+        Ok(Self {
+            singular_values,
+            projections,
+            directions: v.to_owned(),
+        })
+    }
+
+    /// h(μ), with singular values of the stacked system at or below `cut` times its largest
+    /// dropped.
+    pub fn step(&self, mu: f64, cut: f64) -> Vec<f64> {
+        let n = self.directions.nrows();
+        let largest = self.singular_values.iter().fold(0.0f64, |m, &s| m.max(s));
+        let threshold = cut * (largest * largest + mu).sqrt();
+        let mut h = vec![0.0; n];
+        for (i, (&sigma, &projection)) in self
+            .singular_values
+            .iter()
+            .zip(&self.projections)
+            .enumerate()
+        {
+            let damped = sigma * sigma + mu;
+            if damped.sqrt() > threshold && sigma > 0.0 {
+                let coef = -sigma * projection / damped;
+                for (q, hq) in h.iter_mut().enumerate() {
+                    *hq += coef * self.directions[(q, i)];
+                }
+            }
+        }
+        h
+    }
 }
 
 /// Negative pivots of the LDLᵀ factorization of the symmetric tridiagonal matrix with

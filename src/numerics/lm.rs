@@ -2,7 +2,8 @@
 //! `Operator<Output = residuals> + Jacobian` problem. Cost = ½‖r‖².
 //!
 //! ```text
-//! δ = −(JᵀJ + μI)⁺ Jᵀr       (truncated SVD of [J; √μ I], faer; steps capped at 2 per component)
+//! δ = −(JᵀJ + μI)⁺ Jᵀr       (truncated SVD of [J; √μ I], from one SVD of J per Jacobian,
+//!                              faer; steps capped at 2 per component)
 //! ```
 //! Two damping strategies: `Nielsen` (the estimators' default; μ₀ = τ max diag(JᵀJ), and with
 //! the gain ratio ρ = actual / predicted decrease, an accepted step sets
@@ -27,10 +28,9 @@ use argmin::core::{
     Error as ArgminError, IterState, Jacobian, Operator, Problem, Solver, State, TerminationReason,
     KV,
 };
-use faer::Mat;
 use serde::{Deserialize, Serialize};
 
-use super::linalg::min_norm_solve;
+use super::linalg::DampedLeastSquares;
 
 /// How the damping μ adapts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -242,43 +242,31 @@ fn first_order_optimality(jac: &[Vec<f64>], r: &[f64], cost: f64, n: usize) -> f
 }
 
 impl MinNormLevenbergMarquardt {
-    /// The minimum-norm step of the damped least squares [J; √μ I] h = [−r; 0], kept inside
-    /// the trust region (at most a factor e² per parameter: the parameters are logarithms),
-    /// and its predicted decrease of the linear model ½‖r‖² − ½‖r + J h‖².
+    /// The minimum-norm step of the damped least squares [J; √μ I] h = [−r; 0] (`system`: J's
+    /// SVD), kept inside the trust region (at most a factor e² per parameter: the parameters
+    /// are logarithms), and its predicted decrease of the linear model ½‖r‖² − ½‖r + J h‖².
     fn damped_step(
         &self,
+        system: &DampedLeastSquares,
         jac: &[Vec<f64>],
         r: &[f64],
         cost: f64,
         mu: f64,
-        n: usize,
-    ) -> Result<(Vec<f64>, f64), ArgminError> {
-        let m = r.len();
-        let a = Mat::from_fn(m + n, n, |i, q| {
-            if i < m {
-                jac[i][q]
-            } else if i - m == q {
-                mu.sqrt()
-            } else {
-                0.0
-            }
-        });
-        let rhs: Vec<f64> = (0..m + n)
-            .map(|i| if i < m { -r[i] } else { 0.0 })
-            .collect();
-        let mut step = min_norm_solve(&a, &rhs, self.settings.svd_cut)
-            .map_err(|e| ArgminError::msg(e.to_string()))?;
+    ) -> (Vec<f64>, f64) {
+        let mut step = system.step(mu, self.settings.svd_cut);
         let largest = step.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         if largest > 2.0 {
             step.iter_mut().for_each(|v| *v *= 2.0 / largest);
         }
-        let linear: f64 = (0..m)
-            .map(|i| {
-                let v = r[i] + (0..n).map(|q| jac[i][q] * step[q]).sum::<f64>();
+        let linear: f64 = jac
+            .iter()
+            .zip(r)
+            .map(|(row, ri)| {
+                let v = ri + row.iter().zip(&step).map(|(j, h)| j * h).sum::<f64>();
                 v * v
             })
             .sum();
-        Ok((step, cost - 0.5 * linear))
+        (step, cost - 0.5 * linear)
     }
 }
 
@@ -362,9 +350,11 @@ where
             self.scaled = true;
         }
         let mut accepted = None;
+        let system =
+            DampedLeastSquares::new(&jac, &r).map_err(|e| ArgminError::msg(e.to_string()))?;
         for attempt in 0..60 {
             let mu = self.damping;
-            let (step, predicted) = self.damped_step(&jac, &r, cost, mu, n)?;
+            let (step, predicted) = self.damped_step(&system, &jac, &r, cost, mu);
             // after a rejection, a damped step that would gain less than the noise floor even
             // if the model were exact is not worth a solve: no step decreases the cost by what
             // the data can tell (on a misfit made rough by the solver's tolerance, ever smaller

@@ -462,6 +462,54 @@ fn the_pseudo_inverse_is_the_minimum_norm_solution_and_names_the_null_space() {
 }
 
 #[test]
+fn one_svd_of_the_jacobian_gives_the_damped_step_of_the_stacked_system_at_every_damping() {
+    use drillprobe::numerics::linalg::{min_norm_solve, DampedLeastSquares};
+    // over-determined (5 × 3, full rank), rank-deficient (5 × 3, column 3 = column 1 + column 2)
+    // and under-determined (2 × 4) Jacobians
+    let full: Vec<Vec<f64>> = (0..5)
+        .map(|i| {
+            let t = i as f64;
+            vec![1.0 + t, (0.7 * t).sin(), 1.0 / (1.0 + t * t)]
+        })
+        .collect();
+    let deficient: Vec<Vec<f64>> = full
+        .iter()
+        .map(|row| vec![row[0], row[1], row[0] + row[1]])
+        .collect();
+    let wide = vec![vec![1.0, 2.0, 0.5, -1.0], vec![0.3, -0.2, 1.5, 0.8]];
+    for jac in [full, deficient, wide] {
+        let (m, n) = (jac.len(), jac[0].len());
+        let r: Vec<f64> = (0..m).map(|i| 0.5 - (1.3 * i as f64).cos()).collect();
+        let system = DampedLeastSquares::new(&jac, &r).unwrap();
+        for mu in [0.0f64, 1e-6, 1e-2, 1.0, 1e3] {
+            let stacked = faer::Mat::from_fn(m + n, n, |i, q| {
+                if i < m {
+                    jac[i][q]
+                } else if i - m == q {
+                    mu.sqrt()
+                } else {
+                    0.0
+                }
+            });
+            let rhs: Vec<f64> = (0..m + n)
+                .map(|i| if i < m { -r[i] } else { 0.0 })
+                .collect();
+            let expected = min_norm_solve(&stacked, &rhs, 1e-10).unwrap();
+            let step = system.step(mu, 1e-10);
+            // to rounding: a numerically zero σ (the rank-deficient J, ~1e-16 σ_max) enters
+            // both as σ (uᵀr) / μ, its rounding amplified by 1/μ at small damping
+            let scale = expected.iter().fold(1e-300f64, |a, v| a.max(v.abs()));
+            for (a, b) in step.iter().zip(&expected) {
+                assert!(
+                    (a - b).abs() <= 1e-8 * scale,
+                    "μ = {mu}: {step:?} against {expected:?}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn a_quadratic_program_is_used_only_if_clarabel_solved_it() {
     use drillprobe::numerics::qp::{solve_qp, Constraint, QpTolerances};
     let p = faer::Mat::from_fn(1, 1, |_, _| 1.0);
