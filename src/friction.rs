@@ -92,7 +92,7 @@ impl Psi2 {
         let v = if a <= self.eta1 {
             -0.5 * a * a * a + 1.5 * a
         } else {
-            self.lambda_s + (self.b - self.lambda_s) * (-self.alpha_s * a).exp()
+            self.lambda_s + (self.b - self.lambda_s) * decay(self.alpha_s * a)
         };
         v.copysign(eta)
     }
@@ -103,13 +103,24 @@ impl Psi2 {
         if a <= self.eta1 {
             -1.5 * a * a + 1.5
         } else {
-            -self.alpha_s * (self.b - self.lambda_s) * (-self.alpha_s * a).exp()
+            -self.alpha_s * (self.b - self.lambda_s) * decay(self.alpha_s * a)
         }
     }
 
     /// Ψ2 and its slope together.
     pub fn value_and_slope(&self, eta: f64) -> (f64, f64) {
         (self.value(eta), self.slope(eta))
+    }
+}
+
+/// exp(−x), with the zero that exp returns below −746 given without calling it: the bench's
+/// speed scale ω0 = 1e-4 π rad/s puts a sliding bearing at αs ω/ω0 ~ 1e4, and libm's underflow
+/// path (which sets errno) is slow.
+fn decay(x: f64) -> f64 {
+    if x > 746.0 {
+        0.0
+    } else {
+        (-x).exp()
     }
 }
 

@@ -57,6 +57,9 @@ pub struct BandedFactors {
     /// 1 / U_kk (a solve's back substitution is a chain of dependent rows: a multiplication
     /// there is shorter than a division).
     inverse_diagonal: Vec<f64>,
+    /// U's row k right of the diagonal divided by U_kk, p + q per row (zero past column n):
+    /// the back substitution's chain of dependent rows then waits for one product per row.
+    scaled_upper: Vec<f64>,
     /// A zero pivot was met: the matrix is singular.
     singular: bool,
 }
@@ -135,6 +138,8 @@ impl BandedFactors {
         self.multipliers.clear();
         self.multipliers.resize(n * p, 0.0);
         self.inverse_diagonal.resize(n, 0.0);
+        self.scaled_upper.clear();
+        self.scaled_upper.resize(n * (p + q), 0.0);
         for k in 0..n {
             let last_row = (k + p).min(n - 1);
             let last_col = (k + p + q).min(n - 1);
@@ -160,7 +165,14 @@ impl BandedFactors {
             let (above, below) = lu.split_at_mut((k + 1) * n);
             let pivot_row = &above[k * n + k..k * n + last_col + 1];
             let diagonal = pivot_row[0];
-            self.inverse_diagonal[k] = 1.0 / diagonal;
+            let inverse = 1.0 / diagonal;
+            self.inverse_diagonal[k] = inverse;
+            for (scaled, u) in self.scaled_upper[k * (p + q)..(k + 1) * (p + q)]
+                .iter_mut()
+                .zip(&pivot_row[1..])
+            {
+                *scaled = u * inverse;
+            }
             for (d, r) in (k + 1..=last_row).enumerate() {
                 let row = &mut below[(r - k - 1) * n..(r - k) * n];
                 let multiplier = row[k] / diagonal;
@@ -208,19 +220,23 @@ impl BandedFactors {
                 }
             }
         }
+        // x_k = x_k / U_kk − Σ_j (U_kj / U_kk) x_j, farthest column first: x_{k+1}, solved
+        // just before, enters last, so the chain of dependent rows waits for one product per
+        // row rather than for the whole row and a division
         for k in (0..n).rev() {
             let last = (k + p + q).min(n - 1);
-            let row = &self.lu[k * n + k + 1..k * n + last + 1];
+            let row = &self.scaled_upper[k * (p + q)..k * (p + q) + (last - k)];
+            let inverse = self.inverse_diagonal[k];
             let mut s = x[k];
-            for (u, xc) in row.iter().zip(&x[k + 1..=last]) {
+            for v in &mut s {
+                *v *= inverse;
+            }
+            for (u, xc) in row.iter().zip(&x[k + 1..=last]).rev() {
                 for w in 0..W {
                     s[w] -= u * xc[w];
                 }
             }
-            let inverse = self.inverse_diagonal[k];
-            for w in 0..W {
-                x[k][w] = s[w] * inverse;
-            }
+            x[k] = s;
         }
         for (xk, &i) in x.iter().zip(&self.order) {
             for (w, v) in xk.iter().enumerate() {

@@ -56,6 +56,31 @@ fn psi2_peaks_at_one_and_tends_to_lambda_s() {
 }
 
 #[test]
+fn the_exponential_branch_is_the_formula_on_both_sides_of_its_underflow() {
+    // exp(−αs η) underflows to 0 near αs η = 745: the law is λs + (B − λs) exp(−αs η) up to
+    // there and λs exactly (slope 0) beyond, with no jump
+    let psi = paper();
+    for eta in [
+        2.0,
+        50.0,
+        140.0,
+        700.0 / psi.alpha_s,
+        745.0 / psi.alpha_s,
+        1e4,
+        1e8,
+    ] {
+        let e = (-psi.alpha_s * eta).exp();
+        let value = psi.lambda_s + (psi.b - psi.lambda_s) * e;
+        let slope = -psi.alpha_s * (psi.b - psi.lambda_s) * e;
+        assert_eq!(psi.value(eta), value, "η = {eta}");
+        assert_eq!(psi.value(-eta), -value, "η = −{eta}");
+        assert_eq!(psi.slope(eta), slope, "η = {eta}");
+    }
+    assert_eq!(psi.value(1e6), psi.lambda_s);
+    assert_eq!(psi.slope(1e6), 0.0);
+}
+
+#[test]
 fn friction_torque_scales_with_level_and_speed() {
     let law = FrictionTorque::new(2.1678, 1e-4 * std::f64::consts::PI, paper()).unwrap();
     assert!((law.torque(1e-4 * std::f64::consts::PI) - 2.1678).abs() < 1e-12);
