@@ -43,6 +43,13 @@ pub struct EstimationSettings {
     /// The Levenberg–Marquardt solver.
     #[serde(default)]
     pub lm: LmSettings,
+    /// The solver's initial damping τ (in place of `lm.initial_damping`) when the fit starts
+    /// from a convex start that succeeded: τ = 1e-6 for a start believed close to the minimum,
+    /// 1e-3 otherwise (Madsen, Nielsen & Tingleff 2004, *Methods for non-linear least squares
+    /// problems*, §3.2). From the clamp test's convex start, τ = 1e-3 damps the weak bearings'
+    /// steps for six iterations before μ has fallen by 3⁶ (docs/benchmarks.md).
+    #[serde(default = "default_convex_start_damping")]
+    pub convex_start_damping: f64,
     /// Predicted Gauss–Newton gain in ½χ² below which a stopped fit is at the noise floor.
     #[serde(default = "super::fit::default_noise_floor_gain")]
     pub noise_floor_gain: f64,
@@ -77,6 +84,10 @@ fn default_chi2_threshold() -> f64 {
     super::adequacy::DEFAULT_CHI2_THRESHOLD
 }
 
+fn default_convex_start_damping() -> f64 {
+    1e-6
+}
+
 fn default_iterations() -> u64 {
     30
 }
@@ -104,6 +115,7 @@ impl Default for EstimationSettings {
             max_iterations: default_iterations(),
             equation_error_rounds: default_rounds(),
             lm: LmSettings::default(),
+            convex_start_damping: default_convex_start_damping(),
             noise_floor_gain: super::fit::default_noise_floor_gain(),
             confidence_level: default_confidence(),
             eigenvalue_cut: default_eigenvalue_cut(),
@@ -122,6 +134,15 @@ impl EstimationSettings {
         self.lm
             .validate()
             .map_err(|(k, r)| (format!("lm.{k}"), r))?;
+        if !(self.convex_start_damping > 0.0 && self.convex_start_damping <= 1.0) {
+            return Err((
+                "convex_start_damping".into(),
+                format!(
+                    "{} must lie in (0, 1] (a relative damping: 1e-6 close to the minimum, 1 far)",
+                    self.convex_start_damping
+                ),
+            ));
+        }
         if self.max_iterations == 0 {
             return Err(("max_iterations".into(), "must be > 0".into()));
         }
@@ -515,8 +536,13 @@ pub fn estimate<O: ForwardOperator>(
     if settings.scan_points >= 2 && !unknowns.is_empty() && unknowns.len() <= 2 {
         start = scan_start(&problem, &unknowns, &start, settings.scan_points);
     }
-    // 2. output-error fit
-    let fit = fit_output_error(&problem, &start, &settings.fit());
+    // 2. output-error fit, less damped from a convex start that succeeded (and was not
+    // replaced by the scan's grid point)
+    let mut fit_settings = settings.fit();
+    if start == convex_start && convex_rounds.last().is_some_and(|r| r.outcome.is_ok()) {
+        fit_settings.lm.initial_damping = settings.convex_start_damping;
+    }
+    let fit = fit_output_error(&problem, &start, &fit_settings);
     if !fit.status.is_converged() {
         issues.push(EstimationIssue::FitNotConverged(fit.status.clone()));
     }

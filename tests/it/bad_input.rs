@@ -60,6 +60,7 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
     let fig2 = study_text("fig2_friction_law.toml");
     let fig3 = study_text("fig3_clamp_test.toml");
     let loc = study_text("contact_localization.toml");
+    let est = study_text("estimate_clamp_4v.toml");
     let over = |kv: &str| {
         t3.replacen(
             "[bench]\n",
@@ -102,6 +103,11 @@ fn every_bad_study_input_is_exit_code_2_naming_file_key_and_reason() {
             "too_many_joint_restarts",
             loc.replace("[localization]\n", "[localization]\njoint_restarts = 9\n"),
             vec!["localization.joint_restarts", "0..=5"],
+        ),
+        (
+            "convex_start_damping_zero",
+            est.replace("[estimation]\n", "[estimation]\nconvex_start_damping = 0.0\n"),
+            vec!["estimation.convex_start_damping", "(0, 1]"],
         ),
         (
             "truth_bound_budget_too_small",
