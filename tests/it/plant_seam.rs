@@ -32,8 +32,8 @@ pub(crate) fn study(shipped: &str, edits: &[(&str, &str)]) -> Study {
     Study::load_text(&path, text).unwrap()
 }
 
-/// A column of an output table as f64 (a Bool as 0/1).
-pub(crate) fn column(out: &StudyOutput, table: &str, name: &str) -> Vec<f64> {
+/// The data of column `name` of output table `table`.
+fn column_data<'a>(out: &'a StudyOutput, table: &str, name: &str) -> &'a ColumnData {
     let t = out
         .tables
         .iter()
@@ -44,7 +44,12 @@ pub(crate) fn column(out: &StudyOutput, table: &str, name: &str) -> Vec<f64> {
         .iter()
         .find(|(n, _)| n == name)
         .unwrap_or_else(|| panic!("{table}: no column {name}"));
-    match data {
+    data
+}
+
+/// A column of an output table as f64 (a Bool as 0/1).
+pub(crate) fn column(out: &StudyOutput, table: &str, name: &str) -> Vec<f64> {
+    match column_data(out, table, name) {
         ColumnData::F64(v) => v.clone(),
         ColumnData::OptF64(v) => v.iter().map(|x| x.unwrap_or(f64::NAN)).collect(),
         ColumnData::I64(v) => v.iter().map(|x| *x as f64).collect(),
@@ -55,15 +60,9 @@ pub(crate) fn column(out: &StudyOutput, table: &str, name: &str) -> Vec<f64> {
 
 /// A text column of an output table.
 pub(crate) fn text_column(out: &StudyOutput, table: &str, name: &str) -> Vec<String> {
-    let t = out
-        .tables
-        .iter()
-        .find(|t| t.name == table)
-        .unwrap_or_else(|| panic!("no table {table}"));
-    match t.columns.iter().find(|(n, _)| n == name) {
-        Some((_, ColumnData::Str(v))) => v.clone(),
-        Some(_) => panic!("{table}.{name} is not text"),
-        None => panic!("{table}: no column {name}"),
+    match column_data(out, table, name) {
+        ColumnData::Str(v) => v.clone(),
+        _ => panic!("{table}.{name} is not text"),
     }
 }
 
