@@ -1,17 +1,21 @@
 //! The finite-element chain of a string: linear two-node torsion elements per section with
 //! lumped (diagonal) mass, the top drive and concentrated inertias at nodes.
 //!
-//! **Mesh rule.** For a target of N elements over the measured depth D, section s of length
-//! L_s gets n_s = max(1, round(N L_s / D)) equal elements: every section boundary is a node,
-//! no element spans two sections, and the element length is within a factor of two of D/N
-//! (except a section shorter than D/(2N), which gets one element). A concentrated inertia sits
-//! at the nearest node. A tight spot at depth d inside element [x_e, x_e+1] is a point friction
-//! of the material point at d: it sees the interpolated speed ω(d) = (1 − w)ω_e + wω_{e+1},
-//! w = (d − x_e)/h, and its torque goes to the two nodes by the same shape functions (the
-//! consistent point load), so it breaks loose as one contact wherever it sits and its depth is
-//! a smooth parameter inside an element. (Sharing its *level* between the nodes instead makes
-//! two contacts that stick and slip apart: the misfit over depth then ripples on the element
-//! scale, measured in the field localization.)
+//! **Mesh rule.** For a target of N elements over the measured depth D, every section
+//! boundary and every tight spot is a node: a section is cut at the spots inside it, and a
+//! piece of length L gets max(1, round(N L / D)) equal elements. No element spans two
+//! sections, and the element length is within a factor of two of D/N (except a piece shorter
+//! than D/(2N), which gets one element). A concentrated inertia sits at the nearest node.
+//!
+//! **Tight spots.** A tight spot at depth d is a point friction of the material point at d.
+//! At its own node it holds that node, and its depth moves the nodes of its section at fixed
+//! element counts ([`MeshDerivative`]): the record is then smooth in d and converges in depth
+//! as the mesh is refined. (Inside an element, as the shape functions place it, ω(d) =
+//! (1 − w)ω_e + wω_{e+1}, w = (d − x_e)/h, and the consistent point load: a stuck spot then
+//! holds a mix of two nodes, and the misfit over depth has a spike at every node, 15 χ² units
+//! high on Well B at 120 elements, that moved the estimated depth by metres between meshes;
+//! docs/field.md.) A spot closer than a tenth of D/N to a section boundary or to another
+//! spot's node keeps that placement inside its element.
 //!
 //! Element e (length h, GJ, ρJ): stiffness GJ/h between its nodes, ρJh/2 of inertia at each.
 //! The lumped-mass frequencies converge to the exact ones from below, error O(h²)
@@ -65,8 +69,9 @@ pub struct StringChain {
     pub elements_per_section: Vec<usize>,
 }
 
-/// A tight spot on the chain: inside `element`, at the share `weight` = w of its lower node.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A tight spot on the chain: inside `element`, at the share `weight` = w of its lower node
+/// (0 or 1 where the mesh has a node at the spot).
+#[derive(Debug, Clone, PartialEq)]
 pub struct ChainSpot {
     /// Element e (nodes e, e+1).
     pub element: usize,
@@ -74,12 +79,43 @@ pub struct ChainSpot {
     pub weight: f64,
     /// Static level [N·m].
     pub level_n_m: f64,
+    /// Where the mesh has a node at the spot: how the chain's arrays move with its depth (the
+    /// spot's node carries the nodes of its section along); None where it sits inside an
+    /// element (then ∂/∂d moves its share w).
+    pub mesh_derivative: Option<MeshDerivative>,
+}
+
+/// ∂/∂d of the chain's arrays for a tight spot at a node, at fixed element counts (only the
+/// nodes and elements of the spot's section move).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshDerivative {
+    /// ∂k_e/∂d per element [N·m/rad/m].
+    pub stiffness: Vec<f64>,
+    /// ∂c_e/∂d of the internal damping η k_e per element [N·m·s/rad/m].
+    pub element_damping: Vec<f64>,
+    /// ∂M_i/∂d per node (string share and concentrated inertias) [kg·m²/m].
+    pub inertia: Vec<f64>,
+    /// ∂c_i/∂d of the node damping per node [N·m·s/rad/m].
+    pub node_damping: Vec<f64>,
+    /// ∂F_i/∂d of the node's static wall friction per node [N·m/m].
+    pub static_friction: Vec<f64>,
 }
 
 impl ChainSpot {
     /// ω(d) = (1 − w)ω_e + wω_{e+1}: the speed of the material point at the spot.
     pub fn speed(&self, omega: &[f64]) -> f64 {
         (1.0 - self.weight) * omega[self.element] + self.weight * omega[self.element + 1]
+    }
+
+    /// The nodes it loads: e where w < 1, e + 1 where w > 0.
+    pub fn loaded_nodes(&self) -> impl Iterator<Item = usize> {
+        [
+            (self.element, self.weight < 1.0),
+            (self.element + 1, self.weight > 0.0),
+        ]
+        .into_iter()
+        .filter(|&(_, loaded)| loaded)
+        .map(|(node, _)| node)
     }
 
     /// Adds `torque` acting at the spot to its two nodes, (1 − w) and w.
@@ -111,96 +147,66 @@ impl StringChain {
                 "a chain needs at least one element",
             ));
         }
-        let depth = string.measured_depth_m();
-        let bounds = string.section_boundaries_m();
-        let mut node_depth = vec![0.0];
-        let mut element_section = Vec::new();
-        let mut per_section = Vec::new();
-        for (k, s) in string.sections.iter().enumerate() {
-            let n = ((target_elements as f64 * s.length_m / depth).round() as usize).max(1);
-            per_section.push(n);
-            for e in 1..=n {
-                node_depth.push(if e == n {
-                    bounds[k + 1]
-                } else {
-                    bounds[k] + s.length_m * e as f64 / n as f64
-                });
-                element_section.push(k);
-            }
-        }
-        let n_nodes = node_depth.len();
-        let mut stiffness = Vec::with_capacity(n_nodes - 1);
-        let mut inertia = vec![0.0; n_nodes];
-        let mut friction = vec![0.0; n_nodes];
-        for e in 0..n_nodes - 1 {
-            let s = &string.sections[element_section[e]];
-            let (a, b) = (node_depth[e], node_depth[e + 1]);
-            let h = b - a;
-            stiffness.push(s.torsional_stiffness_n_m2() / h);
-            let half = 0.5 * s.inertia_per_length_kg_m() * h;
-            inertia[e] += half;
-            inertia[e + 1] += half;
-            // normal moment ∫φ N' r_o of the element's two hat functions φ (the consistent
-            // load of a distributed torque), 4-point Gauss on the survey
-            let (mid, rad) = (0.5 * (a + b), 0.5 * h);
-            for (x, w) in GAUSS4 {
-                let md = mid + rad * x;
-                let load = w
-                    * rad
-                    * string.normal_force_per_length_n_m(md)
-                    * 0.5
-                    * string.section_at(md).outer_diameter_m;
-                let upper = (b - md) / h;
-                friction[e] += upper * load;
-                friction[e + 1] += (1.0 - upper) * load;
-            }
-        }
-        let damping: Vec<f64> = inertia
+        let mesh = Mesh::new(string, target_elements);
+        let node_depth = mesh.node_depths(string, &[]);
+        // a concentrated inertia sits at the nearest node (kept there when a spot's node moves)
+        let inertia_nodes: Vec<usize> = string
+            .inertias
             .iter()
-            .map(|m| string.damping_rate_per_s * m)
+            .map(|c| nearest_node(&node_depth, c.measured_depth_m))
             .collect();
-        let element_damping = stiffness
-            .iter()
-            .map(|k| string.internal_damping_s * k)
-            .collect();
-        let nearest = |md: f64| {
-            node_depth
-                .iter()
-                .enumerate()
-                .min_by(|a, b| (a.1 - md).abs().total_cmp(&(b.1 - md).abs()))
-                .map(|(k, _)| k)
-                .unwrap_or(0)
-        };
-        for c in &string.inertias {
-            inertia[nearest(c.measured_depth_m)] += c.inertia_kg_m2;
-        }
+        let arrays = Assembly::new(string, &node_depth, &mesh.element_section, &inertia_nodes);
         let tight = string
             .tight_spots
             .iter()
-            .map(|t| {
-                let (element, weight) = element_share(&node_depth, t.measured_depth_m);
+            .enumerate()
+            .map(|(k, t)| {
+                let (element, mut weight) = element_share(&node_depth, t.measured_depth_m);
+                if mesh.spot_cut[k] {
+                    // the spot's node ends its element
+                    weight = weight.round();
+                }
+                let mesh_derivative = mesh.spot_cut[k].then(|| {
+                    // ∂/∂d of the assembly by central differences: the node positions are
+                    // linear in d at fixed element counts, the assembly smooth in them
+                    let step = 1e-3;
+                    let at = |delta: f64| {
+                        let mut moved = vec![0.0; string.tight_spots.len()];
+                        moved[k] = delta;
+                        let nodes = mesh.node_depths(string, &moved);
+                        Assembly::new(string, &nodes, &mesh.element_section, &inertia_nodes)
+                    };
+                    at(step).difference(&at(-step), 2.0 * step, string)
+                });
                 ChainSpot {
                     element,
                     weight,
                     level_n_m: t.level_n_m,
+                    mesh_derivative,
                 }
             })
             .collect();
-        let normal_moment = friction.clone();
         let mu = string.wall_friction.static_coefficient;
-        friction.iter_mut().for_each(|f| *f *= mu);
         Ok(Self {
             node_depth_m: node_depth,
-            element_stiffness_n_m: stiffness,
-            element_damping_n_m_s: element_damping,
-            element_section,
-            node_inertia_kg_m2: inertia,
+            element_damping_n_m_s: arrays
+                .stiffness
+                .iter()
+                .map(|k| string.internal_damping_s * k)
+                .collect(),
+            element_stiffness_n_m: arrays.stiffness,
+            element_section: mesh.element_section,
+            node_damping_n_m_s: arrays
+                .string_inertia
+                .iter()
+                .map(|m| string.damping_rate_per_s * m)
+                .collect(),
+            node_inertia_kg_m2: arrays.inertia,
             top_drive_inertia_kg_m2: string.top_drive.inertia_kg_m2,
-            node_damping_n_m_s: damping,
-            node_static_friction_n_m: friction,
+            node_static_friction_n_m: arrays.normal_moment.iter().map(|n| mu * n).collect(),
             tight_spots: tight,
-            node_normal_moment_n_m: normal_moment,
-            elements_per_section: per_section,
+            node_normal_moment_n_m: arrays.normal_moment,
+            elements_per_section: mesh.per_section,
         })
     }
 
@@ -294,6 +300,196 @@ impl StringChain {
         }
         d
     }
+}
+
+/// No piece of a section cut at a tight spot is shorter than this fraction of the target
+/// element length D/N: a spot closer to a section boundary or another spot's node sits inside
+/// its element by the shape functions instead (a shorter element would stiffen the chain
+/// beyond the explicit integrators' step).
+const MIN_PIECE_FRACTION: f64 = 0.1;
+
+/// A section boundary or a tight spot: where a piece of the mesh starts or ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Cut {
+    /// A section boundary at this depth [m].
+    Boundary(f64),
+    /// Tight spot k (at its depth, moved by the caller's offset).
+    Spot(usize),
+}
+
+/// The mesh's topology: pieces between cuts with their element counts.
+#[derive(Debug, Clone)]
+struct Mesh {
+    /// (start, end, elements, section) per piece, surface first.
+    pieces: Vec<(Cut, Cut, usize, usize)>,
+    element_section: Vec<usize>,
+    per_section: Vec<usize>,
+    /// Whether spot k has a node of its own.
+    spot_cut: Vec<bool>,
+}
+
+impl Mesh {
+    /// The mesh rule (module docs): every section boundary and every tight spot a node.
+    fn new(string: &DrillString, target_elements: usize) -> Self {
+        let depth = string.measured_depth_m();
+        let bounds = string.section_boundaries_m();
+        let min_piece = MIN_PIECE_FRACTION * depth / target_elements as f64;
+        let mut spot_cut = vec![false; string.tight_spots.len()];
+        let (mut pieces, mut element_section, mut per_section) = (vec![], vec![], vec![]);
+        for k in 0..string.sections.len() {
+            let (a, b) = (bounds[k], bounds[k + 1]);
+            let mut inside: Vec<(f64, usize)> = string
+                .tight_spots
+                .iter()
+                .enumerate()
+                .map(|(j, t)| (t.measured_depth_m, j))
+                .filter(|&(d, _)| d - a >= min_piece && b - d >= min_piece)
+                .collect();
+            inside.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let mut cuts = vec![(a, Cut::Boundary(a))];
+            for (d, j) in inside {
+                if d - cuts[cuts.len() - 1].0 >= min_piece {
+                    cuts.push((d, Cut::Spot(j)));
+                    spot_cut[j] = true;
+                }
+            }
+            cuts.push((b, Cut::Boundary(b)));
+            if let [.., (last_spot, Cut::Spot(j)), _] = cuts[..] {
+                if b - last_spot < min_piece {
+                    spot_cut[j] = false;
+                    cuts.remove(cuts.len() - 2);
+                }
+            }
+            let mut total = 0;
+            for w in cuts.windows(2) {
+                let n =
+                    ((target_elements as f64 * (w[1].0 - w[0].0) / depth).round() as usize).max(1);
+                pieces.push((w[0].1, w[1].1, n, k));
+                element_section.extend(std::iter::repeat_n(k, n));
+                total += n;
+            }
+            per_section.push(total);
+        }
+        Self {
+            pieces,
+            element_section,
+            per_section,
+            spot_cut,
+        }
+    }
+
+    /// Node depths with spot k at its depth + `moved[k]` (0 where `moved` is short), the
+    /// element counts fixed.
+    fn node_depths(&self, string: &DrillString, moved: &[f64]) -> Vec<f64> {
+        let at = |c: Cut| match c {
+            Cut::Boundary(x) => x,
+            Cut::Spot(j) => string.tight_spots[j].measured_depth_m + moved.get(j).unwrap_or(&0.0),
+        };
+        let mut nodes = vec![0.0];
+        for &(start, end, n, _) in &self.pieces {
+            let (a, b) = (at(start), at(end));
+            nodes.extend((1..=n).map(|e| {
+                if e == n {
+                    b
+                } else {
+                    a + (b - a) * e as f64 / n as f64
+                }
+            }));
+        }
+        nodes
+    }
+}
+
+/// The chain's arrays on given nodes.
+#[derive(Debug, Clone)]
+struct Assembly {
+    stiffness: Vec<f64>,
+    inertia: Vec<f64>,
+    string_inertia: Vec<f64>,
+    normal_moment: Vec<f64>,
+}
+
+impl Assembly {
+    /// Element e: stiffness GJ/h, ρJh/2 of inertia at each node, the normal moment
+    /// ∫φ N' r_o of its two hat functions φ (the consistent load of a distributed torque,
+    /// 4-point Gauss on the survey); concentrated inertias at `inertia_nodes`.
+    fn new(
+        string: &DrillString,
+        node_depth: &[f64],
+        element_section: &[usize],
+        inertia_nodes: &[usize],
+    ) -> Self {
+        let n_nodes = node_depth.len();
+        let mut stiffness = Vec::with_capacity(n_nodes - 1);
+        let mut inertia = vec![0.0; n_nodes];
+        let mut normal_moment = vec![0.0; n_nodes];
+        for e in 0..n_nodes - 1 {
+            let s = &string.sections[element_section[e]];
+            let (a, b) = (node_depth[e], node_depth[e + 1]);
+            let h = b - a;
+            stiffness.push(s.torsional_stiffness_n_m2() / h);
+            let half = 0.5 * s.inertia_per_length_kg_m() * h;
+            inertia[e] += half;
+            inertia[e + 1] += half;
+            let (mid, rad) = (0.5 * (a + b), 0.5 * h);
+            for (x, w) in GAUSS4 {
+                let md = mid + rad * x;
+                let load = w
+                    * rad
+                    * string.normal_force_per_length_n_m(md)
+                    * 0.5
+                    * string.section_at(md).outer_diameter_m;
+                let upper = (b - md) / h;
+                normal_moment[e] += upper * load;
+                normal_moment[e + 1] += (1.0 - upper) * load;
+            }
+        }
+        let string_inertia = inertia.clone();
+        for (c, &node) in string.inertias.iter().zip(inertia_nodes) {
+            inertia[node] += c.inertia_kg_m2;
+        }
+        Self {
+            stiffness,
+            inertia,
+            string_inertia,
+            normal_moment,
+        }
+    }
+
+    /// (self − other)/step, array by array, with the string's damping and friction scales.
+    fn difference(&self, other: &Self, step: f64, string: &DrillString) -> MeshDerivative {
+        let d = |a: &[f64], b: &[f64], scale: f64| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| scale * (x - y) / step)
+                .collect()
+        };
+        MeshDerivative {
+            stiffness: d(&self.stiffness, &other.stiffness, 1.0),
+            element_damping: d(&self.stiffness, &other.stiffness, string.internal_damping_s),
+            inertia: d(&self.inertia, &other.inertia, 1.0),
+            node_damping: d(
+                &self.string_inertia,
+                &other.string_inertia,
+                string.damping_rate_per_s,
+            ),
+            static_friction: d(
+                &self.normal_moment,
+                &other.normal_moment,
+                string.wall_friction.static_coefficient,
+            ),
+        }
+    }
+}
+
+/// The node nearest to a depth.
+fn nearest_node(node_depth: &[f64], md_m: f64) -> usize {
+    node_depth
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1 - md_m).abs().total_cmp(&(b.1 - md_m).abs()))
+        .map(|(k, _)| k)
+        .unwrap_or(0)
 }
 
 /// (element e, w) with node_depth[e] ≤ d ≤ node_depth[e+1] and w = (d − x_e)/h ∈ [0, 1].

@@ -103,7 +103,11 @@ impl ModalStringDynamics {
             .collect();
         let at =
             |x: f64| -> Vec<f64> { shapes.iter().map(|m| exact.mode_value_at(m, x)).collect() };
-        let chain = StringChain::new(string, quadrature_elements)?;
+        // the quadrature of the wall friction and damping: a mesh that does not move with the
+        // spots (their depth acts through the exact modes)
+        let mut wall_only = string.clone();
+        wall_only.tight_spots.clear();
+        let chain = StringChain::new(&wall_only, quadrature_elements)?;
         let points_m = chain.node_depth_m.clone();
         let point_modes: Vec<f64> = points_m.iter().flat_map(|&x| at(x)).collect();
         let depth = string.measured_depth_m();
@@ -240,7 +244,7 @@ impl SurfaceLoop for ModalStringDynamics {
         out[2 * k] = if integrating { -dw0 } else { 0.0 };
     }
 
-    fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+    fn parameter_derivative(&self, p: StringParameter, _t: f64, y: &[f64], out: &mut [f64]) {
         out.iter_mut().for_each(|o| *o = 0.0);
         let k = self.modes();
         let v = &y[k..2 * k];

@@ -23,7 +23,7 @@ pub trait SurfaceLoop: Clone + Send + Sync + 'static {
     /// J(t, y)·v.
     fn jacobian_times(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]);
     /// ∂f/∂p at (t, y).
-    fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]);
+    fn parameter_derivative(&self, p: StringParameter, t: f64, y: &[f64], out: &mut [f64]);
     /// The surface speed ω_0 (linear in y, so also its sensitivity from a state sensitivity).
     fn surface_speed(&self, y: &[f64]) -> f64;
     /// The drive torque [N·m].
@@ -73,7 +73,7 @@ pub(crate) fn generic_augmented_rhs<L: SurfaceLoop>(
     for (q, p) in params.iter().enumerate() {
         let block = &mut dsens[q * m..(q + 1) * m];
         model.jacobian_times(t, y, &sens[q * m..(q + 1) * m], block);
-        model.parameter_derivative(*p, y, &mut col);
+        model.parameter_derivative(*p, t, y, &mut col);
         for (o, c) in block.iter_mut().zip(&col) {
             *o += c;
         }

@@ -245,17 +245,18 @@ fn well_b_friction_estimate_recovers_the_wall_friction() {
     );
 }
 
-/// The information limit of a tight spot's depth, on a coarse truth and two depths: in steady
-/// rotation (every element sliding, a speed-independent friction) the surface signals do not
-/// see the depth (σ_CRB above the string's length, flagged not identifiable in the table); a
-/// start-up from rest does (σ_CRB below 1 % of the depth). With μ_s free the bound never
-/// shrinks.
+/// The information limit of a tight spot's depth, on the study's 160-element truth and two
+/// depths: in steady rotation (every element sliding, a speed-independent friction) the
+/// surface signals do not see the depth (σ_CRB above the string's length, flagged not
+/// identifiable in the table); a start-up from rest does (σ_CRB below 1 % of the depth). With
+/// μ_s free the bound never shrinks. (What steady rotation sees is the mesh moving with the
+/// spot's node: σ_CRB 0.5–1.3 km on 40 elements, 2.2–6.2 km on 80, 8.7–25 km on 160, growing
+/// as 1/h².)
 #[test]
 fn tight_spot_depth_is_seen_only_where_the_friction_changes() {
     let text =
         std::fs::read_to_string(repo().join("studies/field/well_b_tight_spot_information.toml"))
             .unwrap()
-            .replace("elements = 160", "elements = 40")
             .replace(
                 "depths_m = [300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0, 2400.0]",
                 "depths_m = [900.0, 1800.0]",

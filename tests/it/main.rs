@@ -11,6 +11,7 @@ mod design;
 mod estimation;
 mod field_model_form;
 mod field_operators;
+mod field_spot_mesh;
 mod field_string;
 mod field_studies;
 mod friction_law;

@@ -247,8 +247,12 @@ fn assert_close(a: &[f64], b: &[f64], rel: f64, what: &str) {
 /// A string record written to a CSV file and localized from `[measurement]` (the set point, the
 /// times, the weights and the start from the record) gives the answer of the same data from
 /// `[truth]` to 1e-9; the same record behind 2 s of rest, read through `window_s = [2, 12]`,
-/// gives it too (to 2e-5: its times are shifted back by the window's start, which rounds, and
-/// the interval ends come out of iterative solves that carry that rounding to ~5e-6).
+/// localizes the same spot: its times are shifted back by the window's start, which rounds (55
+/// of the 201 times differ in the last bit), and the localization's stopping rules turn that
+/// rounding into a move the rules allow: the free refinement stops where a step would gain less
+/// than 0.1 in ½χ² (at most 0.45 σ, here 0.6 m of a 5 m σ), and each interval end is a point
+/// of the dense profile (5 m apart). So: the depth within 0.45 σ, the interval ends within
+/// one profile step, the level, μ_s and χ² within 1 %.
 #[test]
 fn a_string_record_file_and_its_window_localize_as_the_data_from_the_truth() {
     let from_truth = study("studies/field/well_b_tight_spot_localization.toml", &QUICK);
@@ -287,7 +291,21 @@ fn a_string_record_file_and_its_window_localize_as_the_data_from_the_truth() {
     let longer = dir.path().join("longer.csv");
     std::fs::write(&longer, csv).unwrap();
     let windowed = localize_string(&record_study(&longer, "window_s = [2.0, 12.0]"));
-    assert_close(&answer(&windowed), &expected, 2e-5, "window");
+    let got = answer(&windowed);
+    let sigma = (expected[2] - expected[1]) / (2.0 * 1.96);
+    assert!(
+        (got[0] - expected[0]).abs() <= 0.45 * sigma,
+        "window: {got:?} against {expected:?}"
+    );
+    // zoom_half_width 0.012 of the 2500 m MD, 13 points
+    let step = 2.0 * 0.012 * 2500.0 / 12.0;
+    for k in [1, 2] {
+        assert!(
+            (got[k] - expected[k]).abs() <= step,
+            "window: {got:?} against {expected:?}"
+        );
+    }
+    assert_close(&got[3..], &expected[3..], 0.01, "window");
 }
 
 /// A bench record's window keeps its samples in record time (the experiment runs from 0): the

@@ -234,7 +234,9 @@ fn one_contact_for_two_is_model_inadequate() {
 
 /// The resolution limit (`studies/several/resolution_limit.toml` on a 24-node truth, two
 /// separations, one level): a row per separation with finite, positive bounds of both
-/// positions, `resolved` exactly where d > 3 σ_d; the same for two tight spots in Well B.
+/// positions, `resolved` exactly where d > 3 σ_d; the same for two tight spots in Well B, where
+/// steady rotation with μ_s free leaves both depths unbounded (σ = ∞): their separation is
+/// unbounded too and not resolved (∞ − ∞ once gave σ_d = 0 and `resolved`).
 #[test]
 fn the_resolution_limit_bounds_both_contacts() {
     let s = study(
@@ -277,7 +279,8 @@ fn the_resolution_limit_bounds_both_contacts() {
         drillprobe::study::plant::string::StringPlant,
     >(&field, spec)
     .unwrap();
-    let (d, _, _) = resolution_rows(&out, "depth");
+    let (d, s1, _) = resolution_rows(&out, "depth");
+    assert!(s1.iter().any(|s| s.is_infinite()), "{s1:?}");
     assert!(
         !d.is_empty() && d.iter().all(|v| *v == 100.0 || *v == 600.0),
         "{d:?}"

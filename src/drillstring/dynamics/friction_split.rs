@@ -2,7 +2,7 @@
 //! `imex_wall` the wall friction and the node damping too; the chain's elastic and internal
 //! torques, the drive and the controller explicit.
 
-use super::{RhsTerms, StringDynamics, StringParameter};
+use super::{MeshTerms, RhsTerms, StringDynamics, StringParameter};
 use crate::drillstring::chain::ChainSpot;
 use crate::drillstring::wall_friction::SpeedFrictionLaw;
 use crate::numerics::imex::SplitSystem;
@@ -53,7 +53,7 @@ impl<'a> FrictionSplit<'a> {
     ) -> Result<Self, String> {
         let mut spot_of_node = vec![None; model.n_nodes()];
         for (k, spot) in model.chain.tight_spots.iter().enumerate() {
-            for node in [spot.element, spot.element + 1] {
+            for node in spot.loaded_nodes() {
                 if spot_of_node[node].replace(k).is_some() {
                     return Err(
                         "two tight spots share a chain node: the IMEX split solves one spot at a time"
@@ -294,8 +294,14 @@ impl SplitSystem for FrictionSplit<'_> {
             }
             for spot in &d.chain.tight_spots {
                 let (we, we1, it) = self.spot_speeds(spot, &omega_z, g)?;
-                z[n + spot.element] = we;
-                z[n + spot.element + 1] = we1;
+                // a node the spot does not load keeps its own stage solution (another spot's,
+                // or the wall's)
+                if spot.weight < 1.0 {
+                    z[n + spot.element] = we;
+                }
+                if spot.weight > 0.0 {
+                    z[n + spot.element + 1] = we1;
+                }
                 iterations += it;
             }
         }
@@ -320,18 +326,27 @@ impl SplitSystem for FrictionSplit<'_> {
         let a = self.diagonal(g, &nodes);
         let mut beta = vec![0.0; m];
         let mut sigma = vec![0.0; n];
+        // f_I's speed rows: its share of a depth's mesh term
+        let acceleration = fi[n..2 * n].to_vec();
+        let terms = MeshTerms {
+            elastic: false,
+            wall: self.wall_implicit,
+        };
         for (q, p) in self.params.iter().enumerate() {
             let o = m * (1 + q);
             if !self.wall_implicit {
                 beta.iter_mut().for_each(|b| *b = 0.0);
-                d.add_spot_parameter_derivative(*p, z, &mut beta);
             } else if *p == StringParameter::WallFrictionCoefficient {
                 for i in 0..n {
                     beta[n + i] = -d.chain.node_normal_moment_n_m[i] * nodes[i].0 / d.mass[i];
                 }
             } else {
-                d.parameter_derivative(*p, z, &mut beta);
+                d.wall_parameter_derivative(*p, z, &mut beta);
             }
+            if *p != StringParameter::WallFrictionCoefficient || !self.wall_implicit {
+                d.add_spot_parameter_derivative(*p, z, &mut beta);
+            }
+            d.add_mesh_parameter_derivative(*p, z, &acceleration, terms, &mut beta);
             if g > 0.0 {
                 for i in 0..n {
                     sigma[i] = d.mass[i] * (z[o + n + i] + g * beta[n + i]);

@@ -50,6 +50,34 @@ pub(super) enum RhsTerms {
     Conservative,
 }
 
+/// Which torques a part of the right-hand side carries, for the mesh term of a tight spot's
+/// depth ([`StringDynamics::add_mesh_parameter_derivative`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct MeshTerms {
+    /// The elastic and internal-damping torques.
+    elastic: bool,
+    /// The wall friction and the node damping.
+    wall: bool,
+}
+
+impl MeshTerms {
+    /// The whole right-hand side.
+    const ALL: Self = Self {
+        elastic: true,
+        wall: true,
+    };
+}
+
+impl RhsTerms {
+    /// The torques each variant evaluates.
+    fn mesh_terms(self) -> MeshTerms {
+        MeshTerms {
+            elastic: true,
+            wall: self != Self::Conservative,
+        }
+    }
+}
+
 /// What the sensitivities reuse of a right-hand side ([`StringDynamics`]' state rows): per
 /// node the law's shape and the slope of friction + damping, per tight spot its friction slope.
 struct FrictionSlopes {

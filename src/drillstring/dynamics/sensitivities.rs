@@ -1,8 +1,8 @@
 //! The closed loop's parameter sensitivities: ∂f/∂p, ∂τ/∂y, the augmented right-hand side
 //! with the friction laws evaluated once, and the loop as a [`SurfaceLoop`].
 
-use super::{FrictionSlopes, FrictionSplit, RhsTerms, StringDynamics, StringParameter};
-use crate::drillstring::chain::ChainSpot;
+use super::{FrictionSlopes, FrictionSplit, MeshTerms, RhsTerms, StringDynamics, StringParameter};
+use crate::drillstring::chain::{ChainSpot, MeshDerivative};
 use crate::drillstring::setpoint::SetpointProgram;
 use crate::drillstring::surface_loop::{
     generic_augmented_rhs, simulate_loop_with_sensitivities, LoopSensitivities, SurfaceLoop,
@@ -13,12 +13,72 @@ use crate::numerics::ode::{IntegratorSettings, OdeFailure};
 
 impl StringDynamics {
     /// ∂f/∂p at (t, y): the explicit dependence of the right-hand side on a parameter
-    /// (the chain's wall friction is μ_s × its normal moment; a tight spot at depth d acts at
-    /// ω(d) = (1 − w)ω_e + wω_{e+1} and loads its nodes by (1 − w, w), w = (d − x_e)/h, so
-    /// ∂/∂d moves both the share and the speed it sees).
-    pub fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
+    /// (the chain's wall friction is μ_s × its normal moment; a tight spot at its own node
+    /// moves the nodes of its section with its depth, [`Self::add_mesh_parameter_derivative`];
+    /// one inside an element acts at ω(d) = (1 − w)ω_e + wω_{e+1} and loads its nodes by
+    /// (1 − w, w), w = (d − x_e)/h, so ∂/∂d moves both the share and the speed it sees).
+    pub fn parameter_derivative(&self, p: StringParameter, t: f64, y: &[f64], out: &mut [f64]) {
         self.wall_parameter_derivative(p, y, out);
         self.add_spot_parameter_derivative(p, y, out);
+        if self.mesh_derivative(p).is_some() {
+            let mut dy = vec![0.0; y.len()];
+            self.state_rhs(t, y, &mut dy, None, RhsTerms::All);
+            let n = self.n_nodes();
+            self.add_mesh_parameter_derivative(p, y, &dy[n..2 * n], MeshTerms::ALL, out);
+        }
+    }
+
+    /// The mesh derivative of a depth parameter whose spot has a node of its own.
+    fn mesh_derivative(&self, p: StringParameter) -> Option<&MeshDerivative> {
+        match p {
+            StringParameter::TightSpotDepth(k) => self
+                .chain
+                .tight_spots
+                .get(k)
+                .and_then(|s| s.mesh_derivative.as_ref()),
+            _ => None,
+        }
+    }
+
+    /// Adds ∂/∂d of a part of the speed rows for a spot at its own node (the chain's arrays
+    /// move with d, [`MeshDerivative`]):
+    /// [−∂k_e Δθ_e − ∂c_e Δω_e (elastic) − ∂c_i ω_i − ∂F_i f(ω_i) (wall) − ∂M_i a_i]/M_i, with a_i
+    /// the part's speed rows at y (M_i ω̇_i = torque_i, so ∂ω̇_i = (∂torque_i − ∂M_i ω̇_i)/M_i).
+    pub(super) fn add_mesh_parameter_derivative(
+        &self,
+        p: StringParameter,
+        y: &[f64],
+        acceleration: &[f64],
+        terms: MeshTerms,
+        out: &mut [f64],
+    ) {
+        let Some(m) = self.mesh_derivative(p) else {
+            return;
+        };
+        let n = self.n_nodes();
+        let (theta, omega) = (&y[..n], &y[n..2 * n]);
+        let mut torque: Vec<f64> = (0..n).map(|i| -m.inertia[i] * acceleration[i]).collect();
+        if terms.elastic {
+            for e in 0..n - 1 {
+                let t = m.stiffness[e] * (theta[e] - theta[e + 1])
+                    + m.element_damping[e] * (omega[e] - omega[e + 1]);
+                torque[e] -= t;
+                torque[e + 1] += t;
+            }
+        }
+        if terms.wall {
+            for i in 0..n {
+                let f = if m.static_friction[i] != 0.0 {
+                    m.static_friction[i] * self.law.shape_and_slope(omega[i]).0
+                } else {
+                    0.0
+                };
+                torque[i] -= m.node_damping[i] * omega[i] + f;
+            }
+        }
+        for i in 0..n {
+            out[n + i] += torque[i] / self.mass[i];
+        }
     }
 
     /// Adds the tight spots' part of [`Self::parameter_derivative`] to `out`.
@@ -80,6 +140,8 @@ impl StringDynamics {
                 let d = -spot.level_n_m * self.law.shape_ratio_derivative(spot.speed(omega));
                 ((1.0 - w) * d, w * d)
             }
+            // a spot at its own node moves with it: its depth acts through the mesh
+            StringParameter::TightSpotDepth(_) if spot.mesh_derivative.is_some() => (0.0, 0.0),
             StringParameter::TightSpotDepth(j) | StringParameter::TightSpotLevel(j) if j == k => {
                 let (shape, shape_slope) = self.law.shape_and_slope(spot.speed(omega));
                 if matches!(p, StringParameter::TightSpotLevel(_)) {
@@ -127,8 +189,8 @@ impl SurfaceLoop for StringDynamics {
     fn jacobian_times(&self, t: f64, y: &[f64], v: &[f64], out: &mut [f64]) {
         StringDynamics::jacobian_times(self, t, y, v, out)
     }
-    fn parameter_derivative(&self, p: StringParameter, y: &[f64], out: &mut [f64]) {
-        StringDynamics::parameter_derivative(self, p, y, out)
+    fn parameter_derivative(&self, p: StringParameter, t: f64, y: &[f64], out: &mut [f64]) {
+        StringDynamics::parameter_derivative(self, p, t, y, out)
     }
     fn surface_speed(&self, y: &[f64]) -> f64 {
         y[self.n_nodes()]
@@ -221,7 +283,8 @@ impl StringDynamics {
                     }
                 }
                 (RhsTerms::All, _) => {
-                    self.parameter_derivative(*p, y, &mut col);
+                    self.wall_parameter_derivative(*p, y, &mut col);
+                    self.add_spot_parameter_derivative(*p, y, &mut col);
                     o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
                 }
                 (RhsTerms::NoSpots, _) => {
@@ -229,6 +292,8 @@ impl StringDynamics {
                     o.iter_mut().zip(&col).for_each(|(a, c)| *a += c);
                 }
             }
+            // the part's own speed rows carry its share of the mesh term
+            self.add_mesh_parameter_derivative(*p, y, &dy[n..2 * n], terms.mesh_terms(), o);
         }
     }
 

@@ -376,7 +376,13 @@ fn resolution<P: Plant>(
             wrt.extend(set.iter().copied());
             let crb = cramer_rao(&op, &channels, &wrt)?;
             let (s1, s2, rho) = (crb.std[0], crb.std[2], crb.correlation[0][2]);
-            let sd = (s1 * s1 + s2 * s2 - 2.0 * rho * s1 * s2).max(0.0).sqrt();
+            // an unbounded position leaves the separation unbounded (not the 0 that
+            // inf - inf would give through max)
+            let sd = if s1.is_finite() && s2.is_finite() {
+                (s1 * s1 + s2 * s2 - 2.0 * rho * s1 * s2).max(0.0).sqrt()
+            } else {
+                f64::INFINITY
+            };
             Ok((
                 name.clone(),
                 set_name(set),
