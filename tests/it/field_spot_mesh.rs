@@ -178,3 +178,42 @@ fn depth_bound_m(string: &DrillString, elements: usize) -> f64 {
     use faer::linalg::solvers::DenseSolveCore;
     fisher.partial_piv_lu().inverse()[(1, 1)].sqrt()
 }
+
+/// The truth's sensitivities are those of the continuous sensitivity equations: the shipped
+/// Well B design on a 160-element truth, today's start-up, a tight spot at 2400 m that the
+/// 10 s record never breaks loose. Riding on the state's steps, Tsit45's sensitivities grew
+/// without bound there (a Fisher information of condition ~1e18: σ_CRB = ∞); under error
+/// control they give the bound of the IMEX truth (whose sensitivities stay bounded) to 1 %.
+#[test]
+fn the_truths_bound_holds_where_a_stuck_spot_rides_on_the_steps() {
+    use drillprobe::study::plant::string::StringPlant;
+    use drillprobe::study::spec::StudySpec;
+    let bound = |method: &str| {
+        let path = crate::common::repo().join("studies/design/well_b_start_up.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let text = text[..text.find("[design.variables]").unwrap()]
+            .replacen(
+                "elements = 320\nrtol = 1e-9",
+                &format!("elements = 160\nrtol = 1e-9\n{method}"),
+                1,
+            )
+            .replacen(
+                "depths_m = [300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0, 2400.0]",
+                "depths_m = [2400.0]",
+                1,
+            );
+        let text = format!(
+            "{text}[design.variables]\n\"protocol.setpoint_rpm\" = [[[0.0, 0.0], [2.0, 100.0]]]\n"
+        );
+        assert!(text.contains("elements = 160") && text.contains("[2400.0]"));
+        let s = drillprobe::study::Study::load_text(&path, text).unwrap();
+        let StudySpec::FieldDesign(spec) = &s.spec else {
+            panic!("a field design study")
+        };
+        let out = drillprobe::study::kinds::design::run::<StringPlant>(&s, spec).unwrap();
+        crate::plant_seam::column(&out, "prior_sigma", "sigma_depth_m")[0]
+    };
+    let (tsit, imex) = (bound(""), bound("method = \"imex\""));
+    assert!(tsit.is_finite() && imex.is_finite(), "{tsit} vs {imex}");
+    assert!((tsit - imex).abs() <= 0.01 * imex, "{tsit} vs {imex}");
+}

@@ -66,6 +66,19 @@ pub fn tsit45(rtol: f64, atol: f64) -> IntegratorSettings {
     }
 }
 
+/// The truth's integrator: `[truth]` method at (rtol, 1e-9). Its sensitivities are the
+/// information limits' (CRB, design), so they solve the continuous sensitivity equations:
+/// riding on the state's steps, Tsit45's grow without bound while a tight spot is stuck (on
+/// Well B a Fisher information of condition 1e18, σ_CRB = ∞, where the IMEX method and Tsit45
+/// under error control agree to 1e-4). The IMEX method keeps them bounded without it.
+fn truth_settings(method: OdeMethod, rtol: f64) -> IntegratorSettings {
+    IntegratorSettings {
+        method,
+        sensitivity_error_control: !matches!(method, OdeMethod::Imex | OdeMethod::ImexWall),
+        ..tsit45(rtol, 1e-9)
+    }
+}
+
 /// The field estimators' integrator: `[estimator]` method at (rtol, atol).
 fn estimator_settings(e: &FieldEstimatorSection) -> IntegratorSettings {
     IntegratorSettings {
@@ -217,10 +230,7 @@ impl Plant for StringPlant {
             self.truth_string(contacts)?,
             t.elements,
             protocol.program.clone(),
-            IntegratorSettings {
-                method: t.method,
-                ..tsit45(t.rtol, 1e-9)
-            },
+            truth_settings(t.method, t.rtol),
             protocol.times_s.clone(),
         );
         op.start = protocol.start;
