@@ -137,13 +137,7 @@ pub fn mesh_chain(mesh: &ContactMesh, contacts_m: &[f64]) -> (Structure, Vec<usi
     }
     let contact_nodes = contacts_m
         .iter()
-        .map(|&c| {
-            nodes
-                .iter()
-                .enumerate()
-                .min_by(|a, b| (a.1 - c).abs().total_cmp(&(b.1 - c).abs()))
-                .map_or(0, |(i, _)| i)
-        })
+        .map(|&c| crate::numerics::nearest_index(&nodes, c))
         .collect();
     (
         Structure::Chain {

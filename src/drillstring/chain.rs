@@ -153,7 +153,7 @@ impl StringChain {
         let inertia_nodes: Vec<usize> = string
             .inertias
             .iter()
-            .map(|c| nearest_node(&node_depth, c.measured_depth_m))
+            .map(|c| crate::numerics::nearest_index(&node_depth, c.measured_depth_m))
             .collect();
         let arrays = Assembly::new(string, &node_depth, &mesh.element_section, &inertia_nodes);
         let tight = string
@@ -176,7 +176,7 @@ impl StringChain {
                         let nodes = mesh.node_depths(string, &moved);
                         Assembly::new(string, &nodes, &mesh.element_section, &inertia_nodes)
                     };
-                    at(step).difference(&at(-step), 2.0 * step, string)
+                    at(step).difference(&at(-step), 2.0 * step)
                 });
                 ChainSpot {
                     element,
@@ -186,24 +186,15 @@ impl StringChain {
                 }
             })
             .collect();
-        let mu = string.wall_friction.static_coefficient;
         Ok(Self {
             node_depth_m: node_depth,
-            element_damping_n_m_s: arrays
-                .stiffness
-                .iter()
-                .map(|k| string.internal_damping_s * k)
-                .collect(),
             element_stiffness_n_m: arrays.stiffness,
+            element_damping_n_m_s: arrays.element_damping,
             element_section: mesh.element_section,
-            node_damping_n_m_s: arrays
-                .string_inertia
-                .iter()
-                .map(|m| string.damping_rate_per_s * m)
-                .collect(),
             node_inertia_kg_m2: arrays.inertia,
             top_drive_inertia_kg_m2: string.top_drive.inertia_kg_m2,
-            node_static_friction_n_m: arrays.normal_moment.iter().map(|n| mu * n).collect(),
+            node_damping_n_m_s: arrays.node_damping,
+            node_static_friction_n_m: arrays.static_friction,
             tight_spots: tight,
             node_normal_moment_n_m: arrays.normal_moment,
             elements_per_section: mesh.per_section,
@@ -400,19 +391,23 @@ impl Mesh {
     }
 }
 
-/// The chain's arrays on given nodes.
+/// The chain's arrays on given nodes (the fields of [`StringChain`] of the same names).
 #[derive(Debug, Clone)]
 struct Assembly {
     stiffness: Vec<f64>,
+    element_damping: Vec<f64>,
     inertia: Vec<f64>,
-    string_inertia: Vec<f64>,
+    node_damping: Vec<f64>,
+    static_friction: Vec<f64>,
     normal_moment: Vec<f64>,
 }
 
 impl Assembly {
     /// Element e: stiffness GJ/h, ρJh/2 of inertia at each node, the normal moment
     /// ∫φ N' r_o of its two hat functions φ (the consistent load of a distributed torque,
-    /// 4-point Gauss on the survey); concentrated inertias at `inertia_nodes`.
+    /// 4-point Gauss on the survey); concentrated inertias at `inertia_nodes`. Internal
+    /// damping η k_e, node damping the damping rate × the string's inertia at the node, static
+    /// wall friction μ_s × the normal moment.
     fn new(
         string: &DrillString,
         node_depth: &[f64],
@@ -444,52 +439,38 @@ impl Assembly {
                 normal_moment[e + 1] += (1.0 - upper) * load;
             }
         }
-        let string_inertia = inertia.clone();
+        let node_damping = inertia
+            .iter()
+            .map(|m| string.damping_rate_per_s * m)
+            .collect();
         for (c, &node) in string.inertias.iter().zip(inertia_nodes) {
             inertia[node] += c.inertia_kg_m2;
         }
+        let mu = string.wall_friction.static_coefficient;
         Self {
+            element_damping: stiffness
+                .iter()
+                .map(|k| string.internal_damping_s * k)
+                .collect(),
             stiffness,
             inertia,
-            string_inertia,
+            node_damping,
+            static_friction: normal_moment.iter().map(|n| mu * n).collect(),
             normal_moment,
         }
     }
 
-    /// (self − other)/step, array by array, with the string's damping and friction scales.
-    fn difference(&self, other: &Self, step: f64, string: &DrillString) -> MeshDerivative {
-        let d = |a: &[f64], b: &[f64], scale: f64| {
-            a.iter()
-                .zip(b)
-                .map(|(x, y)| scale * (x - y) / step)
-                .collect()
-        };
+    /// (self − other)/step, array by array.
+    fn difference(&self, other: &Self, step: f64) -> MeshDerivative {
+        let d = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) / step).collect();
         MeshDerivative {
-            stiffness: d(&self.stiffness, &other.stiffness, 1.0),
-            element_damping: d(&self.stiffness, &other.stiffness, string.internal_damping_s),
-            inertia: d(&self.inertia, &other.inertia, 1.0),
-            node_damping: d(
-                &self.string_inertia,
-                &other.string_inertia,
-                string.damping_rate_per_s,
-            ),
-            static_friction: d(
-                &self.normal_moment,
-                &other.normal_moment,
-                string.wall_friction.static_coefficient,
-            ),
+            stiffness: d(&self.stiffness, &other.stiffness),
+            element_damping: d(&self.element_damping, &other.element_damping),
+            inertia: d(&self.inertia, &other.inertia),
+            node_damping: d(&self.node_damping, &other.node_damping),
+            static_friction: d(&self.static_friction, &other.static_friction),
         }
     }
-}
-
-/// The node nearest to a depth.
-fn nearest_node(node_depth: &[f64], md_m: f64) -> usize {
-    node_depth
-        .iter()
-        .enumerate()
-        .min_by(|a, b| (a.1 - md_m).abs().total_cmp(&(b.1 - md_m).abs()))
-        .map(|(k, _)| k)
-        .unwrap_or(0)
 }
 
 /// (element e, w) with node_depth[e] ≤ d ≤ node_depth[e+1] and w = (d − x_e)/h ∈ [0, 1].

@@ -37,3 +37,13 @@ pub mod roots;
 pub fn sequential_kernels() {
     faer::set_global_parallelism(faer::Par::Seq);
 }
+
+/// The index of the value nearest to `x` (the first of equally near ones; 0 for an empty slice).
+pub fn nearest_index(values: &[f64], x: f64) -> usize {
+    values
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1 - x).abs().total_cmp(&(b.1 - x).abs()))
+        .map(|(k, _)| k)
+        .unwrap_or(0)
+}

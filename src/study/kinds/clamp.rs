@@ -96,7 +96,8 @@ pub fn clamp_test(study: &Study, spec: &ClampTestSpec) -> Result<StudyOutput, Er
         }
         if let Some(tc) = section.clamp_start_s {
             // R-sensitivity: does the bench start at all before the clamp?
-            let (w, _, _) = model.speeds(&traj.states[nearest(&traj.times_s, tc)]);
+            let (w, _, _) =
+                model.speeds(&traj.states[crate::numerics::nearest_index(&traj.times_s, tc)]);
             if w.abs() < 10.0 * model.drive_friction.speed_scale_rad_s {
                 out.notes.push(format!(
                     "{name}: the drive is still stuck at the clamp time (|ω| = {w:.2e} rad/s): with R = {} Ω the stall torque n_R k_t v/R = {:.3} N m does not beat the breakaway levels (sum {:.3} N m); correct physics, not a solver problem",
@@ -114,15 +115,6 @@ pub fn clamp_test(study: &Study, spec: &ClampTestSpec) -> Result<StudyOutput, Er
     }
     tables.finish(&mut out);
     Ok(out)
-}
-
-fn nearest(times: &[f64], t: f64) -> usize {
-    times
-        .iter()
-        .enumerate()
-        .min_by(|a, b| (a.1 - t).abs().total_cmp(&(b.1 - t).abs()))
-        .map(|(k, _)| k)
-        .unwrap_or(0)
 }
 
 #[derive(Default)]
